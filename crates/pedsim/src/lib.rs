@@ -1,0 +1,1 @@
+//! Pedestrians walking navmesh shortest paths (looping, turning in place), spawning rules and an optional ORCA reactive mode

@@ -1,0 +1,154 @@
+//! `cargo xtask test` and `cargo xtask ci`: the README's test command and everything CI checks.
+//!
+//! `test` installs the system packages the tests need when it runs as root and they are
+//! missing (Mesa's Vulkan driver for the renderer, Open MPI for DD-PPO, Chromium for the
+//! report check), then runs the whole suite. `ci` adds formatting, lints, docs and the layering
+//! checks. `.ci/run` calls `cargo xtask ci`.
+
+use anyhow::{Context, bail};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// Debian packages the test suite needs, with a file that shows each is installed.
+const APT_PACKAGES: &[(&str, &str)] = &[
+    (
+        "mesa-vulkan-drivers",
+        "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json",
+    ),
+    ("libvulkan1", "/usr/lib/x86_64-linux-gnu/libvulkan.so.1"),
+    (
+        "libopenmpi-dev",
+        "/usr/include/x86_64-linux-gnu/openmpi/mpi.h",
+    ),
+    ("openmpi-bin", "/usr/bin/mpirun"),
+    ("clang", "/usr/bin/clang"),
+    ("libclang-dev", "/usr/lib/llvm-14/lib/libclang.so"),
+    ("chromium", "/usr/bin/chromium"),
+];
+
+/// Crates that must not depend on the named packages (the layering invariants of
+/// docs/ARCHITECTURE.md).
+const LAYERING: &[(&str, &[&str])] = &[
+    ("scene", &["wgpu", "candle-core", "pedsim", "task"]),
+    ("proximity", &["wgpu", "candle-core", "scene"]),
+    ("pedsim", &["wgpu", "candle-core", "task"]),
+    ("task", &["wgpu", "candle-core", "render", "encounters"]),
+    ("episodes", &["wgpu", "candle-core", "task"]),
+    (
+        "encounters",
+        &["wgpu", "candle-core", "scene", "task", "pedsim"],
+    ),
+    ("render", &["candle-core"]),
+    ("policy", &["wgpu", "scene", "task"]),
+];
+
+fn workspace_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("xtask sits in the workspace")
+        .to_path_buf()
+}
+
+fn run(cmd: &mut Command) -> anyhow::Result<()> {
+    eprintln!("xtask: running {cmd:?}");
+    let status = cmd
+        .current_dir(workspace_root())
+        .status()
+        .with_context(|| format!("cannot start {cmd:?}"))?;
+    if !status.success() {
+        bail!("{cmd:?} failed with {status}");
+    }
+    Ok(())
+}
+
+fn is_root() -> bool {
+    Command::new("id")
+        .arg("-u")
+        .output()
+        .map(|o| o.stdout.starts_with(b"0"))
+        .unwrap_or(false)
+}
+
+/// Installs the missing apt packages when root; otherwise says what is missing.
+fn install_system_packages() -> anyhow::Result<()> {
+    let missing: Vec<&str> = APT_PACKAGES
+        .iter()
+        .filter(|(_, probe)| !Path::new(probe).exists())
+        .map(|(pkg, _)| *pkg)
+        .collect();
+    if missing.is_empty() {
+        return Ok(());
+    }
+    if !is_root() {
+        eprintln!(
+            "xtask: not root, so not installing {}; tests that need them will skip or fail \
+             (install them with: sudo apt-get install -y {})",
+            missing.join(" "),
+            missing.join(" ")
+        );
+        return Ok(());
+    }
+    eprintln!("xtask: installing {}", missing.join(" "));
+    run(Command::new("apt-get").arg("update").arg("-qq"))?;
+    run(Command::new("apt-get")
+        .args(["install", "-y", "-qq", "--no-install-recommends"])
+        .args(&missing)
+        .env("DEBIAN_FRONTEND", "noninteractive"))
+}
+
+fn cargo() -> Command {
+    Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+}
+
+/// `cargo xtask test [cargo test args]`: install what the tests need, then run them all.
+pub fn test(args: &[String]) -> anyhow::Result<()> {
+    install_system_packages()?;
+    let mut cmd = cargo();
+    cmd.args(["test", "--workspace"]).args(&args[1..]);
+    if Path::new(APT_PACKAGES[0].1).exists() {
+        // lavapipe is installed: the renderer's tests must really render, never skip
+        cmd.env("SOCNAV_REQUIRE_GPU_ADAPTER", "1");
+    }
+    run(&mut cmd)
+}
+
+/// `cargo xtask ci`: everything `.ci/run` checks.
+pub fn ci(_args: &[String]) -> anyhow::Result<()> {
+    run(cargo().args(["fmt", "--all", "--check"]))?;
+    run(cargo().args([
+        "clippy",
+        "--workspace",
+        "--all-targets",
+        "--",
+        "-D",
+        "warnings",
+    ]))?;
+    layering()?;
+    test(&["test".to_string()])?;
+    run(cargo()
+        .args(["doc", "--workspace", "--no-deps"])
+        .env("RUSTDOCFLAGS", "-D warnings"))?;
+    eprintln!("xtask: ci passed");
+    Ok(())
+}
+
+/// Checks the layering invariants mechanically with `cargo tree -i`.
+fn layering() -> anyhow::Result<()> {
+    for (krate, forbidden) in LAYERING {
+        for dep in *forbidden {
+            let out = cargo()
+                .args(["tree", "-p", krate, "-e", "normal", "-i", dep])
+                .current_dir(workspace_root())
+                .output()
+                .context("cannot run cargo tree")?;
+            let text = String::from_utf8_lossy(&out.stdout);
+            if out.status.success() && text.lines().any(|l| l.starts_with(dep)) {
+                bail!(
+                    "layering: `{krate}` must not depend on `{dep}`, but cargo tree finds:\n{text}"
+                );
+            }
+        }
+    }
+    eprintln!("xtask: layering invariants hold");
+    Ok(())
+}
