@@ -1,1 +1,67 @@
-//! The Proximity-Aware policy in candle: visual backbones, GRU beliefs, state attention, Gaussian action head and auxiliary heads
+//! `policy`: the Proximity-Aware navigation policy (Cancelli et al., ICCV 2023) in candle.
+//!
+//! Visual backbone (habitat ResNet-18 variant or a small Nature-DQN CNN) → φ^v; goal
+//! `(rho, cos phi, sin phi)` → `Linear(→32)` = φ^p; φ^f = φ^v ⊕ φ^p; with the embedded previous
+//! action it feeds one single-layer GRU *belief* per auxiliary task; the beliefs are fused by
+//! state attention (SPEC §6) into a Gaussian action head (μ = tanh, σ clamped) and a value head.
+//! Auxiliary heads (Risk, Proximity Compass, CPC|A-4, CPC|A-2, GID-4) turn rollout tensors
+//! into losses ([`Policy::aux_losses`]). The nine rows of the paper's Table 1 are named configs
+//! ([`PolicyConfig::named`]).
+//!
+//! Convolutions run channels-last as im2col + GEMM with their own backward (module `conv`):
+//! candle's CPU `conv2d` backward was the measured bottleneck (issue 6, `docs/bench/policy.md`).
+//!
+//! Tensor names are stable (`visual.*`, `goal_encoder`, `prev_action_embedding`,
+//! `state_encoder`, `state_attention.{fc_k,fc_a}`, `action.{mu,std}`, `critic`,
+//! `aux.{i}_{task}.*`); conv weights are stored in PyTorch's `Cout, Cin, KH, KW` layout. The
+//! layer after the last conv flattens channels-last (`h, w, c` order), unlike PyTorch's `c, h, w`.
+//!
+//! This crate knows tensors and shapes only: nothing of the simulator, the renderer, PPO or the
+//! command line. All randomness comes from a caller's `ChaCha8Rng`.
+
+mod aux;
+mod backbone;
+mod checkpoint;
+mod config;
+mod conv;
+mod gru;
+mod net;
+
+pub use aux::{AuxTargets, future_validity};
+pub use checkpoint::{load_checkpoint, save_safetensors, summary};
+pub use config::{ACTION_DIM, AuxParams, AuxTask, Backbone, GOAL_DIM, PolicyConfig};
+pub use net::{ActOutput, EvalOutput, Policy, PolicyInput, state_attention};
+
+/// Errors of the policy crate.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PolicyError {
+    #[error("unknown policy config `{name}` (known: {known})")]
+    UnknownConfig { name: String, known: String },
+    #[error("invalid policy config: {field}: {reason}")]
+    InvalidConfig { field: &'static str, reason: String },
+    #[error("bad input `{input}`: expected {expected}, got shape {got:?}")]
+    BadInput {
+        input: &'static str,
+        expected: String,
+        got: Vec<usize>,
+    },
+    #[error("checkpoint {path}: tensor `{name}` expected shape {expected:?}, found {found:?}")]
+    ShapeMismatch {
+        path: String,
+        name: String,
+        expected: Vec<usize>,
+        found: Vec<usize>,
+    },
+    #[error("checkpoint {path}: tensor `{name}` is missing")]
+    MissingTensor { path: String, name: String },
+    #[error("checkpoint {path}: unexpected tensor `{name}` (saved by a different config?)")]
+    UnexpectedTensor { path: String, name: String },
+    #[error("checkpoint {path}: {reason}")]
+    Checkpoint { path: String, reason: String },
+    #[error(transparent)]
+    Candle(#[from] candle_core::Error),
+}
+
+/// Result of this crate.
+pub type Result<T> = std::result::Result<T, PolicyError>;

@@ -131,6 +131,9 @@ pub fn risk(dists_m: &[f32], cfg: &ProximityConfig) -> f32 {
 pub fn clockwise_angle(agent_pos: Vec3, agent_yaw_rad: f32, person_pos: Vec3) -> f64 {
     let dx = f64::from(person_pos.x) - f64::from(agent_pos.x);
     let dz = f64::from(person_pos.z) - f64::from(agent_pos.z);
+    if dx == 0.0 && dz == 0.0 {
+        return 0.0; // atan2(±0, ±0) would depend on the signs of zeros
+    }
     let yaw = f64::from(agent_yaw_rad);
     let (s, c) = yaw.sin_cos();
     // forward = (-sin, -cos), right (clockwise of forward) = (cos, -sin) in (x, z).

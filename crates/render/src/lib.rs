@@ -1,1 +1,230 @@
-//! Offscreen batch renderer (wgpu, headless; CPU ray-cast backend) producing RGB8, z-depth and person masks; implements task's sensor trait
+//! Offscreen batch rendering of RGB8, z-depth and person masks for the SocialNav task, behind
+//! `task`'s [`Sensor`] trait, with two backends that share one camera and colour model:
+//!
+//! - [`WgpuRenderer`]: wgpu rasteriser on Vulkan (a GPU, or Mesa's lavapipe on a CPU), every
+//!   camera of a batch a tile of one atlas, one submission, one readback, per-camera chunk culling;
+//! - [`RaycastRenderer`]: CPU ray caster over an `obvhs` BVH, rayon over cameras and rows; needs
+//!   no system package and scales with log(triangles).
+//!
+//! [`create_sensor`] picks one ([`Backend::Auto`]: wgpu when an adapter exists, else the ray
+//! caster). Conventions: the camera sits `height_m` above the agent's floor pose looking along
+//! `(-sin yaw, 0, -cos yaw)`, pinhole with the configured HFOV and square pixels; depth is z-depth
+//! (along the optical axis) in metres, drawn from 0.05 m to `max_depth_m`, and pixels that hit
+//! nothing within it read `max_depth_m` (and black RGB); mask 0 = no person, `i + 1` = person `i`.
+//!
+//! Must not know: candle, the task's episodes or rewards (only its sensor boundary), people's
+//! motion (only their poses).
+
+pub mod camera;
+pub mod humanoid;
+pub mod prep;
+mod raycast;
+pub mod viz;
+mod wgpu_backend;
+
+pub use raycast::RaycastRenderer;
+pub use task::sensor::{CameraConfig, Frame, SceneHandle, Sensor, SensorError, View};
+pub use wgpu_backend::{WgpuRenderer, request_adapter};
+
+/// Errors of this crate.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// No Vulkan adapter could be opened.
+    #[error(
+        "no usable gpu adapter for the wgpu backend ({reason}); install a vulkan driver: `apt-get install -y mesa-vulkan-drivers libvulkan1` (lavapipe, runs on the cpu) or a gpu driver, or use the raycast backend"
+    )]
+    NoAdapter {
+        /// What wgpu said.
+        reason: String,
+    },
+    /// The adapter would not give a device, or the device failed.
+    #[error("gpu device: {0}")]
+    Device(String),
+    /// A scene mesh that cannot be drawn.
+    #[error("invalid scene mesh: {0}")]
+    InvalidMesh(String),
+    /// A camera configuration that cannot be rendered.
+    #[error("invalid camera: {0}")]
+    InvalidCamera(String),
+    /// A view names a scene that was never added.
+    #[error("view {view} names scene {scene}, but only {count} scenes were added")]
+    UnknownScene {
+        /// Index of the view in the batch.
+        view: usize,
+        /// The scene handle it names.
+        scene: usize,
+        /// Scenes added so far.
+        count: usize,
+    },
+    /// `views` and `out` differ in length.
+    #[error("batch has {views} views but {frames} output frames")]
+    BatchMismatch {
+        /// Views given.
+        views: usize,
+        /// Frames given.
+        frames: usize,
+    },
+    /// A batch too large for one atlas on this device.
+    #[error(
+        "a batch of {views} cameras at {width}x{height} does not fit one atlas within the device's {limit} px texture limit"
+    )]
+    AtlasTooLarge {
+        /// Cameras asked for.
+        views: usize,
+        /// Camera width.
+        width: u32,
+        /// Camera height.
+        height: u32,
+        /// The device's largest texture side.
+        limit: u32,
+    },
+    /// Mapping the readback buffer failed.
+    #[error("readback: {0}")]
+    Readback(String),
+}
+
+/// This crate's result type.
+pub type Result<T> = std::result::Result<T, Error>;
+
+impl From<Error> for SensorError {
+    fn from(e: Error) -> Self {
+        SensorError(e.to_string())
+    }
+}
+
+/// Which renderer to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    /// wgpu when a Vulkan adapter exists, else the ray caster.
+    #[default]
+    Auto,
+    /// The wgpu rasteriser (fails without an adapter).
+    Wgpu,
+    /// The CPU ray caster.
+    Raycast,
+}
+
+impl std::str::FromStr for Backend {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "auto" => Ok(Self::Auto),
+            "wgpu" => Ok(Self::Wgpu),
+            "raycast" => Ok(Self::Raycast),
+            other => Err(format!(
+                "unknown render backend `{other}` (expected auto, wgpu or raycast)"
+            )),
+        }
+    }
+}
+
+/// The backend [`create_sensor`] took, and why.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BackendChoice {
+    /// [`Backend::Wgpu`] or [`Backend::Raycast`], never `Auto`.
+    pub backend: Backend,
+    /// One line: the adapter used, or why the ray caster was taken.
+    pub reason: String,
+}
+
+/// Creates the sensor a [`Backend`] asks for. `Auto` logs its choice on stderr (one line).
+pub fn create_sensor(
+    backend: Backend,
+    camera: CameraConfig,
+) -> Result<(Box<dyn Sensor>, BackendChoice)> {
+    let wgpu = |camera| -> Result<(Box<dyn Sensor>, BackendChoice)> {
+        let r = WgpuRenderer::new(camera)?;
+        let i = r.adapter_info();
+        let reason = format!(
+            "vulkan adapter `{}` ({:?}, driver {} {})",
+            i.name, i.device_type, i.driver, i.driver_info
+        );
+        Ok((
+            Box::new(r),
+            BackendChoice {
+                backend: Backend::Wgpu,
+                reason,
+            },
+        ))
+    };
+    let raycast = |camera, reason: String| -> Result<(Box<dyn Sensor>, BackendChoice)> {
+        Ok((
+            Box::new(RaycastRenderer::new(camera)?),
+            BackendChoice {
+                backend: Backend::Raycast,
+                reason,
+            },
+        ))
+    };
+    match backend {
+        Backend::Wgpu => wgpu(camera),
+        Backend::Raycast => raycast(camera, "asked for".into()),
+        Backend::Auto => {
+            let picked = match wgpu(camera) {
+                Ok(p) => p,
+                Err(e @ (Error::NoAdapter { .. } | Error::Device(_))) => {
+                    raycast(camera, format!("no wgpu: {e}"))?
+                }
+                Err(e) => return Err(e),
+            };
+            eprintln!(
+                "render: backend auto -> {:?}: {}",
+                picked.1.backend, picked.1.reason
+            );
+            Ok(picked)
+        }
+    }
+}
+
+pub(crate) fn check_camera(c: &CameraConfig) -> Result<()> {
+    let bad = |why: String| Err(Error::InvalidCamera(why));
+    if c.width == 0 || c.height == 0 || c.width > 8192 || c.height > 8192 {
+        return bad(format!("size {}x{} is outside 1..=8192", c.width, c.height));
+    }
+    if !(c.hfov_deg > 0.0 && c.hfov_deg < 179.0) {
+        return bad(format!("hfov {}° is outside (0, 179)", c.hfov_deg));
+    }
+    if !(c.max_depth_m.is_finite() && c.max_depth_m > camera::NEAR_M) {
+        return bad(format!(
+            "max depth {} m is not beyond the near plane ({} m)",
+            c.max_depth_m,
+            camera::NEAR_M
+        ));
+    }
+    if !c.height_m.is_finite() {
+        return bad(format!("camera height {} m is not finite", c.height_m));
+    }
+    Ok(())
+}
+
+pub(crate) fn check_views(views: &[View<'_>], out: &[Frame], scenes: usize) -> Result<()> {
+    if views.len() != out.len() {
+        return Err(Error::BatchMismatch {
+            views: views.len(),
+            frames: out.len(),
+        });
+    }
+    for (i, v) in views.iter().enumerate() {
+        if v.scene.0 >= scenes {
+            return Err(Error::UnknownScene {
+                view: i,
+                scene: v.scene.0,
+                count: scenes,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Gives `f` the camera's size (allocates only when it differs).
+pub(crate) fn ensure_frame(f: &mut Frame, c: &CameraConfig) {
+    let n = (c.width * c.height) as usize;
+    if f.width != c.width || f.height != c.height || f.rgb.len() != n * 3 {
+        *f = Frame::new(c);
+    } else {
+        f.depth_m.resize(n, 0.0);
+        f.mask.resize(n, 0);
+    }
+}

@@ -1,0 +1,331 @@
+//! Auxiliary heads and their losses over rollout tensors.
+//!
+//! Conventions: a rollout segment has `T` steps × `N` environments, time-major. `masks[t] = 0`
+//! means observation `t` starts a new episode. A prediction made at step `t` about step `t + d`
+//! is *valid* when `t + d < T` and no episode starts in `t+1 ..= t+d`: a future step beyond an
+//! episode end is never used ([`future_validity`]).
+//!
+//! - **Risk / Compass** (paper Fig. 3): a GRU initialised with belief `h_t`, fed the embedded
+//!   actions `a_t … a_{t+k−1}`; after consuming `a_{t+j}` a `Linear + Sigmoid` predicts the
+//!   feature at `t + j + offset` (`offset` 1 by default, 0 = reference). Loss: MSE over the
+//!   valid predictions.
+//! - **CPC|A-k** (Ye et al. 2020): a query GRU from `h_t` over embedded actions; after
+//!   `a_{t+j}` an MLP `(hidden + visual) → 32 → 1` scores the true visual embedding φ^v at
+//!   `t + j + 1` (positive) against φ^v of a random step of the batch (one negative per
+//!   positive, drawn from the caller's RNG). Loss: ½ (BCE(pos, 1) + BCE(neg, 0)).
+//! - **GID-k**: a trajectory GRU (hidden 32) reads φ^v at `t+1 … t+j+1`; an MLP on
+//!   `h_t ⊕ trajectory` (`→ 32 → 2`, tanh) predicts the action `a_{t+j}` (clipped to [−1, 1])
+//!   that led there. Loss: MSE.
+//!
+//! Every loss uses a random `subsample` share of the start steps `(t, n)` that have at least
+//! one valid prediction (at least one when any exists); with none, the loss is a zero scalar.
+
+use candle_core::{DType, Module, Tensor};
+use candle_nn::{Linear, VarBuilder};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::config::{ACTION_DIM, AuxTask, PolicyConfig};
+use crate::gru::Gru;
+use crate::net::{EvalOutput, Policy};
+use crate::{PolicyError, Result};
+
+/// Privileged per-step targets of the Proximity-Aware tasks (training only).
+#[derive(Debug, Clone, Default)]
+pub struct AuxTargets {
+    /// Risk at each observation, `T, N, 1` in [0, 1]; required by [`AuxTask::Risk`].
+    pub risk: Option<Tensor>,
+    /// Proximity compass at each observation, `T, N, sectors`; required by [`AuxTask::Compass`].
+    pub compass: Option<Tensor>,
+}
+
+/// Validity of predictions `t → t + d` for `d = 1 ..= k`, from masks `T, N, 1`:
+/// returns `T × N × k` flags (index `(t * N + n) * k + d − 1`).
+pub fn future_validity(masks: &Tensor, k: usize) -> Result<Vec<bool>> {
+    let (t_len, n, _) = masks.dims3()?;
+    let m = masks
+        .to_dtype(DType::F32)?
+        .flatten_all()?
+        .to_vec1::<f32>()?;
+    let mut out = vec![false; t_len * n * k];
+    for t in 0..t_len {
+        for e in 0..n {
+            for d in 1..=k {
+                let s = t + d;
+                if s >= t_len || m[s * n + e] == 0.0 {
+                    break;
+                }
+                out[(t * n + e) * k + d - 1] = true;
+            }
+        }
+    }
+    Ok(out)
+}
+
+#[derive(Debug, Clone)]
+struct Regressor {
+    action_embed: Linear,
+    gru: Gru,
+    head: Linear,
+}
+
+#[derive(Debug, Clone)]
+struct Cpca {
+    action_embed: Linear,
+    gru: Gru,
+    fc1: Linear,
+    fc2: Linear,
+}
+
+#[derive(Debug, Clone)]
+struct Gid {
+    traj: Gru,
+    fc1: Linear,
+    fc2: Linear,
+}
+
+#[derive(Debug, Clone)]
+enum Head {
+    Regressor(Regressor),
+    Cpca(Cpca),
+    Gid(Gid),
+}
+
+/// One auxiliary head, bound to belief `index`.
+#[derive(Debug, Clone)]
+pub(crate) struct AuxHead {
+    task: AuxTask,
+    head: Head,
+}
+
+impl AuxHead {
+    pub fn new(task: AuxTask, cfg: &PolicyConfig, vb: VarBuilder) -> candle_core::Result<Self> {
+        let p = &cfg.aux_params;
+        let h = cfg.hidden;
+        let head = match task {
+            AuxTask::Risk | AuxTask::Compass => {
+                let out = if task == AuxTask::Risk { 1 } else { p.compass_sectors };
+                Head::Regressor(Regressor {
+                    action_embed: candle_nn::linear(ACTION_DIM, p.action_embed, vb.pp("action_embed"))?,
+                    gru: Gru::new(p.action_embed, h, vb.pp("gru"))?,
+                    head: candle_nn::linear(h, out, vb.pp("head"))?,
+                })
+            }
+            AuxTask::CpcA4 | AuxTask::CpcA2 => Head::Cpca(Cpca {
+                action_embed: candle_nn::linear(ACTION_DIM, p.action_embed, vb.pp("action_embed"))?,
+                gru: Gru::new(p.action_embed, h, vb.pp("gru"))?,
+                fc1: candle_nn::linear(h + cfg.visual_features, p.cpca_hidden, vb.pp("classifier.0"))?,
+                fc2: candle_nn::linear(p.cpca_hidden, 1, vb.pp("classifier.2"))?,
+            }),
+            AuxTask::Gid4 => Head::Gid(Gid {
+                traj: Gru::new(cfg.visual_features, p.gid_hidden, vb.pp("traj_gru"))?,
+                fc1: candle_nn::linear(h + p.gid_hidden, p.gid_hidden, vb.pp("predictor.0"))?,
+                fc2: candle_nn::linear(p.gid_hidden, ACTION_DIM, vb.pp("predictor.2"))?,
+            }),
+        };
+        Ok(Self { task, head })
+    }
+}
+
+fn task_k(task: AuxTask, cfg: &PolicyConfig) -> usize {
+    match task {
+        AuxTask::Risk | AuxTask::Compass => cfg.aux_params.regressor_k,
+        AuxTask::CpcA4 | AuxTask::Gid4 => 4,
+        AuxTask::CpcA2 => 2,
+    }
+}
+
+/// `log(1 + exp(x))`, stable.
+fn softplus(x: &Tensor) -> candle_core::Result<Tensor> {
+    x.relu()? + (x.abs()?.neg()?.exp()? + 1.0)?.log()?
+}
+
+/// Rows of `x (R, …)` at `idx`.
+fn rows(x: &Tensor, idx: &[u32]) -> candle_core::Result<Tensor> {
+    let ids = Tensor::from_slice(idx, idx.len(), x.device())?;
+    x.index_select(&ids, 0)
+}
+
+/// `Σ mask · err / Σ mask` with `err (k, M, D)` and a 0/1 mask `(k, M)`.
+fn masked_mean(err: &Tensor, mask: &[f32], k: usize, m: usize) -> candle_core::Result<Tensor> {
+    let d = err.dim(2)?;
+    let count: f32 = mask.iter().sum();
+    let mask = Tensor::from_slice(mask, (k, m, 1), err.device())?;
+    err.broadcast_mul(&mask)?.sum_all()? / (f64::from(count) * d as f64).max(1.0)
+}
+
+impl Policy {
+    /// The auxiliary losses of a rollout segment, one per configured task, in config order:
+    /// `(task, scalar loss, coefficient)`. `out` comes from [`Policy::evaluate_actions`] on the
+    /// same segment; `actions (T, N, 2)` are the actions taken; `masks (T, N, 1)` the segment's
+    /// masks; `rng` draws the subsample and CPC|A's negatives.
+    pub fn aux_losses(
+        &self,
+        out: &EvalOutput,
+        actions: &Tensor,
+        masks: &Tensor,
+        targets: &AuxTargets,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Vec<(AuxTask, Tensor, f64)>> {
+        let cfg = self.config();
+        let (t_len, n, b, hs) = out.beliefs.dims4()?;
+        let tn = t_len * n;
+        let want = [t_len, n, ACTION_DIM];
+        if actions.dims() != want {
+            return Err(PolicyError::BadInput {
+                input: "actions",
+                expected: format!("{want:?}"),
+                got: actions.dims().to_vec(),
+            });
+        }
+        if masks.dims() != [t_len, n, 1] {
+            return Err(PolicyError::BadInput {
+                input: "masks",
+                expected: format!("{:?}", [t_len, n, 1]),
+                got: masks.dims().to_vec(),
+            });
+        }
+        let actions = actions.to_dtype(DType::F32)?.reshape((tn, ACTION_DIM))?;
+        let visual = out.visual.reshape((tn, cfg.visual_features))?;
+        let p = &cfg.aux_params;
+        let mut losses = Vec::with_capacity(self.aux.len());
+        for (bi, head) in self.aux.iter().enumerate() {
+            debug_assert!(bi < b);
+            let k = task_k(head.task, cfg);
+            let offset = match head.head {
+                Head::Regressor(_) => p.regressor_target_offset,
+                _ => 1,
+            };
+            // Validity of the j-th prediction (j = 0..k): target t + j + offset.
+            let reach = future_validity(masks, k + 1)?;
+            let valid = |t: usize, e: usize, j: usize| -> bool {
+                let d = j + offset;
+                d == 0 || reach[(t * n + e) * (k + 1) + d - 1]
+            };
+            let mut starts = Vec::new();
+            let mut candidates = Vec::new();
+            for t in 0..t_len {
+                for e in 0..n {
+                    if valid(t, e, 0) {
+                        candidates.push((t, e));
+                        if rng.random::<f64>() < p.subsample {
+                            starts.push((t, e));
+                        }
+                    }
+                }
+            }
+            if starts.is_empty() && !candidates.is_empty() {
+                starts.push(candidates[rng.random_range(0..candidates.len())]);
+            }
+            let coef = match head.task {
+                AuxTask::Risk => p.risk_coef,
+                AuxTask::Compass => p.compass_coef,
+                AuxTask::CpcA4 | AuxTask::CpcA2 => p.cpca_coef,
+                AuxTask::Gid4 => p.gid_coef,
+            };
+            if starts.is_empty() {
+                let zero = (out.beliefs.sum_all()? * 0.0)?;
+                losses.push((head.task, zero, coef));
+                continue;
+            }
+            let m = starts.len();
+            // Index of step t + d (clamped into range; invalid ones are masked out).
+            let at = |d: usize| -> Vec<u32> {
+                starts
+                    .iter()
+                    .map(|&(t, e)| ((t + d).min(t_len - 1) * n + e) as u32)
+                    .collect()
+            };
+            let mut mask = Vec::with_capacity(k * m);
+            for j in 0..k {
+                for &(t, e) in &starts {
+                    mask.push(if valid(t, e, j) { 1f32 } else { 0.0 });
+                }
+            }
+            let belief_rows = out.beliefs.narrow(2, bi, 1)?.reshape((tn, hs))?;
+            let h0 = rows(&belief_rows, &at(0))?; // M, H
+            let seq_idx = |d0: usize| -> Vec<u32> { (0..k).flat_map(|j| at(j + d0)).collect() };
+            let loss = match &head.head {
+                Head::Regressor(r) => {
+                    let tgt_all = match head.task {
+                        AuxTask::Risk => targets.risk.as_ref().map(|x| (x, "risk", 1)),
+                        _ => targets.compass.as_ref().map(|x| (x, "compass", p.compass_sectors)),
+                    };
+                    let Some((tgt_all, name, dim)) = tgt_all else {
+                        return Err(PolicyError::BadInput {
+                            input: if head.task == AuxTask::Risk { "targets.risk" } else { "targets.compass" },
+                            expected: "a target tensor for this auxiliary task".into(),
+                            got: vec![],
+                        });
+                    };
+                    if tgt_all.dims() != [t_len, n, dim] {
+                        return Err(PolicyError::BadInput {
+                            input: name,
+                            expected: format!("{:?}", [t_len, n, dim]),
+                            got: tgt_all.dims().to_vec(),
+                        });
+                    }
+                    let tgt_all = tgt_all.to_dtype(DType::F32)?.reshape((tn, dim))?;
+                    let acts = rows(&actions, &seq_idx(0))?; // k*M, 2
+                    let gi = r
+                        .gru
+                        .input_gates(&r.action_embed.forward(&acts)?)?
+                        .reshape((k, m, ()))?;
+                    let mut h = h0;
+                    let mut preds = Vec::with_capacity(k);
+                    for j in 0..k {
+                        h = r.gru.step(&gi.get(j)?, &h)?;
+                        preds.push(candle_nn::ops::sigmoid(&r.head.forward(&h)?)?);
+                    }
+                    let pred = Tensor::stack(&preds, 0)?; // k, M, D
+                    let tgt = rows(&tgt_all, &seq_idx(offset))?.reshape((k, m, dim))?;
+                    masked_mean(&(pred - tgt)?.sqr()?, &mask, k, m)?
+                }
+                Head::Cpca(c) => {
+                    let acts = rows(&actions, &seq_idx(0))?;
+                    let gi = c
+                        .gru
+                        .input_gates(&c.action_embed.forward(&acts)?)?
+                        .reshape((k, m, ()))?;
+                    let mut h = h0;
+                    let mut queries = Vec::with_capacity(k);
+                    for j in 0..k {
+                        h = c.gru.step(&gi.get(j)?, &h)?;
+                        queries.push(h.clone());
+                    }
+                    let q = Tensor::cat(&queries, 0)?; // k*M, H
+                    let pos = rows(&visual, &seq_idx(1))?;
+                    let neg_idx: Vec<u32> =
+                        (0..k * m).map(|_| rng.random_range(0..tn) as u32).collect();
+                    let neg = rows(&visual, &neg_idx)?;
+                    let score = |v: &Tensor| -> candle_core::Result<Tensor> {
+                        let x = Tensor::cat(&[&q, v], 1)?;
+                        c.fc2.forward(&c.fc1.forward(&x)?.relu()?)?.reshape((k, m, 1))
+                    };
+                    let lp = softplus(&score(&pos)?.neg()?)?;
+                    let ln = softplus(&score(&neg)?)?;
+                    (masked_mean(&(lp + ln)?, &mask, k, m)? * 0.5)?
+                }
+                Head::Gid(g) => {
+                    let vis = rows(&visual, &seq_idx(1))?; // k*M, V
+                    let gi = g.traj.input_gates(&vis)?.reshape((k, m, ()))?;
+                    let mut tr = Tensor::zeros((m, p.gid_hidden), DType::F32, vis.device())?;
+                    let mut trajs = Vec::with_capacity(k);
+                    for j in 0..k {
+                        tr = g.traj.step(&gi.get(j)?, &tr)?;
+                        trajs.push(tr.clone());
+                    }
+                    let tr = Tensor::cat(&trajs, 0)?; // k*M, G
+                    let hrep = Tensor::cat(&vec![h0; k], 0)?; // k*M, H
+                    let x = Tensor::cat(&[&hrep, &tr], 1)?;
+                    let pred = g.fc2.forward(&g.fc1.forward(&x)?.relu()?)?.tanh()?;
+                    let tgt = rows(&actions, &seq_idx(0))?.clamp(-1f32, 1f32)?;
+                    let err = (pred - tgt)?.sqr()?.reshape((k, m, ACTION_DIM))?;
+                    masked_mean(&err, &mask, k, m)?
+                }
+            };
+            losses.push((head.task, loss.reshape(())?, coef));
+        }
+        Ok(losses)
+    }
+}

@@ -1,0 +1,287 @@
+//! Policy configuration: backbone, sensors, sizes, auxiliary tasks, and the nine named rows of
+//! the paper's Table 1.
+
+use serde::{Deserialize, Serialize};
+
+use crate::{PolicyError, Result};
+
+/// Visual backbone. Both end in `Linear(→ visual_features) + ReLU`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Backbone {
+    /// Nature-DQN-like CNN (habitat `SimpleCNN`): conv 8×8/4 (32), 4×4/2 (64), 3×3/1 (32), ReLU.
+    SmallCnn,
+    /// Habitat's ResNet-18 variant: a 2×2 average pool of the image, a 7×7/2 stem conv,
+    /// GroupNorm, ReLU, a **2×2/2 max pool** (habitat uses 3×3/2 pad 1; candle's max-pool backward
+    /// needs kernel == stride, and on even sizes both give the same output size), four stages of
+    /// two basic blocks (`base_planes` × 1, 2, 4, 8), and a 3×3 compression conv to ~2048
+    /// features (GroupNorm 1 group, ReLU).
+    ResNet18 {
+        /// Channels of the first stage (habitat: 32).
+        base_planes: usize,
+        /// GroupNorm groups (habitat: `base_planes / 2` = 16).
+        groups: usize,
+    },
+}
+
+/// One auxiliary task; each owns one belief (GRU) of the state encoder, in the order listed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AuxTask {
+    /// Risk regressor (SPEC §5/§6): predicts the scalar risk of the next k steps.
+    Risk,
+    /// Proximity-Compass regressor: predicts the `compass_sectors`-vector of the next k steps.
+    Compass,
+    /// CPC|A with k = 4 (Ye et al. 2020).
+    CpcA4,
+    /// CPC|A with k = 2 ("CPCA/B" in Table 1).
+    CpcA2,
+    /// Generalised inverse dynamics with k = 4.
+    Gid4,
+}
+
+impl AuxTask {
+    /// Stable short name (used in tensor names and logs).
+    pub fn name(self) -> &'static str {
+        match self {
+            AuxTask::Risk => "risk",
+            AuxTask::Compass => "compass",
+            AuxTask::CpcA4 => "cpca4",
+            AuxTask::CpcA2 => "cpca2",
+            AuxTask::Gid4 => "gid4",
+        }
+    }
+}
+
+/// Hyper-parameters of the auxiliary heads (SPEC §6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AuxParams {
+    /// Future steps predicted by the Risk and Compass regressors (paper: 4).
+    pub regressor_k: usize,
+    /// Offset of the first regressor target: 1 predicts `t+1…t+k` (paper's intent, default);
+    /// 0 pairs predictions with `t…t+k−1` (the reference code).
+    pub regressor_target_offset: usize,
+    /// Share of valid start steps used by every auxiliary loss (0.2).
+    pub subsample: f64,
+    /// Width of the action embedding fed to the regressor/CPC|A GRUs (`Linear(2→4)`).
+    pub action_embed: usize,
+    /// Sectors of the proximity compass (8).
+    pub compass_sectors: usize,
+    /// Hidden width of the CPC|A classifier MLP (`(hidden + visual) → 32 → 1`).
+    pub cpca_hidden: usize,
+    /// Hidden width of GID's trajectory GRU and predictor (32).
+    pub gid_hidden: usize,
+    /// Loss coefficients.
+    pub risk_coef: f64,
+    pub compass_coef: f64,
+    pub cpca_coef: f64,
+    pub gid_coef: f64,
+}
+
+impl Default for AuxParams {
+    fn default() -> Self {
+        Self {
+            regressor_k: 4,
+            regressor_target_offset: 1,
+            subsample: 0.2,
+            action_embed: 4,
+            compass_sectors: 8,
+            cpca_hidden: 32,
+            gid_hidden: 32,
+            risk_coef: 0.05,
+            compass_coef: 0.05,
+            cpca_coef: 0.05,
+            gid_coef: 0.1,
+        }
+    }
+}
+
+/// Everything that fixes the network's shape.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PolicyConfig {
+    pub backbone: Backbone,
+    /// Input image `(height, width)` in pixels.
+    pub image_size: (usize, usize),
+    pub rgb: bool,
+    pub depth: bool,
+    /// Width of the visual embedding φ^v (`Linear → 512 + ReLU`).
+    pub visual_features: usize,
+    /// Width of the position (goal) embedding φ^p (32).
+    pub goal_embed: usize,
+    /// Width of the previous-action embedding (32).
+    pub prev_action_embed: usize,
+    /// GRU hidden size of every belief (512).
+    pub hidden: usize,
+    /// σ clamp range of the Gaussian head (reference: 1e-6, 1).
+    pub min_std: f64,
+    pub max_std: f64,
+    /// Initial bias of the σ layer. The reference initialises it to 0, which clamps σ to
+    /// `min_std` at the start; 0.5 keeps exploration alive and stays inside the clamp.
+    pub init_std: f64,
+    /// Auxiliary tasks, one belief each (one belief when empty).
+    pub aux: Vec<AuxTask>,
+    pub aux_params: AuxParams,
+}
+
+/// Action dimension: `(lin_vel, ang_vel)`.
+pub const ACTION_DIM: usize = 2;
+/// Goal input width: `(rho, cos phi, sin phi)`.
+pub const GOAL_DIM: usize = 3;
+
+const NAMES: [&str; 9] = [
+    "baseline",
+    "baseline_rgb",
+    "aux",
+    "risk",
+    "compass",
+    "aux_risk",
+    "aux_compass",
+    "proximity",
+    "proximity_aux",
+];
+
+impl Default for PolicyConfig {
+    /// The paper's full model (`proximity_aux`) at the paper preset.
+    fn default() -> Self {
+        Self {
+            backbone: Backbone::ResNet18 {
+                base_planes: 32,
+                groups: 16,
+            },
+            image_size: (224, 224),
+            rgb: true,
+            depth: true,
+            visual_features: 512,
+            goal_embed: 32,
+            prev_action_embed: 32,
+            hidden: 512,
+            min_std: 1e-6,
+            max_std: 1.0,
+            init_std: 0.5,
+            aux: vec![
+                AuxTask::CpcA4,
+                AuxTask::Gid4,
+                AuxTask::CpcA2,
+                AuxTask::Risk,
+                AuxTask::Compass,
+            ],
+            aux_params: AuxParams::default(),
+        }
+    }
+}
+
+impl PolicyConfig {
+    /// The nine model rows of Table 1, at the paper preset (ResNet-18-32, 224×224).
+    pub fn named(name: &str) -> Result<PolicyConfig> {
+        use AuxTask::*;
+        let ssl = [CpcA4, Gid4, CpcA2];
+        let (rgb, aux): (bool, Vec<AuxTask>) = match name {
+            "baseline" => (false, vec![]),
+            "baseline_rgb" => (true, vec![]),
+            "aux" => (true, ssl.to_vec()),
+            "risk" => (true, vec![Risk]),
+            "compass" => (true, vec![Compass]),
+            "aux_risk" => (true, [&ssl[..], &[Risk]].concat()),
+            "aux_compass" => (true, [&ssl[..], &[Compass]].concat()),
+            "proximity" => (true, vec![Risk, Compass]),
+            "proximity_aux" => (true, [&ssl[..], &[Risk, Compass]].concat()),
+            other => {
+                return Err(PolicyError::UnknownConfig {
+                    name: other.to_string(),
+                    known: NAMES.join(", "),
+                });
+            }
+        };
+        Ok(PolicyConfig {
+            rgb,
+            aux,
+            ..PolicyConfig::default()
+        })
+    }
+
+    /// Names accepted by [`PolicyConfig::named`].
+    pub fn names() -> &'static [&'static str] {
+        &NAMES
+    }
+
+    /// The CPU preset of the same row: small CNN at 64×64 (sensors and tasks unchanged).
+    pub fn cpu(self) -> PolicyConfig {
+        PolicyConfig {
+            backbone: Backbone::SmallCnn,
+            image_size: (64, 64),
+            ..self
+        }
+    }
+
+    /// [`PolicyConfig::named`] followed by [`PolicyConfig::cpu`].
+    pub fn named_cpu(name: &str) -> Result<PolicyConfig> {
+        Ok(Self::named(name)?.cpu())
+    }
+
+    /// Input channels of the visual backbone: 3 for RGB, 1 for depth.
+    pub fn in_channels(&self) -> usize {
+        3 * usize::from(self.rgb) + usize::from(self.depth)
+    }
+
+    /// Number of GRU beliefs: one per auxiliary task, one when there is none.
+    pub fn num_beliefs(&self) -> usize {
+        self.aux.len().max(1)
+    }
+
+    /// Checks the values that the network cannot be built with.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field: &'static str, reason: String| PolicyError::InvalidConfig { field, reason };
+        if !self.rgb && !self.depth {
+            return Err(bad("rgb/depth", "at least one visual sensor is needed".into()));
+        }
+        for (field, v) in [
+            ("hidden", self.hidden),
+            ("visual_features", self.visual_features),
+            ("goal_embed", self.goal_embed),
+            ("prev_action_embed", self.prev_action_embed),
+        ] {
+            if v == 0 {
+                return Err(bad(field, "must be positive".into()));
+            }
+        }
+        if !(self.min_std > 0.0 && self.min_std <= self.max_std) {
+            return Err(bad(
+                "min_std/max_std",
+                format!("need 0 < min_std <= max_std, got {} and {}", self.min_std, self.max_std),
+            ));
+        }
+        let mut seen = std::collections::HashSet::new();
+        for t in &self.aux {
+            if !seen.insert(*t) {
+                return Err(bad("aux", format!("task {} listed twice", t.name())));
+            }
+        }
+        let p = &self.aux_params;
+        if p.regressor_k == 0 {
+            return Err(bad("aux_params.regressor_k", "must be positive".into()));
+        }
+        if p.regressor_target_offset > 1 {
+            return Err(bad("aux_params.regressor_target_offset", "must be 0 or 1".into()));
+        }
+        if !(p.subsample > 0.0 && p.subsample <= 1.0) {
+            return Err(bad("aux_params.subsample", format!("must be in (0, 1], got {}", p.subsample)));
+        }
+        if let Backbone::ResNet18 { base_planes, groups } = self.backbone
+            && (groups == 0 || base_planes == 0 || !base_planes.is_multiple_of(groups))
+        {
+            return Err(bad(
+                "backbone",
+                format!("{groups} groups must divide {base_planes} base planes"),
+            ));
+        }
+        let (h, w) = self.image_size;
+        let min = match self.backbone {
+            Backbone::SmallCnn => 32,
+            Backbone::ResNet18 { .. } => 64,
+        };
+        if h < min || w < min {
+            return Err(bad("image_size", format!("{h}x{w} is smaller than the backbone's minimum {min}x{min}")));
+        }
+        Ok(())
+    }
+}

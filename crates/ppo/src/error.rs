@@ -1,0 +1,68 @@
+//! The crate's error type.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong in `ppo`.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A tensor operation failed.
+    #[error(transparent)]
+    Candle(#[from] candle_core::Error),
+    /// The model (an `ActorCritic` implementation) reported an error of its own.
+    #[error("model: {0}")]
+    Model(Box<dyn std::error::Error + Send + Sync>),
+    /// A loss or a gradient was NaN or infinite; the update was not applied.
+    #[error("non-finite {what}: the update was not applied")]
+    NonFinite { what: String },
+    /// A buffer or tensor had the wrong length or shape.
+    #[error("shape mismatch for {what}: expected {expected}, got {got}")]
+    Shape {
+        what: String,
+        expected: String,
+        got: String,
+    },
+    /// A configuration or call argument is unusable.
+    #[error("invalid {what}: {reason}")]
+    Invalid { what: String, reason: String },
+    /// A rollout storage was used out of order (full, empty, returns not computed).
+    #[error("rollout storage: {0}")]
+    Storage(String),
+    /// Reading or writing a file failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// A checkpoint file is malformed or does not match the model.
+    #[error("checkpoint {}: {reason}", path.display())]
+    Checkpoint { path: PathBuf, reason: String },
+    /// The distributed communicator failed.
+    #[error("communicator: {0}")]
+    Comm(String),
+}
+
+impl Error {
+    /// Wraps an error of the model implementation (e.g. `policy::Error`).
+    pub fn model(e: impl std::error::Error + Send + Sync + 'static) -> Self {
+        Self::Model(Box::new(e))
+    }
+
+    pub(crate) fn shape(what: impl Into<String>, expected: impl ToString, got: impl ToString) -> Self {
+        Self::Shape {
+            what: what.into(),
+            expected: expected.to_string(),
+            got: got.to_string(),
+        }
+    }
+
+    pub(crate) fn invalid(what: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self::Invalid {
+            what: what.into(),
+            reason: reason.into(),
+        }
+    }
+}
+
+/// `Result` with the crate's [`Error`].
+pub type Result<T> = std::result::Result<T, Error>;

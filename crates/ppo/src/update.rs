@@ -1,0 +1,328 @@
+//! The PPO update: clipped surrogate, (clipped) value loss, entropy bonus and the model's
+//! weighted auxiliary losses; global gradient-norm clipping; Adam; gradient averaging over
+//! DD-PPO ranks.
+
+use candle_core::{DType, Device, Tensor, Var};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::{Adam, Communicator, Error, MiniBatch, PpoConfig, Result, RolloutStorage};
+
+/// What a model returns for one minibatch (all with gradients attached).
+#[derive(Debug, Clone)]
+pub struct Evaluated {
+    /// Log-probability of `batch.actions` under the current policy: T × k elements, any shape
+    /// ([T, k, 1], [T, k] or [T·k]), time-major like the batch.
+    pub log_prob: Tensor,
+    /// Entropy of the action distribution: T × k elements, or one scalar (already a mean).
+    pub entropy: Tensor,
+    /// Value estimates: T × k elements, time-major.
+    pub value: Tensor,
+    /// The auxiliary loss, a scalar already weighted per task (SPEC §6 coefficients); `None`
+    /// for a model without auxiliary tasks. Multiplied by `PpoConfig::aux_loss_coef`.
+    pub aux_loss: Option<Tensor>,
+    /// Per-task auxiliary losses for logging (scalars; not added to the loss).
+    pub aux_terms: Vec<(String, Tensor)>,
+}
+
+/// A recurrent (or feed-forward) actor-critic the update can train.
+pub trait ActorCritic {
+    /// Re-evaluates a minibatch of whole sequences (starting from `batch.hidden`, resetting the
+    /// state where `batch.masks` is 0) with gradients attached.
+    fn evaluate(&self, batch: &MiniBatch) -> Result<Evaluated>;
+
+    /// Every trainable variable with a unique name (e.g. candle `VarMap` keys); the optimizer
+    /// sorts them by name.
+    fn named_vars(&self) -> Vec<(String, Var)>;
+}
+
+/// Means over the update's minibatch steps.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct UpdateStats {
+    pub value_loss: f32,
+    pub action_loss: f32,
+    pub entropy: f32,
+    /// The auxiliary loss as added to the total (after `aux_loss_coef`).
+    pub aux_loss: f32,
+    /// The model's per-task auxiliary terms, in its order.
+    pub aux_terms: Vec<(String, f32)>,
+    pub total_loss: f32,
+    /// Global gradient norm before clipping (after averaging over ranks).
+    pub grad_norm: f32,
+    /// Share of samples whose ratio left [1 − ε, 1 + ε].
+    pub clip_frac: f32,
+    /// Mean of old − new log-probability (a KL estimate).
+    pub approx_kl: f32,
+    /// Optimizer steps taken (epochs × minibatches).
+    pub minibatch_steps: usize,
+    /// Samples in the rollout (steps × environments), on this rank.
+    pub samples: usize,
+}
+
+/// Normalised advantages over the whole rollout (over all ranks): pooled mean and population
+/// standard deviation from allreduced sums, `(a − mean) / (std + 1e-5)`.
+pub fn normalized_advantages(adv: &[f32], comm: &mut impl Communicator) -> Result<Vec<f32>> {
+    let mut sums = [0.0f64; 3];
+    for &a in adv {
+        sums[0] += f64::from(a);
+        sums[1] += f64::from(a) * f64::from(a);
+    }
+    sums[2] = adv.len() as f64;
+    comm.allreduce_sum_f64(&mut sums)?;
+    let mean = sums[0] / sums[2];
+    let var = (sums[1] / sums[2] - mean * mean).max(0.0);
+    let denom = var.sqrt() + 1e-5;
+    Ok(adv.iter().map(|&a| ((f64::from(a) - mean) / denom) as f32).collect())
+}
+
+/// One PPO update over a rollout whose returns are computed
+/// ([`RolloutStorage::compute_returns`]): `ppo_epoch` passes, each over `num_mini_batch`
+/// groups of whole environment sequences, one Adam step per group, gradients averaged over
+/// `comm`'s ranks before clipping.
+///
+/// The update is all or nothing: on any error, including [`Error::NonFinite`] for a NaN/inf
+/// loss or gradient on any rank, the parameters and optimizer state are restored to what
+/// they were before the call. Learning rate and clip come from `opt` and `cfg.clip_param`
+/// (apply [`PpoConfig::schedule`] before the call for linear decay).
+pub fn ppo_update<M: ActorCritic + ?Sized>(
+    model: &M,
+    opt: &mut Adam,
+    storage: &RolloutStorage,
+    cfg: &PpoConfig,
+    comm: &mut impl Communicator,
+    rng: &mut impl Rng,
+) -> Result<UpdateStats> {
+    cfg.validate()?;
+    let snapshot = opt
+        .vars()
+        .iter()
+        .map(|(_, v)| v.as_tensor().copy())
+        .collect::<candle_core::Result<Vec<_>>>()?;
+    let state = opt.state();
+    let out = update_inner(model, opt, storage, cfg, comm, rng);
+    if out.is_err() {
+        for ((_, var), saved) in opt.vars().iter().zip(&snapshot) {
+            var.set(saved)?;
+        }
+        opt.load_state(&state)?;
+    }
+    out
+}
+
+fn update_inner<M: ActorCritic + ?Sized>(
+    model: &M,
+    opt: &mut Adam,
+    storage: &RolloutStorage,
+    cfg: &PpoConfig,
+    comm: &mut impl Communicator,
+    rng: &mut impl Rng,
+) -> Result<UpdateStats> {
+    let device = opt.vars()[0].1.device().clone();
+    let raw = storage.advantages()?;
+    let adv = if cfg.use_normalized_advantage {
+        normalized_advantages(&raw, comm)?
+    } else {
+        raw
+    };
+    let mut acc = UpdateStats {
+        samples: storage.step() * storage.spec().num_envs,
+        ..UpdateStats::default()
+    };
+    let mut aux_sums: Vec<(String, f64)> = Vec::new();
+    let mut sums = [0.0f64; 8];
+    for _ in 0..cfg.ppo_epoch {
+        for group in storage.env_groups(cfg.num_mini_batch, rng)? {
+            let mb = storage.minibatch(&group, &adv, &device)?;
+            let s = minibatch_step(model, opt, &mb, cfg, comm, &device)?;
+            for (acc, v) in sums.iter_mut().zip(s.values) {
+                *acc += f64::from(v);
+            }
+            if aux_sums.is_empty() {
+                aux_sums = s.aux_terms.iter().map(|(n, _)| (n.clone(), 0.0)).collect();
+            }
+            for ((_, acc), (_, v)) in aux_sums.iter_mut().zip(&s.aux_terms) {
+                *acc += f64::from(*v);
+            }
+            acc.minibatch_steps += 1;
+        }
+    }
+    let k = acc.minibatch_steps.max(1) as f64;
+    let mean = |i: usize| (sums[i] / k) as f32;
+    acc.total_loss = mean(0);
+    acc.action_loss = mean(1);
+    acc.value_loss = mean(2);
+    acc.entropy = mean(3);
+    acc.aux_loss = mean(4);
+    acc.clip_frac = mean(5);
+    acc.approx_kl = mean(6);
+    acc.grad_norm = mean(7);
+    acc.aux_terms = aux_sums.into_iter().map(|(n, v)| (n, (v / k) as f32)).collect();
+    Ok(acc)
+}
+
+struct StepStats {
+    /// total, action, value, entropy, aux, clip_frac, approx_kl, grad_norm
+    values: [f32; 8],
+    aux_terms: Vec<(String, f32)>,
+}
+
+fn flat_samples(t: &Tensor, m: usize, what: &str) -> Result<Tensor> {
+    if t.elem_count() != m {
+        return Err(Error::shape(
+            format!("model output {what}"),
+            format!("{m} elements (steps × envs)"),
+            format!("{:?}", t.dims()),
+        ));
+    }
+    Ok(t.flatten_all()?.to_dtype(DType::F32)?)
+}
+
+fn minibatch_step<M: ActorCritic + ?Sized>(
+    model: &M,
+    opt: &mut Adam,
+    mb: &MiniBatch,
+    cfg: &PpoConfig,
+    comm: &mut impl Communicator,
+    device: &Device,
+) -> Result<StepStats> {
+    let m = mb.num_samples();
+    let eval = model.evaluate(mb)?;
+    let new_lp = flat_samples(&eval.log_prob, m, "log_prob")?;
+    let value = flat_samples(&eval.value, m, "value")?;
+    let entropy = match eval.entropy.elem_count() {
+        1 => eval.entropy.flatten_all()?.mean_all()?,
+        n if n == m => eval.entropy.flatten_all()?.mean_all()?,
+        _ => return Err(Error::shape("model output entropy", format!("{m} elements or a scalar"), format!("{:?}", eval.entropy.dims()))),
+    };
+    let old_lp = mb.old_log_probs.flatten_all()?;
+    let adv = mb.advantages.flatten_all()?;
+    let ret = mb.returns.flatten_all()?;
+    let old_v = mb.old_values.flatten_all()?;
+    let c = f64::from(cfg.clip_param);
+
+    let log_ratio = (&new_lp - &old_lp)?;
+    let ratio = log_ratio.exp()?;
+    let surr1 = (&ratio * &adv)?;
+    let surr2 = (ratio.clamp(1.0 - c, 1.0 + c)? * &adv)?;
+    let action_loss = surr1.minimum(&surr2)?.mean_all()?.neg()?;
+    let value_loss = if cfg.use_clipped_value_loss {
+        let clipped = (&old_v + (&value - &old_v)?.clamp(-c, c)?)?;
+        let l1 = (&value - &ret)?.sqr()?;
+        let l2 = (&clipped - &ret)?.sqr()?;
+        l1.maximum(&l2)?.mean_all()?.affine(0.5, 0.0)?
+    } else {
+        (&ret - &value)?.sqr()?.mean_all()?.affine(0.5, 0.0)?
+    };
+    let aux = match &eval.aux_loss {
+        Some(a) if a.elem_count() == 1 => a.flatten_all()?.mean_all()?.to_dtype(DType::F32)?.affine(f64::from(cfg.aux_loss_coef), 0.0)?,
+        Some(a) => return Err(Error::shape("model output aux_loss", "a scalar", format!("{:?}", a.dims()))),
+        None => Tensor::zeros((), DType::F32, device)?,
+    };
+    let total = ((value_loss.affine(f64::from(cfg.value_loss_coef), 0.0)? + &action_loss)?
+        - entropy.affine(f64::from(cfg.entropy_coef), 0.0)?)?;
+    let total = (total + &aux)?;
+
+    let clip_frac = log_ratio.exp()?.affine(1.0, -1.0)?.abs()?.gt(c)?.to_dtype(DType::F32)?.mean_all()?;
+    let approx_kl = (&old_lp - &new_lp)?.mean_all()?;
+    let scalars = Tensor::stack(&[&total, &action_loss, &value_loss, &entropy, &aux, &clip_frac, &approx_kl], 0)?
+        .to_dtype(DType::F32)?
+        .to_vec1::<f32>()?;
+    let names = ["total loss", "action loss", "value loss", "entropy", "auxiliary loss"];
+    let mut bad: Vec<String> = names
+        .iter()
+        .zip(&scalars)
+        .filter(|(_, v)| !v.is_finite())
+        .map(|(n, _)| n.to_string())
+        .collect();
+    let mut aux_terms = Vec::with_capacity(eval.aux_terms.len());
+    for (name, t) in &eval.aux_terms {
+        let v = t.flatten_all()?.mean_all()?.to_dtype(DType::F32)?.to_scalar::<f32>()?;
+        if !v.is_finite() {
+            bad.push(format!("auxiliary term {name}"));
+        }
+        aux_terms.push((name.clone(), v));
+    }
+    let local_bad = !bad.is_empty();
+
+    let vars = opt.vars();
+    let mut grads: Vec<Tensor> = Vec::with_capacity(vars.len());
+    if !local_bad {
+        let store = total.backward()?;
+        for (_, v) in vars {
+            grads.push(match store.get(v.as_tensor()) {
+                Some(g) => g.clone(),
+                None => v.as_tensor().zeros_like()?,
+            });
+        }
+    }
+
+    let (grads, norm_sq) = if comm.world_size() > 1 {
+        // flat buffer: every gradient in the optimizer's (sorted) order, then a flag that is
+        // non-zero when some rank had a non-finite loss, so that every rank fails together
+        let total_len: usize = vars.iter().map(|(_, v)| v.elem_count()).sum();
+        let mut buf = Vec::with_capacity(total_len + 1);
+        if local_bad {
+            buf.resize(total_len, 0.0);
+        } else {
+            for g in &grads {
+                buf.extend(g.flatten_all()?.to_vec1::<f32>()?);
+            }
+        }
+        buf.push(if local_bad { 1.0 } else { 0.0 });
+        comm.allreduce_mean_f32(&mut buf)?;
+        if buf[total_len] != 0.0 {
+            return Err(Error::NonFinite {
+                what: if local_bad {
+                    bad.join(", ")
+                } else {
+                    "loss on another rank".into()
+                },
+            });
+        }
+        let mut out = Vec::with_capacity(vars.len());
+        let mut off = 0;
+        let mut norm_sq = 0.0f64;
+        for (_, v) in vars {
+            let n = v.elem_count();
+            let sl = &buf[off..off + n];
+            norm_sq += sl.iter().map(|&x| f64::from(x) * f64::from(x)).sum::<f64>();
+            out.push(Tensor::from_slice(sl, v.dims(), device)?);
+            off += n;
+        }
+        (out, norm_sq)
+    } else {
+        if local_bad {
+            return Err(Error::NonFinite { what: bad.join(", ") });
+        }
+        let mut norm_sq = 0.0f64;
+        for g in &grads {
+            norm_sq += f64::from(g.sqr()?.sum_all()?.to_dtype(DType::F32)?.to_scalar::<f32>()?);
+        }
+        (grads, norm_sq)
+    };
+    let norm = norm_sq.sqrt();
+    if !norm.is_finite() {
+        let mut which = Vec::new();
+        for ((name, _), g) in vars.iter().zip(&grads) {
+            let s = g.sqr()?.sum_all()?.to_scalar::<f32>()?;
+            if !s.is_finite() {
+                which.push(name.clone());
+            }
+        }
+        return Err(Error::NonFinite {
+            what: format!("gradient of {}", if which.is_empty() { "the model (norm overflow)".to_string() } else { which.join(", ") }),
+        });
+    }
+    // torch.nn.utils.clip_grad_norm_: scale by max_norm / (norm + 1e-6) when that is < 1
+    let coef = f64::from(cfg.max_grad_norm) / (norm + 1e-6);
+    let grads = if coef < 1.0 {
+        grads.iter().map(|g| g.affine(coef, 0.0)).collect::<candle_core::Result<Vec<_>>>()?
+    } else {
+        grads
+    };
+    opt.step(&grads)?;
+    let mut values = [0.0f32; 8];
+    values[..7].copy_from_slice(&scalars);
+    values[7] = norm as f32;
+    Ok(StepStats { values, aux_terms })
+}

@@ -1,0 +1,686 @@
+//! The wgpu rasteriser: every camera of a batch is a tile of one atlas (RGBA8 colour, R32Float
+//! z-depth, R8Uint mask), drawn in one render pass, one submission and one readback.
+//!
+//! Cost follows what each camera sees: the scene's chunks (see `prep`) are tested against every
+//! camera's frustum (far plane = `max_depth_m`) and only the visible vertex runs are drawn.
+
+use bytemuck::{Pod, Zeroable};
+use glam::Vec3;
+use task::sensor::{CameraConfig, Frame, SceneHandle, Sensor, SensorError, View};
+use wgpu::util::DeviceExt;
+
+use crate::camera::{CameraRig, aabb_in_frustum};
+use crate::humanoid::{self, person_color, person_mask};
+use crate::prep::{self, Chunk, PreparedMesh, Vertex};
+use crate::{Error, Result, check_camera, check_views};
+
+/// Uniform stride of one camera (the dynamic-offset alignment wgpu guarantees).
+const CAMERA_STRIDE: u64 = 256;
+const COPY_ALIGN: u32 = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+struct CameraUniform {
+    view_proj: [[f32; 4]; 4],
+    eye_far: [f32; 4],
+    forward: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+struct Instance {
+    offset: [f32; 4],
+    rot: [f32; 4],
+    tint: [f32; 4],
+    mask: u32,
+    _pad: [u32; 3],
+}
+
+const IDENTITY: Instance = Instance {
+    offset: [0.0; 4],
+    rot: [1.0, 0.0, 0.0, 0.0],
+    tint: [1.0; 4],
+    mask: 0,
+    _pad: [0; 3],
+};
+
+struct GpuScene {
+    vertices: wgpu::Buffer,
+    chunks: Vec<Chunk>,
+    textures: wgpu::BindGroup,
+}
+
+/// Render targets for a batch of up to `capacity` cameras.
+struct Atlas {
+    capacity: usize,
+    cols: u32,
+    color: wgpu::Texture,
+    depth: wgpu::Texture,
+    mask: wgpu::Texture,
+    zbuf: wgpu::Texture,
+    views: [wgpu::TextureView; 4],
+    readback: wgpu::Buffer,
+    /// Padded bytes per row of colour / depth / mask, and their offsets in `readback`.
+    rows_bytes: [u32; 3],
+    offsets: [u64; 3],
+}
+
+/// Where a view's draws go: its runs of scene vertices and its people instances.
+#[derive(Debug, Clone)]
+struct ViewDraws {
+    runs: std::ops::Range<usize>,
+    instances: std::ops::Range<u32>,
+}
+
+/// The wgpu (Vulkan) batch renderer.
+pub struct WgpuRenderer {
+    camera: CameraConfig,
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    info: wgpu::AdapterInfo,
+    max_dim: u32,
+    pipeline: wgpu::RenderPipeline,
+    texture_layout: wgpu::BindGroupLayout,
+    camera_layout: wgpu::BindGroupLayout,
+    camera_buf: wgpu::Buffer,
+    camera_group: wgpu::BindGroup,
+    camera_capacity: usize,
+    instance_buf: wgpu::Buffer,
+    instance_capacity: usize,
+    humanoid: wgpu::Buffer,
+    humanoid_vertices: u32,
+    humanoid_bounds: (Vec3, Vec3),
+    scenes: Vec<GpuScene>,
+    atlas: Option<Atlas>,
+    // per-batch scratch, reused
+    camera_bytes: Vec<CameraUniform>,
+    instances: Vec<Instance>,
+    runs: Vec<(u32, u32)>,
+    draws: Vec<ViewDraws>,
+    submitted_triangles: u64,
+}
+
+/// Requests a Vulkan adapter; the error says how to get one.
+pub fn request_adapter() -> Result<(wgpu::Instance, wgpu::Adapter)> {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    // Vulkan only: the GL backend cannot copy depth back, and lavapipe is a Vulkan driver
+    desc.backends = wgpu::Backends::VULKAN;
+    desc.flags = wgpu::InstanceFlags::empty();
+    let instance = wgpu::Instance::new(desc);
+    let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+        power_preference: wgpu::PowerPreference::HighPerformance,
+        force_fallback_adapter: false,
+        compatible_surface: None,
+        apply_limit_buckets: false,
+    }))
+    .map_err(|e| Error::NoAdapter {
+        reason: e.to_string(),
+    })?;
+    Ok((instance, adapter))
+}
+
+impl WgpuRenderer {
+    /// A renderer on the first Vulkan adapter (a GPU, else lavapipe).
+    pub fn new(camera: CameraConfig) -> Result<Self> {
+        check_camera(&camera)?;
+        let (_instance, adapter) = request_adapter()?;
+        let info = adapter.get_info();
+        let limits = adapter.limits();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("socnav-render"),
+            required_features: wgpu::Features::empty(),
+            required_limits: limits.clone(),
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        }))
+        .map_err(|e| Error::Device(format!("request device on {}: {e}", info.name)))?;
+
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("socnav-render"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
+        });
+        let camera_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("camera"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: true,
+                    min_binding_size: wgpu::BufferSize::new(size_of::<CameraUniform>() as u64),
+                },
+                count: None,
+            }],
+        });
+        let texture_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("textures"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                    view_dimension: wgpu::TextureViewDimension::D2Array,
+                    multisampled: false,
+                },
+                count: None,
+            }],
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("socnav-render"),
+            bind_group_layouts: &[Some(&camera_layout), Some(&texture_layout)],
+            immediate_size: 0,
+        });
+        let vertex_attrs = wgpu::vertex_attr_array![
+            0 => Float32x3, 1 => Float32x3, 2 => Float32x2, 3 => Sint32
+        ];
+        let instance_attrs = wgpu::vertex_attr_array![
+            4 => Float32x4, 5 => Float32x4, 6 => Float32x4, 7 => Uint32
+        ];
+        let target = |format| {
+            Some(wgpu::ColorTargetState {
+                format,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            })
+        };
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("socnav-render"),
+            layout: Some(&layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[
+                    Some(wgpu::VertexBufferLayout {
+                        array_stride: size_of::<Vertex>() as u64,
+                        step_mode: wgpu::VertexStepMode::Vertex,
+                        attributes: &vertex_attrs,
+                    }),
+                    Some(wgpu::VertexBufferLayout {
+                        array_stride: size_of::<Instance>() as u64,
+                        step_mode: wgpu::VertexStepMode::Instance,
+                        attributes: &instance_attrs,
+                    }),
+                ],
+            },
+            primitive: wgpu::PrimitiveState {
+                topology: wgpu::PrimitiveTopology::TriangleList,
+                cull_mode: None, // scenes are not reliably closed or consistently wound
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: wgpu::TextureFormat::Depth32Float,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[
+                    target(wgpu::TextureFormat::Rgba8Unorm),
+                    target(wgpu::TextureFormat::R32Float),
+                    target(wgpu::TextureFormat::R8Uint),
+                ],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+
+        let human = prep::prepare(&humanoid::humanoid_mesh(), 10.0)?;
+        let humanoid_bounds = bounds_of(&human);
+        let humanoid = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("humanoid"),
+            contents: bytemuck::cast_slice(&human.vertices),
+            usage: wgpu::BufferUsages::VERTEX,
+        });
+        let (camera_buf, camera_group) = camera_buffer(&device, &camera_layout, 1);
+        let instance_buf = instance_buffer(&device, 64);
+        Ok(Self {
+            camera,
+            device,
+            queue,
+            max_dim: limits.max_texture_dimension_2d,
+            info,
+            pipeline,
+            texture_layout,
+            camera_layout,
+            camera_buf,
+            camera_group,
+            camera_capacity: 1,
+            instance_buf,
+            instance_capacity: 64,
+            humanoid_vertices: human.vertices.len() as u32,
+            humanoid,
+            humanoid_bounds,
+            scenes: Vec::new(),
+            atlas: None,
+            camera_bytes: Vec::new(),
+            instances: Vec::new(),
+            runs: Vec::new(),
+            draws: Vec::new(),
+            submitted_triangles: 0,
+        })
+    }
+
+    /// Name, device type and driver of the adapter in use.
+    pub fn adapter_info(&self) -> &wgpu::AdapterInfo {
+        &self.info
+    }
+
+    /// Triangles submitted (after culling) by the last `render` call, people included.
+    pub fn last_submitted_triangles(&self) -> u64 {
+        self.submitted_triangles
+    }
+
+    /// Uploads a prepared scene.
+    pub fn add_prepared(&mut self, mesh: &PreparedMesh) -> Result<SceneHandle> {
+        // a zero-sized vertex buffer is invalid: keep one dummy vertex
+        let dummy = [Vertex::zeroed()];
+        let contents = if mesh.vertices.is_empty() {
+            &dummy[..]
+        } else {
+            &mesh.vertices[..]
+        };
+        let vertices = self
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("scene vertices"),
+                contents: bytemuck::cast_slice(contents),
+                usage: wgpu::BufferUsages::VERTEX,
+            });
+        let t = &mesh.textures;
+        let size = wgpu::Extent3d {
+            width: t.size,
+            height: t.size,
+            depth_or_array_layers: t.layers,
+        };
+        let texture = self.device.create_texture_with_data(
+            &self.queue,
+            &wgpu::TextureDescriptor {
+                label: Some("scene textures"),
+                size,
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: wgpu::TextureFormat::Rgba8Unorm,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING,
+                view_formats: &[],
+            },
+            wgpu::util::TextureDataOrder::LayerMajor,
+            &t.rgba8,
+        );
+        let view = texture.create_view(&wgpu::TextureViewDescriptor {
+            dimension: Some(wgpu::TextureViewDimension::D2Array),
+            ..Default::default()
+        });
+        let textures = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("scene textures"),
+            layout: &self.texture_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::TextureView(&view),
+            }],
+        });
+        self.scenes.push(GpuScene {
+            vertices,
+            chunks: mesh.chunks.clone(),
+            textures,
+        });
+        Ok(SceneHandle(self.scenes.len() - 1))
+    }
+
+    fn ensure_capacity(&mut self, n: usize, people: usize) -> Result<()> {
+        if n > self.camera_capacity {
+            let cap = n.next_power_of_two();
+            (self.camera_buf, self.camera_group) =
+                camera_buffer(&self.device, &self.camera_layout, cap);
+            self.camera_capacity = cap;
+        }
+        if people + 1 > self.instance_capacity {
+            let cap = (people + 1).next_power_of_two();
+            self.instance_buf = instance_buffer(&self.device, cap);
+            self.instance_capacity = cap;
+        }
+        if self.atlas.as_ref().is_none_or(|a| a.capacity < n) {
+            self.atlas = Some(self.make_atlas(n.next_power_of_two())?);
+        }
+        Ok(())
+    }
+
+    fn make_atlas(&self, capacity: usize) -> Result<Atlas> {
+        let (w, h) = (self.camera.width, self.camera.height);
+        let cols = (capacity as f64).sqrt().ceil() as u32;
+        let rows = (capacity as u32).div_ceil(cols);
+        let (aw, ah) = (cols * w, rows * h);
+        if aw > self.max_dim || ah > self.max_dim {
+            return Err(Error::AtlasTooLarge {
+                views: capacity,
+                width: w,
+                height: h,
+                limit: self.max_dim,
+            });
+        }
+        let size = wgpu::Extent3d {
+            width: aw,
+            height: ah,
+            depth_or_array_layers: 1,
+        };
+        let tex = |format, usage| {
+            self.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("atlas"),
+                size,
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let out = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
+        let color = tex(wgpu::TextureFormat::Rgba8Unorm, out);
+        let depth = tex(wgpu::TextureFormat::R32Float, out);
+        let mask = tex(wgpu::TextureFormat::R8Uint, out);
+        let zbuf = tex(
+            wgpu::TextureFormat::Depth32Float,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        );
+        let views = [&color, &depth, &mask, &zbuf].map(|t| t.create_view(&Default::default()));
+        let rows_bytes = [4, 4, 1].map(|bpp| (aw * bpp).div_ceil(COPY_ALIGN) * COPY_ALIGN);
+        let mut offsets = [0u64; 3];
+        let mut total = 0u64;
+        for k in 0..3 {
+            offsets[k] = total;
+            total += u64::from(rows_bytes[k]) * u64::from(ah);
+        }
+        let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: total,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        Ok(Atlas {
+            capacity,
+            cols,
+            color,
+            depth,
+            mask,
+            zbuf,
+            views,
+            readback,
+            rows_bytes,
+            offsets,
+        })
+    }
+
+    /// Renders a batch (the [`Sensor::render`] contract) with the crate's error type.
+    pub fn render_batch(&mut self, views: &[View<'_>], out: &mut [Frame]) -> Result<()> {
+        check_views(views, out, self.scenes.len())?;
+        if views.is_empty() {
+            return Ok(());
+        }
+        let n = views.len();
+        let people: usize = views.iter().map(|v| v.people.len()).sum();
+        self.ensure_capacity(n, people)?;
+        let (w, h) = (self.camera.width, self.camera.height);
+
+        // per-camera uniforms, culling and instances
+        self.camera_bytes.clear();
+        self.instances.clear();
+        self.instances.push(IDENTITY);
+        self.runs.clear();
+        self.draws.clear();
+        let mut triangles = 0u64;
+        let (hlo, hhi) = self.humanoid_bounds;
+        let hr = hlo.x.abs().max(hhi.x).max(hlo.z.abs()).max(hhi.z);
+        for v in views {
+            let rig = CameraRig::new(&self.camera, &v.agent);
+            let vp = rig.view_proj();
+            self.camera_bytes.push(CameraUniform {
+                view_proj: vp.to_cols_array_2d(),
+                eye_far: rig.eye.extend(rig.far_m).to_array(),
+                forward: rig.forward.extend(0.0).to_array(),
+            });
+            let planes = rig.frustum_planes();
+            let first_run = self.runs.len();
+            for c in &self.scenes[v.scene.0].chunks {
+                if aabb_in_frustum(&planes, c.min, c.max) {
+                    triangles += u64::from(c.count / 3);
+                    match self.runs.last_mut() {
+                        Some(last) if self.runs.len() > first_run && last.1 == c.first => {
+                            last.1 += c.count;
+                        }
+                        _ => self.runs.push((c.first, c.first + c.count)),
+                    }
+                }
+            }
+            let first_inst = self.instances.len() as u32;
+            for (i, p) in v.people.iter().enumerate() {
+                let lo = p.position + Vec3::new(-hr, hlo.y, -hr);
+                let hi = p.position + Vec3::new(hr, hhi.y, hr);
+                if !aabb_in_frustum(&planes, lo, hi) {
+                    continue;
+                }
+                let c = person_color(i);
+                self.instances.push(Instance {
+                    offset: p.position.extend(0.0).to_array(),
+                    rot: [p.yaw_rad.cos(), p.yaw_rad.sin(), 0.0, 0.0],
+                    tint: [c[0], c[1], c[2], 1.0],
+                    mask: u32::from(person_mask(i)),
+                    _pad: [0; 3],
+                });
+                triangles += u64::from(self.humanoid_vertices / 3);
+            }
+            self.draws.push(ViewDraws {
+                runs: first_run..self.runs.len(),
+                instances: first_inst..self.instances.len() as u32,
+            });
+        }
+        self.submitted_triangles = triangles;
+        for (i, c) in self.camera_bytes.iter().enumerate() {
+            self.queue.write_buffer(
+                &self.camera_buf,
+                i as u64 * CAMERA_STRIDE,
+                bytemuck::bytes_of(c),
+            );
+        }
+        self.queue
+            .write_buffer(&self.instance_buf, 0, bytemuck::cast_slice(&self.instances));
+
+        let atlas = self.atlas.as_ref().expect("ensured above");
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
+        {
+            let att = |view, clear: wgpu::Color| {
+                Some(wgpu::RenderPassColorAttachment {
+                    view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(clear),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })
+            };
+            let far = f64::from(self.camera.max_depth_m);
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("batch"),
+                color_attachments: &[
+                    att(&atlas.views[0], wgpu::Color::BLACK),
+                    att(
+                        &atlas.views[1],
+                        wgpu::Color {
+                            r: far,
+                            g: 0.0,
+                            b: 0.0,
+                            a: 0.0,
+                        },
+                    ),
+                    att(&atlas.views[2], wgpu::Color::TRANSPARENT),
+                ],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &atlas.views[3],
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.pipeline);
+            pass.set_vertex_buffer(1, self.instance_buf.slice(..));
+            for (i, (v, d)) in views.iter().zip(&self.draws).enumerate() {
+                let (tx, ty) = (i as u32 % atlas.cols, i as u32 / atlas.cols);
+                let (x, y) = (tx * w, ty * h);
+                pass.set_viewport(x as f32, y as f32, w as f32, h as f32, 0.0, 1.0);
+                pass.set_scissor_rect(x, y, w, h);
+                pass.set_bind_group(0, &self.camera_group, &[(i as u64 * CAMERA_STRIDE) as u32]);
+                let scene = &self.scenes[v.scene.0];
+                pass.set_bind_group(1, &scene.textures, &[]);
+                if !d.runs.is_empty() {
+                    pass.set_vertex_buffer(0, scene.vertices.slice(..));
+                    for &(a, b) in &self.runs[d.runs.clone()] {
+                        pass.draw(a..b, 0..1);
+                    }
+                }
+                if !d.instances.is_empty() {
+                    pass.set_vertex_buffer(0, self.humanoid.slice(..));
+                    pass.draw(0..self.humanoid_vertices, d.instances.clone());
+                }
+            }
+        }
+        let used_rows = (n as u32).div_ceil(atlas.cols);
+        let extent = wgpu::Extent3d {
+            width: atlas.cols * w,
+            height: used_rows * h,
+            depth_or_array_layers: 1,
+        };
+        for (k, texture) in [&atlas.color, &atlas.depth, &atlas.mask].into_iter().enumerate() {
+            enc.copy_texture_to_buffer(
+                texture.as_image_copy(),
+                wgpu::TexelCopyBufferInfo {
+                    buffer: &atlas.readback,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset: atlas.offsets[k],
+                        bytes_per_row: Some(atlas.rows_bytes[k]),
+                        rows_per_image: None,
+                    },
+                },
+                extent,
+            );
+        }
+        self.queue.submit([enc.finish()]);
+        let slice = atlas.readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| Error::Readback(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| Error::Readback(e.to_string()))?
+            .map_err(|e| Error::Readback(e.to_string()))?;
+        {
+            let data = slice
+                .get_mapped_range()
+                .map_err(|e| Error::Readback(e.to_string()))?;
+            let (wu, hu) = (w as usize, h as usize);
+            for (i, f) in out.iter_mut().enumerate() {
+                crate::ensure_frame(f, &self.camera);
+                let (tx, ty) = (i % atlas.cols as usize, i / atlas.cols as usize);
+                for y in 0..hu {
+                    let row = ty * hu + y;
+                    let c0 = atlas.offsets[0] as usize
+                        + row * atlas.rows_bytes[0] as usize
+                        + tx * wu * 4;
+                    let src = &data[c0..c0 + wu * 4];
+                    let dst = &mut f.rgb[y * wu * 3..(y + 1) * wu * 3];
+                    for (d, s) in dst.chunks_exact_mut(3).zip(src.chunks_exact(4)) {
+                        d.copy_from_slice(&s[..3]);
+                    }
+                    let d0 = atlas.offsets[1] as usize
+                        + row * atlas.rows_bytes[1] as usize
+                        + tx * wu * 4;
+                    let src: &[f32] = bytemuck::cast_slice(&data[d0..d0 + wu * 4]);
+                    f.depth_m[y * wu..(y + 1) * wu].copy_from_slice(src);
+                    let m0 =
+                        atlas.offsets[2] as usize + row * atlas.rows_bytes[2] as usize + tx * wu;
+                    f.mask[y * wu..(y + 1) * wu].copy_from_slice(&data[m0..m0 + wu]);
+                }
+            }
+        }
+        atlas.readback.unmap();
+        Ok(())
+    }
+}
+
+fn bounds_of(m: &PreparedMesh) -> (Vec3, Vec3) {
+    m.chunks.iter().fold(
+        (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+        |(lo, hi), c| (lo.min(c.min), hi.max(c.max)),
+    )
+}
+
+fn camera_buffer(
+    device: &wgpu::Device,
+    layout: &wgpu::BindGroupLayout,
+    capacity: usize,
+) -> (wgpu::Buffer, wgpu::BindGroup) {
+    let buf = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("cameras"),
+        size: capacity as u64 * CAMERA_STRIDE,
+        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("cameras"),
+        layout,
+        entries: &[wgpu::BindGroupEntry {
+            binding: 0,
+            resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                buffer: &buf,
+                offset: 0,
+                size: wgpu::BufferSize::new(size_of::<CameraUniform>() as u64),
+            }),
+        }],
+    });
+    (buf, group)
+}
+
+fn instance_buffer(device: &wgpu::Device, capacity: usize) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("instances"),
+        size: (capacity * size_of::<Instance>()) as u64,
+        usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    })
+}
+
+impl Sensor for WgpuRenderer {
+    fn camera(&self) -> &CameraConfig {
+        &self.camera
+    }
+
+    fn add_scene(&mut self, mesh: &scene::SceneMesh) -> std::result::Result<SceneHandle, SensorError> {
+        let prepared = prep::prepare(mesh, prep::default_chunk_size(mesh))?;
+        Ok(self.add_prepared(&prepared)?)
+    }
+
+    fn render(
+        &mut self,
+        views: &[View<'_>],
+        out: &mut [Frame],
+    ) -> std::result::Result<(), SensorError> {
+        Ok(self.render_batch(views, out)?)
+    }
+}

@@ -1,0 +1,98 @@
+//! The crate's one error type.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong loading, building or writing a scene.
+///
+/// Messages are lower-case, name the file (or the scene) and the reason.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// The file could not be read (missing, permissions, ...).
+    #[error("cannot read {}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file could not be written.
+    #[error("cannot write {}: {source}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A glTF / GLB file is malformed (truncated, bad JSON, missing buffer, ...).
+    #[error("invalid gltf file {}: {reason}", path.display())]
+    Gltf {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A Wavefront OBJ file is malformed.
+    #[error("invalid obj file {}: line {line}: {reason}", path.display())]
+    Obj {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// The file extension is not one we read.
+    #[error("unsupported scene format {} (expected .glb, .gltf or .obj)", path.display())]
+    UnsupportedFormat {
+        /// The file.
+        path: PathBuf,
+    },
+    /// The file parsed but holds no triangles.
+    #[error("scene {} has no triangles", path.display())]
+    NoTriangles {
+        /// The file.
+        path: PathBuf,
+    },
+    /// The navmesh has no walkable polygon for the configured agent.
+    #[error("no walkable floor in {scene}: {reason}")]
+    NoWalkableFloor {
+        /// The scene (file path or a description such as `procedural house seed 3`).
+        scene: String,
+        /// Why (e.g. no upward-facing triangle, everything too low for the agent).
+        reason: String,
+    },
+    /// The navmesh builder (Recast / polyanya) failed.
+    #[error("navmesh build failed for {scene}: {reason}")]
+    Navmesh {
+        /// The scene.
+        scene: String,
+        /// The underlying failure.
+        reason: String,
+    },
+    /// A configuration value is out of its valid range.
+    #[error("invalid config: {0}")]
+    InvalidConfig(String),
+}
+
+impl Error {
+    /// Replaces the scene name of a navmesh error (e.g. `mesh` → the file path).
+    pub fn with_scene(self, name: &str) -> Self {
+        match self {
+            Error::NoWalkableFloor { reason, .. } => Error::NoWalkableFloor {
+                scene: name.to_string(),
+                reason,
+            },
+            Error::Navmesh { reason, .. } => Error::Navmesh {
+                scene: name.to_string(),
+                reason,
+            },
+            other => other,
+        }
+    }
+}
+
+/// `Result` with this crate's [`Error`].
+pub type Result<T> = std::result::Result<T, Error>;

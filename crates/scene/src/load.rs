@@ -1,0 +1,426 @@
+//! Loading glTF 2.0 (`.glb`/`.gltf`) and Wavefront `.obj` files into a world-space [`SceneMesh`].
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use glam::{Mat4, Vec2, Vec3};
+
+use crate::error::{Error, Result};
+use crate::mesh::{Material, SceneMesh, Texture};
+
+/// Which axis of the file points up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum UpAxis {
+    /// +Y up (glTF's and habitat's convention): coordinates are kept.
+    #[default]
+    Y,
+    /// +Z up (some habitat stages, e.g. `simple_room.glb`): `(x, y, z) → (x, z, −y)`,
+    /// a proper rotation (−90° about X), so winding and handedness are kept.
+    Z,
+}
+
+impl UpAxis {
+    /// Maps a file-space point to world space (+Y up).
+    pub fn to_y_up(self, p: Vec3) -> Vec3 {
+        match self {
+            UpAxis::Y => p,
+            UpAxis::Z => Vec3::new(p.x, p.z, -p.y),
+        }
+    }
+}
+
+/// How to read a scene file.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct LoadConfig {
+    /// Up axis of the file; the result is always +Y up.
+    pub up_axis: UpAxis,
+}
+
+/// Loads `.glb`, `.gltf` or `.obj` into world-space triangles (node transforms applied),
+/// converted to +Y up, keeping vertex colours, UVs, base colours and base-colour textures.
+///
+/// Errors name the file: missing/unreadable, malformed, unsupported extension, no triangles.
+pub fn load_mesh(path: &Path, cfg: &LoadConfig) -> Result<SceneMesh> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+        .unwrap_or_default();
+    let mesh = match ext.as_str() {
+        "glb" | "gltf" => {
+            let bytes = std::fs::read(path).map_err(|source| Error::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
+            load_gltf_bytes(path, &bytes, cfg)?
+        }
+        "obj" => {
+            let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
+            load_obj_str(path, &text, cfg)?
+        }
+        _ => {
+            return Err(Error::UnsupportedFormat {
+                path: path.to_path_buf(),
+            });
+        }
+    };
+    if mesh.indices.is_empty() {
+        return Err(Error::NoTriangles {
+            path: path.to_path_buf(),
+        });
+    }
+    Ok(mesh)
+}
+
+/// Parses glTF / GLB bytes; `path` names the file in errors and resolves external buffers.
+pub fn load_gltf_bytes(path: &Path, bytes: &[u8], cfg: &LoadConfig) -> Result<SceneMesh> {
+    let gltf_err = |reason: String| Error::Gltf {
+        path: path.to_path_buf(),
+        reason,
+    };
+    if bytes.is_empty() {
+        return Err(gltf_err("file is empty".into()));
+    }
+    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| gltf_err(describe_gltf_error(&e)))?;
+    let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let buffers = gltf::import_buffers(&gltf.document, Some(&base), gltf.blob.clone())
+        .map_err(|e| gltf_err(describe_gltf_error(&e)))?;
+    let images = gltf::import_images(&gltf.document, Some(&base), &buffers)
+        .map_err(|e| gltf_err(describe_gltf_error(&e)))?;
+    let doc = gltf.document;
+
+    let mut out = SceneMesh::default();
+    let mut material_map: HashMap<Option<usize>, u32> = HashMap::new();
+    let mut texture_map: HashMap<usize, usize> = HashMap::new();
+
+    // Roots: the default scene, else the first scene, else every parentless node.
+    let roots: Vec<gltf::Node> = match doc.default_scene().or_else(|| doc.scenes().next()) {
+        Some(scene) => scene.nodes().collect(),
+        None => {
+            let mut has_parent = vec![false; doc.nodes().len()];
+            for n in doc.nodes() {
+                for c in n.children() {
+                    has_parent[c.index()] = true;
+                }
+            }
+            doc.nodes().filter(|n| !has_parent[n.index()]).collect()
+        }
+    };
+    let mut stack: Vec<(gltf::Node, Mat4, usize)> =
+        roots.into_iter().map(|n| (n, Mat4::IDENTITY, 0)).collect();
+    while let Some((node, parent, depth)) = stack.pop() {
+        if depth > 64 {
+            return Err(gltf_err("node hierarchy deeper than 64 (cycle?)".into()));
+        }
+        let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
+        if let Some(mesh) = node.mesh() {
+            for prim in mesh.primitives() {
+                append_primitive(
+                    &mut out,
+                    &prim,
+                    world,
+                    cfg.up_axis,
+                    &buffers,
+                    &images,
+                    &mut material_map,
+                    &mut texture_map,
+                )
+                .map_err(gltf_err)?;
+            }
+        }
+        for child in node.children() {
+            stack.push((child, world, depth + 1));
+        }
+    }
+    Ok(out)
+}
+
+fn describe_gltf_error(e: &gltf::Error) -> String {
+    match e {
+        gltf::Error::Binary(g) => format!("bad glb container (truncated or corrupt?): {g:?}"),
+        gltf::Error::Deserialize(d) => format!("bad json: {d}"),
+        other => other.to_string().to_lowercase(),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn append_primitive(
+    out: &mut SceneMesh,
+    prim: &gltf::Primitive,
+    world: Mat4,
+    up: UpAxis,
+    buffers: &[gltf::buffer::Data],
+    images: &[gltf::image::Data],
+    material_map: &mut HashMap<Option<usize>, u32>,
+    texture_map: &mut HashMap<usize, usize>,
+) -> std::result::Result<(), String> {
+    use gltf::mesh::Mode;
+    let mode = prim.mode();
+    if !matches!(mode, Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan) {
+        return Ok(()); // points and lines carry no surface
+    }
+    let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
+    let Some(positions) = reader.read_positions() else {
+        return Ok(());
+    };
+    let positions: Vec<[f32; 3]> = positions.collect();
+    let n = positions.len();
+    let colors: Vec<[f32; 4]> = match reader.read_colors(0) {
+        Some(c) => c.into_rgba_f32().collect(),
+        None => vec![[1.0; 4]; n],
+    };
+    let uvs: Vec<[f32; 2]> = match reader.read_tex_coords(0) {
+        Some(t) => t.into_f32().collect(),
+        None => vec![[0.0; 2]; n],
+    };
+    if colors.len() != n || uvs.len() != n {
+        return Err("vertex attribute counts differ".into());
+    }
+    let raw: Vec<u32> = match reader.read_indices() {
+        Some(i) => i.into_u32().collect(),
+        None => (0..n as u32).collect(),
+    };
+    if let Some(bad) = raw.iter().find(|&&i| i as usize >= n) {
+        return Err(format!("index {bad} out of range for {n} vertices"));
+    }
+    let mut tris: Vec<[u32; 3]> = Vec::with_capacity(raw.len() / 3);
+    match mode {
+        Mode::Triangles => tris.extend(raw.chunks_exact(3).map(|c| [c[0], c[1], c[2]])),
+        Mode::TriangleStrip => {
+            for i in 2..raw.len() {
+                if i % 2 == 0 {
+                    tris.push([raw[i - 2], raw[i - 1], raw[i]]);
+                } else {
+                    tris.push([raw[i - 1], raw[i - 2], raw[i]]);
+                }
+            }
+        }
+        _ => {
+            for i in 2..raw.len() {
+                tris.push([raw[0], raw[i - 1], raw[i]]);
+            }
+        }
+    }
+    let flip = world.determinant() < 0.0;
+
+    // material
+    let mat = prim.material();
+    let key = mat.index();
+    let mat_index = match material_map.get(&key) {
+        Some(&m) => m,
+        None => {
+            let pbr = mat.pbr_metallic_roughness();
+            let texture = match pbr.base_color_texture() {
+                Some(info) => {
+                    let img_index = info.texture().source().index();
+                    match texture_map.get(&img_index) {
+                        Some(&t) => Some(t),
+                        None => match images.get(img_index).and_then(to_rgba8) {
+                            Some(tex) => {
+                                out.textures.push(tex);
+                                let t = out.textures.len() - 1;
+                                texture_map.insert(img_index, t);
+                                Some(t)
+                            }
+                            None => None,
+                        },
+                    }
+                }
+                None => None,
+            };
+            out.materials.push(Material {
+                base_color: pbr.base_color_factor(),
+                texture,
+            });
+            let m = (out.materials.len() - 1) as u32;
+            material_map.insert(key, m);
+            m
+        }
+    };
+
+    let v0 = out.positions.len() as u32;
+    out.positions.extend(
+        positions
+            .iter()
+            .map(|p| up.to_y_up(world.transform_point3(Vec3::from_array(*p)))),
+    );
+    out.colors.extend_from_slice(&colors);
+    out.uvs.extend(uvs.iter().map(|t| Vec2::from_array(*t)));
+    for t in tris {
+        if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+            continue;
+        }
+        let t = if flip { [t[0], t[2], t[1]] } else { t };
+        out.indices.push(t.map(|i| i + v0));
+        out.tri_material.push(mat_index);
+    }
+    Ok(())
+}
+
+fn to_rgba8(img: &gltf::image::Data) -> Option<Texture> {
+    use gltf::image::Format;
+    let (w, h) = (img.width, img.height);
+    let px = (w * h) as usize;
+    let p = &img.pixels;
+    let rgba: Vec<u8> = match img.format {
+        Format::R8G8B8A8 => p.clone(),
+        Format::R8G8B8 => p.chunks_exact(3).flat_map(|c| [c[0], c[1], c[2], 255]).collect(),
+        Format::R8G8 => p.chunks_exact(2).flat_map(|c| [c[0], c[0], c[0], c[1]]).collect(),
+        Format::R8 => p.iter().flat_map(|&c| [c, c, c, 255]).collect(),
+        Format::R16G16B16A16 => p.chunks_exact(2).map(|c| c[1]).collect(),
+        Format::R16G16B16 => p
+            .chunks_exact(6)
+            .flat_map(|c| [c[1], c[3], c[5], 255])
+            .collect(),
+        _ => return None,
+    };
+    (rgba.len() == px * 4).then_some(Texture {
+        width: w,
+        height: h,
+        rgba8: rgba,
+    })
+}
+
+/// Parses Wavefront OBJ text (`v` with optional `r g b`, `vt`, `f` polygons fan-triangulated,
+/// negative indices, `usemtl` with `Kd` colours from a sibling `mtllib`).
+pub fn load_obj_str(path: &Path, text: &str, cfg: &LoadConfig) -> Result<SceneMesh> {
+    let err = |line: usize, reason: String| Error::Obj {
+        path: path.to_path_buf(),
+        line,
+        reason,
+    };
+    let mut v: Vec<(Vec3, [f32; 4])> = Vec::new();
+    let mut vt: Vec<Vec2> = Vec::new();
+    let mut out = SceneMesh::default();
+    let mut corner_map: HashMap<(usize, Option<usize>), u32> = HashMap::new();
+    let mut mtl_colors: HashMap<String, [f32; 4]> = HashMap::new();
+    let mut mat_by_name: HashMap<String, u32> = HashMap::new();
+    let mut current_mat: Option<u32> = None;
+    let parse_f = |s: Option<&str>, line: usize| -> Result<f32> {
+        let s = s.ok_or_else(|| err(line, "missing number".into()))?;
+        s.parse::<f32>()
+            .map_err(|_| err(line, format!("bad number `{s}`")))
+    };
+    for (i, raw_line) in text.lines().enumerate() {
+        let ln = i + 1;
+        let line = raw_line.split('#').next().unwrap_or("").trim();
+        let mut it = line.split_whitespace();
+        let Some(tag) = it.next() else { continue };
+        match tag {
+            "v" => {
+                let nums: Vec<&str> = it.collect();
+                let p = Vec3::new(
+                    parse_f(nums.first().copied(), ln)?,
+                    parse_f(nums.get(1).copied(), ln)?,
+                    parse_f(nums.get(2).copied(), ln)?,
+                );
+                let c = if nums.len() >= 6 {
+                    [
+                        parse_f(Some(nums[3]), ln)?,
+                        parse_f(Some(nums[4]), ln)?,
+                        parse_f(Some(nums[5]), ln)?,
+                        1.0,
+                    ]
+                } else {
+                    [1.0; 4]
+                };
+                v.push((cfg.up_axis.to_y_up(p), c));
+            }
+            "vt" => {
+                let u = parse_f(it.next(), ln)?;
+                let w = it.next().map(|s| parse_f(Some(s), ln)).transpose()?.unwrap_or(0.0);
+                vt.push(Vec2::new(u, 1.0 - w));
+            }
+            "mtllib" => {
+                if let Some(name) = it.next() {
+                    let mtl_path: PathBuf = path.parent().unwrap_or(Path::new(".")).join(name);
+                    if let Ok(mtl) = std::fs::read_to_string(&mtl_path) {
+                        parse_mtl(&mtl, &mut mtl_colors);
+                    }
+                }
+            }
+            "usemtl" => {
+                let name = it.next().unwrap_or("").to_string();
+                let m = match mat_by_name.get(&name) {
+                    Some(&m) => m,
+                    None => {
+                        out.materials.push(Material {
+                            base_color: mtl_colors.get(&name).copied().unwrap_or([1.0; 4]),
+                            texture: None,
+                        });
+                        let m = (out.materials.len() - 1) as u32;
+                        mat_by_name.insert(name, m);
+                        m
+                    }
+                };
+                current_mat = Some(m);
+            }
+            "f" => {
+                let mut corners: Vec<u32> = Vec::with_capacity(4);
+                for tok in it {
+                    let mut parts = tok.split('/');
+                    let resolve = |s: &str, len: usize| -> Result<usize> {
+                        let k: i64 = s
+                            .parse()
+                            .map_err(|_| err(ln, format!("bad face index `{tok}`")))?;
+                        let idx = if k > 0 { k - 1 } else { len as i64 + k };
+                        if idx < 0 || idx as usize >= len {
+                            return Err(err(ln, format!("face index `{tok}` out of range")));
+                        }
+                        Ok(idx as usize)
+                    };
+                    let vi = resolve(parts.next().unwrap_or(""), v.len())?;
+                    let ti = match parts.next() {
+                        Some(s) if !s.is_empty() => Some(resolve(s, vt.len())?),
+                        _ => None,
+                    };
+                    let id = *corner_map.entry((vi, ti)).or_insert_with(|| {
+                        out.positions.push(v[vi].0);
+                        out.colors.push(v[vi].1);
+                        out.uvs.push(ti.map(|t| vt[t]).unwrap_or(Vec2::ZERO));
+                        (out.positions.len() - 1) as u32
+                    });
+                    corners.push(id);
+                }
+                if corners.len() < 3 {
+                    return Err(err(ln, "face with fewer than 3 corners".into()));
+                }
+                let m = match current_mat {
+                    Some(m) => m,
+                    None => {
+                        out.materials.push(Material::default());
+                        let m = (out.materials.len() - 1) as u32;
+                        current_mat = Some(m);
+                        m
+                    }
+                };
+                for k in 2..corners.len() {
+                    out.indices.push([corners[0], corners[k - 1], corners[k]]);
+                    out.tri_material.push(m);
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(out)
+}
+
+fn parse_mtl(text: &str, colors: &mut HashMap<String, [f32; 4]>) {
+    let mut current: Option<String> = None;
+    for line in text.lines() {
+        let mut it = line.split_whitespace();
+        match it.next() {
+            Some("newmtl") => current = it.next().map(str::to_string),
+            Some("Kd") => {
+                let c: Vec<f32> = it.filter_map(|s| s.parse().ok()).collect();
+                if let (Some(name), [r, g, b, ..]) = (&current, c.as_slice()) {
+                    colors.insert(name.clone(), [*r, *g, *b, 1.0]);
+                }
+            }
+            _ => {}
+        }
+    }
+}

@@ -1,0 +1,7 @@
+//! Integration tests of the `scene` crate (one binary).
+
+mod analytic;
+mod bad_input;
+mod procedural;
+mod simple_room;
+mod support;

@@ -1,0 +1,190 @@
+//! Task configuration (SPEC §1) with the `paper` and `reference` presets.
+
+use pedsim::{PedsimConfig, SpawnConfig};
+use proximity::ProximityConfig;
+
+use crate::{Result, TaskError};
+
+/// Reward `r = -(d_t - d_{t-1}) - slack - hit·hit_navmesh - back·moving_backwards + success·S`
+/// (Yokoyama et al. 2021; the reference uses the same).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct RewardConfig {
+    /// Per-step time penalty (0.002).
+    pub slack_penalty: f32,
+    /// Penalty when the move was cut short by the navmesh (0.02).
+    pub hit_navmesh_penalty: f32,
+    /// Penalty when `lin_vel < 0` (0.02).
+    pub backwards_penalty: f32,
+    /// Bonus on the success step (10).
+    pub success_reward: f32,
+    /// Extra penalty on a human collision (0 in the paper: the episode just ends).
+    pub human_collision_penalty: f32,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        Self {
+            slack_penalty: 0.002,
+            hit_navmesh_penalty: 0.02,
+            backwards_penalty: 0.02,
+            success_reward: 10.0,
+            human_collision_penalty: 0.0,
+        }
+    }
+}
+
+/// The analytic visibility test of trajectory logs (used when no frame is rendered): a person
+/// is visible when within the horizontal field of view, within range, and the 2D line of sight
+/// at `height_m` is clear.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct VisibilityConfig {
+    /// Horizontal field of view, degrees (reference camera: 90).
+    pub hfov_deg: f32,
+    /// Height of the line-of-sight test above the floor, metres (camera height 1.25).
+    pub height_m: f32,
+    /// Beyond this a person is not visible, metres (depth clip 10).
+    pub max_range_m: f32,
+}
+
+impl Default for VisibilityConfig {
+    fn default() -> Self {
+        Self {
+            hfov_deg: 90.0,
+            height_m: 1.25,
+            max_range_m: 10.0,
+        }
+    }
+}
+
+/// Everything that defines the SocialNav task. `Default` is the paper preset.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct TaskConfig {
+    /// Agent cylinder radius, metres (0.18).
+    pub agent_radius_m: f32,
+    /// Agent cylinder height, metres (0.88).
+    pub agent_height_m: f32,
+    /// `v_max`: linear speed at action 1, m/s (0.25).
+    pub max_lin_vel_mps: f32,
+    /// `w_max`: angular speed at action 1, degrees/s (10; +action = clockwise).
+    pub max_ang_vel_deg_s: f32,
+    /// Time step, seconds (1.0).
+    pub dt_s: f32,
+    /// Success when the geodesic distance to the goal is below this, metres (0.2).
+    pub success_distance_m: f32,
+    /// Human collision when agent–person centre distance falls below this, metres (0.3).
+    pub human_collision_distance_m: f32,
+    /// Test collisions at the closest approach during the step (true), or only at its end.
+    pub continuous_collision: bool,
+    /// Episode timeout in steps (500).
+    pub max_steps: u32,
+    /// A move counts as `hit_navmesh` when it is shorter than asked by more than this (1e-5 m).
+    pub hit_eps_m: f32,
+    /// An episode start farther than this from the navmesh is rejected, metres.
+    pub start_snap_tolerance_m: f32,
+    /// Reward terms.
+    pub reward: RewardConfig,
+    /// People's motion (dt is forced to `dt_s`).
+    pub people: PedsimConfig,
+    /// People's spawning, for generated episodes (the presets differ here: speeds).
+    pub spawn: SpawnConfig,
+    /// Risk / compass targets.
+    pub proximity: ProximityConfig,
+    /// Personal-space threshold of PSC, metres (iGibson 0.5; Falcon uses 1.0).
+    pub psc_distance_m: f32,
+    /// Record the per-step trajectory log (evaluation); off for training.
+    pub record_log: bool,
+    /// Analytic visibility for trajectory logs.
+    pub visibility: VisibilityConfig,
+}
+
+impl TaskConfig {
+    /// The paper: people at U[0.45, 0.50] m/s, Euclidean risk.
+    pub fn paper() -> Self {
+        Self {
+            agent_radius_m: 0.18,
+            agent_height_m: 0.88,
+            max_lin_vel_mps: 0.25,
+            max_ang_vel_deg_s: 10.0,
+            dt_s: 1.0,
+            success_distance_m: 0.2,
+            human_collision_distance_m: 0.3,
+            continuous_collision: true,
+            max_steps: 500,
+            hit_eps_m: 1e-5,
+            start_snap_tolerance_m: 0.1,
+            reward: RewardConfig::default(),
+            people: PedsimConfig::default(),
+            spawn: SpawnConfig::paper(),
+            proximity: ProximityConfig::hm3d(),
+            psc_distance_m: 0.5,
+            record_log: false,
+            visibility: VisibilityConfig::default(),
+        }
+    }
+
+    /// The authors' reference code: people at U[0.15, 0.25) m/s, geodesic risk.
+    pub fn reference() -> Self {
+        Self {
+            spawn: SpawnConfig::reference(),
+            proximity: ProximityConfig::reference(),
+            ..Self::paper()
+        }
+    }
+
+    /// A preset by name: `paper` or `reference`.
+    pub fn preset(name: &str) -> Result<Self> {
+        match name {
+            "paper" => Ok(Self::paper()),
+            "reference" => Ok(Self::reference()),
+            other => Err(TaskError::Config(format!(
+                "unknown preset {other:?} (expected \"paper\" or \"reference\")"
+            ))),
+        }
+    }
+
+    /// Checks ranges; called by every environment constructor.
+    pub fn validate(&self) -> Result<()> {
+        let positive = [
+            ("agent_radius_m", self.agent_radius_m),
+            ("max_lin_vel_mps", self.max_lin_vel_mps),
+            ("max_ang_vel_deg_s", self.max_ang_vel_deg_s),
+            ("dt_s", self.dt_s),
+            ("success_distance_m", self.success_distance_m),
+            ("psc_distance_m", self.psc_distance_m),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(TaskError::Config(format!("{name} = {v} must be > 0")));
+            }
+        }
+        if !(self.human_collision_distance_m >= 0.0) || !(self.hit_eps_m >= 0.0) {
+            return Err(TaskError::Config(
+                "human_collision_distance_m and hit_eps_m must be >= 0".into(),
+            ));
+        }
+        if self.max_steps == 0 {
+            return Err(TaskError::Config("max_steps must be > 0".into()));
+        }
+        if self.proximity.compass_sectors == 0 {
+            return Err(TaskError::Config("proximity.compass_sectors must be > 0".into()));
+        }
+        Ok(())
+    }
+
+    /// People's motion config with the task's time step.
+    pub fn pedsim(&self) -> PedsimConfig {
+        PedsimConfig {
+            dt_s: self.dt_s,
+            ..self.people
+        }
+    }
+}
+
+impl Default for TaskConfig {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
