@@ -342,10 +342,8 @@ mod plots {
                     Rectangle::new([(a, 0), (a + width * 0.92, c)], bar.filled())
                 }))
                 .map_err(|e| anyhow::anyhow!("plot {}: {e}", path.display()))?;
-            let to_px = |x: f32, y: u32| {
-                let (px, py) = chart.backend_coord(&(x, y));
-                (px + left, py + top)
-            };
+            // backend (whole-image) pixel of a data point
+            let to_px = |x: f32, y: u32| chart.backend_coord(&(x, y));
             let black = RGBColor(0, 0, 0);
             let (ox, oy) = to_px(x0, 0);
             let (ex, _) = to_px(x1, 0);
@@ -369,8 +367,8 @@ mod plots {
                 text(&root, &s, px - 9 - s.len() as i32 * 8, py - 4, 1, black);
                 y += ystep as u32;
             }
-            text(&root, title, left, 10, 2, black);
-            text(&root, "episodes", 4, top - 14, 1, black);
+            text(&root, title, 10, 8, 2, black);
+            text(&root, "episodes", 8, top - 10, 1, black);
             root.present().map_err(err)?;
         }
         let img = image::RgbImage::from_raw(W, H, buf).context("plot buffer size")?;

@@ -1,1 +1,42 @@
-//! Encounter extraction and classification over trajectory logs (frontal, intersection, blind corner, following) and per-class metrics; never touches the simulator
+//! The paper's encounter protocol (§5; SPEC §8) over trajectory logs: extraction and
+//! classification of agent–person encounters (blind corner, intersection, frontal, person
+//! following, other), per-class metrics (count, ESR, ALV, AD, AD/ALV vs completion), and
+//! per-episode navigation metrics computed from the log alone.
+//!
+//! Logs follow the documented JSON-lines schema of `docs/TRAJECTORY_SCHEMA.md` ([`EpisodeLog`],
+//! one episode per line), so trajectories from any simulator can be scored.
+//!
+//! Definitions, all thresholds in [`EncounterConfig`]:
+//! - distance = geodesic, Euclidean when there is no path;
+//! - an encounter with person `i` is a maximal interval `[t1, t2]` of steps with distance
+//!   `< D_max`, the person within `±Θ_max` of the agent heading at each of steps
+//!   `t1 … t1 + T_front − 1` (a break there resets the candidate), and `t2 − t1 > T_min`;
+//! - `blinded`: not visible at each of steps `t1 … t1 + T_blind − 1`; "not blind at the start"
+//!   = not `blinded`; `Δ = |Δ^i − Δ^a|` wrapped to `[0, π]` between the directions of the
+//!   displacements `t1 → t2` of person and agent; `intersect`: those segments intersect;
+//! - first match wins: blind corner (`blinded`, seen during the encounter,
+//!   `d_diff(t1) > 0.5 m`), intersection (`|Δ − π/2| ≤ slack`, intersect), frontal
+//!   (`|Δ − π| ≤ slack`), person following (`Δ ≤ slack`), other;
+//! - an encounter *collided* when the agent hit that person at a step of `[t1, t2]` (the
+//!   step's `human_collision` flag, attributed by the person's `collision` flag when present);
+//!   since a human collision ends the episode, that is "the episode ended by a collision with
+//!   this person during the encounter". ESR = share of encounters that did not collide.
+//!
+//! Must not know: the simulator (`scene`, `pedsim`, `task`), wgpu or candle.
+
+mod episode;
+mod error;
+mod extract;
+mod io;
+mod schema;
+mod stats;
+
+pub use episode::{EpisodeMetrics, EpisodeMetricsConfig, episode_metrics};
+pub use error::{EncounterError, Result};
+pub use extract::{
+    Encounter, EncounterClass, EncounterConfig, angle_between, classify, extract_encounters,
+    extract_encounters_into, segments_intersect, step_hit_person,
+};
+pub use io::{parse_line, read_jsonl, read_jsonl_from, write_episode, write_jsonl};
+pub use schema::{EpisodeLog, PersonRecord, PoseRecord, SCHEMA_VERSION, TrajectoryStep};
+pub use stats::{ClassStats, EncounterAccumulator, EncounterReport, MeanStd, aggregate, analyse};

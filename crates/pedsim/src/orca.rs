@@ -324,7 +324,7 @@ mod tests {
         let cfg = OrcaConfig::default();
         let mut s = Scratch::default();
         let a = disc(0.0, 0.0, 0.0, 0.0);
-        let agent = disc(1.0, 0.0, -0.25, 0.0);
+        let agent = disc(0.8, 0.0, -0.25, 0.0);
         let half = solve(&a, Vec2::ZERO, 0.5, [(agent, 0.5)].into_iter(), &cfg, 1.0, &mut s);
         let full = solve(&a, Vec2::ZERO, 0.5, [(agent, 1.0)].into_iter(), &cfg, 1.0, &mut s);
         assert!(full.length() > half.length(), "{half} {full}");

@@ -276,7 +276,8 @@ impl PolicyConfig {
         }
         let (h, w) = self.image_size;
         let min = match self.backbone {
-            Backbone::SmallCnn => 32,
+            // (36 - 8) / 4 + 1 = 8, (8 - 4) / 2 + 1 = 3, 3 - 3 + 1 = 1
+            Backbone::SmallCnn => 36,
             Backbone::ResNet18 { .. } => 64,
         };
         if h < min || w < min {

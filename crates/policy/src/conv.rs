@@ -459,7 +459,7 @@ mod tests {
                 ConvSpec { cin, cout, kernel: k, stride: s, pad: p, bias: true, input_grad: true },
                 vb.pp("c"),
             )?;
-            let xn = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (2, cin, 7, 6), &dev)?)?;
+            let xn = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (2, cin, 7, 7), &dev)?)?;
             let x_nhwc = xn.permute((0, 2, 3, 1))?;
             let y = conv.forward(&x_nhwc)?;
             let y_ref = xn

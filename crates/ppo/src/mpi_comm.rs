@@ -11,6 +11,7 @@
 use mpi::collective::SystemOperation;
 use mpi::environment::Universe;
 use mpi::topology::SimpleCommunicator;
+use mpi::traits::Communicator as _;
 use mpi::traits::*;
 
 use crate::{Communicator, Error, Result};

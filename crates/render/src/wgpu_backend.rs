@@ -57,7 +57,7 @@ struct Atlas {
     color: wgpu::Texture,
     depth: wgpu::Texture,
     mask: wgpu::Texture,
-    zbuf: wgpu::Texture,
+    _zbuf: wgpu::Texture,
     views: [wgpu::TextureView; 4],
     readback: wgpu::Buffer,
     /// Padded bytes per row of colour / depth / mask, and their offsets in `readback`.
@@ -410,7 +410,7 @@ impl WgpuRenderer {
             color,
             depth,
             mask,
-            zbuf,
+            _zbuf: zbuf,
             views,
             readback,
             rows_bytes,
@@ -451,8 +451,9 @@ impl WgpuRenderer {
             for c in &self.scenes[v.scene.0].chunks {
                 if aabb_in_frustum(&planes, c.min, c.max) {
                     triangles += u64::from(c.count / 3);
+                    let own_runs = self.runs.len() > first_run;
                     match self.runs.last_mut() {
-                        Some(last) if self.runs.len() > first_run && last.1 == c.first => {
+                        Some(last) if own_runs && last.1 == c.first => {
                             last.1 += c.count;
                         }
                         _ => self.runs.push((c.first, c.first + c.count)),

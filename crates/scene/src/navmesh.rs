@@ -4,8 +4,9 @@
 //! Triangles → `rerecast` (voxelise at `cell_size_m`, filter ledges / low ceilings, erode by the
 //! agent radius, watershed regions, contours, convex polygons) → our own polygon soup (world
 //! metres, CCW seen from above, welded vertices) → islands by shared edges → keep the floor
-//! (the largest island plus disjoint islands in its height band, so that table tops above the
-//! floor never overlap it in the 2D mesh) → a `polyanya` mesh for optimal any-angle paths.
+//! (the largest island; optionally also the disjoint islands in its height band, never table
+//! tops that overlap the floor seen from above, since the path mesh is 2D) → a `polyanya` mesh
+//! for optimal any-angle paths.
 //!
 //! Recast rather than exact obstacle footprints (polyanya's `Triangulation` +
 //! `set_agent_radius`): real scenes (HM3D, Gibson) come as triangle soups with stairs, ramps,
@@ -51,8 +52,12 @@ pub struct NavMeshConfig {
     pub min_region_area_m2: f32,
     /// Regions smaller than this area (m²) are merged into neighbours.
     pub merge_region_area_m2: f32,
-    /// Other islands are kept only if they lie within this height of the floor island
-    /// (and do not overlap it seen from above).
+    /// Keep the other islands of the floor too (insides of closed boxes, tops of low furniture),
+    /// as habitat does; by default only the floor island (the largest) is kept, so every
+    /// navigable point is reachable from every other.
+    pub keep_all_floor_islands: bool,
+    /// With `keep_all_floor_islands`, other islands are kept only if they lie within this height
+    /// of the floor island (and do not overlap it seen from above).
     pub floor_band_m: f32,
     /// Point queries accept a point this far above / below the navmesh surface.
     pub max_y_delta_m: f32,
@@ -71,6 +76,7 @@ impl Default for NavMeshConfig {
             max_edge_len_m: 0.0,
             min_region_area_m2: 0.05,
             merge_region_area_m2: 0.5,
+            keep_all_floor_islands: false,
             floor_band_m: 0.6,
             max_y_delta_m: 0.5,
         }
@@ -260,12 +266,11 @@ impl NavMesh {
         order.sort_by(|&a, &b| comp_area[b].total_cmp(&comp_area[a]).then(a.cmp(&b)));
         let floor = order[0];
         let (fy0, fy1) = comp_y[floor];
-        let mut keep_comp = vec![false; ncomp];
-        keep_comp[floor] = true;
         let mut kept: Vec<usize> = (0..polys.len())
             .filter(|&pi| comp[pi] as usize == floor)
             .collect();
-        for &c in &order[1..] {
+        let others = if cfg.keep_all_floor_islands { &order[1..] } else { &[][..] };
+        for &c in others {
             let (y0, y1) = comp_y[c];
             if y0 < fy0 - cfg.floor_band_m || y1 > fy1 + cfg.floor_band_m {
                 continue;
@@ -276,7 +281,6 @@ impl NavMesh {
                     .any(|&b| convex_overlap(&verts, &polys[a], &polys[b]))
             });
             if !overlaps {
-                keep_comp[c] = true;
                 kept.extend(members);
             }
         }

@@ -1,1 +1,66 @@
-fn main() {}
+//! Env step throughput without images: one env with 3 people (target ≥ 500 000 steps/s per
+//! core), and a `VecEnv` of 64 envs on 2 threads.
+
+use std::hint::black_box;
+use std::sync::Arc;
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use scene::HouseConfig;
+use task::{Env, EpisodeList, ProceduralConfig, TaskConfig, VecEnv, procedural_episodes};
+
+fn setup() -> task::ProceduralEpisodes {
+    procedural_episodes(7, 64, &HouseConfig::default(), &ProceduralConfig::default()).unwrap()
+}
+
+/// Random actions, precomputed so the RNG is not measured.
+fn actions(n: usize) -> Vec<[f32; 2]> {
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    (0..n).map(|_| [rng.random_range(-0.2..1.0), rng.random_range(-1.0..1.0)]).collect()
+}
+
+fn bench(c: &mut Criterion) {
+    let set = setup();
+    // Episodes do not end on collision or timeout here, so every iteration is a real step.
+    let cfg = TaskConfig { human_collision_distance_m: 0.0, max_steps: u32::MAX, ..TaskConfig::paper() };
+    let acts = actions(4096);
+
+    let mut g = c.benchmark_group("env_step");
+    g.throughput(Throughput::Elements(1));
+    let e = set.episodes[0].clone();
+    let scene = set.scenes.iter().find(|s| s.name == e.scene_id).unwrap().clone();
+    let mut env = Env::new(cfg.clone(), scene, e).unwrap();
+    let mut k = 0usize;
+    g.bench_function("one_env_3_people", |b| {
+        b.iter(|| {
+            if env.is_done() {
+                env.reset();
+            }
+            k = (k + 1) % acts.len();
+            black_box(env.step(black_box(acts[k])).unwrap());
+        })
+    });
+    g.finish();
+
+    let mut g = c.benchmark_group("vec_env_step");
+    g.throughput(Throughput::Elements(64));
+    let list = Arc::new(EpisodeList::new(set.scene_map(), set.episodes.clone(), &cfg).unwrap());
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    let mut v = VecEnv::new(&cfg, 64, list, 3, None).unwrap();
+    let mut batch = vec![[0.0f32; 2]; 64];
+    let mut k = 0usize;
+    g.bench_function("64_envs_2_threads", |b| {
+        b.iter(|| {
+            for a in &mut batch {
+                k = (k + 1) % acts.len();
+                *a = acts[k];
+            }
+            pool.install(|| v.step(&batch).unwrap());
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

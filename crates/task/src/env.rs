@@ -80,6 +80,8 @@ pub struct Env {
     last: StepOutcome,
     people_pos: Vec<Vec3>,
     prev_people_pos: Vec<Vec3>,
+    /// Closest approach of each person during the last step.
+    step_dist: Vec<f32>,
     acc: MetricsAcc,
     hash: TrajectoryHash,
     log: Option<EpisodeLog>,
@@ -107,6 +109,7 @@ impl Env {
             last: StepOutcome::default(),
             people_pos: Vec::with_capacity(n),
             prev_people_pos: Vec::with_capacity(n),
+            step_dist: Vec::with_capacity(n),
             acc: MetricsAcc::default(),
             hash: TrajectoryHash::new(),
             log: None,
@@ -145,6 +148,8 @@ impl Env {
         self.people_pos
             .extend(self.crowd.poses().iter().map(|p| p.position));
         self.prev_people_pos.clone_from(&self.people_pos);
+        self.step_dist.clear();
+        self.step_dist.resize(self.people_pos.len(), f32::INFINITY);
         self.acc = MetricsAcc::new();
         self.hash = TrajectoryHash::new();
         self.last = StepOutcome {
@@ -160,7 +165,7 @@ impl Env {
         self.update_observation();
         self.hash.add_state(&self.pose, [0.0; 2], self.crowd.poses());
         self.log = self.cfg.record_log.then(|| {
-            let mut log = EpisodeLog::new(&self.spec, &self.cfg);
+            let mut log = EpisodeLog::new(&self.spec, self.ell_m());
             log.steps.push(self.log_step([0.0; 2]));
             log
         });
@@ -216,6 +221,7 @@ impl Env {
             } else {
                 end_d
             };
+            self.step_dist[i] = d;
             min_d = min_d.min(d);
         }
         let human_collision = min_d < cfg.human_collision_distance_m;
@@ -311,7 +317,16 @@ impl Env {
     }
 
     fn log_step(&self, action: [f32; 2]) -> TrajectoryStep {
-        TrajectoryStep::record(self, action)
+        TrajectoryStep::record(self, action, &self.step_dist)
+    }
+
+    /// SPL's ℓ: the stored geodesic, or this navmesh's when the episode carries none.
+    fn ell_m(&self) -> f32 {
+        if self.spec.geodesic_distance_m > 0.0 {
+            self.spec.geodesic_distance_m
+        } else {
+            self.checked.geodesic_m
+        }
     }
 
     /// The configuration.

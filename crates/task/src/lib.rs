@@ -31,7 +31,7 @@ pub use config::{RewardConfig, TaskConfig, VisibilityConfig};
 pub use env::{Env, Observation, StepInfo, StepOutcome, clip_action, closest_approach};
 pub use episode::{CheckedEpisode, EpisodeSpec, validate_episode};
 pub use error::{Result, TaskError};
-pub use log::{EpisodeLog, PersonStep, TrajectoryHash, TrajectoryStep};
+pub use log::{EpisodeLog, PersonRecord, SCHEMA_VERSION, TrajectoryHash, TrajectoryStep};
 pub use metrics::{EpisodeMetrics, MetricsSummary, mean_std, optimal_time_s};
 pub use pedsim::PersonSpec;
 pub use procedural::{ProceduralConfig, ProceduralEpisodes, procedural_episodes, sample_episode};

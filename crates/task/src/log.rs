@@ -2,27 +2,41 @@
 //!
 //! The serde layout is the one `encounters` reads (docs/TRAJECTORY_SCHEMA.md); `task` keeps
 //! its own copy of the types because the simulator must not depend on the scorer. A log file
-//! is JSON lines: one [`EpisodeLog`] object per line.
+//! is JSON lines: one [`EpisodeLog`] object per line. Round-tripping through `encounters`'
+//! reader is tested in the workspace's top-level `tests/` crate.
 
 use std::io::Write;
 
+use glam::Vec3;
 use scene::Pose;
 
 use crate::env::Env;
 use crate::metrics::EpisodeMetrics;
-use crate::{EpisodeSpec, Result, TaskConfig};
+use crate::{EpisodeSpec, Result};
 
-/// One person at one step.
+/// Version of docs/TRAJECTORY_SCHEMA.md written in [`EpisodeLog::schema_version`].
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// One person at one step (the schema's `PersonRecord`).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct PersonStep {
-    /// Floor pose.
-    pub pose: Pose,
+pub struct PersonRecord {
+    /// World position, metres.
+    pub position: Vec3,
+    /// Heading about +Y, radians.
+    pub yaw_rad: f32,
     /// Visible to the agent's camera (instance mask when rendered, else line of sight + FOV).
     pub visible: bool,
-    /// Agent–person geodesic distance, metres; `None` when no path connects them.
+    /// Agent–person geodesic distance, metres; `None` (JSON `null`) when no path connects them.
     pub geodesic_m: Option<f32>,
     /// Agent–person Euclidean xz distance, metres.
     pub euclidean_m: f32,
+    /// This is the person the agent hit during the move into this step.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub collision: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 /// One step of an episode; step 0 is the state after the reset (action `[0, 0]`).
@@ -30,27 +44,24 @@ pub struct PersonStep {
 pub struct TrajectoryStep {
     /// Step index (0 = after reset).
     pub t: u32,
-    /// Agent floor pose after the step.
+    /// Agent floor pose after the step (`{"position": [x, y, z], "yaw_rad": …}`).
     pub agent: Pose,
     /// Clipped action `[lin_vel, ang_vel]` of the step.
     pub action: [f32; 2],
-    /// Normalised linear velocity of the step: the commanded `lin_vel` in `[-1, 1]`.
-    pub lin_vel: f32,
+    /// Normalised linear velocity of the step: the clipped commanded `lin_vel` in `[-1, 1]`.
+    pub lin_vel_norm: f32,
     /// The people after the step.
-    pub people: Vec<PersonStep>,
+    pub people: Vec<PersonRecord>,
     /// A human collision happened during the step.
     pub human_collision: bool,
     /// The navmesh shortened the move.
     pub hit_navmesh: bool,
-    /// Geodesic distance to the goal after the step, metres.
-    pub distance_to_goal_m: f32,
-    /// Reward of the step.
-    pub reward: f32,
 }
 
 impl TrajectoryStep {
-    /// Records `env`'s current state as the step that took `action`.
-    pub(crate) fn record(env: &Env, action: [f32; 2]) -> Self {
+    /// Records `env`'s current state as the step that took `action`; `step_dist[i]` is
+    /// person `i`'s closest approach during the step.
+    pub(crate) fn record(env: &Env, action: [f32; 2], step_dist: &[f32]) -> Self {
         let cfg = env.config();
         let scene = env.scene();
         let agent = env.pose();
@@ -59,7 +70,8 @@ impl TrajectoryStep {
         let people = env
             .people()
             .iter()
-            .map(|p| {
+            .enumerate()
+            .map(|(i, p)| {
                 let d = p.position - agent.position;
                 let euclidean_m = d.x.hypot(d.z);
                 let geo = scene.navmesh.geodesic_distance(agent.position, p.position);
@@ -67,11 +79,16 @@ impl TrajectoryStep {
                 let visible = euclidean_m <= cfg.visibility.max_range_m
                     && bearing.abs() <= half_fov
                     && scene.line_of_sight(agent.position, p.position, cfg.visibility.height_m);
-                PersonStep {
-                    pose: *p,
+                PersonRecord {
+                    position: p.position,
+                    yaw_rad: p.yaw_rad,
                     visible,
                     geodesic_m: geo.is_finite().then_some(geo),
                     euclidean_m,
+                    collision: out.info.human_collision
+                        && step_dist
+                            .get(i)
+                            .is_some_and(|d| *d < cfg.human_collision_distance_m),
                 }
             })
             .collect();
@@ -79,42 +96,53 @@ impl TrajectoryStep {
             t: env.steps(),
             agent,
             action,
-            lin_vel: action[0],
+            lin_vel_norm: action[0],
             people,
             human_collision: out.info.human_collision,
             hit_navmesh: out.info.hit_navmesh,
-            distance_to_goal_m: out.info.distance_to_goal_m,
-            reward: out.reward,
         }
     }
 }
 
-/// The full log of one episode.
+/// The full log of one episode: one JSON line of docs/TRAJECTORY_SCHEMA.md.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EpisodeLog {
+    /// Schema version ([`SCHEMA_VERSION`]).
+    pub schema_version: u32,
     /// Episode id.
     pub episode_id: String,
     /// Scene id.
     pub scene_id: String,
-    /// Time step, seconds.
-    pub dt_s: f32,
+    /// Who drove (checkpoint path, `oracle`, …); set by the caller.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub agent: Option<String>,
+    /// Seed of the run; set by the caller.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
     /// Goal position.
-    pub goal: glam::Vec3,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal_position: Option<Vec3>,
+    /// ℓ: geodesic start → goal (SPL's), metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_goal_geodesic_m: Option<f32>,
     /// The episode ended in success.
     pub success: bool,
     /// The episode ended by a human collision.
     pub human_collision: bool,
-    /// Steps from the reset (index 0) to the end.
+    /// Steps from the reset (`t = 0`) to the end.
     pub steps: Vec<TrajectoryStep>,
 }
 
 impl EpisodeLog {
-    pub(crate) fn new(spec: &EpisodeSpec, cfg: &TaskConfig) -> Self {
+    pub(crate) fn new(spec: &EpisodeSpec, ell_m: f32) -> Self {
         Self {
+            schema_version: SCHEMA_VERSION,
             episode_id: spec.episode_id.clone(),
             scene_id: spec.scene_id.clone(),
-            dt_s: cfg.dt_s,
-            goal: spec.goal,
+            agent: None,
+            seed: None,
+            goal_position: Some(spec.goal),
+            start_goal_geodesic_m: Some(ell_m),
             success: false,
             human_collision: false,
             steps: Vec::new(),

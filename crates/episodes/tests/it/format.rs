@@ -175,7 +175,8 @@ fn written_file_carries_every_field_habitat_pointnav_v1_needs() {
     let goal = &ep["goals"][0];
     let gkeys: BTreeSet<&str> = goal.as_object().unwrap().keys().map(String::as_str).collect();
     assert_eq!(gkeys, BTreeSet::from(["position", "radius"]));
-    assert_eq!(goal["radius"].as_f64(), Some(0.2f32 as f64));
+    // shortest round-trip formatting of the f32: habitat reads exactly 0.2
+    assert_eq!(goal["radius"].as_f64(), Some(0.2));
     // habitat's key order of its generator's episodes
     let order: Vec<&str> = ep.as_object().unwrap().keys().map(String::as_str).collect();
     assert_eq!(

@@ -35,9 +35,13 @@ fn every_generated_episode_satisfies_the_rules() {
             })
             .count();
         assert!(low < eps.len() / 2, "house {seed}: {low} of {} under ratio 1.1", eps.len());
-        // random yaw covers the circle
+        // random yaw, uniform in [0, 2π) as habitat: covers the circle
         let yaws: Vec<f32> = eps.iter().map(|e| e.start_pose().yaw_rad).collect();
-        assert!(yaws.iter().any(|&y| y < -2.0) && yaws.iter().any(|&y| y > 2.0));
+        assert!(yaws.iter().all(|&y| (0.0..std::f32::consts::TAU + 1e-5).contains(&y)));
+        let quarters = |k: f32| yaws.iter().filter(|&&y| (y / std::f32::consts::FRAC_PI_2).floor() == k).count();
+        for k in 0..4 {
+            assert!(quarters(k as f32) > eps.len() / 8, "yaw quarter {k}: {}", quarters(k as f32));
+        }
     }
 }
 

@@ -89,7 +89,7 @@ fn people_get_their_own_index_and_colour() {
     };
     for (name, mut s) in backends(cam, "mask_ids") {
         let h = s.add_scene(&box_room()).unwrap();
-        let people = [at(-1.0, -2.0, 0.0), at(1.5, -2.5, 1.0), at(10.0, 10.0, 0.0)];
+        let people = [at(-1.0, -2.0, 0.0), at(0.0, -2.5, 1.0), at(10.0, 10.0, 0.0)];
         let f = render_one(s.as_mut(), h, at(0.0, 1.5, 0.0), &people);
         let (mut c1, mut c2) = (Vec::new(), Vec::new());
         for (i, &m) in f.mask.iter().enumerate() {

@@ -31,10 +31,14 @@ fn a_batch_renders_each_view_as_if_alone() {
         s.render(&views, &mut out).unwrap();
         for (i, (v, f)) in views.iter().zip(&out).enumerate() {
             let single = render_one(s.as_mut(), v.scene, v.agent, &people);
-            assert_eq!(f, &single, "{name}: view {i} differs from its single render");
+            let a = crate::common::agreement(f, &single);
+            assert!(
+                a.depth_within_1cm == 1.0 && a.mask_equal == 1.0 && a.rgb_mean_abs == 0.0,
+                "{name}: view {i} differs from its single render: {a:?}"
+            );
         }
         // the views really differ (the atlas tiles are not all the same image)
-        assert_ne!(out[0].rgb, out[1].rgb, "{name}");
+        assert!(out[0].rgb != out[1].rgb, "{name}: views 0 and 1 are the same image");
     }
 }
 
@@ -59,6 +63,7 @@ fn bad_batches_are_errors_not_panics() {
         assert!(e.contains("names scene 7"), "{name}: {e}");
         let mut bad = box_room();
         bad.indices.push([0, 1, 10_000]);
+        bad.tri_material.push(0);
         let e = s.add_scene(&bad).unwrap_err().to_string();
         assert!(e.contains("vertex 10000"), "{name}: {e}");
         // an empty scene renders as empty

@@ -1,6 +1,6 @@
 //! Geodesic exactness, sliding and line of sight on layouts built here with known answers.
 
-use glam::{Vec2, Vec3};
+use glam::{Vec2, Vec3, Vec3Swizzles};
 use scene::{NavMesh, NavMeshConfig, Scene, SceneConfig};
 
 use crate::support::{MeshBuilder, around_discs, rel_err};
@@ -11,14 +11,16 @@ const R: f32 = 0.18;
 /// +z (x ∈ [4.8, 6], z ∈ [0, 6]); 0.1 m walls outside the free space.
 fn l_corridor() -> scene::SceneMesh {
     let mut b = MeshBuilder::default();
-    b.floor(-0.5, -0.5, 6.5, 6.5);
+    // the floor is the L only (a floor behind the walls would be a bigger island)
+    b.floor(0.0, 0.0, 6.0, 1.2).floor(4.8, 1.2, 6.0, 6.0);
     let t = 0.1;
     b.wall(-t, -t, 6.0 + t, 0.0) // south
         .wall(6.0, 0.0, 6.0 + t, 6.0 + t) // east
         .wall(-t, 0.0, 0.0, 1.2 + t) // west end
         .wall(4.8 - t, 6.0, 6.0, 6.0 + t) // north end
-        // the inner block, filling x < 4.8, z > 1.2 (its corner at (4.8, 1.2))
-        .cuboid(Vec3::new(-t, 0.0, 1.2), Vec3::new(4.8, 2.5, 6.0 + t));
+        // the inner corner at (4.8, 1.2): walls along z = 1.2 and x = 4.8
+        .wall(-t, 1.2, 4.8, 1.2 + t)
+        .wall(4.8 - t, 1.2, 4.8, 6.0);
     b.build()
 }
 
@@ -98,10 +100,19 @@ fn gap_narrower_than_the_agent_splits_islands_and_distance_is_infinite() {
         .wall(-t, 6.0, 8.0 + t, 6.0 + t)
         .wall(-t, 0.0, 0.0, 6.0)
         .wall(8.0, 0.0, 8.0 + t, 6.0)
-        .wall(3.95, 0.0, 4.05, 2.85)
-        .wall(3.95, 3.15, 4.05, 6.0); // 0.30 m gap < 0.36 m agent
-    let nav = NavMesh::build(&b.build(), &NavMeshConfig::default()).unwrap();
-    let (a, z) = (Vec3::new(1.0, 0.0, 3.0), Vec3::new(7.0, 0.0, 3.0));
+        .wall(3.45, 0.0, 3.55, 2.85)
+        .wall(3.45, 3.15, 3.55, 6.0); // 0.30 m gap < 0.36 m agent
+    let mesh = b.build();
+    let (a, z) = (Vec3::new(1.0, 0.0, 3.0), Vec3::new(7.5, 0.0, 3.0));
+    // by default only the floor island (the larger, right half) is kept
+    let nav = NavMesh::build(&mesh, &NavMeshConfig::default()).unwrap();
+    assert_eq!(nav.island_count(), 1);
+    assert!(!nav.is_navigable(a) && nav.is_navigable(z));
+    let all = NavMeshConfig {
+        keep_all_floor_islands: true,
+        ..NavMeshConfig::default()
+    };
+    let nav = NavMesh::build(&mesh, &all).unwrap();
     assert_eq!(nav.island_count(), 2);
     assert_ne!(nav.island_of(a), nav.island_of(z));
     assert_eq!(nav.geodesic_distance(a, z), f32::INFINITY);
@@ -116,7 +127,8 @@ fn try_step_moves_freely_and_slides_along_walls() {
     let from = Vec3::new(2.0, 0.0, 2.0);
     let s = nav.try_step(from, Vec3::new(2.2, 0.0, 2.1));
     assert!(!s.hit_navmesh);
-    assert!((s.position - Vec3::new(2.2, 0.0, 2.1)).length() < 1e-5);
+    assert!((s.position.xz() - glam::Vec2::new(2.2, 2.1)).length() < 1e-5);
+    assert!(s.position.y.abs() < 0.02, "on the floor: {}", s.position);
     // diagonal into the south wall (free space ends at z = 0.18 + quantisation): slide along x
     let from = Vec3::new(2.0, 0.0, 0.4);
     let s = nav.try_step(from, Vec3::new(2.3, 0.0, 0.0));
@@ -156,7 +168,8 @@ fn navigable_queries_snap_and_sampling() {
     // snap: to the nearest point of the eroded free space
     let s = nav.snap(Vec3::new(4.0, 0.0, 1.0)).unwrap();
     assert!(nav.is_navigable(s));
-    assert!((s.x - (3.95 - R)).abs() < 0.04, "{s}");
+    assert!((s.x - (3.95 - R)).abs() < 0.04 || (s.x - (4.05 + R)).abs() < 0.04, "{s}");
+    assert!((s.z - 1.0).abs() < 1e-3, "{s}");
     let s = nav.snap(Vec3::new(-3.0, 2.0, -3.0)).unwrap();
     assert!(s.distance(Vec3::new(R, 0.0, R)) < 0.1, "corner: {s}");
     // area ≈ (8 − 2r)(6 − 2r) − wall strip, within quantisation

@@ -1,0 +1,299 @@
+//! Classification on hand-built trajectories, one per class, and near-misses just outside
+//! each rule.
+
+use crate::{Scenario, Track, build, line};
+use encounters::{
+    Encounter, EncounterClass, EncounterConfig, angle_between, extract_encounters,
+    segments_intersect,
+};
+use std::f32::consts::PI;
+
+fn encounters_of(s: &Scenario) -> Vec<Encounter> {
+    let log = build(s);
+    log.validate().expect("hand-built log is valid");
+    extract_encounters(&log, &EncounterConfig::default())
+}
+
+/// Exactly one encounter, of `class`.
+fn check_one(s: &Scenario, class: EncounterClass) -> Encounter {
+    let e = encounters_of(s);
+    assert_eq!(e.len(), 1, "expected one encounter, got {e:#?}");
+    assert_eq!(e[0].class, class, "{:#?}", e[0]);
+    e[0]
+}
+
+fn static_track(p: (f32, f32), n: usize) -> Track {
+    vec![p; n + 1]
+}
+
+// ---- one scenario per class ---------------------------------------------------------------
+
+/// Head-on in a corridor: agent walks −Z, the person walks +Z 0.5 m to the side.
+fn head_on() -> Scenario<'static> {
+    Scenario::new(
+        line((0.0, 0.0), (0.0, -0.1), 60),
+        vec![line((0.5, -6.0), (0.0, 0.1), 60)],
+    )
+}
+
+#[test]
+fn head_on_in_a_corridor_is_frontal() {
+    let e = check_one(&head_on(), EncounterClass::Frontal);
+    assert_eq!((e.person, e.t1, e.t2), (0, 16, 44));
+    assert!(!e.intersect && !e.blinded && !e.collided);
+    assert!((e.delta_rad - PI).abs() < 1e-4);
+    assert!((e.min_distance_m - 0.5).abs() < 1e-4);
+}
+
+/// Crossing at 90°: the agent walks −Z through the origin, the person walks +X along z = 0
+/// (with the defaults it crosses the agent's path 0.5 m behind the agent).
+fn crossing(person_speed: f32, person_start_x: f32, agent_start_z: f32) -> Scenario<'static> {
+    Scenario::new(
+        line((0.0, agent_start_z), (0.0, -0.1), 70),
+        vec![line((person_start_x, 0.0), (person_speed, 0.0), 70)],
+    )
+}
+
+#[test]
+fn crossing_at_90_degrees_is_an_intersection() {
+    let e = check_one(&crossing(0.05, -1.5, 4.0), EncounterClass::Intersection);
+    assert_eq!((e.t1, e.t2), (12, 64));
+    assert!(e.intersect);
+    assert!((e.delta_rad - PI / 2.0).abs() < 1e-4);
+}
+
+#[test]
+fn near_miss_crossing_whose_paths_do_not_intersect_is_other() {
+    // Same directions (Δ = 90°), but the person stops short of the agent's path.
+    let e = check_one(&crossing(0.015, -1.5, 3.5), EncounterClass::Other);
+    assert!(!e.intersect);
+    assert!((e.delta_rad - PI / 2.0).abs() < 1e-4);
+}
+
+/// Around a corner: the person approaches from behind a wall on the left and is hidden while
+/// `x < -0.9`; `visible` and `geodesic` say what the wall does.
+fn blind_corner_scenario<'a>(
+    visible: &'a dyn Fn(usize, usize) -> bool,
+    geodesic: &'a dyn Fn(usize, usize, f32) -> f32,
+) -> Scenario<'a> {
+    let mut s = Scenario::new(
+        line((0.0, 4.0), (0.0, -0.1), 80),
+        vec![line((-2.0, 0.0), (0.04, 0.0), 80)],
+    );
+    s.visible = visible;
+    s.geodesic = geodesic;
+    s
+}
+
+fn hidden(t: usize) -> bool {
+    -2.0 + 0.04 * (t as f32) < -0.9
+}
+
+#[test]
+fn around_a_corner_behind_a_wall_is_a_blind_corner() {
+    let vis = |t: usize, _| !hidden(t);
+    let geo = |t: usize, _, e: f32| if hidden(t) { e + 1.0 } else { e };
+    let e = check_one(
+        &blind_corner_scenario(&vis, &geo),
+        EncounterClass::BlindCorner,
+    );
+    assert_eq!(e.t1, 24);
+    assert!(e.blinded && e.seen);
+    assert!((e.d_diff_t1_m - 1.0).abs() < 1e-4);
+    // The geometry is also a 90° crossing whose paths intersect: first match wins.
+    assert!(e.intersect && (e.delta_rad - PI / 2.0).abs() < 1e-3);
+}
+
+#[test]
+fn near_miss_blind_but_short_detour_is_other() {
+    // Hidden at the start, but the path is only 0.4 m longer: no occluding corner (d_diff ≤ 0.5).
+    let vis = |t: usize, _| !hidden(t);
+    let geo = |t: usize, _, e: f32| if hidden(t) { e + 0.4 } else { e };
+    let e = check_one(&blind_corner_scenario(&vis, &geo), EncounterClass::Other);
+    assert!(e.blinded && e.d_diff_t1_m <= 0.5);
+}
+
+#[test]
+fn near_miss_blind_and_never_seen_is_other() {
+    let vis = |_: usize, _| false;
+    let geo = |t: usize, _, e: f32| if hidden(t) { e + 1.0 } else { e };
+    let e = check_one(&blind_corner_scenario(&vis, &geo), EncounterClass::Other);
+    assert!(e.blinded && !e.seen);
+}
+
+#[test]
+fn near_miss_head_on_hidden_at_the_start_is_not_frontal() {
+    // Not visible for the first 4 steps (e.g. a rendering occluder) but no detour: blinded,
+    // so neither frontal nor blind corner.
+    let mut s = head_on();
+    s.visible = &|t, _| t >= 20;
+    let e = check_one(&s, EncounterClass::Other);
+    assert!(e.blinded);
+    // Visible from the third step on: not blinded, frontal again.
+    s.visible = &|t, _| t >= 18;
+    check_one(&s, EncounterClass::Frontal);
+}
+
+/// Walking behind a person: same direction, same speed, 1.5 m behind.
+#[test]
+fn walking_behind_a_person_is_following() {
+    let s = Scenario::new(
+        line((0.0, 0.0), (0.0, -0.1), 60),
+        vec![line((0.2, -1.5), (0.0, -0.1), 60)],
+    );
+    let e = check_one(&s, EncounterClass::PersonFollowing);
+    assert_eq!((e.t1, e.t2), (0, 60));
+    assert!(e.delta_rad.abs() < 1e-4);
+}
+
+fn diverging(deg: f32) -> Scenario<'static> {
+    let (s, c) = deg.to_radians().sin_cos();
+    Scenario::new(
+        line((0.0, 0.0), (0.0, -0.1), 30),
+        vec![line((0.2, -1.5), (0.1 * s, -0.1 * c), 30)],
+    )
+}
+
+#[test]
+fn near_miss_following_outside_the_slack_is_other() {
+    // slack = 0.2π = 36°.
+    let e = check_one(&diverging(30.0), EncounterClass::PersonFollowing);
+    assert!((e.delta_rad.to_degrees() - 30.0).abs() < 0.01);
+    let e = check_one(&diverging(40.0), EncounterClass::Other);
+    assert!((e.delta_rad.to_degrees() - 40.0).abs() < 0.01);
+}
+
+// ---- rules of the interval ----------------------------------------------------------------
+
+/// A static person 1 m ahead of a static agent whose geodesic distance is below D_max for
+/// exactly `len` steps starting at step 5.
+fn window(len: usize) -> Vec<Encounter> {
+    let n = 40 + len;
+    let geo = move |t: usize, _: usize, _: f32| if (5..5 + len).contains(&t) { 1.0 } else { 5.0 };
+    let mut s = Scenario::new(
+        static_track((0.0, 0.0), n),
+        vec![static_track((0.0, -1.0), n)],
+    );
+    s.geodesic = &geo;
+    encounters_of(&s)
+}
+
+#[test]
+fn near_miss_a_20_step_encounter_is_not_an_encounter() {
+    assert!(window(20).is_empty(), "20 steps: t2 − t1 = 19");
+    assert!(window(21).is_empty(), "21 steps: t2 − t1 = 20, not > T_min");
+    let e = window(22);
+    assert_eq!(e.len(), 1);
+    assert_eq!((e[0].t1, e[0].t2), (5, 26));
+}
+
+/// A static person `deg` degrees clockwise of a static agent's heading, 2 m away.
+fn off_heading(deg: f32) -> Vec<Encounter> {
+    let (s, c) = deg.to_radians().sin_cos();
+    let sc = Scenario::new(
+        static_track((1.0, 1.0), 40),
+        vec![static_track((1.0 + 2.0 * s, 1.0 - 2.0 * c), 40)],
+    );
+    encounters_of(&sc)
+}
+
+#[test]
+fn near_miss_a_person_61_degrees_off_the_heading_is_not_an_encounter() {
+    assert!(off_heading(61.0).is_empty());
+    assert!(off_heading(-61.0).is_empty());
+    assert!(off_heading(180.0).is_empty());
+    assert_eq!(off_heading(59.0).len(), 1);
+    assert_eq!(off_heading(-59.0).len(), 1);
+}
+
+/// Person ahead, except at step `jump` where it is 70° to the side.
+fn heading_break_at(jump: usize) -> Vec<Encounter> {
+    let n = 60;
+    let (s, c) = 70f32.to_radians().sin_cos();
+    let mut person = static_track((0.0, -1.5), n);
+    person[jump] = (1.5 * s, -1.5 * c);
+    encounters_of(&Scenario::new(static_track((0.0, 0.0), n), vec![person]))
+}
+
+#[test]
+fn heading_break_in_the_first_t_front_steps_resets_the_candidate() {
+    let e = heading_break_at(5);
+    assert_eq!(e.len(), 1);
+    assert_eq!(e[0].t1, 6, "candidate restarted after the break");
+    let e = heading_break_at(7); // t − t1 = 7 < T_front = 8
+    assert_eq!(e[0].t1, 8);
+    let e = heading_break_at(8); // past the first T_front steps: no effect
+    assert_eq!((e[0].t1, e[0].t2), (0, 60));
+}
+
+#[test]
+fn leaving_and_returning_gives_two_encounters_per_person() {
+    let n = 80;
+    let geo = |t: usize, i: usize, _: f32| {
+        if i == 1 || (30..40).contains(&t) {
+            5.0
+        } else {
+            1.0
+        }
+    };
+    let mut s = Scenario::new(
+        static_track((0.0, 0.0), n),
+        vec![static_track((0.0, -1.0), n), static_track((0.5, -1.0), n)],
+    );
+    s.geodesic = &geo;
+    let e = encounters_of(&s);
+    let spans: Vec<_> = e.iter().map(|e| (e.person, e.t1, e.t2)).collect();
+    assert_eq!(spans, vec![(0, 0, 29), (0, 40, 80)]);
+}
+
+#[test]
+fn no_path_falls_back_to_euclidean_distance() {
+    let mut s = head_on();
+    s.geodesic = &|_, _, _| f32::INFINITY;
+    let e = check_one(&s, EncounterClass::Frontal);
+    assert_eq!((e.t1, e.t2), (16, 44));
+    assert_eq!(e.d_diff_t1_m, 0.0);
+}
+
+#[test]
+fn thresholds_are_config_fields() {
+    let log = build(&head_on());
+    let cfg = EncounterConfig {
+        t_min: 30,
+        ..EncounterConfig::default()
+    };
+    assert!(extract_encounters(&log, &cfg).is_empty(), "28 steps < 30");
+    let cfg = EncounterConfig {
+        d_max_m: 2.0,
+        t_min: 10,
+        ..EncounterConfig::default()
+    };
+    let e = extract_encounters(&log, &cfg);
+    assert_eq!((e[0].t1, e[0].t2), (21, 39));
+}
+
+#[test]
+fn geometry_helpers() {
+    assert!((angle_between(0.1, -0.1) - 0.2).abs() < 1e-6);
+    assert!((angle_between(3.0, -3.0) - (2.0 * PI - 6.0)).abs() < 1e-5);
+    assert!((angle_between(7.0 * PI, 0.0) - PI).abs() < 1e-4);
+    let x = |a: (f32, f32), b, c, d| segments_intersect(a, b, c, d);
+    assert!(x((0.0, -1.0), (0.0, 1.0), (-1.0, 0.0), (1.0, 0.0)));
+    assert!(!x((0.0, -1.0), (0.0, 1.0), (0.5, 0.0), (1.0, 0.0)));
+    assert!(
+        x((0.0, -1.0), (0.0, 1.0), (0.0, 0.0), (1.0, 0.0)),
+        "touching"
+    );
+    assert!(
+        x((0.0, 0.0), (2.0, 0.0), (1.0, 0.0), (3.0, 0.0)),
+        "collinear overlap"
+    );
+    assert!(
+        !x((0.0, 0.0), (1.0, 0.0), (2.0, 0.0), (3.0, 0.0)),
+        "collinear apart"
+    );
+    assert!(
+        !x((0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)),
+        "parallel"
+    );
+}

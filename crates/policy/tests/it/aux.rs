@@ -1,0 +1,164 @@
+use candle_core::{DType, Device, Tensor, Var};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use policy::{AuxTargets, AuxTask, EvalOutput, PolicyConfig, PolicyInput, future_validity};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::common::{TestResult, build, tiny};
+
+/// Synthetic rollout: each of `n` environments has its own fixed image and goal; the risk,
+/// compass and action of every step are fixed functions of the goal, so each can be predicted
+/// from the belief.
+struct Synthetic {
+    obs: PolicyInput,
+    actions: Tensor,
+    targets: AuxTargets,
+}
+
+fn synthetic(cfg: &PolicyConfig, t: usize, n: usize, seed: u64) -> Synthetic {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let dev = Device::Cpu;
+    let (h, w) = cfg.image_size;
+    let s = cfg.aux_params.compass_sectors;
+    let imgs: Vec<Vec<f32>> = (0..n).map(|_| (0..h * w).map(|_| rng.random()).collect()).collect();
+    let goals: Vec<[f32; 3]> = (0..n)
+        .map(|_| {
+            let phi: f32 = rng.random_range(-3.1..3.1);
+            [rng.random_range(0.0..3.0), phi.cos(), phi.sin()]
+        })
+        .collect();
+    let (mut depth, mut goal, mut prev, mut act, mut risk, mut comp) =
+        (vec![], vec![], vec![], vec![], vec![], vec![]);
+    for _ in 0..t {
+        for e in 0..n {
+            let g = goals[e];
+            depth.extend_from_slice(&imgs[e]);
+            goal.extend_from_slice(&g);
+            let a = [0.8 * g[1], 0.8 * g[2]];
+            prev.extend_from_slice(&a);
+            act.extend_from_slice(&a);
+            risk.push(g[0] / 3.0);
+            for j in 0..s {
+                let c = (j as f32 * std::f32::consts::TAU / s as f32).cos();
+                comp.push(0.5 + 0.4 * c * g[1]);
+            }
+        }
+    }
+    Synthetic {
+        obs: PolicyInput {
+            rgb: None,
+            depth: Some(Tensor::from_vec(depth, (t, n, 1, h, w), &dev).unwrap()),
+            goal: Tensor::from_vec(goal, (t, n, 3), &dev).unwrap(),
+            prev_action: Tensor::from_vec(prev, (t, n, 2), &dev).unwrap(),
+            masks: Tensor::ones((t, n, 1), DType::F32, &dev).unwrap(),
+        },
+        actions: Tensor::from_vec(act, (t, n, 2), &dev).unwrap(),
+        targets: AuxTargets {
+            risk: Some(Tensor::from_vec(risk, (t, n, 1), &dev).unwrap()),
+            compass: Some(Tensor::from_vec(comp, (t, n, s), &dev).unwrap()),
+        },
+    }
+}
+
+/// Each auxiliary loss alone, minimised with AdamW, falls by ≥ 80% within 300 steps.
+#[test]
+fn each_aux_loss_alone_falls_by_80_percent() -> TestResult {
+    for task in [AuxTask::Risk, AuxTask::Compass, AuxTask::CpcA4, AuxTask::CpcA2, AuxTask::Gid4] {
+        let mut cfg = tiny("baseline");
+        cfg.aux = vec![task];
+        cfg.aux_params.subsample = 1.0;
+        let (vm, p) = build(&cfg);
+        let data = synthetic(&cfg, 6, 16, 11);
+        let mut opt = AdamW::new(vm.all_vars(), ParamsAdamW { lr: 3e-3, weight_decay: 0.0, ..Default::default() })?;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let h0 = p.initial_hidden(16)?;
+        let mut first = None;
+        let mut best = f32::INFINITY;
+        for step in 0..300 {
+            let ev = p.evaluate_actions(&data.obs, &h0, &data.actions)?;
+            let losses = p.aux_losses(&ev, &data.actions, &data.obs.masks, &data.targets, &mut rng)?;
+            let loss = &losses[0].1;
+            let v = loss.to_scalar::<f32>()?;
+            first.get_or_insert(v);
+            best = best.min(v);
+            if best <= 0.2 * first.unwrap_or(v) {
+                eprintln!("{task:?}: {} -> {best} in {step} steps", first.unwrap_or(v));
+                break;
+            }
+            opt.backward_step(loss)?;
+        }
+        let first = first.unwrap_or(0.0);
+        assert!(first > 0.0 && best <= 0.2 * first, "{task:?}: loss {first} -> {best} (< 80% drop)");
+    }
+    Ok(())
+}
+
+/// Hand-built masks: environment 0 starts a new episode at t = 3.
+fn masks() -> Tensor {
+    let m = [[1f32, 1.], [1., 1.], [1., 1.], [0., 1.], [1., 1.], [1., 1.]];
+    Tensor::new(&m, &Device::Cpu).unwrap().unsqueeze(2).unwrap()
+}
+
+#[test]
+fn future_validity_stops_at_an_episode_start() -> TestResult {
+    let v = future_validity(&masks(), 2)?;
+    let at = |t: usize, e: usize| [v[(t * 2 + e) * 2], v[(t * 2 + e) * 2 + 1]];
+    // env 0: t=1 may look 1 ahead (t=2) but not 2 (t=3 is a new episode); t=2 sees nothing.
+    let want0 = [[true, true], [true, false], [false, false], [true, true], [true, false], [false, false]];
+    // env 1: only the end of the segment limits it.
+    let want1 = [[true, true], [true, true], [true, true], [true, true], [true, false], [false, false]];
+    for t in 0..6 {
+        assert_eq!(at(t, 0), want0[t], "env 0, t {t}");
+        assert_eq!(at(t, 1), want1[t], "env 1, t {t}");
+    }
+    Ok(())
+}
+
+/// With the done at t = 3 in env 0, the Risk loss never reads env 0's target at t = 3 (no
+/// prediction from before the episode start may reach it, and predictions start from t + 1),
+/// and env 0's belief at t = 2 (whose whole window lies past the end) gets no gradient.
+#[test]
+fn a_done_inside_the_window_excludes_later_steps() -> TestResult {
+    let mut cfg = tiny("risk");
+    cfg.aux_params.subsample = 1.0;
+    let (_vm, p) = build(&cfg);
+    let (t, n, h) = (6, 2, cfg.hidden);
+    let dev = Device::Cpu;
+    let beliefs = Var::from_tensor(&Tensor::randn(0f32, 1.0, (t, n, 1, h), &dev)?)?;
+    let ev = EvalOutput {
+        log_prob: Tensor::zeros((t, n, 1), DType::F32, &dev)?,
+        entropy: Tensor::zeros((t, n, 1), DType::F32, &dev)?,
+        value: Tensor::zeros((t, n, 1), DType::F32, &dev)?,
+        beliefs: beliefs.as_tensor().clone(),
+        visual: Tensor::zeros((t, n, cfg.visual_features), DType::F32, &dev)?,
+        hidden: Tensor::zeros((1, n, h), DType::F32, &dev)?,
+    };
+    let actions = Tensor::randn(0f32, 0.5, (t, n, 2), &dev)?;
+    let risk_with = |env0_t: usize, value: f32| -> Tensor {
+        let mut r = vec![0.25f32; t * n];
+        r[env0_t * n] = value;
+        Tensor::from_vec(r, (t, n, 1), &dev).unwrap()
+    };
+    let loss = |risk: Tensor| -> f32 {
+        let targets = AuxTargets { risk: Some(risk), compass: None };
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let l = p.aux_losses(&ev, &actions, &masks(), &targets, &mut rng).unwrap();
+        l[0].1.to_scalar::<f32>().unwrap()
+    };
+    let base = loss(risk_with(3, 0.25));
+    assert_eq!(base, loss(risk_with(3, 0.99)), "target of the new episode's first step was used");
+    assert_ne!(base, loss(risk_with(2, 0.99)), "control: target at t = 2 is used from t = 0, 1");
+
+    let targets = AuxTargets { risk: Some(risk_with(3, 0.25)), compass: None };
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let l = p.aux_losses(&ev, &actions, &masks(), &targets, &mut rng)?;
+    let grads = l[0].1.backward()?;
+    let g = grads.get(beliefs.as_tensor()).expect("beliefs get a gradient");
+    let norm = |t_: usize, e: usize| -> f32 {
+        g.get(t_).unwrap().get(e).unwrap().abs().unwrap().sum_all().unwrap().to_scalar().unwrap()
+    };
+    assert_eq!(norm(2, 0), 0.0, "belief at t = 2 of env 0 predicts only past the episode end");
+    assert_eq!(norm(5, 1), 0.0, "the last step has no future inside the segment");
+    assert!(norm(1, 0) > 0.0 && norm(2, 1) > 0.0 && norm(3, 0) > 0.0);
+    Ok(())
+}

@@ -1,0 +1,7 @@
+//! Integration tests of the policy crate (one binary).
+
+mod attention;
+mod aux;
+mod checkpoint;
+mod common;
+mod shapes;

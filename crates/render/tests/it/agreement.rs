@@ -1,0 +1,108 @@
+//! The two backends agree: same scene, poses and people → depth within 1 cm on ≥ 99% of
+//! pixels, masks on ≥ 99%, small RGB mean error.
+
+use glam::Vec3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use render::{CameraConfig, Frame, RaycastRenderer, Sensor, View};
+use scene::{HouseConfig, Pose, SceneMesh, generate_house};
+
+use crate::common::{agreement, simple_room_path, wgpu_or_skip};
+
+fn check_agreement(test: &str, mesh: &SceneMesh, cams: &[Pose], people: &[Pose], cam: CameraConfig) {
+    let Some(mut gpu) = wgpu_or_skip(cam, test) else {
+        return;
+    };
+    let mut cpu = RaycastRenderer::new(cam).unwrap();
+    let hg = gpu.add_scene(mesh).unwrap();
+    let hc = cpu.add_scene(mesh).unwrap();
+    let views = |h| -> Vec<View> {
+        cams.iter()
+            .map(|&agent| View {
+                scene: h,
+                agent,
+                people,
+            })
+            .collect()
+    };
+    let mut a = vec![Frame::default(); cams.len()];
+    let mut b = vec![Frame::default(); cams.len()];
+    gpu.render(&views(hg), &mut a).unwrap();
+    cpu.render(&views(hc), &mut b).unwrap();
+    let (mut depth, mut mask, mut rgb) = (0.0, 0.0, 0.0);
+    let mut masked = 0usize;
+    for (i, (fa, fb)) in a.iter().zip(&b).enumerate() {
+        let s = agreement(fa, fb);
+        assert!(
+            s.depth_within_1cm >= 0.97 && s.mask_equal >= 0.97,
+            "{test}: view {i} disagrees badly: {s:?}"
+        );
+        depth += s.depth_within_1cm;
+        mask += s.mask_equal;
+        rgb += s.rgb_mean_abs;
+        masked += fb.mask.iter().filter(|&&m| m > 0).count();
+    }
+    let n = cams.len() as f64;
+    let (depth, mask, rgb) = (depth / n, mask / n, rgb / n);
+    eprintln!("{test}: depth within 1 cm {depth:.4}, mask {mask:.4}, rgb mean |err| {rgb:.3}");
+    assert!(depth >= 0.99, "{test}: depth within 1 cm on {depth:.4} of pixels");
+    assert!(mask >= 0.99, "{test}: masks agree on {mask:.4} of pixels");
+    assert!(rgb <= 2.0, "{test}: rgb mean abs error {rgb:.3} of 255");
+    assert!(masked > 0, "{test}: some person is visible, so the mask check means something");
+    // the frames are not trivially empty
+    assert!(b.iter().any(|f| f.depth_m.iter().any(|&d| d < 3.0)), "{test}: empty views");
+}
+
+#[test]
+fn backends_agree_on_a_procedural_house() {
+    let house = generate_house(7, &HouseConfig::default());
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut cams = Vec::new();
+    for room in &house.rooms {
+        for _ in 0..3 {
+            let x = rng.random_range(room.min_xz.x + 0.3..room.max_xz.x - 0.3);
+            let z = rng.random_range(room.min_xz.y + 0.3..room.max_xz.y - 0.3);
+            let y = room.center().y;
+            cams.push(Pose::new(Vec3::new(x, y, z), rng.random_range(-3.1..3.1)));
+        }
+    }
+    // people a little ahead of some cameras, and in the rooms' centres
+    let mut people: Vec<Pose> = house.rooms.iter().map(|r| Pose::new(r.center(), 0.7)).collect();
+    people.extend(cams.iter().take(3).map(|c| Pose::new(c.position + c.forward() * 1.2, 2.0)));
+    let cam = CameraConfig::default();
+    check_agreement("house", &house.mesh, &cams, &people, cam);
+    let cam = CameraConfig {
+        width: 128,
+        height: 96,
+        hfov_deg: 79.0,
+        ..CameraConfig::default()
+    };
+    check_agreement("house-128x96", &house.mesh, &cams[..6], &people, cam);
+}
+
+#[test]
+fn backends_agree_on_simple_room() {
+    let mesh = scene::load_mesh(
+        std::path::Path::new(simple_room_path()),
+        &scene::LoadConfig {
+            up_axis: scene::UpAxis::Z,
+        },
+    )
+    .unwrap();
+    let (lo, hi) = mesh.bounds().unwrap();
+    let c = (lo + hi) * 0.5;
+    let floor = crate::golden::floor_y(&mesh);
+    let cams: Vec<Pose> = (0..8)
+        .map(|i| {
+            let a = i as f32 * 0.785;
+            Pose::new(Vec3::new(c.x + 0.5 * a.cos(), floor, c.z + 0.5 * a.sin()), a)
+        })
+        .collect();
+    let people: Vec<Pose> = (0..3)
+        .map(|i| {
+            let a = i as f32 * 2.1;
+            Pose::new(Vec3::new(c.x + 1.5 * a.cos(), floor, c.z + 1.5 * a.sin()), a)
+        })
+        .collect();
+    check_agreement("simple_room", &mesh, &cams, &people, CameraConfig::default());
+}
