@@ -330,7 +330,7 @@ mod plots {
         let mut buf = vec![255u8; (W * H * 3) as usize];
         {
             let root = BitMapBackend::with_buffer(&mut buf, (W, H)).into_drawing_area();
-            let (left, right, top, bottom) = (70i32, 20i32, 36i32, 44i32);
+            let (left, right, top, bottom) = (70i32, 20i32, 48i32, 44i32);
             let plot = root.margin(top as u32, bottom as u32, left as u32, right as u32);
             let mut chart = ChartBuilder::on(&plot)
                 .build_cartesian_2d(x0..x1, 0u32..y1)
@@ -368,7 +368,7 @@ mod plots {
                 y += ystep as u32;
             }
             text(&root, title, 10, 8, 2, black);
-            text(&root, "episodes", 8, top - 10, 1, black);
+            text(&root, "episodes", 8, top - 18, 1, black);
             root.present().map_err(err)?;
         }
         let img = image::RgbImage::from_raw(W, H, buf).context("plot buffer size")?;

@@ -26,77 +26,75 @@ impl Lcg {
     }
 }
 
-/// An episode in an 8 × 8 m room: the agent wanders at up to 0.25 m/step, people walk
-/// straight at 0.5 m/step and bounce off the walls; visibility = 79° field of view, and a
-/// "wall" on x = 0 adds 1.5 m to geodesics across it and hides people behind it.
+/// An episode of 5 segments of 100 steps; in each the agent walks straight (0.1 m/step, a
+/// random heading) and person 0 plays one scripted situation in the agent's frame — head-on,
+/// 90° crossing, crossing from behind a wall (hidden, geodesic 1 m longer), following, or
+/// far away — with jitter; person 1 wanders far off, person 2 follows in some segments.
+/// Visibility is a 79° field of view (and the wall).
 fn episode(id: usize, rng: &mut Lcg) -> EpisodeLog {
-    let mut a = [rng.next() * 8.0, rng.next() * 8.0];
-    let mut yaw = rng.next() * std::f32::consts::TAU;
-    let mut p: Vec<[f32; 4]> = (0..PEOPLE)
-        .map(|_| {
-            let h = rng.next() * std::f32::consts::TAU;
-            [
-                rng.next() * 8.0,
-                rng.next() * 8.0,
-                0.5 * h.cos(),
-                0.5 * h.sin(),
-            ]
-        })
-        .collect();
     let mut steps = Vec::with_capacity(STEPS);
-    for t in 0..STEPS {
-        let lin = rng.next() * 1.2 - 0.2;
-        yaw += (rng.next() - 0.5) * 0.35;
-        a[0] = (a[0] - 0.25 * lin * yaw.sin()).clamp(0.0, 8.0);
-        a[1] = (a[1] - 0.25 * lin * yaw.cos()).clamp(0.0, 8.0);
-        let people = p
-            .iter_mut()
-            .map(|q| {
-                for k in 0..2 {
-                    q[k] += q[k + 2];
-                    if !(0.0..=8.0).contains(&q[k]) {
-                        q[k + 2] = -q[k + 2];
-                        q[k] = q[k].clamp(0.0, 8.0);
+    let mut a0 = [0.0f32, 0.0];
+    for seg in 0..STEPS / 100 {
+        let h = rng.next() * std::f32::consts::TAU;
+        let (f, r) = ([-h.sin(), -h.cos()], [h.cos(), -h.sin()]);
+        let kind = (rng.next() * 5.0) as usize;
+        let follow2 = rng.next() < 0.3;
+        let jit = 0.3 * (rng.next() - 0.5);
+        for k in 0..100 {
+            let t = (seg * 100 + k) as u32;
+            let kf = k as f32;
+            let lin = 0.4 + 0.1 * (rng.next() - 0.5);
+            let a = [a0[0] + 0.1 * kf * f[0], a0[1] + 0.1 * kf * f[1]];
+            let at =
+                |df: f32, dr: f32| [a0[0] + df * f[0] + dr * r[0], a0[1] + df * f[1] + dr * r[1]];
+            // (position in the agent's start frame, hidden behind a wall)
+            let (p0, hidden) = match kind {
+                0 => (at(6.0 - 0.1 * kf, 0.5 + jit), false),
+                1 => (at(4.0 + jit, -1.5 + 0.05 * kf), false),
+                2 => (at(4.0 + jit, -2.0 + 0.04 * kf), -2.0 + 0.04 * kf < -0.9),
+                3 => (at(1.5 + 0.1 * kf, 0.2 + jit), false),
+                _ => (at(0.1 * kf, 10.0), false),
+            };
+            let p1 = at(0.05 * kf, -12.0 + jit);
+            let p2 = if follow2 {
+                at(2.2 + 0.1 * kf, -0.4)
+            } else {
+                at(-8.0, 8.0)
+            };
+            let people = [(p0, hidden), (p1, false), (p2, false)]
+                .iter()
+                .map(|&(q, hid)| {
+                    let (dx, dz) = (q[0] - a[0], q[1] - a[1]);
+                    let e = (dx * dx + dz * dz).sqrt();
+                    let ahead = f[0] * dx + f[1] * dz;
+                    PersonRecord {
+                        position: [q[0], 0.0, q[1]],
+                        yaw_rad: h,
+                        visible: !hid && ahead > e * 0.77,
+                        geodesic_m: if hid { e + 1.0 } else { e },
+                        euclidean_m: e,
+                        collision: false,
                     }
-                }
-                let (dx, dz) = (q[0] - a[0], q[1] - a[1]);
-                let e = (dx * dx + dz * dz).sqrt();
-                let across = (q[0] < 4.0) != (a[0] < 4.0);
-                let ahead = -yaw.sin() * dx - yaw.cos() * dz;
-                PersonRecord {
-                    position: [q[0], 0.0, q[1]],
-                    yaw_rad: (-q[2]).atan2(-q[3]),
-                    visible: !across && ahead > e * 0.77,
-                    geodesic_m: if across { e + 1.5 } else { e },
-                    euclidean_m: e,
-                    collision: false,
-                }
-            })
-            .collect();
-        steps.push(TrajectoryStep {
-            t: t as u32,
-            agent: PoseRecord {
-                position: [a[0], 0.0, a[1]],
-                yaw_rad: yaw,
-            },
-            action: [lin, 0.0],
-            lin_vel_norm: lin,
-            people,
-            human_collision: false,
-            hit_navmesh: false,
-        });
+                })
+                .collect();
+            steps.push(TrajectoryStep {
+                t,
+                agent: PoseRecord {
+                    position: [a[0], 0.0, a[1]],
+                    yaw_rad: h,
+                },
+                action: [lin, 0.0],
+                lin_vel_norm: lin,
+                people,
+                human_collision: false,
+                hit_navmesh: false,
+            });
+        }
+        a0 = [a0[0] + 10.0 * f[0], a0[1] + 10.0 * f[1]];
     }
     EpisodeLog {
-        schema_version: encounters::SCHEMA_VERSION,
-        episode_id: id.to_string(),
-        scene_id: "bench".into(),
-        agent: None,
-        seed: None,
-        goal_position: None,
-        start_goal_geodesic_m: None,
-        success: false,
-        human_collision: false,
         steps,
+        ..EpisodeLog::new(id.to_string(), "bench")
     }
 }
 
@@ -106,15 +104,21 @@ fn bench(c: &mut Criterion) {
     let total: usize = logs.iter().map(|l| l.steps.len()).sum();
     let cfg = EncounterConfig::default();
     let mut scratch = Vec::new();
-    let found: usize = logs
+    let mut acc = EncounterAccumulator::new(&cfg);
+    for l in &logs {
+        acc.add_log(l, &mut scratch);
+    }
+    let report = acc.finish();
+    let per_class: Vec<String> = report
+        .classes
         .iter()
-        .map(|l| {
-            scratch.clear();
-            extract_encounters_into(l, &cfg, &mut scratch);
-            scratch.len()
-        })
-        .sum();
-    eprintln!("log: {EPISODES} episodes, {total} steps, {PEOPLE} people, {found} encounters");
+        .map(|(c, s)| format!("{c} {}", s.count))
+        .collect();
+    eprintln!(
+        "log: {EPISODES} episodes, {total} steps, {PEOPLE} people, {} encounters ({})",
+        report.all.count,
+        per_class.join(", ")
+    );
 
     let mut g = c.benchmark_group("encounters_1M_steps");
     g.throughput(Throughput::Elements(total as u64));

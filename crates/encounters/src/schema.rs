@@ -113,6 +113,22 @@ pub struct EpisodeLog {
 }
 
 impl EpisodeLog {
+    /// An episode with no steps yet, failed, no collision, optional fields unset.
+    pub fn new(episode_id: impl Into<String>, scene_id: impl Into<String>) -> Self {
+        Self {
+            schema_version: SCHEMA_VERSION,
+            episode_id: episode_id.into(),
+            scene_id: scene_id.into(),
+            agent: None,
+            seed: None,
+            goal_position: None,
+            start_goal_geodesic_m: None,
+            success: false,
+            human_collision: false,
+            steps: Vec::new(),
+        }
+    }
+
     /// Number of people (the length of every step's `people`).
     pub fn people_count(&self) -> usize {
         self.steps.first().map_or(0, |s| s.people.len())

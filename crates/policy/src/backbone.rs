@@ -3,13 +3,14 @@
 use candle_core::{Module, Tensor};
 use candle_nn::{Linear, VarBuilder};
 
-use crate::config::{Backbone, PolicyConfig};
+use crate::config::{Backbone, ConvImpl, PolicyConfig};
 use crate::conv::{
     Conv2d, ConvSpec, GroupNormNhwc, avg_pool_nhwc, max_pool_nhwc,
 };
 
-fn spec(cin: usize, cout: usize, kernel: usize, stride: usize, pad: usize) -> ConvSpec {
+fn spec(cfg: &PolicyConfig, cin: usize, cout: usize, kernel: usize, stride: usize, pad: usize) -> ConvSpec {
     ConvSpec {
+        candle: cfg.conv == ConvImpl::Candle,
         cin,
         cout,
         kernel,
@@ -38,7 +39,7 @@ impl SmallCnn {
                 ConvSpec {
                     bias: true,
                     input_grad: i > 0,
-                    ..spec(cin, cout, k, s, 0)
+                    ..spec(cfg, cin, cout, k, s, 0)
                 },
                 vb.pp(format!("cnn.{}", 2 * i)),
             )?;
@@ -71,19 +72,19 @@ struct BasicBlock {
 }
 
 impl BasicBlock {
-    fn new(cin: usize, planes: usize, stride: usize, groups: usize, vb: VarBuilder) -> candle_core::Result<Self> {
+    fn new(cfg: &PolicyConfig, cin: usize, planes: usize, stride: usize, groups: usize, vb: VarBuilder) -> candle_core::Result<Self> {
         let down = if stride != 1 || cin != planes {
             Some((
-                Conv2d::new(spec(cin, planes, 1, stride, 0), vb.pp("downsample.0"))?,
+                Conv2d::new(spec(cfg, cin, planes, 1, stride, 0), vb.pp("downsample.0"))?,
                 GroupNormNhwc::new(groups, planes, vb.pp("downsample.1"))?,
             ))
         } else {
             None
         };
         Ok(Self {
-            conv1: Conv2d::new(spec(cin, planes, 3, stride, 1), vb.pp("conv1"))?,
+            conv1: Conv2d::new(spec(cfg, cin, planes, 3, stride, 1), vb.pp("conv1"))?,
             gn1: GroupNormNhwc::new(groups, planes, vb.pp("bn1"))?,
-            conv2: Conv2d::new(spec(planes, planes, 3, 1, 1), vb.pp("conv2"))?,
+            conv2: Conv2d::new(spec(cfg, planes, planes, 3, 1, 1), vb.pp("conv2"))?,
             gn2: GroupNormNhwc::new(groups, planes, vb.pp("bn2"))?,
             down,
         })
@@ -120,7 +121,7 @@ impl ResNet {
         let stem = Conv2d::new(
             ConvSpec {
                 input_grad: false,
-                ..spec(cfg.in_channels(), base, 7, 2, 3)
+                ..spec(cfg, cfg.in_channels(), base, 7, 2, 3)
             },
             vbb.pp("conv1"),
         )?;
@@ -133,7 +134,7 @@ impl ResNet {
             let planes = base * mult;
             for bi in 0..2 {
                 let stride = if li > 0 && bi == 0 { 2 } else { 1 };
-                let b = BasicBlock::new(cin, planes, stride, groups, vbb.pp(format!("layer{}.{bi}", li + 1)))?;
+                let b = BasicBlock::new(cfg, cin, planes, stride, groups, vbb.pp(format!("layer{}.{bi}", li + 1)))?;
                 if stride == 2 {
                     (h, w) = b.conv1.out_hw(h, w);
                 }
@@ -143,7 +144,7 @@ impl ResNet {
         }
         // Compression to ~2048 features, as habitat's `ResNetEncoder`.
         let comp_ch = ((2048.0 / (h * w) as f64).round() as usize).max(1);
-        let compress = Conv2d::new(spec(cin, comp_ch, 3, 1, 1), vb.pp("compression.0"))?;
+        let compress = Conv2d::new(spec(cfg, cin, comp_ch, 3, 1, 1), vb.pp("compression.0"))?;
         let compress_gn = GroupNormNhwc::new(1, comp_ch, vb.pp("compression.1"))?;
         let fc = candle_nn::linear(comp_ch * h * w, cfg.visual_features, vb.pp("fc"))?;
         Ok(Self {

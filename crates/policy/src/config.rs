@@ -24,6 +24,17 @@ pub enum Backbone {
     },
 }
 
+/// How convolutions run on the CPU (numerically the same network either way).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConvImpl {
+    /// im2col + one GEMM per chunk, with its own backward (default; see `docs/bench/policy.md`).
+    #[default]
+    Im2col,
+    /// Candle's own `conv2d` (its CPU backward is 3–10× slower; kept as the bench baseline).
+    Candle,
+}
+
 /// One auxiliary task; each owns one belief (GRU) of the state encoder, in the order listed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -121,6 +132,9 @@ pub struct PolicyConfig {
     /// Auxiliary tasks, one belief each (one belief when empty).
     pub aux: Vec<AuxTask>,
     pub aux_params: AuxParams,
+    /// CPU convolution implementation (does not change the weights or the outputs).
+    #[serde(default)]
+    pub conv: ConvImpl,
 }
 
 /// Action dimension: `(lin_vel, ang_vel)`.
@@ -166,6 +180,7 @@ impl Default for PolicyConfig {
                 AuxTask::Compass,
             ],
             aux_params: AuxParams::default(),
+            conv: ConvImpl::default(),
         }
     }
 }

@@ -283,6 +283,7 @@ pub(crate) struct Conv2d {
     stride: usize,
     pad: usize,
     input_grad: bool,
+    candle: bool,
 }
 
 /// Options of [`Conv2d::new`].
@@ -296,6 +297,8 @@ pub(crate) struct ConvSpec {
     pub bias: bool,
     /// False for the first layer (input is data, never needs a gradient).
     pub input_grad: bool,
+    /// Candle's own conv2d instead of im2col.
+    pub candle: bool,
 }
 
 impl Conv2d {
@@ -330,6 +333,7 @@ impl Conv2d {
             stride: s.stride,
             pad: s.pad,
             input_grad: s.input_grad,
+            candle: s.candle,
         })
     }
 
@@ -344,7 +348,7 @@ impl Conv2d {
 impl Module for Conv2d {
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let (_, h, w, c) = x.dims4()?;
-        let y = if x.device().is_cpu() && x.dtype() == DType::F32 {
+        let y = if !self.candle && x.device().is_cpu() && x.dtype() == DType::F32 {
             let geom = ConvGeom {
                 h,
                 w,
@@ -456,7 +460,7 @@ mod tests {
             let vm = VarMap::new();
             let vb = VarBuilder::from_varmap(&vm, DType::F32, &dev);
             let conv = Conv2d::new(
-                ConvSpec { cin, cout, kernel: k, stride: s, pad: p, bias: true, input_grad: true },
+                ConvSpec { cin, cout, kernel: k, stride: s, pad: p, bias: true, input_grad: true, candle: false },
                 vb.pp("c"),
             )?;
             let xn = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (2, cin, 7, 7), &dev)?)?;

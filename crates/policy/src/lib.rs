@@ -29,7 +29,7 @@ mod net;
 
 pub use aux::{AuxTargets, future_validity};
 pub use checkpoint::{load_checkpoint, save_safetensors, summary};
-pub use config::{ACTION_DIM, AuxParams, AuxTask, Backbone, GOAL_DIM, PolicyConfig};
+pub use config::{ACTION_DIM, AuxParams, AuxTask, Backbone, ConvImpl, GOAL_DIM, PolicyConfig};
 pub use net::{ActOutput, EvalOutput, Policy, PolicyInput, state_attention};
 
 /// Errors of the policy crate.

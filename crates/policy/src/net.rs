@@ -66,7 +66,7 @@ pub struct EvalOutput {
 pub fn state_attention(beliefs: &Tensor, key: &Tensor) -> Result<Tensor> {
     let h = beliefs.dim(2)?;
     let scores = (beliefs.broadcast_mul(&key.unsqueeze(1)?)?.sum(2)? / (h as f64).sqrt())?;
-    let w = candle_nn::ops::softmax_last_dim(&scores)?;
+    let w = candle_nn::ops::softmax(&scores, D::Minus1)?; // softmax_last_dim has no backward
     Ok(beliefs.broadcast_mul(&w.unsqueeze(2)?)?.sum(1)?)
 }
 

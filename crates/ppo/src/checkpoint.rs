@@ -107,7 +107,10 @@ pub fn flat_params(vars: &[(String, Var)]) -> Result<Vec<f32>> {
     Ok(out)
 }
 
-fn to_bytes(t: &Tensor) -> Result<(Dtype, Vec<usize>, Vec<u8>)> {
+/// A tensor as safetensors wants it: dtype, shape, little-endian bytes.
+type Raw = (Dtype, Vec<usize>, Vec<u8>);
+
+fn to_bytes(t: &Tensor) -> Result<Raw> {
     let shape = t.dims().to_vec();
     let flat = t.flatten_all()?;
     Ok(match t.dtype() {
@@ -179,7 +182,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// Saves `tensors`, the optimizer state (when given) and `meta` (any serde value) to `path`
 /// atomically. Names starting with `optimizer.` are reserved.
 pub fn save_checkpoint<M: Serialize>(path: &Path, tensors: &[(String, Tensor)], opt: Option<&Adam>, meta: &M) -> Result<()> {
-    let mut entries: Vec<(String, (Dtype, Vec<usize>, Vec<u8>))> = Vec::with_capacity(tensors.len());
+    let mut entries: Vec<(String, Raw)> = Vec::with_capacity(tensors.len());
     let mut seen = std::collections::BTreeSet::new();
     for (name, t) in tensors {
         if name.starts_with("optimizer.") {

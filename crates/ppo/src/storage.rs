@@ -515,7 +515,7 @@ pub fn discounted_returns(
     out: &mut [f32],
 ) -> Result<()> {
     let n = num_envs;
-    if n == 0 || rewards.len() % n != 0 {
+    if n == 0 || !rewards.len().is_multiple_of(n) {
         return Err(Error::shape("rewards", format!("a multiple of {n} values"), rewards.len()));
     }
     let rows = rewards.len() / n;

@@ -716,7 +716,9 @@ impl NavMesh {
     /// Moves from `from` towards `to`, sliding along the navmesh boundary like habitat's
     /// `allow_sliding` (Detour's `moveAlongSurface`): the result is the point nearest to `to`
     /// among the polygons reachable from `from` within the circle spanned by the move.
-    /// Allocation-free.
+    /// `hit_navmesh` is habitat's test (moved less than asked − 1e-5 m, xz distances). As in
+    /// habitat, near a concave corner the projection can end slightly farther from `from` than
+    /// asked (never more than twice). `from` off the navmesh is snapped first. Allocation-free.
     pub fn try_step(&self, from: Vec3, to: Vec3) -> StepResult {
         let (start, start_poly) = match self.locate(from) {
             Some(pi) => (

@@ -35,8 +35,9 @@ pub struct CheckedEpisode {
 }
 
 /// Rejects an episode whose start is off the navmesh (beyond
-/// `cfg.start_snap_tolerance_m`), whose goal is unreachable from the start, or whose numbers
-/// are not finite. Errors name the episode.
+/// `cfg.start_snap_tolerance_m`), whose goal is unreachable from the start (another island,
+/// or farther than `cfg.success_distance_m` from the navmesh), or whose numbers are not
+/// finite. Errors name the episode.
 pub fn validate_episode(
     navmesh: &NavMesh,
     spec: &EpisodeSpec,
@@ -79,10 +80,14 @@ pub fn validate_episode(
         start: spec.start.position,
         goal: spec.goal,
     };
+    // A goal farther from the navmesh than the success radius can never be reached.
     let goal = if navmesh.is_navigable(spec.goal) {
         spec.goal
     } else {
-        navmesh.snap(spec.goal).ok_or_else(unreachable)?
+        navmesh
+            .snap(spec.goal)
+            .filter(|g| g.distance(spec.goal) <= cfg.success_distance_m)
+            .ok_or_else(unreachable)?
     };
     let geodesic_m = navmesh.geodesic_distance(start, goal);
     if !geodesic_m.is_finite() {

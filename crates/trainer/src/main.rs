@@ -1,3 +1,7 @@
+//! `trainer`: train a SocialNav policy (see the library half for the run loop).
+
+use clap::Parser;
+
 fn main() -> anyhow::Result<()> {
-    Ok(())
+    trainer::run_cli(trainer::Cli::parse())
 }

@@ -297,3 +297,25 @@ fn geometry_helpers() {
         "parallel"
     );
 }
+
+#[test]
+fn unvalidated_logs_do_not_panic() {
+    // People appearing and disappearing between steps, an empty log, NaN distances.
+    let mut log = build(&head_on());
+    for (t, s) in log.steps.iter_mut().enumerate() {
+        if t % 7 == 3 {
+            s.people.clear();
+        }
+        if t % 11 == 5 {
+            let extra = s.people.first().copied();
+            s.people.extend(extra);
+        }
+        if let (30, Some(p)) = (t, s.people.first_mut()) {
+            p.geodesic_m = f32::NAN;
+        }
+    }
+    assert!(log.validate().is_err());
+    let _ = extract_encounters(&log, &EncounterConfig::default());
+    log.steps.clear();
+    assert!(extract_encounters(&log, &EncounterConfig::default()).is_empty());
+}

@@ -112,16 +112,8 @@ pub fn build(s: &Scenario) -> EpisodeLog {
         })
         .collect();
     EpisodeLog {
-        schema_version: encounters::SCHEMA_VERSION,
-        episode_id: "test".into(),
-        scene_id: "hand_built".into(),
-        agent: None,
-        seed: None,
-        goal_position: None,
-        start_goal_geodesic_m: None,
-        success: false,
-        human_collision: false,
         steps,
+        ..EpisodeLog::new("test", "hand_built")
     }
 }
 

@@ -195,9 +195,19 @@ fn shipped_dataset_loads_and_its_scenes_resolve() {
     for split in ["train", "val", "test"] {
         let eps = load_split(&root, split).unwrap();
         assert!(!eps.is_empty(), "{split}");
+        // still valid on the navmesh the current `scene` builds from the shipped GLBs
+        // (regenerate with the command in data/README.md when this fails after a navmesh change)
+        let cfg = DatasetConfig::default();
+        let mut loaded: BTreeMap<String, scene::Scene> = BTreeMap::new();
         for e in &eps {
-            assert!(resolve_scene_path(&root, &e.scene_id).is_file(), "{}", e.scene_id);
-            assert_eq!(e.info.people.len(), 3);
+            let path = resolve_scene_path(&root, &e.scene_id);
+            assert!(path.is_file(), "{}", e.scene_id);
+            let sc = loaded
+                .entry(e.scene_id.clone())
+                .or_insert_with(|| scene::Scene::load(&path, &cfg.scene).unwrap());
+            if let Err(v) = episodes::check_episode(&sc.navmesh, e, &cfg.generator) {
+                panic!("{}: {v}", e.scene_id);
+            }
         }
         total += eps.len();
     }

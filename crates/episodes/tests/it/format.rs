@@ -177,12 +177,14 @@ fn written_file_carries_every_field_habitat_pointnav_v1_needs() {
     assert_eq!(gkeys, BTreeSet::from(["position", "radius"]));
     // shortest round-trip formatting of the f32: habitat reads exactly 0.2
     assert_eq!(goal["radius"].as_f64(), Some(0.2));
-    // habitat's key order of its generator's episodes
-    let order: Vec<&str> = ep.as_object().unwrap().keys().map(String::as_str).collect();
-    assert_eq!(
-        order,
-        ["episode_id", "scene_id", "start_position", "start_rotation", "info", "goals", "start_room", "shortest_paths"]
-    );
+    // habitat's key order of its generator's episodes, in the raw text
+    let order = [
+        "episode_id", "scene_id", "start_position", "start_rotation", "info", "goals",
+        "start_room", "shortest_paths",
+    ];
+    let pos: Vec<usize> =
+        order.iter().map(|k| json.find(&format!("\"{k}\":")).expect(k)).collect();
+    assert!(pos.windows(2).all(|w| w[0] < w[1]), "key order {pos:?} in {json}");
 }
 
 #[test]

@@ -60,6 +60,10 @@ fn synthetic(cfg: &PolicyConfig, t: usize, n: usize, seed: u64) -> Synthetic {
     }
 }
 
+/// Environments of the synthetic batch (CPC|A negatives hit the same environment with
+/// probability 1 / N, which bounds how low its loss can go).
+const N: usize = 32;
+
 /// Each auxiliary loss alone, minimised with AdamW, falls by ≥ 80% within 300 steps.
 #[test]
 fn each_aux_loss_alone_falls_by_80_percent() -> TestResult {
@@ -68,10 +72,10 @@ fn each_aux_loss_alone_falls_by_80_percent() -> TestResult {
         cfg.aux = vec![task];
         cfg.aux_params.subsample = 1.0;
         let (vm, p) = build(&cfg);
-        let data = synthetic(&cfg, 6, 16, 11);
-        let mut opt = AdamW::new(vm.all_vars(), ParamsAdamW { lr: 3e-3, weight_decay: 0.0, ..Default::default() })?;
+        let data = synthetic(&cfg, 6, N, 11);
+        let mut opt = AdamW::new(vm.all_vars(), ParamsAdamW { lr: 5e-3, weight_decay: 0.0, ..Default::default() })?;
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let h0 = p.initial_hidden(16)?;
+        let h0 = p.initial_hidden(N)?;
         let mut first = None;
         let mut best = f32::INFINITY;
         for step in 0..300 {

@@ -89,19 +89,19 @@ fn backends_agree_on_simple_room() {
         },
     )
     .unwrap();
-    let (lo, hi) = mesh.bounds().unwrap();
-    let c = (lo + hi) * 0.5;
-    let floor = crate::golden::floor_y(&mesh);
+    let floor = crate::golden::FLOOR_Y;
+    // a ring of cameras 3 m around the origin, each turned 30° off looking at it
     let cams: Vec<Pose> = (0..8)
         .map(|i| {
             let a = i as f32 * 0.785;
-            Pose::new(Vec3::new(c.x + 0.5 * a.cos(), floor, c.z + 0.5 * a.sin()), a)
+            let p = Vec3::new(3.0 * a.cos(), floor, 3.0 * a.sin());
+            Pose::new(p, scene::yaw_from_direction(-p) + 0.5)
         })
         .collect();
     let people: Vec<Pose> = (0..3)
         .map(|i| {
             let a = i as f32 * 2.1;
-            Pose::new(Vec3::new(c.x + 1.5 * a.cos(), floor, c.z + 1.5 * a.sin()), a)
+            Pose::new(Vec3::new(1.7 * a.cos(), floor, 1.7 * a.sin()), a)
         })
         .collect();
     check_agreement("simple_room", &mesh, &cams, &people, CameraConfig::default());

@@ -12,11 +12,8 @@ const GOLDEN: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/it/golden/simpl
 /// Mean absolute error per channel (of 255) a render may differ from the golden image by.
 const TOLERANCE: f64 = 3.0;
 
-/// Height of the floor: the lowest large horizontal surface (the lowest vertex is good enough
-/// for this stage, whose floor is its bottom).
-pub fn floor_y(mesh: &SceneMesh) -> f32 {
-    mesh.bounds().unwrap().0.y
-}
+/// Top of `simple_room.glb`'s floor slab (shared/data/README.md), metres, +Y up.
+pub const FLOOR_Y: f32 = 0.15;
 
 fn room() -> SceneMesh {
     scene::load_mesh(
@@ -30,11 +27,9 @@ fn room() -> SceneMesh {
 
 fn shot(s: &mut dyn Sensor, mesh: &SceneMesh) -> image::RgbImage {
     let h = s.add_scene(mesh).unwrap();
-    let (lo, hi) = mesh.bounds().unwrap();
-    let c = (lo + hi) * 0.5;
-    let y = floor_y(mesh);
-    let agent = Pose::new(Vec3::new(c.x + 0.8, y, c.z + 0.6), 0.6);
-    let person = Pose::new(agent.position + agent.forward() * 2.0 + Vec3::X * 0.3, 2.5);
+    // looking at the table (a person half behind it) and the box
+    let agent = Pose::new(Vec3::new(-1.0, FLOOR_Y, -1.0), 225f32.to_radians());
+    let person = Pose::new(Vec3::new(0.6, FLOOR_Y, 0.9), 90f32.to_radians());
     let f = render_one(s, h, agent, &[person]);
     assert!(f.mask.iter().any(|&m| m == 1), "the person is in view");
     viz::frame_panel(&f, s.camera().max_depth_m)

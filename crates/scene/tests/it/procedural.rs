@@ -22,7 +22,14 @@ fn room_reachable(nav: &NavMesh, room: &scene::Room, island: usize) -> bool {
 
 #[test]
 fn hundred_seeds_connected_sized_and_deterministic() {
-    let cfg = SceneConfig::default();
+    // keep every floor island (sofa and bed tops, pockets) so that the share is measured
+    let cfg = SceneConfig {
+        navmesh: NavMeshConfig {
+            keep_all_floor_islands: true,
+            ..NavMeshConfig::default()
+        },
+        ..SceneConfig::default()
+    };
     let house_cfg = HouseConfig::default();
     let mut hashes = std::collections::HashSet::new();
     let mut worst_share = 1.0f32;

@@ -206,7 +206,7 @@ fn closest_approach_solves_the_quadratic() {
 fn people_move_with_the_episode_and_feed_the_proximity_targets() {
     let mut env = Env::new(TaskConfig::paper(), corridor(), crossing_episode()).unwrap();
     let r0 = env.observation().proximity.risk;
-    for _ in 0..8 {
+    for _ in 0..12 {
         env.step([0.0, 0.0]).unwrap();
     }
     let o = env.observation();

@@ -16,6 +16,11 @@ use task::{EpisodeSpec, PersonSpec};
 /// A flat floor made of axis-aligned rectangles `(x0, z0, x1, z1)` at y = 0 (Recast erodes
 /// the walkable area by the agent radius, 0.18 m).
 pub fn floor_scene(rects: &[(f32, f32, f32, f32)]) -> Arc<Scene> {
+    floor_scene_with(rects, &SceneConfig::default())
+}
+
+/// [`floor_scene`] with a scene config (e.g. keeping every floor island).
+pub fn floor_scene_with(rects: &[(f32, f32, f32, f32)], cfg: &SceneConfig) -> Arc<Scene> {
     let mut mesh = SceneMesh::default();
     for &(x0, z0, x1, z1) in rects {
         let b = mesh.positions.len() as u32;
@@ -30,7 +35,7 @@ pub fn floor_scene(rects: &[(f32, f32, f32, f32)]) -> Arc<Scene> {
         mesh.tri_material.extend([0, 0]);
     }
     mesh.materials.push(Material::default());
-    Arc::new(Scene::from_mesh(mesh, &SceneConfig::default()).expect("floor scene"))
+    Arc::new(Scene::from_mesh(mesh, cfg).expect("floor scene"))
 }
 
 /// A 12 m × 2 m corridor along +x (walkable z ∈ [0.18, 1.82] after erosion).

@@ -3,7 +3,9 @@
 use glam::Vec3;
 use task::{EpisodeList, Env, PersonSpec, TaskConfig, TaskError};
 
-use crate::{FACING_PLUS_X, corridor, episode, floor_scene};
+use scene::SceneConfig;
+
+use crate::{FACING_PLUS_X, corridor, episode, floor_scene, floor_scene_with};
 
 #[test]
 fn a_start_off_the_navmesh_is_rejected_naming_the_episode() {
@@ -24,13 +26,21 @@ fn a_start_a_hair_off_the_navmesh_is_snapped() {
 
 #[test]
 fn an_unreachable_goal_is_rejected_naming_the_episode() {
-    // Two rooms 2 m apart: two islands.
-    let scene = floor_scene(&[(0.0, 0.0, 4.0, 4.0), (6.0, 0.0, 10.0, 4.0)]);
+    // Two rooms 2 m apart, both kept: two islands.
+    let mut cfg = SceneConfig::default();
+    cfg.navmesh.keep_all_floor_islands = true;
+    let scene = floor_scene_with(&[(0.0, 0.0, 4.0, 4.0), (6.0, 0.0, 10.0, 4.0)], &cfg);
     assert!(scene.navmesh.island_count() >= 2);
     let ep = episode("ep-far", Vec3::new(2.0, 0.0, 2.0), 0.0, Vec3::new(8.0, 0.0, 2.0), vec![]);
     let err = Env::new(TaskConfig::paper(), scene, ep).unwrap_err();
     assert!(matches!(err, TaskError::GoalUnreachable { .. }), "{err}");
     assert!(err.to_string().contains("ep-far") && err.to_string().contains("unreachable"));
+    // With only the floor island kept, the goal lies off the navmesh: unreachable as well
+    // (snapping it 1.8 m onto the floor would make "success" 1.8 m from the goal).
+    let scene = floor_scene(&[(0.0, 0.0, 4.0, 4.0), (6.0, 0.0, 10.0, 4.0)]);
+    let ep = episode("ep-off-goal", Vec3::new(2.0, 0.0, 2.0), 0.0, Vec3::new(8.0, 0.0, 2.0), vec![]);
+    let err = Env::new(TaskConfig::paper(), scene, ep).unwrap_err();
+    assert!(matches!(err, TaskError::GoalUnreachable { .. }), "{err}");
 }
 
 #[test]

@@ -1,0 +1,144 @@
+//! The command line of `trainer` (parsed by `main`, run here).
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::Context;
+use clap::Parser;
+
+use crate::config::{ConfigSources, Preset, TrainConfig, resolve_config};
+use crate::run::{TrainOptions, train};
+
+/// Train a SocialNav policy with PPO (+ the Proximity-Aware auxiliary tasks).
+///
+/// With no arguments: the `quickstart` preset (CPU-sized) on the shipped dataset.
+#[derive(Debug, Clone, Parser)]
+#[command(name = "trainer", version)]
+pub struct Cli {
+    /// TOML config file laid over the preset (any subset of the keys of a run's config.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Override one key by its dotted path, e.g. `--set ppo.lr=1e-4 --set num_envs=4`
+    /// (repeatable; applied after --config, in order).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Table-1 model row: baseline, baseline_rgb, aux, risk, compass, aux_risk, aux_compass,
+    /// proximity, proximity_aux.
+    #[arg(long, value_name = "NAME")]
+    pub model: Option<String>,
+    /// Starting point: quickstart (CPU, default) or paper (the paper's sizes, for a GPU).
+    #[arg(long, value_name = "NAME")]
+    pub preset: Option<Preset>,
+    /// Render backend: auto, wgpu or raycast.
+    #[arg(long, value_name = "NAME")]
+    pub backend: Option<render::Backend>,
+    /// Continue a run from its latest checkpoint: RUN_DIR (its config.toml is used), or the
+    /// run the other flags name.
+    #[arg(long, value_name = "RUN_DIR", num_args = 0..=1, default_missing_value = "")]
+    pub resume: Option<PathBuf>,
+    /// Run folder name under runs_dir (default `{model}-{preset}-seed{seed}`).
+    #[arg(long, value_name = "NAME")]
+    pub run_name: Option<String>,
+    /// Total environment steps (also extends a resumed run).
+    #[arg(long, value_name = "N")]
+    pub total_steps: Option<u64>,
+    /// Stop after N updates in this invocation (a checkpoint is written).
+    #[arg(long, value_name = "N")]
+    pub updates: Option<u64>,
+    /// DD-PPO check: after every update, verify that all ranks hold bit-identical parameters
+    /// (fails otherwise). With --updates 3 under `mpirun -np 2` this is the CI sync test.
+    #[arg(long)]
+    pub check_ddppo_sync: bool,
+    /// Print the resolved config and exit.
+    #[arg(long)]
+    pub print_config: bool,
+    /// Redraw the learning curve (RUN_DIR/curve.png) from RUN_DIR/metrics.jsonl and exit.
+    #[arg(long, value_name = "RUN_DIR")]
+    pub plot: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
+}
+
+fn config_of(cli: &Cli) -> anyhow::Result<(TrainConfig, PathBuf, bool)> {
+    let mut sets = cli.sets.clone();
+    if let Some(b) = cli.backend {
+        sets.push(format!("backend={}", toml::Value::try_from(b)?));
+    }
+    if let Some(n) = &cli.run_name {
+        sets.push(format!("run_name={}", toml::Value::String(n.clone())));
+    }
+    match &cli.resume {
+        Some(dir) if !dir.as_os_str().is_empty() => {
+            let file = dir.join("config.toml");
+            if !file.is_file() {
+                anyhow::bail!("resume: {} has no config.toml (not a run folder)", dir.display());
+            }
+            let mut cfg = resolve_config(&ConfigSources {
+                preset: None,
+                file: Some(file),
+                model: None,
+                sets,
+            })?;
+            if let Some(t) = cli.total_steps {
+                cfg.total_steps = t;
+            }
+            Ok((cfg, dir.clone(), true))
+        }
+        resume => {
+            let mut cfg = resolve_config(&ConfigSources {
+                preset: cli.preset,
+                file: cli.config.clone(),
+                model: cli.model.clone(),
+                sets,
+            })?;
+            if let Some(t) = cli.total_steps {
+                cfg.total_steps = t;
+            }
+            let dir = cfg.runs_dir.join(cfg.resolved_run_name());
+            Ok((cfg, dir, resume.is_some()))
+        }
+    }
+}
+
+/// Runs the command line: resolve the config, install the Ctrl-C handler, train.
+pub fn run_cli(cli: Cli) -> anyhow::Result<()> {
+    if let Some(dir) = &cli.plot {
+        let png = dir.join("curve.png");
+        crate::metrics::plot_curve(&dir.join("metrics.jsonl"), &png, None)?;
+        println!("{}", png.display());
+        return Ok(());
+    }
+    let (cfg, run_dir, resume) = config_of(&cli)?;
+    if cli.print_config {
+        print!("{}", cfg.to_toml()?);
+        return Ok(());
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || {
+            if stop.swap(true, Ordering::SeqCst) {
+                eprintln!("second Ctrl-C: exiting without a checkpoint");
+                std::process::exit(130);
+            }
+            eprintln!("Ctrl-C: finishing the current update, then saving a checkpoint (Ctrl-C again to abort)");
+        })
+        .context("cannot install the Ctrl-C handler")?;
+    }
+    let opts = TrainOptions {
+        run_dir,
+        resume,
+        max_updates: cli.updates,
+        progress: !cli.no_progress,
+        stop,
+        check_sync: cli.check_ddppo_sync,
+        quiet: false,
+    };
+    let summary = train(&cfg, &opts)?;
+    if cli.check_ddppo_sync && summary.world_size < 2 {
+        anyhow::bail!("--check-ddppo-sync ran on a single process (world size 1): launch it with mpirun -np 2 and the distributed feature");
+    }
+    Ok(())
+}

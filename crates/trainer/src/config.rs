@@ -1,0 +1,450 @@
+//! The training configuration ([`TrainConfig`]), its presets, and how a TOML file and
+//! `--set key=value` overrides are laid over a preset.
+//!
+//! Resolution order: preset (`quickstart` or `paper`) for the chosen model → the TOML file →
+//! `--set` overrides (in order). Every key of the file and of every override must already exist
+//! in the preset's tree, so a typo is an error naming the key, never a silently ignored value.
+
+use std::path::{Path, PathBuf};
+
+use policy::PolicyConfig;
+use ppo::PpoConfig;
+use serde::{Deserialize, Serialize};
+use task::TaskConfig;
+use task::sensor::CameraConfig;
+
+use crate::{Error, Result};
+
+/// A named starting point for a configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Preset {
+    /// CPU-sized: small CNN on 64×64 RGB-D, 8 environments, short rollouts; learns within
+    /// minutes on 2 cores.
+    #[default]
+    Quickstart,
+    /// The paper's sizes: ResNet-18 on 224×224 RGB-D, rollouts of 128 steps (meant for a GPU).
+    Paper,
+}
+
+impl std::str::FromStr for Preset {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "quickstart" => Ok(Self::Quickstart),
+            "paper" => Ok(Self::Paper),
+            other => Err(format!("unknown preset `{other}` (expected quickstart or paper)")),
+        }
+    }
+}
+
+/// Where the training (and evaluation) episodes come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatasetConfig {
+    /// Dataset root holding `{split}/{split}.json.gz` (habitat PointNav-v1 layout). A relative
+    /// path is taken relative to the workspace root (found from the executable or the current
+    /// folder), so `cargo run -p trainer` works from anywhere in the repository.
+    pub root: PathBuf,
+    /// Training split.
+    pub split: String,
+    /// Folder the episodes' `scene_id`s are resolved against; empty = the dataset root (the
+    /// procedural datasets `gen-hm3ds` writes keep their houses there).
+    pub scenes_dir: PathBuf,
+    /// Use at most this many scenes of the split (0 = all), the first in name order.
+    pub max_scenes: usize,
+    /// Keep only episodes whose geodesic start–goal distance is at most this (0 = all): a
+    /// simple curriculum for short CPU runs.
+    pub max_geodesic_m: f32,
+}
+
+/// The evaluation run before and after training (the "before / after" numbers).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalConfig {
+    /// Episodes per evaluation (0 = none).
+    pub episodes: usize,
+    /// Split to evaluate on (from the dataset root); the first `episodes` episodes of it,
+    /// after the same `max_geodesic_m` filter as training.
+    pub split: String,
+    /// Evaluate the untrained policy before the first update.
+    pub at_start: bool,
+    /// Evaluate the final policy after the last update.
+    pub at_end: bool,
+    /// Act with the Gaussian mean (the paper's evaluation) instead of sampling.
+    pub deterministic: bool,
+}
+
+/// Everything a training run needs; written to `runs/NAME/config.toml` resolved.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Preset the configuration started from (informative).
+    pub preset: Preset,
+    /// Run folder name under `runs_dir`; empty = `{model}-{preset}-seed{seed}`.
+    pub run_name: String,
+    /// Folder holding the runs (relative paths: to the current folder).
+    pub runs_dir: PathBuf,
+    /// Seed of everything: weights, episodes, action noise, minibatch order.
+    pub seed: u64,
+    /// Environments per process (per rank in DD-PPO).
+    pub num_envs: usize,
+    /// Stop after this many environment steps (summed over ranks).
+    pub total_steps: u64,
+    /// Write a checkpoint every this many updates (0 = only at the end and on Ctrl-C).
+    pub checkpoint_interval: u64,
+    /// Keep this many most recent checkpoints (0 = all).
+    pub keep_checkpoints: usize,
+    /// Print a metrics line every this many updates (besides the progress bar).
+    pub log_interval: u64,
+    /// Recent finished episodes the logged success / SPL / collision rates are over.
+    pub metrics_window: usize,
+    /// Rayon threads for environments and candle (0 = rayon's default, one per core).
+    pub threads: usize,
+    /// Render backend: `auto`, `wgpu` or `raycast`.
+    pub backend: render::Backend,
+    /// Table-1 model row the policy was built from (`baseline`, …, `proximity_aux`).
+    pub model: String,
+    pub policy: PolicyConfig,
+    pub camera: CameraConfig,
+    pub task: TaskConfig,
+    pub ppo: PpoConfig,
+    pub dataset: DatasetConfig,
+    pub eval: EvalConfig,
+}
+
+/// The preset configuration of `model`.
+pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
+    let named = PolicyConfig::named(model).map_err(|e| Error::Config(e.to_string()))?;
+    let dataset = DatasetConfig {
+        root: PathBuf::from("data/hm3ds"),
+        split: "train".into(),
+        scenes_dir: PathBuf::new(),
+        max_scenes: 0,
+        max_geodesic_m: 0.0,
+    };
+    Ok(match preset {
+        Preset::Quickstart => {
+            let mut policy = named.cpu();
+            // narrow layers: the quickstart is sized for 2 CPU cores (docs/bench/trainer.md)
+            policy.hidden = 128;
+            policy.visual_features = 128;
+            let ppo = PpoConfig {
+                num_steps: 64,
+                lr: 5e-4,
+                ..PpoConfig::default()
+            };
+            let task = TaskConfig {
+                max_steps: 200,
+                ..TaskConfig::paper()
+            };
+            TrainConfig {
+                preset,
+                run_name: String::new(),
+                runs_dir: PathBuf::from("runs"),
+                seed: 0,
+                num_envs: 8,
+                total_steps: 300_000,
+                checkpoint_interval: 20,
+                keep_checkpoints: 3,
+                log_interval: 10,
+                metrics_window: 100,
+                threads: 0,
+                backend: render::Backend::Auto,
+                model: model.to_string(),
+                camera: CameraConfig {
+                    width: policy.image_size.1 as u32,
+                    height: policy.image_size.0 as u32,
+                    ..CameraConfig::default()
+                },
+                policy,
+                task,
+                ppo,
+                dataset: DatasetConfig {
+                    max_geodesic_m: 6.0,
+                    ..dataset
+                },
+                eval: EvalConfig {
+                    episodes: 50,
+                    split: "val".into(),
+                    at_start: true,
+                    at_end: true,
+                    deterministic: true,
+                },
+            }
+        }
+        Preset::Paper => TrainConfig {
+            preset,
+            run_name: String::new(),
+            runs_dir: PathBuf::from("runs"),
+            seed: 0,
+            num_envs: 8,
+            total_steps: 100_000_000,
+            checkpoint_interval: 100,
+            keep_checkpoints: 5,
+            log_interval: 10,
+            metrics_window: 200,
+            threads: 0,
+            backend: render::Backend::Auto,
+            model: model.to_string(),
+            camera: CameraConfig {
+                width: named.image_size.1 as u32,
+                height: named.image_size.0 as u32,
+                ..CameraConfig::default()
+            },
+            policy: named,
+            task: TaskConfig::paper(),
+            ppo: PpoConfig::default(),
+            dataset,
+            eval: EvalConfig {
+                episodes: 100,
+                split: "val".into(),
+                at_start: false,
+                at_end: true,
+                deterministic: true,
+            },
+        },
+    })
+}
+
+impl TrainConfig {
+    /// Checks what the run cannot start with (each message names the key).
+    pub fn validate(&self) -> Result<()> {
+        let bad = |key: &str, why: String| Err(Error::Config(format!("{key}: {why}")));
+        if self.num_envs == 0 {
+            return bad("num_envs", "must be at least 1".into());
+        }
+        if self.total_steps == 0 {
+            return bad("total_steps", "must be at least 1".into());
+        }
+        if self.ppo.num_mini_batch > self.num_envs {
+            return bad(
+                "ppo.num_mini_batch",
+                format!("{} exceeds num_envs {} (minibatches split the environments)", self.ppo.num_mini_batch, self.num_envs),
+            );
+        }
+        if self.metrics_window == 0 {
+            return bad("metrics_window", "must be at least 1".into());
+        }
+        if self.log_interval == 0 {
+            return bad("log_interval", "must be at least 1".into());
+        }
+        let (h, w) = self.policy.image_size;
+        if (self.camera.height as usize, self.camera.width as usize) != (h, w) {
+            return bad(
+                "camera",
+                format!(
+                    "{}x{} (width x height) differs from policy.image_size {h}x{w} (height, width)",
+                    self.camera.width, self.camera.height
+                ),
+            );
+        }
+        if self.policy.aux_params.compass_sectors != self.task.proximity.compass_sectors {
+            return bad(
+                "policy.aux_params.compass_sectors",
+                format!("{} differs from task.proximity.compass_sectors {}", self.policy.aux_params.compass_sectors, self.task.proximity.compass_sectors),
+            );
+        }
+        self.policy.validate().map_err(|e| Error::Config(format!("policy: {e}")))?;
+        self.ppo.validate().map_err(|e| Error::Config(e.to_string()))?;
+        self.task.validate().map_err(|e| Error::Config(format!("task: {e}")))?;
+        Ok(())
+    }
+
+    /// The run folder name: `run_name`, or `{model}-{preset}-seed{seed}`.
+    pub fn resolved_run_name(&self) -> String {
+        if self.run_name.is_empty() {
+            let p = match self.preset {
+                Preset::Quickstart => "quickstart",
+                Preset::Paper => "paper",
+            };
+            format!("{}-{p}-seed{}", self.model, self.seed)
+        } else {
+            self.run_name.clone()
+        }
+    }
+
+    /// The configuration as TOML text (what `config.toml` holds).
+    pub fn to_toml(&self) -> Result<String> {
+        toml::to_string_pretty(self).map_err(|e| Error::Config(format!("cannot write the config as toml: {e}")))
+    }
+}
+
+/// Parses `key=value`; the value is TOML (`3`, `1e-4`, `true`, `[64, 64]`, `"x"`) or, when it
+/// does not parse as TOML, a bare string.
+pub fn parse_override(s: &str) -> Result<(String, toml::Value)> {
+    let (key, value) = s
+        .split_once('=')
+        .ok_or_else(|| Error::Config(format!("override `{s}` is not key=value")))?;
+    let key = key.trim();
+    if key.is_empty() {
+        return Err(Error::Config(format!("override `{s}` has an empty key")));
+    }
+    let value = value.trim();
+    let parsed = toml::from_str::<toml::Table>(&format!("v = {value}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(value.to_string()));
+    Ok((key.to_string(), parsed))
+}
+
+/// Reads a TOML config file as a value tree; errors name the file.
+pub fn read_config_file(path: &Path) -> Result<toml::Table> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::ConfigFile {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    text.parse::<toml::Table>().map_err(|e| Error::ConfigFile {
+        path: path.to_path_buf(),
+        reason: format!("malformed toml: {}", one_line(&e.to_string())),
+    })
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// Lays `over` onto `base`: every key of `over` must exist in `base` (`origin` names where the
+/// key came from in the error). Tables merge; anything else replaces.
+fn merge(base: &mut toml::Table, over: &toml::Table, prefix: &str, origin: &str) -> Result<()> {
+    for (k, v) in over {
+        let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+        let Some(slot) = base.get_mut(k) else {
+            return Err(Error::UnknownKey {
+                key,
+                origin: origin.to_string(),
+            });
+        };
+        match (slot, v) {
+            (toml::Value::Table(b), toml::Value::Table(o)) => merge(b, o, &key, origin)?,
+            (slot, v) => *slot = v.clone(),
+        }
+    }
+    Ok(())
+}
+
+fn set_path(base: &mut toml::Table, key: &str, value: toml::Value) -> Result<()> {
+    let unknown = || Error::UnknownKey {
+        key: key.to_string(),
+        origin: "--set".into(),
+    };
+    let mut parts = key.split('.').peekable();
+    let mut table = base;
+    while let Some(p) = parts.next() {
+        if parts.peek().is_none() {
+            let slot = table.get_mut(p).ok_or_else(unknown)?;
+            *slot = value;
+            return Ok(());
+        }
+        table = match table.get_mut(p) {
+            Some(toml::Value::Table(t)) => t,
+            _ => return Err(unknown()),
+        };
+    }
+    Err(unknown())
+}
+
+/// What the command line asks for, before resolution.
+#[derive(Debug, Clone, Default)]
+pub struct ConfigSources {
+    pub preset: Option<Preset>,
+    pub file: Option<PathBuf>,
+    pub model: Option<String>,
+    pub sets: Vec<String>,
+}
+
+/// Resolves preset → file → `--model` → `--set` into a validated [`TrainConfig`].
+pub fn resolve_config(src: &ConfigSources) -> Result<TrainConfig> {
+    let file = match &src.file {
+        Some(p) => Some((p.clone(), read_config_file(p)?)),
+        None => None,
+    };
+    let sets = src.sets.iter().map(|s| parse_override(s)).collect::<Result<Vec<_>>>()?;
+    let str_of = |v: &toml::Value, what: &str| -> Result<String> {
+        v.as_str()
+            .map(str::to_string)
+            .ok_or_else(|| Error::Config(format!("{what} must be a string, got {v}")))
+    };
+    // the preset and the model decide the base tree, so read them first
+    let mut preset = src.preset;
+    let mut model = src.model.clone();
+    for (k, v) in sets.iter().rev() {
+        if k == "model" && model.is_none() {
+            model = Some(str_of(v, "model")?);
+        }
+        if k == "preset" && preset.is_none() {
+            preset = Some(str_of(v, "preset")?.parse().map_err(Error::Config)?);
+        }
+    }
+    if let Some((path, t)) = &file {
+        let fe = |reason: String| Error::ConfigFile {
+            path: path.clone(),
+            reason,
+        };
+        if model.is_none()
+            && let Some(v) = t.get("model")
+        {
+            model = Some(str_of(v, "model").map_err(|e| fe(e.to_string()))?);
+        }
+        if preset.is_none()
+            && let Some(v) = t.get("preset")
+        {
+            preset = Some(str_of(v, "preset").map_err(|e| fe(e.to_string()))?.parse().map_err(fe)?);
+        }
+    }
+    let preset = preset.unwrap_or_default();
+    let model = model.unwrap_or_else(|| "proximity_aux".to_string());
+    let base = preset_config(preset, &model)?;
+    let mut tree = toml::Table::try_from(&base).map_err(|e| Error::Config(format!("preset does not serialise: {e}")))?;
+    if let Some((path, t)) = &file {
+        merge(&mut tree, t, "", &path.display().to_string()).map_err(|e| match e {
+            Error::UnknownKey { key, .. } => Error::ConfigFile {
+                path: path.clone(),
+                reason: format!("unknown key `{key}`"),
+            },
+            other => other,
+        })?;
+    }
+    for (k, v) in sets {
+        set_path(&mut tree, &k, v)?;
+    }
+    tree.insert("model".into(), toml::Value::String(model));
+    tree.insert(
+        "preset".into(),
+        toml::Value::try_from(preset).map_err(|e| Error::Config(e.to_string()))?,
+    );
+    let origin = match &src.file {
+        Some(p) => p.display().to_string(),
+        None => "the command line".into(),
+    };
+    let cfg: TrainConfig = toml::Value::Table(tree)
+        .try_into()
+        .map_err(|e: toml::de::Error| Error::Config(format!("{origin}: {}", one_line(&e.to_string()))))?;
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+/// The workspace root: the nearest ancestor of the executable, then of the current folder,
+/// holding a `Cargo.toml` with a `[workspace]` table; else the current folder.
+pub fn workspace_root() -> PathBuf {
+    let is_root = |d: &Path| {
+        std::fs::read_to_string(d.join("Cargo.toml"))
+            .map(|t| t.contains("[workspace]"))
+            .unwrap_or(false)
+    };
+    let starts = [
+        std::env::current_exe().ok().and_then(|p| p.parent().map(Path::to_path_buf)),
+        std::env::current_dir().ok(),
+    ];
+    for start in starts.into_iter().flatten() {
+        if let Some(d) = start.ancestors().find(|d| is_root(d)) {
+            return d.to_path_buf();
+        }
+    }
+    PathBuf::from(".")
+}
+
+/// `p` itself when absolute, else under the workspace root.
+pub fn resolve_data_path(p: &Path) -> PathBuf {
+    if p.is_absolute() { p.to_path_buf() } else { workspace_root().join(p) }
+}

@@ -1,0 +1,292 @@
+//! Metrics: the window of recently finished episodes, `metrics.jsonl` + `metrics.csv` per
+//! update, and the learning-curve PNG.
+//!
+//! CSV rather than a TensorBoard event file: the Rust crates that write TensorBoard events are
+//! not well kept, and a CSV loads in TensorBoard-adjacent tools, pandas, or a spreadsheet.
+
+use std::collections::VecDeque;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use plotters::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::envs::Finished;
+use crate::{Error, Result};
+
+/// Means over a set of finished episodes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeStats {
+    pub episodes: usize,
+    pub success: f64,
+    pub spl: f64,
+    pub human_collision: f64,
+    pub timeout: f64,
+    pub psc: f64,
+    pub ret: f64,
+    pub steps: f64,
+}
+
+impl EpisodeStats {
+    pub fn of<'a>(eps: impl IntoIterator<Item = &'a Finished>) -> Self {
+        let mut s = Self::default();
+        for f in eps {
+            let m = &f.metrics;
+            s.episodes += 1;
+            s.success += f64::from(u8::from(m.success));
+            s.spl += f64::from(m.spl);
+            s.human_collision += f64::from(u8::from(m.human_collision));
+            s.timeout += f64::from(u8::from(m.timeout));
+            s.psc += f64::from(m.psc);
+            s.ret += f64::from(f.ret);
+            s.steps += f64::from(m.steps);
+        }
+        if s.episodes > 0 {
+            let k = s.episodes as f64;
+            for v in [&mut s.success, &mut s.spl, &mut s.human_collision, &mut s.timeout, &mut s.psc, &mut s.ret, &mut s.steps] {
+                *v /= k;
+            }
+        }
+        s
+    }
+}
+
+/// The last `cap` finished episodes.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct Window {
+    cap: usize,
+    eps: VecDeque<Finished>,
+}
+
+impl Window {
+    pub fn new(cap: usize) -> Self {
+        Self {
+            cap,
+            eps: VecDeque::with_capacity(cap),
+        }
+    }
+
+    pub fn push(&mut self, f: Finished) {
+        if self.eps.len() == self.cap {
+            self.eps.pop_front();
+        }
+        self.eps.push_back(f);
+    }
+
+    pub fn stats(&self) -> EpisodeStats {
+        EpisodeStats::of(&self.eps)
+    }
+}
+
+/// One row of the metrics log: ordered `(name, value)` pairs.
+pub type Row = Vec<(String, f64)>;
+
+/// Appends rows to `metrics.jsonl` and `metrics.csv` (header from the first row).
+#[derive(Debug)]
+pub struct MetricsLog {
+    jsonl: PathBuf,
+    csv: PathBuf,
+    header: Option<Vec<String>>,
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
+    move |e| Error::Io {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    }
+}
+
+impl MetricsLog {
+    /// Opens the logs in `dir`. With `keep_through = Some(u)` (resume), rows of updates after
+    /// `u` — written after the checkpoint being resumed — are dropped first; with `None` the
+    /// files start empty.
+    pub fn open(dir: &Path, keep_through: Option<u64>) -> Result<Self> {
+        let jsonl = dir.join("metrics.jsonl");
+        let csv = dir.join("metrics.csv");
+        let mut header = None;
+        match keep_through {
+            None => {
+                std::fs::write(&jsonl, b"").map_err(io(&jsonl))?;
+                std::fs::write(&csv, b"").map_err(io(&csv))?;
+            }
+            Some(u) => {
+                let keep = |line: &str| -> bool {
+                    serde_json::from_str::<serde_json::Value>(line)
+                        .ok()
+                        .and_then(|v| v.get("update").and_then(serde_json::Value::as_f64))
+                        .is_some_and(|x| x <= u as f64)
+                };
+                let text = std::fs::read_to_string(&jsonl).unwrap_or_default();
+                let kept: String = text.lines().filter(|l| keep(l)).map(|l| format!("{l}\n")).collect();
+                std::fs::write(&jsonl, kept).map_err(io(&jsonl))?;
+                let text = std::fs::read_to_string(&csv).unwrap_or_default();
+                let mut lines = text.lines();
+                let mut out = String::new();
+                if let Some(h) = lines.next() {
+                    header = Some(h.split(',').map(str::to_string).collect::<Vec<_>>());
+                    out.push_str(h);
+                    out.push('\n');
+                    for l in lines {
+                        let upd = l.split(',').next().and_then(|x| x.parse::<f64>().ok());
+                        if upd.is_some_and(|x| x <= u as f64) {
+                            out.push_str(l);
+                            out.push('\n');
+                        }
+                    }
+                }
+                std::fs::write(&csv, out).map_err(io(&csv))?;
+            }
+        }
+        Ok(Self { jsonl, csv, header })
+    }
+
+    /// Appends one row (its first entry should be `update`).
+    pub fn write(&mut self, row: &Row) -> Result<()> {
+        let mut obj = serde_json::Map::new();
+        for (k, v) in row {
+            let val = serde_json::Number::from_f64(*v).map_or(serde_json::Value::Null, serde_json::Value::Number);
+            obj.insert(k.clone(), val);
+        }
+        let mut f = std::fs::OpenOptions::new().append(true).create(true).open(&self.jsonl).map_err(io(&self.jsonl))?;
+        writeln!(f, "{}", serde_json::Value::Object(obj)).map_err(io(&self.jsonl))?;
+        let mut c = std::fs::OpenOptions::new().append(true).create(true).open(&self.csv).map_err(io(&self.csv))?;
+        let header = match &self.header {
+            Some(h) => h.clone(),
+            None => {
+                let h: Vec<String> = row.iter().map(|(k, _)| k.clone()).collect();
+                writeln!(c, "{}", h.join(",")).map_err(io(&self.csv))?;
+                self.header = Some(h.clone());
+                h
+            }
+        };
+        let vals: Vec<String> = header
+            .iter()
+            .map(|k| row.iter().find(|(n, _)| n == k).map(|(_, v)| format!("{v}")).unwrap_or_default())
+            .collect();
+        writeln!(c, "{}", vals.join(",")).map_err(io(&self.csv))?;
+        Ok(())
+    }
+}
+
+/// Reads `(env_steps, key)` series from a `metrics.jsonl`.
+pub fn read_series(jsonl: &Path, keys: &[&str]) -> Result<Vec<Vec<(f64, f64)>>> {
+    let text = std::fs::read_to_string(jsonl).map_err(io(jsonl))?;
+    let mut out = vec![Vec::new(); keys.len()];
+    for line in text.lines() {
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else { continue };
+        let Some(x) = v.get("env_steps").and_then(serde_json::Value::as_f64) else { continue };
+        for (k, s) in keys.iter().zip(out.iter_mut()) {
+            if let Some(y) = v.get(*k).and_then(serde_json::Value::as_f64) {
+                s.push((x, y));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// 8×8 bitmap text (font8x8): plot labels without system fonts.
+fn text<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, s: &str, x: i32, y: i32, scale: i32, color: &RGBColor) {
+    use font8x8::UnicodeFonts;
+    for (k, ch) in s.chars().enumerate() {
+        let Some(glyph) = font8x8::BASIC_FONTS.get(ch) else { continue };
+        for (row, bits) in glyph.iter().enumerate() {
+            for col in 0..8 {
+                if bits & (1 << col) != 0 {
+                    for dy in 0..scale {
+                        for dx in 0..scale {
+                            let _ = area.draw_pixel((x + (k as i32 * 8 + col) * scale + dx, y + row as i32 * scale + dy), color);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn fmt_num(v: f64) -> String {
+    if v.abs() >= 1e6 {
+        format!("{:.1}M", v / 1e6)
+    } else if v.abs() >= 1e3 {
+        format!("{:.0}k", v / 1e3)
+    } else if v.abs() >= 10.0 || v == 0.0 {
+        format!("{v:.0}")
+    } else {
+        format!("{v:.2}")
+    }
+}
+
+/// One panel: series with their colours and names, y range, title.
+fn panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, title: &str, series: &[(&[(f64, f64)], RGBColor, &str)], baselines: &[(f64, RGBColor)]) -> Result<()> {
+    let err = |e: String| Error::Plot(e);
+    area.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let (w, h) = area.dim_in_pixel();
+    let (l, r, t, b) = (70i32, 20i32, 40i32, 40i32);
+    let x_max = series.iter().flat_map(|(s, _, _)| s.iter().map(|p| p.0)).fold(1.0f64, f64::max);
+    let mut y_min = series.iter().flat_map(|(s, _, _)| s.iter().map(|p| p.1)).chain(baselines.iter().map(|b| b.0)).fold(f64::INFINITY, f64::min);
+    let mut y_max = series.iter().flat_map(|(s, _, _)| s.iter().map(|p| p.1)).chain(baselines.iter().map(|b| b.0)).fold(f64::NEG_INFINITY, f64::max);
+    if !y_min.is_finite() {
+        (y_min, y_max) = (0.0, 1.0);
+    }
+    if y_max - y_min < 1e-9 {
+        y_max = y_min + 1.0;
+    }
+    let pad = 0.05 * (y_max - y_min);
+    let (y_lo, y_hi) = (y_min - pad, y_max + pad);
+    let (pw, ph) = (w as i32 - l - r, h as i32 - t - b);
+    let px = |x: f64| l + ((x / x_max) * f64::from(pw)) as i32;
+    let py = |y: f64| t + ph - (((y - y_lo) / (y_hi - y_lo)) * f64::from(ph)) as i32;
+    let grey = RGBColor(200, 200, 200);
+    area.draw(&Rectangle::new([(l, t), (l + pw, t + ph)], BLACK.stroke_width(1))).map_err(|e| err(e.to_string()))?;
+    for i in 0..=4 {
+        let y = y_lo + (y_hi - y_lo) * f64::from(i) / 4.0;
+        area.draw(&PathElement::new(vec![(l, py(y)), (l + pw, py(y))], grey)).map_err(|e| err(e.to_string()))?;
+        let s = fmt_num(y);
+        text(area, &s, l - 8 - 8 * s.len() as i32, py(y) - 4, 1, &BLACK);
+        let x = x_max * f64::from(i) / 4.0;
+        let s = fmt_num(x);
+        text(area, &s, px(x) - 4 * s.len() as i32, t + ph + 8, 1, &BLACK);
+    }
+    text(area, "env steps", l + pw / 2 - 36, t + ph + 24, 1, &BLACK);
+    text(area, title, l, 12, 2, &BLACK);
+    for (y, c) in baselines {
+        let mut x = l;
+        while x < l + pw {
+            area.draw(&PathElement::new(vec![(x, py(*y)), ((x + 6).min(l + pw), py(*y))], c.stroke_width(2))).map_err(|e| err(e.to_string()))?;
+            x += 12;
+        }
+    }
+    let mut lx = l + pw - 10;
+    for (s, c, name) in series.iter().rev() {
+        if s.is_empty() {
+            continue;
+        }
+        let pts: Vec<(i32, i32)> = s.iter().map(|&(x, y)| (px(x), py(y))).collect();
+        area.draw(&PathElement::new(pts, c.stroke_width(2))).map_err(|e| err(e.to_string()))?;
+        lx -= 8 * name.len() as i32 + 24;
+        area.draw(&Rectangle::new([(lx, t + 8), (lx + 12, t + 14)], c.filled())).map_err(|e| err(e.to_string()))?;
+        text(area, name, lx + 16, t + 7, 1, c);
+    }
+    Ok(())
+}
+
+/// Draws the learning curve of a run (`metrics.jsonl`) to `png`: success, SPL and human
+/// collision over recent episodes, and the mean episode return; dashed lines mark the
+/// untrained policy's evaluation (`before`: success, human collision) when given.
+pub fn plot_curve(jsonl: &Path, png: &Path, before: Option<(f64, f64)>) -> Result<()> {
+    let s = read_series(jsonl, &["success", "spl", "human_collision", "reward"])?;
+    let root = BitMapBackend::new(png, (900, 700)).into_drawing_area();
+    let (top, bottom) = root.split_vertically(400);
+    let base: Vec<(f64, RGBColor)> = match before {
+        Some((succ, coll)) => vec![(succ, RGBColor(30, 120, 30)), (coll, RGBColor(200, 40, 40))],
+        None => Vec::new(),
+    };
+    panel(
+        &top,
+        "recent episodes (dashed: untrained eval)",
+        &[(&s[0], RGBColor(30, 120, 30), "success"), (&s[1], RGBColor(40, 80, 200), "spl"), (&s[2], RGBColor(200, 40, 40), "human coll.")],
+        &base,
+    )?;
+    panel(&bottom, "mean episode return", &[(&s[3], RGBColor(120, 60, 160), "return")], &[])?;
+    root.present().map_err(|e| Error::Plot(format!("{}: {e}", png.display())))?;
+    Ok(())
+}

@@ -1,0 +1,708 @@
+//! The run loop: rollouts, PPO updates, metrics, checkpoints, resume, evaluation.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use candle_core::{Device, Tensor};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use policy::Policy;
+use ppo::{Adam, AdamConfig, Communicator, RngState, RolloutStorage, SingleProcess, StorageSpec, Step, UpdateStats};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::config::TrainConfig;
+use crate::envs::{Dataset, EnvPool, EnvState, Finished, OrderedEpisodes, SampledEpisodes, has_split, load_dataset};
+use crate::metrics::{EpisodeStats, MetricsLog, Row, Window, plot_curve};
+use crate::model::{PolicyAdapter, aux_specs, build_policy, obs_specs, params_hash, step_input};
+use crate::{Error, Result};
+
+const FORMAT: &str = "socnav-trainer-checkpoint-1";
+
+/// How to run [`train`] (everything that is not the experiment itself).
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    /// The run folder (`runs/NAME`).
+    pub run_dir: PathBuf,
+    /// Continue from the run folder's latest checkpoint.
+    pub resume: bool,
+    /// Stop after this many updates in this call (a checkpoint is written), e.g. for tests.
+    pub max_updates: Option<u64>,
+    /// Draw the progress bar (rank 0, when stderr is a terminal).
+    pub progress: bool,
+    /// Set (by a Ctrl-C handler) to stop after the update in progress with a checkpoint.
+    pub stop: Arc<AtomicBool>,
+    /// DD-PPO: after every update, check that all ranks hold bit-identical parameters.
+    pub check_sync: bool,
+    /// Print nothing but errors.
+    pub quiet: bool,
+}
+
+impl TrainOptions {
+    pub fn new(run_dir: impl Into<PathBuf>) -> Self {
+        Self {
+            run_dir: run_dir.into(),
+            resume: false,
+            max_updates: None,
+            progress: false,
+            stop: Arc::new(AtomicBool::new(false)),
+            check_sync: false,
+            quiet: false,
+        }
+    }
+}
+
+/// What a finished (or stopped) run reports.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunSummary {
+    pub run_dir: PathBuf,
+    pub updates: u64,
+    pub env_steps: u64,
+    /// Wall time of this call, seconds.
+    pub wall_s: f64,
+    /// Environment steps per second over this call (all ranks).
+    pub steps_per_s: f64,
+    pub last_checkpoint: Option<PathBuf>,
+    pub stopped_by_signal: bool,
+    /// Hash of the final parameters' bits.
+    pub params_hash: u64,
+    pub eval_start: Option<EpisodeStats>,
+    pub eval_end: Option<EpisodeStats>,
+    pub world_size: usize,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct MainMeta {
+    format: String,
+    update: u64,
+    env_steps: u64,
+    wall_s: f64,
+    world_size: usize,
+    params_hash: u64,
+    config: String,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct RankMeta {
+    format: String,
+    update: u64,
+    rank: usize,
+    rng_act: RngState,
+    rng_update: RngState,
+    rng_aux: RngState,
+    envs: Vec<EnvState>,
+    window: Window,
+}
+
+/// The checkpoint `checkpoints/latest` of a run names, if any.
+pub fn latest_checkpoint(run_dir: &Path) -> Option<PathBuf> {
+    let dir = run_dir.join("checkpoints");
+    let stem = std::fs::read_to_string(dir.join("latest")).ok()?;
+    let p = dir.join(format!("{}.safetensors", stem.trim()));
+    p.is_file().then_some(p)
+}
+
+fn rank_file(main: &Path, rank: usize) -> PathBuf {
+    let stem = main.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    main.with_file_name(format!("{stem}.rank{rank}.safetensors"))
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
+    move |e| Error::Io {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    }
+}
+
+fn device() -> Device {
+    #[cfg(feature = "cuda")]
+    {
+        Device::cuda_if_available(0).unwrap_or(Device::Cpu)
+    }
+    #[cfg(not(feature = "cuda"))]
+    {
+        Device::Cpu
+    }
+}
+
+/// Trains with `cfg` in `opts.run_dir`. Under `mpirun` with the `distributed` feature each
+/// rank runs this with its own environments; rank 0 writes logs and checkpoints.
+pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<RunSummary> {
+    #[cfg(feature = "distributed")]
+    {
+        let launched = ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_RANK"].iter().any(|v| std::env::var_os(v).is_some());
+        if launched {
+            let mut comm = ppo::MpiCommunicator::init()?;
+            return train_with(cfg, opts, &mut comm);
+        }
+    }
+    train_with(cfg, opts, &mut SingleProcess)
+}
+
+/// Loads the evaluation split (falling back to the training split when absent).
+fn eval_dataset(cfg: &TrainConfig, say: &dyn Fn(String)) -> Result<Arc<Dataset>> {
+    let split = if has_split(&cfg.dataset.root, &cfg.eval.split) {
+        cfg.eval.split.clone()
+    } else {
+        say(format!("eval: split {} not found under {}; evaluating on {}", cfg.eval.split, cfg.dataset.root.display(), cfg.dataset.split));
+        cfg.dataset.split.clone()
+    };
+    Ok(Arc::new(load_dataset(&cfg.dataset, &split, &cfg.task)?))
+}
+
+/// Evaluates `policy` on the first `episodes` episodes of `data` (split order), with the
+/// Gaussian mean when `deterministic`; `cfg` gives the task, camera, backend and env count.
+pub fn evaluate(policy: &Policy, cfg: &TrainConfig, data: Arc<Dataset>, episodes: usize, deterministic: bool, seed: u64) -> Result<EpisodeStats> {
+    if episodes == 0 {
+        return Ok(EpisodeStats::default());
+    }
+    let dev = policy.initial_hidden(1)?.device().clone();
+    let n = cfg.num_envs.min(episodes);
+    let quota: Vec<usize> = (0..n).map(|i| (episodes - i).div_ceil(n)).collect();
+    let (sensor, _) = render::create_sensor(cfg.backend, cfg.camera).map_err(|e| Error::Render(e.to_string()))?;
+    let mut pool = EnvPool::new(&cfg.task, n, Arc::new(OrderedEpisodes(data)), seed, 0, n, sensor)?;
+    let specs = obs_specs(policy.config());
+    let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
+    let mut bufs: Vec<Vec<f32>> = specs.iter().map(|s| vec![0.0; n * s.len()]).collect();
+    let mut hidden = policy.initial_hidden(n)?;
+    let mut masks = vec![0.0f32; n];
+    let mut rewards = vec![0.0f32; n];
+    let mut next_masks = vec![0.0f32; n];
+    let mut done = vec![0usize; n];
+    let mut results: Vec<Finished> = Vec::with_capacity(episodes);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut actions = vec![[0.0f32; 2]; n];
+    while (0..n).any(|i| pool.is_active(i)) {
+        {
+            let mut refs: Vec<&mut [f32]> = bufs.iter_mut().map(Vec::as_mut_slice).collect();
+            pool.write_obs(&names, &mut refs);
+        }
+        let rows: Vec<&[f32]> = bufs.iter().map(Vec::as_slice).collect();
+        let input = step_input(&specs, &rows, &masks, &dev)?;
+        let out = policy.act(&input, &hidden, deterministic, &mut rng)?;
+        for (a, v) in actions.iter_mut().zip(out.action.to_vec2::<f32>()?) {
+            *a = [v[0], v[1]];
+        }
+        pool.step(&actions, &mut rewards, &mut next_masks)?;
+        let fin: Vec<(usize, Finished)> = pool.finished().map(|(i, f)| (i, f.clone())).collect();
+        for (i, f) in fin {
+            results.push(f);
+            done[i] += 1;
+            if done[i] >= quota[i] {
+                pool.deactivate(i);
+            }
+        }
+        hidden = out.hidden;
+        masks.copy_from_slice(&next_masks);
+    }
+    Ok(EpisodeStats::of(&results))
+}
+
+fn stats_row(prefix: &str, s: &EpisodeStats) -> Row {
+    vec![
+        (format!("{prefix}episodes"), s.episodes as f64),
+        (format!("{prefix}success"), s.success),
+        (format!("{prefix}spl"), s.spl),
+        (format!("{prefix}human_collision"), s.human_collision),
+        (format!("{prefix}timeout"), s.timeout),
+        (format!("{prefix}psc"), s.psc),
+        (format!("{prefix}reward"), s.ret),
+        (format!("{prefix}episode_steps"), s.steps),
+    ]
+}
+
+fn write_eval(run_dir: &Path, when: &str, update: u64, env_steps: u64, s: &EpisodeStats) -> Result<()> {
+    use std::io::Write;
+    let path = run_dir.join("eval.jsonl");
+    let mut obj = serde_json::json!({ "when": when, "update": update, "env_steps": env_steps });
+    if let (Some(o), Ok(serde_json::Value::Object(m))) = (obj.as_object_mut(), serde_json::to_value(s)) {
+        o.extend(m);
+    }
+    let mut f = std::fs::OpenOptions::new().append(true).create(true).open(&path).map_err(io_err(&path))?;
+    writeln!(f, "{obj}").map_err(io_err(&path))
+}
+
+fn read_before(run_dir: &Path) -> Option<(f64, f64)> {
+    let text = std::fs::read_to_string(run_dir.join("eval.jsonl")).ok()?;
+    text.lines().filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()).find(|v| v["when"] == "start").and_then(|v| Some((v["success"].as_f64()?, v["human_collision"].as_f64()?)))
+}
+
+/// Every rank's parameters equal rank 0's, bit for bit (collective).
+fn check_in_sync(comm: &mut impl Communicator, adapter: &PolicyAdapter) -> Result<u64> {
+    let vars = ppo::ActorCritic::named_vars(adapter);
+    let mine = ppo::flat_params(&vars)?;
+    let mut root = mine.clone();
+    comm.broadcast_f32(&mut root, 0)?;
+    let differ = mine.iter().zip(&root).filter(|(a, b)| a.to_bits() != b.to_bits()).count();
+    let mut flag = [differ as f64];
+    comm.allreduce_sum_f64(&mut flag)?;
+    if flag[0] > 0.0 {
+        return Err(Error::Distributed(format!("parameters differ between ranks ({} values differ on rank {})", differ, comm.rank())));
+    }
+    Ok(params_hash(&vars)?)
+}
+
+struct Timing {
+    render: f64,
+    env: f64,
+    inference: f64,
+    update: f64,
+}
+
+#[allow(clippy::too_many_lines)]
+fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mut C) -> Result<RunSummary> {
+    cfg.validate()?;
+    let t_start = Instant::now();
+    let (rank, world) = (comm.rank(), comm.world_size());
+    let root = comm.is_root();
+    let pb = if root && opts.progress && !opts.quiet {
+        ProgressBar::with_draw_target(Some(cfg.total_steps), ProgressDrawTarget::stderr())
+    } else {
+        ProgressBar::hidden()
+    };
+    pb.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {human_pos}/{human_len} steps {per_sec} eta {eta} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let say = |s: String| {
+        if root && !opts.quiet {
+            pb.println(s);
+        }
+    };
+    let run_dir = &opts.run_dir;
+    let ckpt_dir = run_dir.join("checkpoints");
+    if cfg.threads > 0 {
+        // fails harmlessly when the global pool already exists (second run in one process)
+        let _ = rayon::ThreadPoolBuilder::new().num_threads(cfg.threads).build_global();
+    }
+    let resume_from = if opts.resume {
+        Some(latest_checkpoint(run_dir).ok_or_else(|| Error::Resume(format!("{}: no checkpoint (checkpoints/latest) to resume from", run_dir.display())))?)
+    } else {
+        if root && latest_checkpoint(run_dir).is_some() {
+            return Err(Error::Resume(format!("{} already holds a run; pass --resume to continue it or --run-name for a new one", run_dir.display())));
+        }
+        None
+    };
+    if root {
+        std::fs::create_dir_all(&ckpt_dir).map_err(io_err(&ckpt_dir))?;
+        let path = run_dir.join("config.toml");
+        ppo::write_atomic(&path, cfg.to_toml()?.as_bytes())?;
+    }
+
+    // --- data, sensor, policy, optimizer, storage
+    let data = Arc::new(load_dataset(&cfg.dataset, &cfg.dataset.split, &cfg.task)?);
+    say(format!(
+        "dataset: {} split {}: {} episodes over {} scenes ({} rejected by validation)",
+        cfg.dataset.root.display(),
+        cfg.dataset.split,
+        data.episodes.len(),
+        data.scenes.len(),
+        data.rejected
+    ));
+    let dev = device();
+    let (varmap, policy) = build_policy(&cfg.policy, cfg.seed, &dev)?;
+    say(format!("policy: {} ({})", cfg.model, policy::summary(&varmap).lines().last().unwrap_or_default()));
+    let mut rng_act = ChaCha8Rng::seed_from_u64(cfg.seed);
+    rng_act.set_stream(1 + rank as u64);
+    let mut rng_update = ChaCha8Rng::seed_from_u64(cfg.seed);
+    rng_update.set_stream(1_000_001 + rank as u64);
+    let mut rng_aux = ChaCha8Rng::seed_from_u64(cfg.seed);
+    rng_aux.set_stream(2_000_001 + rank as u64);
+    let adapter = PolicyAdapter::new(policy, varmap, rng_aux);
+    let vars = ppo::ActorCritic::named_vars(&adapter);
+    ppo::broadcast_vars(comm, &vars)?;
+    let mut opt = Adam::new(vars.clone(), AdamConfig::from(&cfg.ppo))?;
+    let n = cfg.num_envs;
+    let specs = obs_specs(&cfg.policy);
+    let aspecs = aux_specs(cfg.task.proximity.compass_sectors);
+    let (nb, hs) = (adapter.policy.num_beliefs(), cfg.policy.hidden);
+    let mut storage = RolloutStorage::new(StorageSpec {
+        num_envs: n,
+        num_steps: cfg.ppo.num_steps,
+        obs: specs.clone(),
+        aux: aspecs.clone(),
+        action_dim: policy::ACTION_DIM,
+        num_beliefs: nb,
+        hidden_size: hs,
+    })?;
+    let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
+    let anames: Vec<&str> = aspecs.iter().map(|s| s.name.as_str()).collect();
+    let mut obs_bufs: Vec<Vec<f32>> = specs.iter().map(|s| vec![0.0; n * s.len()]).collect();
+    let mut aux_bufs: Vec<Vec<f32>> = aspecs.iter().map(|s| vec![0.0; n * s.len()]).collect();
+    let source = Arc::new(SampledEpisodes(data.clone()));
+    let (sensor, choice) = render::create_sensor(cfg.backend, cfg.camera).map_err(|e| Error::Render(e.to_string()))?;
+    say(format!("render: {:?} ({})", choice.backend, choice.reason));
+
+    let mut update: u64 = 0;
+    let mut env_steps: u64 = 0;
+    let mut wall_before = 0.0f64;
+    let mut window = Window::new(cfg.metrics_window);
+    let mut pool = match &resume_from {
+        Some(main_path) => {
+            let main: ppo::Checkpoint<MainMeta> = ppo::load_checkpoint(main_path, &dev)?;
+            if main.meta.format != FORMAT {
+                return Err(Error::Resume(format!("{}: format {:?}, expected {FORMAT:?}", main_path.display(), main.meta.format)));
+            }
+            if main.meta.world_size != world {
+                return Err(Error::Resume(format!("{}: saved by {} ranks, resumed with {world}", main_path.display(), main.meta.world_size)));
+            }
+            ppo::assign_vars(&vars, &main.tensors)?;
+            let st = main.optimizer.ok_or_else(|| Error::Resume(format!("{}: no optimizer state", main_path.display())))?;
+            opt.load_state(&st)?;
+            let rp = rank_file(main_path, rank);
+            let rk: ppo::Checkpoint<RankMeta> = ppo::load_checkpoint(&rp, &dev)?;
+            if rk.meta.update != main.meta.update || rk.meta.rank != rank {
+                return Err(Error::Resume(format!("{}: rank {} update {} does not match {}", rp.display(), rk.meta.rank, rk.meta.update, main_path.display())));
+            }
+            storage.load_carry(&rk.tensors)?;
+            rng_act = rk.meta.rng_act.restore()?;
+            rng_update = rk.meta.rng_update.restore()?;
+            adapter.set_rng(rk.meta.rng_aux.restore()?);
+            window = rk.meta.window;
+            update = main.meta.update;
+            env_steps = main.meta.env_steps;
+            wall_before = main.meta.wall_s;
+            if rk.meta.envs.len() != n {
+                return Err(Error::Resume(format!("{}: {} environments saved, config has {n}", rp.display(), rk.meta.envs.len())));
+            }
+            say(format!("resume: {} (update {update}, {env_steps} steps)", main_path.display()));
+            EnvPool::restore(&cfg.task, &rk.meta.envs, source, cfg.seed, rank * n, world * n, sensor)?
+        }
+        None => {
+            let pool = EnvPool::new(&cfg.task, n, source, cfg.seed, rank * n, world * n, sensor)?;
+            {
+                let mut o: Vec<&mut [f32]> = obs_bufs.iter_mut().map(Vec::as_mut_slice).collect();
+                pool.write_obs(&names, &mut o);
+                let mut a: Vec<&mut [f32]> = aux_bufs.iter_mut().map(Vec::as_mut_slice).collect();
+                pool.write_obs(&anames, &mut a);
+            }
+            let o: Vec<&[f32]> = obs_bufs.iter().map(Vec::as_slice).collect();
+            let a: Vec<&[f32]> = aux_bufs.iter().map(Vec::as_slice).collect();
+            storage.set_first(&o, &a, &vec![0.0; nb * n * hs])?;
+            pool
+        }
+    };
+    let mut log = if root { Some(MetricsLog::open(run_dir, resume_from.as_ref().map(|_| update))?) } else { None };
+    let mut last_ckpt: Option<PathBuf> = resume_from.clone();
+
+    // --- evaluation of the untrained policy
+    let mut eval_start = None;
+    if root && cfg.eval.episodes > 0 && cfg.eval.at_start && resume_from.is_none() {
+        let t = Instant::now();
+        let ed = eval_dataset(cfg, &say)?;
+        let s = evaluate(&adapter.policy, cfg, ed, cfg.eval.episodes, cfg.eval.deterministic, cfg.seed ^ 0xe7a1)?;
+        say(format!(
+            "eval (untrained, {} episodes, {:.0} s): success {:.3} spl {:.3} human collision {:.3} timeout {:.3}",
+            s.episodes,
+            t.elapsed().as_secs_f64(),
+            s.success,
+            s.spl,
+            s.human_collision,
+            s.timeout
+        ));
+        write_eval(run_dir, "start", update, env_steps, &s)?;
+        eval_start = Some(s);
+    }
+
+    // --- the loop
+    let t_loop = Instant::now();
+    let steps_at_start = env_steps;
+    pb.set_position(env_steps.min(cfg.total_steps));
+    let mut updates_here = 0u64;
+    let mut stopped = false;
+    let mut saved_at = if resume_from.is_some() { Some(update) } else { None };
+    let mut actions = vec![[0.0f32; 2]; n];
+    let mut flat_actions = vec![0.0f32; 2 * n];
+    let mut rewards = vec![0.0f32; n];
+    let mut masks = vec![0.0f32; n];
+    let save = |update: u64, env_steps: u64, wall: f64, storage: &RolloutStorage, pool: &EnvPool, rngs: (&ChaCha8Rng, &ChaCha8Rng), window: &Window, opt: &Adam, comm: &mut C| -> Result<PathBuf> {
+        let stem = format!("ckpt-{update:06}");
+        let main_path = ckpt_dir.join(format!("{stem}.safetensors"));
+        let rmeta = RankMeta {
+            format: FORMAT.into(),
+            update,
+            rank,
+            rng_act: RngState::capture(rngs.0),
+            rng_update: RngState::capture(rngs.1),
+            rng_aux: adapter.rng_state(),
+            envs: pool.states(),
+            window: window.clone(),
+        };
+        std::fs::create_dir_all(&ckpt_dir).map_err(io_err(&ckpt_dir))?;
+        ppo::save_checkpoint(&rank_file(&main_path, rank), &storage.carry_tensors(&Device::Cpu)?, None, &rmeta)?;
+        let mut barrier = [0.0f64];
+        comm.allreduce_sum_f64(&mut barrier)?;
+        if root {
+            let vars = ppo::ActorCritic::named_vars(&adapter);
+            let meta = MainMeta {
+                format: FORMAT.into(),
+                update,
+                env_steps,
+                wall_s: wall,
+                world_size: world,
+                params_hash: params_hash(&vars)?,
+                config: cfg.to_toml()?,
+            };
+            ppo::save_checkpoint(&main_path, &ppo::var_tensors(&vars), Some(opt), &meta)?;
+            ppo::write_atomic(&ckpt_dir.join("latest"), stem.as_bytes())?;
+            if cfg.keep_checkpoints > 0 {
+                prune(&ckpt_dir, cfg.keep_checkpoints)?;
+            }
+        }
+        Ok(main_path)
+    };
+
+    while env_steps < cfg.total_steps && opts.max_updates.is_none_or(|m| updates_here < m) {
+        let t_upd = Instant::now();
+        let mut tm = Timing {
+            render: 0.0,
+            env: 0.0,
+            inference: 0.0,
+            update: 0.0,
+        };
+        // rollout
+        while !storage.is_full() {
+            let t0 = Instant::now();
+            let rows: Vec<&[f32]> = (0..specs.len()).map(|i| storage.current_obs(i)).collect();
+            let input = step_input(&specs, &rows, storage.current_masks(), &dev)?;
+            let hidden = Tensor::from_slice(storage.current_hidden(), (nb, n, hs), &dev)?;
+            let out = adapter.policy.act(&input, &hidden, false, &mut rng_act)?;
+            flat_actions.copy_from_slice(&out.action.flatten_all()?.to_vec1::<f32>()?);
+            let log_probs = out.log_prob.flatten_all()?.to_vec1::<f32>()?;
+            let values = out.value.flatten_all()?.to_vec1::<f32>()?;
+            let new_hidden = out.hidden.flatten_all()?.to_vec1::<f32>()?;
+            for (a, f) in actions.iter_mut().zip(flat_actions.chunks_exact(2)) {
+                *a = [f[0], f[1]];
+            }
+            let t1 = Instant::now();
+            tm.inference += (t1 - t0).as_secs_f64();
+            let st = pool.step(&actions, &mut rewards, &mut masks)?;
+            let t2 = Instant::now();
+            {
+                let mut o: Vec<&mut [f32]> = obs_bufs.iter_mut().map(Vec::as_mut_slice).collect();
+                pool.write_obs(&names, &mut o);
+                let mut a: Vec<&mut [f32]> = aux_bufs.iter_mut().map(Vec::as_mut_slice).collect();
+                pool.write_obs(&anames, &mut a);
+            }
+            let o: Vec<&[f32]> = obs_bufs.iter().map(Vec::as_slice).collect();
+            let a: Vec<&[f32]> = aux_bufs.iter().map(Vec::as_slice).collect();
+            storage.insert(&Step {
+                obs: &o,
+                aux: &a,
+                hidden: &new_hidden,
+                actions: &flat_actions,
+                log_probs: &log_probs,
+                values: &values,
+                rewards: &rewards,
+                masks: &masks,
+            })?;
+            for (_, f) in pool.finished() {
+                window.push(f.clone());
+            }
+            tm.render += st.render_s;
+            tm.env += st.env_s + t2.elapsed().as_secs_f64();
+            if ppo::should_preempt(comm, &cfg.ppo, storage.step())? {
+                break;
+            }
+        }
+        comm.finish_rollout()?;
+        let t0 = Instant::now();
+        let rows: Vec<&[f32]> = (0..specs.len()).map(|i| storage.current_obs(i)).collect();
+        let input = step_input(&specs, &rows, storage.current_masks(), &dev)?;
+        let hidden = Tensor::from_slice(storage.current_hidden(), (nb, n, hs), &dev)?;
+        let boot = adapter.policy.act(&input, &hidden, true, &mut ChaCha8Rng::seed_from_u64(0))?;
+        let next_value = boot.value.flatten_all()?.to_vec1::<f32>()?;
+        tm.inference += t0.elapsed().as_secs_f64();
+
+        // update
+        let t0 = Instant::now();
+        storage.compute_returns(&next_value, cfg.ppo.use_gae, cfg.ppo.gamma, cfg.ppo.gae_lambda)?;
+        let progress = env_steps as f64 / cfg.total_steps as f64;
+        let (lr, clip) = cfg.ppo.schedule(progress);
+        opt.set_lr(lr);
+        let pcfg = ppo::PpoConfig {
+            clip_param: clip,
+            ..cfg.ppo.clone()
+        };
+        let last_good = || last_ckpt.as_ref().map_or_else(|| "none (no checkpoint written yet)".to_string(), |p| p.display().to_string());
+        let stats: UpdateStats = match ppo::ppo_update(&adapter, &mut opt, &storage, &pcfg, comm, &mut rng_update) {
+            Ok(s) => s,
+            Err(ppo::Error::NonFinite { what }) => {
+                pb.abandon();
+                return Err(Error::NonFinite {
+                    what,
+                    update: update + 1,
+                    last_good: last_good(),
+                });
+            }
+            Err(e) => return Err(e.into()),
+        };
+        for (name, v) in &opt.vars().to_vec() {
+            let s = v.as_tensor().sqr()?.sum_all()?.to_scalar::<f32>()?;
+            if !s.is_finite() {
+                pb.abandon();
+                return Err(Error::NonFinite {
+                    what: format!("parameter {name}"),
+                    update: update + 1,
+                    last_good: last_good(),
+                });
+            }
+        }
+        let samples_local = storage.step() * n;
+        storage.after_update();
+        tm.update = t0.elapsed().as_secs_f64();
+        let mut sums = [samples_local as f64, f64::from(u8::from(opts.stop.load(Ordering::SeqCst)))];
+        comm.allreduce_sum_f64(&mut sums)?;
+        env_steps += sums[0] as u64;
+        update += 1;
+        updates_here += 1;
+        let sync_hash = if opts.check_sync { Some(check_in_sync(comm, &adapter)?) } else { None };
+
+        // metrics (rank 0's episodes)
+        let dt = t_upd.elapsed().as_secs_f64();
+        let ws = window.stats();
+        if let Some(log) = log.as_mut() {
+            let mut row: Row = vec![
+                ("update".into(), update as f64),
+                ("env_steps".into(), env_steps as f64),
+                ("steps_per_s".into(), sums[0] / dt),
+                ("wall_s".into(), wall_before + t_loop.elapsed().as_secs_f64()),
+                ("lr".into(), lr),
+            ];
+            row.extend(stats_row("", &ws));
+            row.extend([
+                ("total_loss".into(), f64::from(stats.total_loss)),
+                ("value_loss".into(), f64::from(stats.value_loss)),
+                ("action_loss".into(), f64::from(stats.action_loss)),
+                ("entropy".into(), f64::from(stats.entropy)),
+                ("aux_loss".into(), f64::from(stats.aux_loss)),
+            ]);
+            row.extend(stats.aux_terms.iter().map(|(k, v)| (format!("aux_{k}"), f64::from(*v))));
+            row.extend([
+                ("grad_norm".into(), f64::from(stats.grad_norm)),
+                ("clip_frac".into(), f64::from(stats.clip_frac)),
+                ("approx_kl".into(), f64::from(stats.approx_kl)),
+                ("time_render_s".into(), tm.render),
+                ("time_env_s".into(), tm.env),
+                ("time_inference_s".into(), tm.inference),
+                ("time_update_s".into(), tm.update),
+                ("time_total_s".into(), dt),
+            ]);
+            log.write(&row)?;
+        }
+        pb.set_position(env_steps.min(cfg.total_steps));
+        pb.set_message(format!("succ {:.2} coll {:.2} ({} eps) upd {update}", ws.success, ws.human_collision, ws.episodes));
+        if update.is_multiple_of(cfg.log_interval) || opts.check_sync {
+            let tot = tm.render + tm.env + tm.inference + tm.update;
+            let pc = |x: f64| 100.0 * x / tot.max(1e-9);
+            say(format!(
+                "update {update} | {env_steps}/{} steps | {:.0} steps/s | success {:.3} spl {:.3} coll {:.3} ret {:.2} ({} eps) | v {:.3} pi {:.4} ent {:.3} aux {:.4} | render {:.0}% env {:.0}% inf {:.0}% upd {:.0}%{}",
+                cfg.total_steps,
+                sums[0] / dt,
+                ws.success,
+                ws.spl,
+                ws.human_collision,
+                ws.ret,
+                ws.episodes,
+                stats.value_loss,
+                stats.action_loss,
+                stats.entropy,
+                stats.aux_loss,
+                pc(tm.render),
+                pc(tm.env),
+                pc(tm.inference),
+                pc(tm.update),
+                sync_hash.map_or(String::new(), |h| format!(" | params in sync on {world} ranks, hash {h:016x}")),
+            ));
+        }
+        stopped = sums[1] > 0.0;
+        let due = cfg.checkpoint_interval > 0 && update.is_multiple_of(cfg.checkpoint_interval);
+        if due || stopped {
+            let wall = wall_before + t_loop.elapsed().as_secs_f64();
+            last_ckpt = Some(save(update, env_steps, wall, &storage, &pool, (&rng_act, &rng_update), &window, &opt, comm)?);
+            saved_at = Some(update);
+        }
+        if stopped {
+            say(format!("stopped by Ctrl-C after update {update}; checkpoint written"));
+            break;
+        }
+    }
+    if saved_at != Some(update) {
+        let wall = wall_before + t_loop.elapsed().as_secs_f64();
+        last_ckpt = Some(save(update, env_steps, wall, &storage, &pool, (&rng_act, &rng_update), &window, &opt, comm)?);
+    }
+    pb.finish_and_clear();
+    let loop_s = t_loop.elapsed().as_secs_f64();
+    let steps_per_s = (env_steps - steps_at_start) as f64 / loop_s.max(1e-9);
+    let vars = ppo::ActorCritic::named_vars(&adapter);
+    let hash = params_hash(&vars)?;
+    let mut eval_end = None;
+    let finished = env_steps >= cfg.total_steps;
+    if root && finished && !stopped && cfg.eval.episodes > 0 && cfg.eval.at_end {
+        let t = Instant::now();
+        let ed = eval_dataset(cfg, &say)?;
+        let s = evaluate(&adapter.policy, cfg, ed, cfg.eval.episodes, cfg.eval.deterministic, cfg.seed ^ 0xe7a1)?;
+        say(format!(
+            "eval (trained, {} episodes, {:.0} s): success {:.3} spl {:.3} human collision {:.3} timeout {:.3}",
+            s.episodes,
+            t.elapsed().as_secs_f64(),
+            s.success,
+            s.spl,
+            s.human_collision,
+            s.timeout
+        ));
+        write_eval(run_dir, "end", update, env_steps, &s)?;
+        eval_end = Some(s);
+    }
+    if root {
+        let png = run_dir.join("curve.png");
+        if let Err(e) = plot_curve(&run_dir.join("metrics.jsonl"), &png, read_before(run_dir)) {
+            say(format!("warning: {e}"));
+        }
+        say(format!(
+            "done: {updates_here} updates, {} steps in {:.0} s ({steps_per_s:.0} steps/s); run folder {}",
+            env_steps - steps_at_start,
+            loop_s,
+            run_dir.display()
+        ));
+    }
+    Ok(RunSummary {
+        run_dir: run_dir.clone(),
+        updates: update,
+        env_steps,
+        wall_s: t_start.elapsed().as_secs_f64(),
+        steps_per_s,
+        last_checkpoint: last_ckpt,
+        stopped_by_signal: stopped,
+        params_hash: hash,
+        eval_start,
+        eval_end,
+        world_size: world,
+    })
+}
+
+/// Removes all but the `keep` newest checkpoints (and their rank files).
+fn prune(dir: &Path, keep: usize) -> Result<()> {
+    let mut stems: Vec<String> = std::fs::read_dir(dir)
+        .map_err(io_err(dir))?
+        .filter_map(|e| e.ok())
+        .filter_map(|e| e.file_name().to_str().map(str::to_string))
+        .filter_map(|n| n.strip_suffix(".safetensors").filter(|s| s.starts_with("ckpt-") && !s.contains(".rank")).map(str::to_string))
+        .collect();
+    stems.sort();
+    if stems.len() <= keep {
+        return Ok(());
+    }
+    for stem in &stems[..stems.len() - keep] {
+        for e in std::fs::read_dir(dir).map_err(io_err(dir))?.filter_map(|e| e.ok()) {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name == format!("{stem}.safetensors") || (name.starts_with(&format!("{stem}.rank")) && name.ends_with(".safetensors")) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+    Ok(())
+}
