@@ -98,7 +98,7 @@ pub fn scene_info(args: &[String]) -> anyhow::Result<()> {
 #[command(name = "xtask geodesic")]
 struct GeoArgs {
     /// `[FILE] x1 y1 z1 x2 y2 z2` (world metres, +Y up); FILE unless --procedural.
-    #[arg(allow_negative_numbers = true, num_args = 6..=7, required = true)]
+    #[arg(allow_negative_numbers = true, num_args = 1.., action = clap::ArgAction::Append, required = true)]
     rest: Vec<String>,
     #[command(flatten)]
     src: Source,
@@ -186,16 +186,18 @@ pub fn topdown(args: &[String]) -> anyhow::Result<()> {
     }
     let mut img = image::RgbImage::from_pixel(w, h, image::Rgb([255, 255, 255]));
     let px = |p: Vec3| Vec2::new((p.x - org.x) * s, (p.z - org.y) * s);
-    // obstacles: triangles between 0.05 m and 2.0 m above the floor, darker when taller
+    // obstacles: upward-facing surfaces (tops of walls and furniture) above the floor, darker
+    // when taller; ceilings and undersides face down and are skipped
     let floor_y = nlo.y;
-    for t in 0..scene.mesh.triangle_count() {
-        let tri = scene.mesh.triangle(t);
-        let top = tri.iter().map(|p| p.y).fold(f32::NEG_INFINITY, f32::max) - floor_y;
-        let bottom = tri.iter().map(|p| p.y).fold(f32::INFINITY, f32::min) - floor_y;
-        if top < 0.05 || bottom > 2.0 {
-            continue;
-        }
-        let g = (200.0 - 60.0 * top.min(2.0)) as u8;
+    let mut tris: Vec<(f32, [Vec3; 3])> = (0..scene.mesh.triangle_count())
+        .map(|t| scene.mesh.triangle(t))
+        .filter(|tri| (tri[1] - tri[0]).cross(tri[2] - tri[0]).y > 0.0)
+        .map(|tri| (tri.iter().map(|p| p.y).fold(f32::NEG_INFINITY, f32::max) - floor_y, tri))
+        .filter(|(top, _)| *top > 0.05 && *top < 3.0)
+        .collect();
+    tris.sort_by(|a, b| a.0.total_cmp(&b.0)); // taller drawn last
+    for (top, tri) in tris {
+        let g = (200.0 - 60.0 * top.min(2.5)) as u8;
         fill_triangle(&mut img, [px(tri[0]), px(tri[1]), px(tri[2])], [g, g, g]);
     }
     // navmesh polygons, coloured by island

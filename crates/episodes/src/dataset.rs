@@ -292,6 +292,9 @@ fn collect_scene_folders(dir: &Path, depth: usize, out: &mut Vec<PathBuf>) -> Re
     Ok(())
 }
 
+/// Salt that makes a house's geometry seed differ from its episode seed (`"house"` in ASCII).
+const HOUSE_SEED_SALT: u64 = 0x0068_6f75_7365;
+
 /// Jobs for a procedural dataset: `houses.train` + `houses.val` + `houses.test` houses numbered
 /// `house_0000`, … across the splits in that order (so val/test houses are unseen in training),
 /// scene ids `procedural/house_NNNN.glb`, house seeds derived from the base seed and the id.
@@ -306,7 +309,7 @@ pub fn procedural_jobs(houses: &EpisodeCounts, counts: &EpisodeCounts, base_seed
                 split,
                 name,
                 source: SceneSource::Procedural {
-                    seed: scene_seed(base_seed ^ 0x686f_7573_65, &scene_id),
+                    seed: scene_seed(base_seed ^ HOUSE_SEED_SALT, &scene_id),
                 },
                 scene_id,
                 episodes: counts.of(split),
@@ -466,12 +469,13 @@ fn run_job(
         }
         SceneSource::File(_) => true,
     };
-    if procedural_glb_ok && path.is_file() {
-        if let Ok(eps) = read_episodes_file(path) {
-            if eps.len() == job.episodes && eps.iter().all(|e| e.scene_id == job.scene_id) {
-                return Ok((SceneStatus::Resumed, eps));
-            }
-        }
+    if procedural_glb_ok
+        && path.is_file()
+        && let Ok(eps) = read_episodes_file(path)
+        && eps.len() == job.episodes
+        && eps.iter().all(|e| e.scene_id == job.scene_id)
+    {
+        return Ok((SceneStatus::Resumed, eps));
     }
     let scene = load_job_scene(job, out, cfg)?;
     let eps = generate_scene_episodes(

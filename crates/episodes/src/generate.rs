@@ -56,23 +56,27 @@ impl Default for EpisodeRules {
 impl EpisodeRules {
     fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(Error::InvalidConfig(m));
-        if !(self.min_geodesic_m >= 0.0 && self.max_geodesic_m > self.min_geodesic_m) {
+        let non_negative = |v: f32| v.is_finite() && v >= 0.0;
+        let ordered = non_negative(self.min_geodesic_m)
+            && self.max_geodesic_m.is_finite()
+            && self.max_geodesic_m > self.min_geodesic_m;
+        if !ordered {
             return bad(format!(
                 "geodesic range [{}, {}] m is empty",
                 self.min_geodesic_m, self.max_geodesic_m
             ));
         }
-        if !(self.min_geodesic_to_euclid_ratio >= 1.0) {
+        if self.min_geodesic_to_euclid_ratio.is_nan() || self.min_geodesic_to_euclid_ratio < 1.0 {
             return bad(format!(
                 "min_geodesic_to_euclid_ratio {} < 1",
                 self.min_geodesic_to_euclid_ratio
             ));
         }
-        if !(self.max_height_diff_m >= 0.0) || !(self.min_island_radius_m >= 0.0) {
-            return bad("max_height_diff_m and min_island_radius_m must be ≥ 0".into());
+        if !non_negative(self.max_height_diff_m) || !non_negative(self.min_island_radius_m) {
+            return bad("max_height_diff_m and min_island_radius_m must be >= 0".into());
         }
         if self.retries_per_target == 0 || self.max_failed_targets == 0 {
-            return bad("retries_per_target and max_failed_targets must be ≥ 1".into());
+            return bad("retries_per_target and max_failed_targets must be >= 1".into());
         }
         Ok(())
     }

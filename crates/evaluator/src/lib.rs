@@ -1,1 +1,350 @@
-//! Library half of the `evaluator` binary.
+//! Library half of the `evaluator` binary: runs trainer checkpoints or the scripted agents
+//! (`oracle`, `oracle_yield`, `random`) on a dataset split, scores every episode (Table-1
+//! metrics: success, SPL, human collision, PSC, STL, minimum distance; mean ± std over seeds)
+//! and every encounter (the paper's protocol, through `encounters`), and writes the report
+//! folder: `metrics.json`, `table.md`, `trajectories.jsonl`, PNG plots and a self-contained
+//! `index.html`.
+//!
+//! - [`EvalConfig`] / [`AgentSpec`]: what to evaluate; [`evaluate`]: the whole run;
+//! - [`load_policy`] / [`newest_checkpoint`]: checkpoints, rebuilt from the configuration the
+//!   trainer stores in them;
+//! - [`run`]: the evaluation loops ([`run::run_scripted`], [`run::run_policy`]);
+//! - [`summary`]: the numbers ([`Report`]); [`plot`]: the PNGs; [`report`]: the files;
+//! - [`check_report`]: loads an `index.html` in headless Chromium and fails on console errors.
+//!
+//! Visibility per step: from the renderer's person mask when the policy sees images, otherwise
+//! the task's line-of-sight + field-of-view test (scripted agents never render).
+//!
+//! Must not know: the command line (only `main` parses it), the network's internals (only
+//! `policy::Policy::act`), how encounters are classified (only `encounters`).
+
+pub mod checkpoint;
+pub mod chrome;
+pub mod config;
+pub mod error;
+pub mod plot;
+pub mod report;
+pub mod run;
+pub mod summary;
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use candle_core::Device;
+use encounters::{EncounterClass, EncounterConfig};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+pub use checkpoint::{LoadedPolicy, load_policy, newest_checkpoint};
+pub use chrome::{CheckOutcome, check_report};
+pub use config::{AgentSpec, EvalConfig};
+pub use error::{EvalError, Result};
+pub use report::Plot;
+pub use run::{EvalEpisodes, RunOutput, load_episodes};
+pub use summary::{AgentReport, Report};
+
+/// What [`evaluate`] hands back.
+#[derive(Debug, Clone)]
+pub struct EvalOutcome {
+    /// The report folder written.
+    pub out: PathBuf,
+    /// The numbers (also in `metrics.json`).
+    pub report: Report,
+    /// `table.md`'s text.
+    pub table_md: String,
+    /// Episodes simulated in total.
+    pub episodes: usize,
+    /// Wall time, seconds.
+    pub wall_s: f64,
+}
+
+enum Agent {
+    Scripted(String),
+    Policy(Box<LoadedPolicy>),
+}
+
+/// Runs the whole evaluation of `cfg` and writes the report to `cfg.out` (atomically: on any
+/// error nothing is left there). Checkpoints are loaded before anything else runs, so a bad
+/// one fails fast with a one-line error naming the file.
+pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
+    let t0 = Instant::now();
+    if cfg.seeds == 0 {
+        return Err(EvalError::Config("seeds must be at least 1".into()));
+    }
+    if !(cfg.psc_threshold_m.is_finite() && cfg.psc_threshold_m >= 0.0) {
+        return Err(EvalError::Config(format!(
+            "psc threshold {} m is not a non-negative number",
+            cfg.psc_threshold_m
+        )));
+    }
+    let specs = if cfg.agents.is_empty() {
+        match newest_checkpoint(&cfg.runs_dir) {
+            Some(p) => vec![AgentSpec::Checkpoint(p)],
+            None => AgentSpec::scripted_all(),
+        }
+    } else {
+        cfg.agents.clone()
+    };
+    let device = Device::Cpu;
+    let mut agents = Vec::with_capacity(specs.len());
+    for s in &specs {
+        agents.push(match s {
+            AgentSpec::Scripted(name) => {
+                task::scripted_agent(name, task::OracleConfig::default())?;
+                Agent::Scripted(name.clone())
+            }
+            AgentSpec::Checkpoint(p) => Agent::Policy(Box::new(load_policy(p, &device)?)),
+        });
+    }
+    let mut scripted_task = task::TaskConfig::preset(&cfg.task_preset)?;
+    scripted_task.psc_distance_m = cfg.psc_threshold_m;
+    let data = load_episodes(&cfg.dataset, cfg.scenes_dir.as_deref(), &cfg.split, &scripted_task)?;
+    let available = data.episodes.len();
+    let count = cfg.episodes.unwrap_or(available);
+    if count == 0 {
+        return Err(EvalError::Config("--episodes must be at least 1".into()));
+    }
+    if count > available && !cfg.resample_people {
+        return Err(EvalError::Config(format!(
+            "split {} of {} has {available} usable episodes, {count} asked: pass \
+             --resample-people to cycle it with fresh people",
+            cfg.split,
+            data.root.display()
+        )));
+    }
+    let seeds: Vec<u64> = (0..cfg.seeds as u64).map(|k| cfg.first_seed + k).collect();
+    let total = (agents.len() * seeds.len() * count) as u64;
+    let pb = if cfg.progress {
+        ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr())
+    } else {
+        ProgressBar::hidden()
+    };
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} episodes {per_sec} eta {eta} {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+
+    let mut reports = Vec::with_capacity(agents.len());
+    let mut all_runs: Vec<Vec<RunOutput>> = Vec::with_capacity(agents.len());
+    for agent in &agents {
+        let mut runs = Vec::with_capacity(seeds.len());
+        let (name, kind, ckpt, model, visibility);
+        match agent {
+            Agent::Scripted(n) => {
+                pb.set_message(n.clone());
+                for &seed in &seeds {
+                    let eps = run::run_episodes(&data, count, seed, cfg.resample_people, &scripted_task)?;
+                    runs.push(run::run_scripted(n, &scripted_task, &data, &eps, seed, &pb)?);
+                }
+                (name, kind, ckpt, model, visibility) =
+                    (n.clone(), "scripted", None, None, "line_of_sight_fov");
+            }
+            Agent::Policy(lp) => {
+                let mut tcfg = lp.config.task.clone();
+                tcfg.psc_distance_m = cfg.psc_threshold_m;
+                let pc = lp.policy.config();
+                let needs_images = pc.rgb || pc.depth;
+                let label = format!("{} @ update {}", lp.config.model, lp.update);
+                pb.set_message(label.clone());
+                for &seed in &seeds {
+                    let eps = run::run_episodes(&data, count, seed, cfg.resample_people, &tcfg)?;
+                    let sensor = if needs_images {
+                        let (s, choice) = render::create_sensor(cfg.backend, lp.config.camera)
+                            .map_err(|e| EvalError::Render(e.to_string()))?;
+                        let _ = choice;
+                        Some(s)
+                    } else {
+                        None
+                    };
+                    runs.push(run::run_policy(
+                        lp,
+                        &tcfg,
+                        &data,
+                        &eps,
+                        seed,
+                        cfg.num_envs,
+                        cfg.deterministic,
+                        sensor,
+                        &pb,
+                    )?);
+                }
+                (name, kind, ckpt, model, visibility) = (
+                    label,
+                    "checkpoint",
+                    Some(lp.path.display().to_string()),
+                    Some(lp.config.model.clone()),
+                    if needs_images { "mask" } else { "line_of_sight_fov" },
+                );
+            }
+        }
+        reports.push(summary::summarise_agent(
+            name,
+            kind,
+            ckpt,
+            model,
+            visibility,
+            &runs,
+            &cfg.encounter,
+        ));
+        all_runs.push(runs);
+    }
+    pb.finish_and_clear();
+
+    let report = Report {
+        schema: summary::REPORT_SCHEMA.into(),
+        dataset: data.root.display().to_string(),
+        split: cfg.split.clone(),
+        episodes_per_run: count,
+        rejected_episodes: data.rejected,
+        seeds: seeds.clone(),
+        resample_people: cfg.resample_people,
+        psc_threshold_m: cfg.psc_threshold_m,
+        encounter_config: cfg.encounter,
+        agents: reports,
+    };
+    let plots = make_plots(&report, &all_runs, &data, &cfg.encounter, cfg.maps_per_class)?;
+    let mut logs = all_runs.iter().flatten().flat_map(|r| r.logs.iter());
+    report::write_report(&cfg.out, &report, &plots, &mut logs)?;
+    Ok(EvalOutcome {
+        out: cfg.out.clone(),
+        table_md: summary::markdown_table(&report),
+        report,
+        episodes: total as usize,
+        wall_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// The classes the paper plots (everything but "other").
+const MAIN_CLASSES: [EncounterClass; 4] = [
+    EncounterClass::BlindCorner,
+    EncounterClass::Intersection,
+    EncounterClass::Frontal,
+    EncounterClass::PersonFollowing,
+];
+
+/// Every plot of the report.
+pub fn make_plots(
+    report: &Report,
+    runs: &[Vec<RunOutput>],
+    data: &EvalEpisodes,
+    enc: &EncounterConfig,
+    maps_per_class: usize,
+) -> Result<Vec<Plot>> {
+    let mut plots = Vec::new();
+    let cats: Vec<&str> = EncounterClass::ALL.iter().map(|c| c.label()).collect();
+    let counts: Vec<(String, Vec<Option<f64>>)> = report
+        .agents
+        .iter()
+        .map(|a| {
+            let v = EncounterClass::ALL
+                .iter()
+                .map(|c| Some(a.encounters.pooled.class(*c).count as f64))
+                .collect();
+            (a.name.clone(), v)
+        })
+        .collect();
+    plots.push(Plot {
+        file: "encounter_counts.png".into(),
+        title: "Encounters per class".into(),
+        caption: format!(
+            "Number of encounters of each class over all {} run(s) of each agent.",
+            report.seeds.len()
+        ),
+        png: plot::grouped_bars(
+            "encounter_counts.png",
+            "Encounters per class (all runs)",
+            "encounters",
+            &cats,
+            &counts,
+            None,
+        )?,
+    });
+    let esr: Vec<(String, Vec<Option<f64>>)> = report
+        .agents
+        .iter()
+        .map(|a| {
+            let v = EncounterClass::ALL
+                .iter()
+                .map(|c| a.encounters.pooled.class(*c).esr)
+                .collect();
+            (a.name.clone(), v)
+        })
+        .collect();
+    plots.push(Plot {
+        file: "encounter_esr.png".into(),
+        title: "Encounter Survival Rate per class".into(),
+        caption: "Share of encounters without a human collision (pooled over runs); n/a = no encounter of that class.".into(),
+        png: plot::grouped_bars(
+            "encounter_esr.png",
+            "Encounter Survival Rate (ESR) per class",
+            "ESR",
+            &cats,
+            &esr,
+            Some(1.1),
+        )?,
+    });
+    for class in MAIN_CLASSES {
+        let curves: Vec<(String, usize, &[Option<f64>], &[Option<f64>])> = report
+            .agents
+            .iter()
+            .map(|a| {
+                let c = a.encounters.pooled.class(class);
+                (a.name.clone(), c.count, c.ad_curve.as_slice(), c.alv_curve.as_slice())
+            })
+            .filter(|c| c.1 > 0)
+            .collect();
+        if curves.is_empty() && class != EncounterClass::BlindCorner {
+            continue;
+        }
+        let file = format!("curves_{}.png", class.name());
+        plots.push(Plot {
+            title: format!("{}: AD / ALV vs completion", class.label()),
+            caption: format!(
+                "Average agent-person distance and normalised linear velocity against the \
+                 percentage of encounter completion ({} bins), pooled over runs (paper Fig. 5).{}",
+                enc.bins,
+                if curves.is_empty() { " No encounter of this class occurred." } else { "" }
+            ),
+            png: plot::completion_curves(&file, class, &curves)?,
+            file,
+        });
+    }
+    // sample maps: the first encounters of each class, scanning agents, runs, episodes
+    for class in MAIN_CLASSES {
+        let mut found = 0;
+        'scan: for (ai, agent_runs) in runs.iter().enumerate() {
+            for r in agent_runs {
+                for log in &r.logs {
+                    for e in encounters::extract_encounters(log, enc) {
+                        if e.class != class {
+                            continue;
+                        }
+                        let Some(scene) = data.scenes.get(&log.scene_id) else {
+                            continue;
+                        };
+                        let walls = scene.navmesh.boundary_edges();
+                        let file = format!("map_{}_{}.png", class.name(), found);
+                        let label = &report.agents[ai].name;
+                        plots.push(Plot {
+                            title: format!("{} encounter map ({label})", class.label()),
+                            caption: format!(
+                                "Top-down view of scene {}, seed {}: navmesh boundary (walls, \
+                                 furniture), agent and person tracks coloured by time.",
+                                log.scene_id, r.seed
+                            ),
+                            png: plot::encounter_map(&file, &walls, log, &e, label)?,
+                            file,
+                        });
+                        found += 1;
+                        if found >= maps_per_class {
+                            break 'scan;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(plots)
+}

@@ -1,3 +1,108 @@
+//! `cargo run --release -p evaluator -- [--checkpoint FILE | --agent NAME]…`: evaluates and
+//! writes the report folder (see the library's docs).
+
+use std::path::PathBuf;
+
+use clap::Parser;
+use evaluator::{AgentSpec, EvalConfig};
+
+/// Evaluate checkpoints or scripted agents on a split: Table-1 metrics, encounter statistics,
+/// plots and a self-contained HTML report.
+///
+/// With no agent given: the newest checkpoint under --runs-dir, or, when there is none, the
+/// scripted agents oracle, oracle_yield and random.
+#[derive(Debug, Parser)]
+#[command(name = "evaluator")]
+struct Args {
+    /// Trainer checkpoint to evaluate (repeatable).
+    #[arg(long, value_name = "FILE")]
+    checkpoint: Vec<PathBuf>,
+    /// Scripted agent to evaluate (repeatable): oracle, oracle_yield or random.
+    #[arg(long, value_name = "NAME")]
+    agent: Vec<String>,
+    /// Evaluate the first N episodes of the split (default: all).
+    #[arg(long, value_name = "N")]
+    episodes: Option<usize>,
+    /// Seeds (runs) per agent; tables report mean ± std over them.
+    #[arg(long, value_name = "K", default_value_t = 3)]
+    seeds: usize,
+    /// First seed.
+    #[arg(long, default_value_t = 0)]
+    first_seed: u64,
+    /// Split to evaluate on.
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// Dataset root (relative: to the workspace root).
+    #[arg(long, value_name = "DIR", default_value = "data/hm3ds")]
+    dataset: PathBuf,
+    /// Folder the episodes' scene ids resolve against (default: the dataset root).
+    #[arg(long, value_name = "DIR")]
+    scenes_dir: Option<PathBuf>,
+    /// Folder of training runs searched when no agent is given.
+    #[arg(long, value_name = "DIR", default_value = "runs")]
+    runs_dir: PathBuf,
+    /// Draw fresh people per (seed, episode) instead of the stored ones (needed for more
+    /// episodes than the split holds).
+    #[arg(long)]
+    resample_people: bool,
+    /// Renderer for checkpoints that see images: auto, wgpu or raycast.
+    #[arg(long, default_value = "auto")]
+    backend: render::Backend,
+    /// Task preset for scripted agents: paper or reference.
+    #[arg(long, default_value = "paper")]
+    task_preset: String,
+    /// PSC personal-space threshold, metres.
+    #[arg(long, value_name = "M", default_value_t = 0.5)]
+    psc_threshold: f32,
+    /// Environments batched through the policy.
+    #[arg(long, default_value_t = 8)]
+    num_envs: usize,
+    /// Sample policy actions instead of acting with the Gaussian mean.
+    #[arg(long)]
+    sample: bool,
+    /// Encounter maps per class.
+    #[arg(long, default_value_t = 1)]
+    maps_per_class: usize,
+    /// Report folder.
+    #[arg(long, value_name = "DIR", default_value = "report")]
+    out: PathBuf,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
 fn main() -> anyhow::Result<()> {
+    let a = Args::parse();
+    let mut agents: Vec<AgentSpec> = a.checkpoint.into_iter().map(AgentSpec::Checkpoint).collect();
+    agents.extend(a.agent.into_iter().map(AgentSpec::Scripted));
+    let cfg = EvalConfig {
+        agents,
+        runs_dir: a.runs_dir,
+        dataset: a.dataset,
+        scenes_dir: a.scenes_dir,
+        split: a.split,
+        episodes: a.episodes,
+        seeds: a.seeds,
+        first_seed: a.first_seed,
+        resample_people: a.resample_people,
+        backend: a.backend,
+        task_preset: a.task_preset,
+        psc_threshold_m: a.psc_threshold,
+        num_envs: a.num_envs,
+        deterministic: !a.sample,
+        out: a.out,
+        progress: !a.quiet,
+        maps_per_class: a.maps_per_class,
+        ..EvalConfig::default()
+    };
+    let out = evaluator::evaluate(&cfg)?;
+    println!("{}", out.table_md);
+    println!(
+        "report: {} ({} episodes in {:.1} s); open {}/index.html",
+        out.out.display(),
+        out.episodes,
+        out.wall_s,
+        out.out.display()
+    );
     Ok(())
 }

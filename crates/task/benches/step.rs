@@ -41,6 +41,30 @@ fn bench(c: &mut Criterion) {
             black_box(env.step(black_box(acts[k])).unwrap());
         })
     });
+    // What one step is made of, on the same episode: the goal geodesic (one per moving
+    // step), the sliding move, and the people.
+    let nav = &env.scene().navmesh;
+    let goal = env.goal();
+    let pts: Vec<_> = {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        (0..256).map(|_| nav.sample_navigable(&mut rng, true)).collect()
+    };
+    let mut k = 0usize;
+    g.bench_function("part_geodesic_to_goal", |b| {
+        b.iter(|| {
+            k = (k + 1) % pts.len();
+            black_box(nav.geodesic_distance(black_box(pts[k]), goal))
+        })
+    });
+    g.bench_function("part_try_step", |b| {
+        b.iter(|| {
+            k = (k + 1) % pts.len();
+            let p = pts[k];
+            black_box(nav.try_step(black_box(p), p + glam::Vec3::new(0.18, 0.0, -0.18)))
+        })
+    });
+    let mut crowd = env.crowd().clone();
+    g.bench_function("part_people_3", |b| b.iter(|| crowd.step(nav, None)));
     g.finish();
 
     let mut g = c.benchmark_group("vec_env_step");

@@ -64,9 +64,12 @@ pub struct DatasetConfig {
 pub struct EvalConfig {
     /// Episodes per evaluation (0 = none).
     pub episodes: usize,
-    /// Split to evaluate on (from the dataset root); the first `episodes` episodes of it,
-    /// after the same `max_geodesic_m` filter as training.
+    /// Split to evaluate on (from the dataset root): its first `episodes` episodes (all of
+    /// them when it has fewer). Falls back to the training split when absent.
     pub split: String,
+    /// Keep only evaluation episodes with a geodesic distance of at most this (0 = all; the
+    /// training curriculum `dataset.max_geodesic_m` does not apply here).
+    pub max_geodesic_m: f32,
     /// Evaluate the untrained policy before the first update.
     pub at_start: bool,
     /// Evaluate the final policy after the last update.
@@ -161,12 +164,13 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                 task,
                 ppo,
                 dataset: DatasetConfig {
-                    max_geodesic_m: 6.0,
+                    max_geodesic_m: 8.0,
                     ..dataset
                 },
                 eval: EvalConfig {
                     episodes: 50,
                     split: "val".into(),
+                    max_geodesic_m: 0.0,
                     at_start: true,
                     at_end: true,
                     deterministic: true,
@@ -199,6 +203,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
             eval: EvalConfig {
                 episodes: 100,
                 split: "val".into(),
+                max_geodesic_m: 0.0,
                 at_start: false,
                 at_end: true,
                 deterministic: true,

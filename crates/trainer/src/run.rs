@@ -149,12 +149,18 @@ fn eval_dataset(cfg: &TrainConfig, say: &dyn Fn(String)) -> Result<Arc<Dataset>>
         say(format!("eval: split {} not found under {}; evaluating on {}", cfg.eval.split, cfg.dataset.root.display(), cfg.dataset.split));
         cfg.dataset.split.clone()
     };
-    Ok(Arc::new(load_dataset(&cfg.dataset, &split, &cfg.task)?))
+    let dcfg = crate::config::DatasetConfig {
+        max_geodesic_m: cfg.eval.max_geodesic_m,
+        ..cfg.dataset.clone()
+    };
+    Ok(Arc::new(load_dataset(&dcfg, &split, &cfg.task)?))
 }
 
-/// Evaluates `policy` on the first `episodes` episodes of `data` (split order), with the
-/// Gaussian mean when `deterministic`; `cfg` gives the task, camera, backend and env count.
+/// Evaluates `policy` on the first `episodes` episodes of `data` (split order; all of them
+/// when there are fewer), with the Gaussian mean when `deterministic`; `cfg` gives the task,
+/// camera, backend and env count.
 pub fn evaluate(policy: &Policy, cfg: &TrainConfig, data: Arc<Dataset>, episodes: usize, deterministic: bool, seed: u64) -> Result<EpisodeStats> {
+    let episodes = episodes.min(data.episodes.len());
     if episodes == 0 {
         return Ok(EpisodeStats::default());
     }
@@ -269,7 +275,12 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
     );
     let say = |s: String| {
         if root && !opts.quiet {
-            pb.println(s);
+            // a hidden bar (stderr not a terminal, e.g. under nohup) drops println
+            if pb.is_hidden() {
+                println!("{s}");
+            } else {
+                pb.println(s);
+            }
         }
     };
     let run_dir = &opts.run_dir;

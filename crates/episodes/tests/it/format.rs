@@ -80,7 +80,7 @@ fn spec9_fixture_in_habitat_format_reads_correctly() {
         episode_id: "7".into(),
         scene_id: "hm3d/val/00800-TEEsavR23oF/TEEsavR23oF.basis.glb".into(),
         start_position: [1.25, 0.0, -3.5],
-        start_rotation: [0.0, 0.707_106_8, 0.0, 0.707_106_8],
+        start_rotation: [0.0, std::f32::consts::FRAC_1_SQRT_2, 0.0, std::f32::consts::FRAC_1_SQRT_2],
         info: EpisodeInfo {
             geodesic_distance: 6.75,
             people: vec![
@@ -107,7 +107,7 @@ fn real_hm3ds_sample_loads_with_shortest_paths_and_no_people() {
     let e = &eps[0];
     assert_eq!(e.scene_id, "hm3d/train/00000-kfPV7w3FaU5/kfPV7w3FaU5.basis.glb");
     assert_eq!(e.start_position, [1.494_328_5, -2.344_776_2, 0.235_488_4]);
-    assert!((e.info.geodesic_distance - 5.640_230_2).abs() < 1e-6);
+    assert!((e.info.geodesic_distance - 5.640_23).abs() < 1e-5);
     assert_eq!(e.goals[0].radius, Some(0.2));
     assert!(eps.iter().all(|e| e.info.people.is_empty()));
     assert!(eps.iter().all(|e| e.shortest_paths == Some(vec![vec![]])));

@@ -2,6 +2,8 @@
 //! checkpoints and resumption.
 
 mod checkpoint;
+#[cfg(feature = "distributed")]
+mod ddppo;
 mod gae;
 mod learn;
 mod storage;

@@ -106,3 +106,42 @@ fn backends_agree_on_simple_room() {
         .collect();
     check_agreement("simple_room", &mesh, &cams, &people, CameraConfig::default());
 }
+
+#[test]
+fn backends_agree_on_a_textured_wall() {
+    let mut mesh = crate::common::box_room();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let (tw, th) = (16u32, 12u32);
+    let rgba8: Vec<u8> = (0..tw * th)
+        .flat_map(|_| [rng.random::<u8>(), rng.random::<u8>(), rng.random::<u8>(), 255])
+        .collect();
+    mesh.textures.push(scene::Texture {
+        width: tw,
+        height: th,
+        rgba8,
+    });
+    mesh.materials.push(scene::Material {
+        base_color: [0.9, 0.8, 1.0, 1.0],
+        texture: Some(0),
+    });
+    let v0 = mesh.positions.len() as u32;
+    for (x, y, u, v) in [(-3.0, 0.0, 0.0, 3.0), (3.0, 0.0, 4.0, 3.0), (3.0, 2.5, 4.0, 0.0), (-3.0, 2.5, 0.0, 0.0)] {
+        mesh.positions.push(Vec3::new(x, y, -2.9));
+        mesh.colors.push([1.0, 0.9, 0.8, 1.0]);
+        mesh.uvs.push(glam::Vec2::new(u, v));
+    }
+    for t in [[0, 1, 2], [0, 2, 3]] {
+        mesh.indices.push(t.map(|k| v0 + k));
+        mesh.tri_material.push(1);
+    }
+    let cams: Vec<Pose> = (0..6)
+        .map(|i| Pose::new(Vec3::new(-1.5 + 0.4 * i as f32, 0.0, 1.5), -0.4 + 0.15 * i as f32))
+        .collect();
+    let people = [Pose::new(Vec3::new(-0.5, 0.0, -0.5), 0.0)];
+    let cam = CameraConfig {
+        width: 96,
+        height: 96,
+        ..CameraConfig::default()
+    };
+    check_agreement("textured", &mesh, &cams, &people, cam);
+}

@@ -1,0 +1,94 @@
+//! What to evaluate, on which episodes, and where the report goes.
+
+use std::path::PathBuf;
+
+use encounters::EncounterConfig;
+
+/// One agent to evaluate.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum AgentSpec {
+    /// A scripted agent of `task`: `oracle`, `oracle_yield` or `random`.
+    Scripted(String),
+    /// A trainer checkpoint (`runs/NAME/checkpoints/ckpt-NNNNNN.safetensors`).
+    Checkpoint(PathBuf),
+}
+
+impl AgentSpec {
+    /// The scripted agents, in the report's order.
+    pub fn scripted_all() -> Vec<AgentSpec> {
+        ["oracle", "oracle_yield", "random"]
+            .into_iter()
+            .map(|s| AgentSpec::Scripted(s.into()))
+            .collect()
+    }
+}
+
+/// An evaluation run. `Default`: the shipped test split, 3 seeds, the scripted agents or the
+/// newest checkpoint (empty `agents`), people as stored in the episodes, report in `report/`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalConfig {
+    /// Agents; empty = the newest checkpoint under `runs_dir`, else every scripted agent.
+    pub agents: Vec<AgentSpec>,
+    /// Folder of training runs searched when `agents` is empty.
+    pub runs_dir: PathBuf,
+    /// Dataset root holding `{split}/{split}.json.gz` (relative: to the workspace root).
+    pub dataset: PathBuf,
+    /// Folder the episodes' scene ids resolve against; `None` = the dataset root.
+    pub scenes_dir: Option<PathBuf>,
+    /// Split to evaluate on.
+    pub split: String,
+    /// Evaluate the first this many episodes of the split (`None` = all). More than the split
+    /// holds needs `resample_people` (the list is then cycled, each pass with new people).
+    pub episodes: Option<usize>,
+    /// Number of seeds (runs) per agent; tables show mean ± std over them.
+    pub seeds: usize,
+    /// First seed; the runs use `first_seed .. first_seed + seeds`.
+    pub first_seed: u64,
+    /// Draw fresh people for every (seed, episode) with the task's spawn rules instead of the
+    /// episodes' stored ones, so seeds also vary the crowd (the reference resamples people at
+    /// every reset).
+    pub resample_people: bool,
+    /// Render backend when a checkpoint needs images.
+    pub backend: render::Backend,
+    /// Task preset for scripted agents (`paper` or `reference`); checkpoints use their run's.
+    pub task_preset: String,
+    /// PSC threshold, metres (iGibson 0.5; Falcon 1.0).
+    pub psc_threshold_m: f32,
+    /// Encounter-protocol thresholds.
+    pub encounter: EncounterConfig,
+    /// Environments stepped together for a checkpoint (batch of the policy).
+    pub num_envs: usize,
+    /// Act with the policy's Gaussian mean (the paper's evaluation) instead of sampling.
+    pub deterministic: bool,
+    /// Report folder (written atomically: built beside it, then renamed over it).
+    pub out: PathBuf,
+    /// Draw a progress bar on stderr.
+    pub progress: bool,
+    /// Top-down maps of sample encounters: at most this many per class.
+    pub maps_per_class: usize,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self {
+            agents: Vec::new(),
+            runs_dir: PathBuf::from("runs"),
+            dataset: PathBuf::from("data/hm3ds"),
+            scenes_dir: None,
+            split: "test".into(),
+            episodes: None,
+            seeds: 3,
+            first_seed: 0,
+            resample_people: false,
+            backend: render::Backend::Auto,
+            task_preset: "paper".into(),
+            psc_threshold_m: 0.5,
+            encounter: EncounterConfig::default(),
+            num_envs: 8,
+            deterministic: true,
+            out: PathBuf::from("report"),
+            progress: false,
+            maps_per_class: 1,
+        }
+    }
+}

@@ -1,0 +1,72 @@
+//! The evaluator's error type.
+
+use std::path::PathBuf;
+
+/// Everything that can stop an evaluation; messages are one line naming the file or value.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum EvalError {
+    /// A configuration value is unusable.
+    #[error("config: {0}")]
+    Config(String),
+    /// A checkpoint is missing or malformed.
+    #[error("checkpoint {}: {reason}", path.display())]
+    Checkpoint {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// Why it cannot be used.
+        reason: String,
+    },
+    /// The dataset split or one of its scenes cannot be loaded.
+    #[error("dataset {}: {reason}", path.display())]
+    Dataset {
+        /// The dataset root or scene file.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
+    /// The simulator refused an episode or a step.
+    #[error("task: {0}")]
+    Task(#[from] task::TaskError),
+    /// The policy failed.
+    #[error("policy: {0}")]
+    Policy(String),
+    /// The renderer failed.
+    #[error("render: {0}")]
+    Render(String),
+    /// A plot could not be drawn.
+    #[error("plot {name}: {reason}")]
+    Plot {
+        /// The plot's file name.
+        name: String,
+        /// Why.
+        reason: String,
+    },
+    /// Reading or writing a file failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// Serialising the report failed.
+    #[error("report: {0}")]
+    Report(String),
+    /// The headless-browser check of a report failed.
+    #[error("report check {}: {reason}", path.display())]
+    Check {
+        /// The HTML file.
+        path: PathBuf,
+        /// What went wrong (console errors, browser missing, …).
+        reason: String,
+    },
+}
+
+/// Result of this crate.
+pub type Result<T> = std::result::Result<T, EvalError>;
+
+pub(crate) fn io_err(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> EvalError {
+    let path = path.into();
+    move |source| EvalError::Io { path, source }
+}

@@ -1,0 +1,415 @@
+//! PNG plots of the report (plotters, bitmap backend, encoded by `image`): encounter counts
+//! and ESR per class, AD/ALV against the percentage of encounter completion, and top-down
+//! maps of sample encounters.
+//!
+//! Text uses the DejaVu Sans subset embedded from `assets/` through plotters' `ab_glyph`
+//! feature, so plotting needs neither fontconfig nor any installed font.
+
+use std::sync::Once;
+
+use encounters::{Encounter, EncounterClass, EpisodeLog};
+use glam::Vec3;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::error::{EvalError, Result};
+
+/// DejaVu Sans 2.37, subset to ASCII and a few symbols (licence: `assets/LICENSE-DejaVu.txt`).
+static FONT: &[u8] = include_bytes!("../assets/DejaVuSans-subset.ttf");
+const FAMILY: &str = "sans-serif";
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The embedded font is known-good; a failure would only mean text-less plots.
+        let _ = plotters::style::register_font(FAMILY, FontStyle::Normal, FONT);
+        let _ = plotters::style::register_font(FAMILY, FontStyle::Bold, FONT);
+    });
+}
+
+/// Distinct colours for agents (Okabe–Ito, colour-blind safe).
+pub const PALETTE: [RGBColor; 7] = [
+    RGBColor(0, 114, 178),
+    RGBColor(230, 159, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(86, 180, 233),
+    RGBColor(213, 94, 0),
+    RGBColor(120, 120, 120),
+];
+
+fn agent_colour(i: usize) -> RGBColor {
+    PALETTE[i % PALETTE.len()]
+}
+
+/// Linear interpolation through colour anchors, `t` in [0, 1].
+fn ramp(anchors: &[(u8, u8, u8)], t: f64) -> RGBColor {
+    let t = t.clamp(0.0, 1.0) * (anchors.len() - 1) as f64;
+    let i = (t.floor() as usize).min(anchors.len() - 2);
+    let f = t - i as f64;
+    let (a, b) = (anchors[i], anchors[i + 1]);
+    let mix = |x: u8, y: u8| (f64::from(x) + (f64::from(y) - f64::from(x)) * f).round() as u8;
+    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+/// Viridis-like ramp (agent track: dark blue → yellow).
+const VIRIDIS: [(u8, u8, u8); 5] = [
+    (68, 1, 84),
+    (59, 82, 139),
+    (33, 145, 140),
+    (94, 201, 98),
+    (253, 231, 37),
+];
+/// Magma-like ramp (person track: dark red → orange → light).
+const PERSON: [(u8, u8, u8); 4] = [(120, 0, 20), (200, 30, 40), (245, 120, 30), (250, 200, 90)];
+
+fn perr(name: &str) -> impl Fn(String) -> EvalError + '_ {
+    move |reason| EvalError::Plot {
+        name: name.to_string(),
+        reason,
+    }
+}
+
+/// Draws with `f` on a white `w × h` canvas and returns the PNG bytes.
+fn render_png(
+    name: &str,
+    (w, h): (u32, u32),
+    f: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> std::result::Result<(), String>,
+) -> Result<Vec<u8>> {
+    register_font();
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| perr(name)(e.to_string()))?;
+        f(&root).map_err(perr(name))?;
+        root.present().map_err(|e| perr(name)(e.to_string()))?;
+    }
+    let img = image::RgbImage::from_raw(w, h, buf)
+        .ok_or_else(|| perr(name)("canvas size mismatch".into()))?;
+    let mut png = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .map_err(|e| perr(name)(e.to_string()))?;
+    Ok(png)
+}
+
+fn s<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
+}
+
+/// Grouped bars: one group per category, one bar per series (`None` = no bar, marked "n/a").
+pub fn grouped_bars(
+    name: &str,
+    title: &str,
+    y_label: &str,
+    categories: &[&str],
+    series: &[(String, Vec<Option<f64>>)],
+    y_max: Option<f64>,
+) -> Result<Vec<u8>> {
+    let top = y_max.unwrap_or_else(|| {
+        let m = series
+            .iter()
+            .flat_map(|(_, v)| v.iter().flatten().copied())
+            .fold(0.0f64, f64::max);
+        if m <= 0.0 { 1.0 } else { m * 1.15 }
+    });
+    render_png(name, (820, 420), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, (FAMILY, 20))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(0.0..categories.len() as f64, 0.0..top)
+            .map_err(s)?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(0)
+            .y_desc(y_label)
+            .label_style((FAMILY, 13))
+            .draw()
+            .map_err(s)?;
+        let k = series.len().max(1) as f64;
+        let group = 0.8;
+        let bw = group / k;
+        for (si, (label, vals)) in series.iter().enumerate() {
+            let c = agent_colour(si);
+            let rects = vals.iter().enumerate().filter_map(|(ci, v)| {
+                v.map(|v| {
+                    let x0 = ci as f64 + 0.1 + si as f64 * bw;
+                    Rectangle::new([(x0, 0.0), (x0 + bw * 0.92, v)], c.filled())
+                })
+            });
+            chart
+                .draw_series(rects)
+                .map_err(s)?
+                .label(label.as_str())
+                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], c.filled()));
+            // value labels
+            let texts = vals.iter().enumerate().map(|(ci, v)| {
+                let x = ci as f64 + 0.1 + (si as f64 + 0.46) * bw;
+                let (txt, y) = match v {
+                    Some(v) if v.fract() == 0.0 && *v >= 1.0 => (format!("{v:.0}"), *v),
+                    Some(v) => (format!("{v:.2}"), *v),
+                    None => ("n/a".to_string(), 0.0),
+                };
+                Text::new(
+                    txt,
+                    (x, y + top * 0.01),
+                    (FAMILY, 11)
+                        .into_font()
+                        .color(&BLACK)
+                        .pos(plotters::style::text_anchor::Pos::new(
+                            plotters::style::text_anchor::HPos::Center,
+                            plotters::style::text_anchor::VPos::Bottom,
+                        )),
+                )
+            });
+            chart.draw_series(texts).map_err(s)?;
+        }
+        // category names under the groups
+        let labels = categories.iter().enumerate().map(|(ci, c)| {
+            Text::new(
+                (*c).to_string(),
+                (ci as f64 + 0.5, 0.0),
+                (FAMILY, 14).into_font().color(&BLACK).pos(
+                    plotters::style::text_anchor::Pos::new(
+                        plotters::style::text_anchor::HPos::Center,
+                        plotters::style::text_anchor::VPos::Top,
+                    ),
+                ),
+            )
+        });
+        chart.draw_series(labels).map_err(s)?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.4))
+            .label_font((FAMILY, 13))
+            .draw()
+            .map_err(s)?;
+        Ok(())
+    })
+}
+
+/// AD (left) and ALV (right) against the percentage of encounter completion, one line per
+/// agent; each curve has one value per bin (`None` = no step in that bin).
+pub fn completion_curves(
+    name: &str,
+    class: EncounterClass,
+    agents: &[(String, usize, &[Option<f64>], &[Option<f64>])],
+) -> Result<Vec<u8>> {
+    render_png(name, (980, 400), |root| {
+        let title = format!("{}: AD and ALV vs encounter completion", class.label());
+        let root = root
+            .titled(&title, (FAMILY, 20))
+            .map_err(s)?;
+        let (left, right) = root.split_horizontally(490);
+        let ad_max = agents
+            .iter()
+            .flat_map(|a| a.2.iter().flatten().copied())
+            .fold(0.0f64, f64::max)
+            .max(0.5)
+            * 1.1;
+        for (area, is_ad) in [(&left, true), (&right, false)] {
+            let y = if is_ad { 0.0..ad_max } else { -0.05..1.05 };
+            let mut chart = ChartBuilder::on(area)
+                .margin(10)
+                .x_label_area_size(36)
+                .y_label_area_size(50)
+                .build_cartesian_2d(0.0..100.0, y)
+                .map_err(s)?;
+            chart
+                .configure_mesh()
+                .x_desc("encounter completion (%)")
+                .y_desc(if is_ad { "AD: agent-person distance (m)" } else { "ALV: normalised linear velocity" })
+                .label_style((FAMILY, 12))
+                .draw()
+                .map_err(s)?;
+            for (ai, (label, count, ad, alv)) in agents.iter().enumerate() {
+                let curve = if is_ad { ad } else { alv };
+                let bins = curve.len().max(1) as f64;
+                let pts: Vec<(f64, f64)> = curve
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(b, v)| v.map(|v| ((b as f64 + 0.5) * 100.0 / bins, v)))
+                    .collect();
+                let c = agent_colour(ai);
+                chart
+                    .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+                    .map_err(s)?
+                    .label(format!("{label} (n = {count})"))
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2))
+                    });
+                chart
+                    .draw_series(pts.iter().map(|p| Circle::new(*p, 3, c.filled())))
+                    .map_err(s)?;
+            }
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::LowerRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK.mix(0.4))
+                .label_font((FAMILY, 12))
+                .draw()
+                .map_err(s)?;
+        }
+        Ok(())
+    })
+}
+
+/// Top-down map (x right, z down: seen from above) of one encounter: navmesh boundary edges
+/// (walls and furniture), the agent's and the person's whole tracks faintly, their tracks
+/// during the encounter coloured by time, start (circle) and end (square) of the encounter,
+/// and the goal (cross).
+pub fn encounter_map(
+    name: &str,
+    walls: &[(Vec3, Vec3)],
+    log: &EpisodeLog,
+    e: &Encounter,
+    agent_label: &str,
+) -> Result<Vec<u8>> {
+    let mut lo = (f32::INFINITY, f32::INFINITY);
+    let mut hi = (f32::NEG_INFINITY, f32::NEG_INFINITY);
+    let mut grow = |x: f32, z: f32| {
+        lo = (lo.0.min(x), lo.1.min(z));
+        hi = (hi.0.max(x), hi.1.max(z));
+    };
+    for (a, b) in walls {
+        grow(a.x, a.z);
+        grow(b.x, b.z);
+    }
+    for st in &log.steps {
+        grow(st.agent.position[0], st.agent.position[2]);
+        if let Some(p) = st.people.get(e.person) {
+            grow(p.position[0], p.position[2]);
+        }
+    }
+    if !lo.0.is_finite() {
+        lo = (-1.0, -1.0);
+        hi = (1.0, 1.0);
+    }
+    let pad = 0.5;
+    let (x0, x1) = (f64::from(lo.0) - pad, f64::from(hi.0) + pad);
+    let (z0, z1) = (f64::from(lo.1) - pad, f64::from(hi.1) + pad);
+    let w = 760u32;
+    let plot_w = f64::from(w - 90);
+    let plot_h = (plot_w * (z1 - z0) / (x1 - x0)).clamp(200.0, 900.0);
+    let h = plot_h as u32 + 110;
+    render_png(name, (w, h), |root| {
+        let span = e.t2 - e.t1;
+        let title = format!(
+            "{} - {} episode {}, person {}, steps {}-{} ({} steps){}",
+            e.class.label(),
+            agent_label,
+            log.episode_id,
+            e.person,
+            e.t1,
+            e.t2,
+            span + 1,
+            if e.collided { ", collision" } else { "" }
+        );
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, (FAMILY, 16))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(44)
+            .build_cartesian_2d(x0..x1, z1..z0)
+            .map_err(s)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("x (m)")
+            .y_desc("z (m)")
+            .label_style((FAMILY, 11))
+            .draw()
+            .map_err(s)?;
+        let wall = RGBColor(60, 60, 60);
+        chart
+            .draw_series(walls.iter().map(|(a, b)| {
+                PathElement::new(
+                    vec![(f64::from(a.x), f64::from(a.z)), (f64::from(b.x), f64::from(b.z))],
+                    wall.stroke_width(2),
+                )
+            }))
+            .map_err(s)?;
+        let pt = |p: [f32; 3]| (f64::from(p[0]), f64::from(p[2]));
+        // whole tracks, faint
+        let agent_all: Vec<(f64, f64)> = log.steps.iter().map(|st| pt(st.agent.position)).collect();
+        let person_all: Vec<(f64, f64)> = log
+            .steps
+            .iter()
+            .filter_map(|st| st.people.get(e.person).map(|p| pt(p.position)))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(agent_all, RGBColor(59, 82, 139).mix(0.25).stroke_width(2)))
+            .map_err(s)?;
+        chart
+            .draw_series(LineSeries::new(person_all, RGBColor(200, 30, 40).mix(0.2).stroke_width(2)))
+            .map_err(s)?;
+        // the encounter, coloured by time
+        let steps = &log.steps[e.t1..=e.t2];
+        let frac = |k: usize| k as f64 / span.max(1) as f64;
+        for k in 1..steps.len() {
+            let (a0, a1) = (pt(steps[k - 1].agent.position), pt(steps[k].agent.position));
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![a0, a1],
+                    ramp(&VIRIDIS, frac(k)).stroke_width(4),
+                )))
+                .map_err(s)?;
+            if let (Some(p0), Some(p1)) = (
+                steps[k - 1].people.get(e.person),
+                steps[k].people.get(e.person),
+            ) {
+                chart
+                    .draw_series(std::iter::once(PathElement::new(
+                        vec![pt(p0.position), pt(p1.position)],
+                        ramp(&PERSON, frac(k)).stroke_width(3),
+                    )))
+                    .map_err(s)?;
+            }
+        }
+        // markers: circles at t1, squares at t2; hollow when the person is not visible
+        let r = 0.12;
+        for (k, st) in [(0usize, &steps[0]), (steps.len() - 1, &steps[steps.len() - 1])] {
+            let a = pt(st.agent.position);
+            let ca = ramp(&VIRIDIS, frac(k));
+            if k == 0 {
+                chart.draw_series(std::iter::once(Circle::new(a, 6, ca.filled()))).map_err(s)?;
+            } else {
+                chart
+                    .draw_series(std::iter::once(Rectangle::new([(a.0 - r, a.1 - r), (a.0 + r, a.1 + r)], ca.filled())))
+                    .map_err(s)?;
+            }
+            if let Some(p) = st.people.get(e.person) {
+                let q = pt(p.position);
+                let cp = ramp(&PERSON, frac(k));
+                let style = if p.visible { cp.filled() } else { cp.stroke_width(2) };
+                if k == 0 {
+                    chart.draw_series(std::iter::once(Circle::new(q, 6, style))).map_err(s)?;
+                } else {
+                    chart
+                        .draw_series(std::iter::once(Rectangle::new([(q.0 - r, q.1 - r), (q.0 + r, q.1 + r)], style)))
+                        .map_err(s)?;
+                }
+            }
+        }
+        if let Some(g) = log.goal_position {
+            let g = pt(g);
+            chart
+                .draw_series(std::iter::once(Cross::new(g, 7, RGBColor(0, 140, 60).stroke_width(3))))
+                .map_err(s)?;
+        }
+        // legend along the bottom
+        let legend = format!(
+            "agent: dark blue -> yellow over the encounter; person: dark red -> orange; o start, [] end (hollow = person not visible); x goal; delta = {:.0} deg, d_diff(t1) = {:.2} m",
+            e.delta_rad.to_degrees(),
+            e.d_diff_t1_m
+        );
+        root.draw(&Text::new(legend, (10, h as i32 - 16), (FAMILY, 11).into_font().color(&BLACK)))
+            .map_err(s)?;
+        Ok(())
+    })
+}

@@ -1,0 +1,79 @@
+use std::path::PathBuf;
+
+use trainer::{ConfigSources, Preset, TrainConfig, resolve_config};
+
+fn sources(file: Option<PathBuf>, sets: &[&str]) -> ConfigSources {
+    ConfigSources {
+        preset: None,
+        file,
+        model: None,
+        sets: sets.iter().map(|s| s.to_string()).collect(),
+    }
+}
+
+fn tmp(name: &str, text: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trainer-it-config");
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn default_is_the_quickstart_and_round_trips_through_toml() {
+    let cfg = resolve_config(&ConfigSources::default()).unwrap();
+    assert_eq!(cfg.preset, Preset::Quickstart);
+    assert_eq!(cfg.model, "proximity_aux");
+    assert_eq!((cfg.num_envs, cfg.policy.image_size, cfg.camera.width), (8, (64, 64), 64));
+    assert!(cfg.policy.rgb && cfg.policy.depth && cfg.policy.aux.len() == 5);
+    let back: TrainConfig = toml::from_str(&cfg.to_toml().unwrap()).unwrap();
+    assert_eq!(back, cfg);
+    // a resolved config.toml given back as --config resolves to itself
+    let p = tmp("roundtrip.toml", &cfg.to_toml().unwrap());
+    assert_eq!(resolve_config(&sources(Some(p), &[])).unwrap(), cfg);
+}
+
+#[test]
+fn overrides_model_and_preset() {
+    let cfg = resolve_config(&sources(None, &["ppo.lr=1e-4", "num_envs=4", "task.max_steps=300", "run_name=abc"])).unwrap();
+    assert_eq!((cfg.ppo.lr, cfg.num_envs, cfg.task.max_steps, cfg.run_name.as_str()), (1e-4, 4, 300, "abc"));
+    let cfg = resolve_config(&ConfigSources {
+        model: Some("baseline".into()),
+        ..ConfigSources::default()
+    })
+    .unwrap();
+    assert!(!cfg.policy.rgb && cfg.policy.aux.is_empty());
+    let cfg = resolve_config(&ConfigSources {
+        preset: Some(Preset::Paper),
+        ..ConfigSources::default()
+    })
+    .unwrap();
+    assert_eq!((cfg.policy.image_size, cfg.camera.width, cfg.ppo.num_steps, cfg.policy.hidden), ((224, 224), 224, 128, 512));
+    let p = tmp("model.toml", "model = \"risk\"\nnum_envs = 2\n[ppo]\nnum_mini_batch = 1\n");
+    let cfg = resolve_config(&sources(Some(p), &[])).unwrap();
+    assert_eq!((cfg.model.as_str(), cfg.num_envs, cfg.ppo.num_mini_batch), ("risk", 2, 1));
+    assert_eq!(cfg.policy.aux, vec![policy::AuxTask::Risk]);
+}
+
+#[test]
+fn bad_input_gives_one_line_errors_naming_the_file_or_key() {
+    let check = |src: ConfigSources, needles: &[&str]| {
+        let e = resolve_config(&src).expect_err("must fail").to_string();
+        assert!(!e.contains('\n'), "one line: {e}");
+        for n in needles {
+            assert!(e.contains(n), "{e:?} should mention {n:?}");
+        }
+    };
+    let missing = PathBuf::from("/nonexistent/train.toml");
+    check(sources(Some(missing), &[]), &["/nonexistent/train.toml"]);
+    let bad = tmp("bad.toml", "num_envs = [\n");
+    check(sources(Some(bad.clone()), &[]), &[&bad.display().to_string(), "malformed"]);
+    let unknown = tmp("unknown.toml", "[ppo]\nnum_stepz = 3\n");
+    check(sources(Some(unknown.clone()), &[]), &[&unknown.display().to_string(), "ppo.num_stepz"]);
+    check(sources(None, &["ppo.clip=0.2"]), &["ppo.clip"]);
+    check(sources(None, &["nonsense.deep.key=1"]), &["nonsense.deep.key"]);
+    check(sources(None, &["num_envs"]), &["num_envs"]);
+    check(sources(None, &["num_envs=\"many\""]), &["num_envs"]);
+    check(sources(None, &["num_envs=1"]), &["num_mini_batch"]);
+    check(sources(None, &["model=nope"]), &["nope"]);
+}

@@ -1,0 +1,5 @@
+//! Integration tests of the trainer: config resolution and errors, exact resume, NaN handling.
+
+mod common;
+mod config;
+mod resume;
