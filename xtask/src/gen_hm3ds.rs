@@ -80,7 +80,10 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
 
     let jobs = if let Some(dir) = &a.scenes {
         if !dir.is_dir() {
-            bail!("{}: not a folder (expected an HM3D download)", dir.display());
+            bail!(
+                "{}: not a folder (expected an HM3D download)",
+                dir.display()
+            );
         }
         let splits = match split_list_path(a.splits.as_deref()) {
             Some(path) => {
@@ -287,9 +290,21 @@ mod plots {
     ) -> anyhow::Result<Vec<PathBuf>> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let series: [(&str, &str, Vec<f32>); 3] = [
-            ("geodesic", "geodesic distance (m)", stats.iter().map(|s| s.geodesic_m).collect()),
-            ("euclidean", "euclidean distance (m)", stats.iter().map(|s| s.euclidean_m).collect()),
-            ("ratio", "geodesic / euclidean", stats.iter().map(|s| s.ratio).collect()),
+            (
+                "geodesic",
+                "geodesic distance (m)",
+                stats.iter().map(|s| s.geodesic_m).collect(),
+            ),
+            (
+                "euclidean",
+                "euclidean distance (m)",
+                stats.iter().map(|s| s.euclidean_m).collect(),
+            ),
+            (
+                "ratio",
+                "geodesic / euclidean",
+                stats.iter().map(|s| s.ratio).collect(),
+            ),
         ];
         let mut files = Vec::new();
         for (key, label, values) in series {
@@ -306,14 +321,28 @@ mod plots {
         let raw = span / 6.0;
         let mag = 10f32.powf(raw.log10().floor());
         let n = raw / mag;
-        mag * if n < 1.5 { 1.0 } else if n < 3.5 { 2.0 } else if n < 7.5 { 5.0 } else { 10.0 }
+        mag * if n < 1.5 {
+            1.0
+        } else if n < 3.5 {
+            2.0
+        } else if n < 7.5 {
+            5.0
+        } else {
+            10.0
+        }
     }
 
     fn histogram_png(path: &Path, title: &str, values: &[f32]) -> anyhow::Result<()> {
         let (lo, hi) = values
             .iter()
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-        let (lo, hi) = if lo.is_finite() && hi > lo { (lo, hi) } else { (lo.min(0.0), lo.max(0.0) + 1.0) };
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
+        let (lo, hi) = if lo.is_finite() && hi > lo {
+            (lo, hi)
+        } else {
+            (lo.min(0.0), lo.max(0.0) + 1.0)
+        };
         let step = tick_step(hi - lo);
         let x0 = (lo / step).floor() * step;
         let x1 = (hi / step).ceil() * step;
@@ -349,12 +378,15 @@ mod plots {
             let (ex, _) = to_px(x1, 0);
             let (_, ey) = to_px(x0, y1);
             let err = |e| anyhow::anyhow!("plot {}: {e}", path.display());
-            root.draw(&PathElement::new(vec![(ox, oy), (ex, oy)], black)).map_err(err)?;
-            root.draw(&PathElement::new(vec![(ox, oy), (ox, ey)], black)).map_err(err)?;
+            root.draw(&PathElement::new(vec![(ox, oy), (ex, oy)], black))
+                .map_err(err)?;
+            root.draw(&PathElement::new(vec![(ox, oy), (ox, ey)], black))
+                .map_err(err)?;
             let mut x = x0;
             while x <= x1 + step * 0.01 {
                 let (px, py) = to_px(x, 0);
-                root.draw(&PathElement::new(vec![(px, py), (px, py + 5)], black)).map_err(err)?;
+                root.draw(&PathElement::new(vec![(px, py), (px, py + 5)], black))
+                    .map_err(err)?;
                 let s = fmt_tick(x, step);
                 text(&root, &s, px - (s.len() as i32 * 8) / 2, py + 9, 1, black);
                 x += step;
@@ -362,7 +394,8 @@ mod plots {
             let mut y = 0u32;
             while y <= y1 {
                 let (px, py) = to_px(x0, y);
-                root.draw(&PathElement::new(vec![(px - 5, py), (px, py)], black)).map_err(err)?;
+                root.draw(&PathElement::new(vec![(px - 5, py), (px, py)], black))
+                    .map_err(err)?;
                 let s = y.to_string();
                 text(&root, &s, px - 9 - s.len() as i32 * 8, py - 4, 1, black);
                 y += ystep as u32;

@@ -75,11 +75,23 @@ pub fn scene_info(args: &[String]) -> anyhow::Result<()> {
     println!("scene        {}", scene.name);
     println!("triangles    {}", m.triangle_count());
     println!("vertices     {}", m.positions.len());
-    println!("materials    {} ({} textures)", m.materials.len(), m.textures.len());
+    println!(
+        "materials    {} ({} textures)",
+        m.materials.len(),
+        m.textures.len()
+    );
     println!("bounds       min {lo:.3}  max {hi:.3}  size {:.3}", hi - lo);
-    println!("navmesh      {} polygons, built with the scene in {:.1} ms", nav.polygon_count(), secs * 1e3);
+    println!(
+        "navmesh      {} polygons, built with the scene in {:.1} ms",
+        nav.polygon_count(),
+        secs * 1e3
+    );
     println!("navigable    {:.2} m²", nav.navigable_area_m2());
-    println!("islands      {} (largest: {})", nav.island_count(), nav.largest_island());
+    println!(
+        "islands      {} (largest: {})",
+        nav.island_count(),
+        nav.largest_island()
+    );
     for i in 0..nav.island_count() {
         println!("  island {i:<3} {:>9.2} m²", nav.island_area_m2(i));
     }
@@ -87,7 +99,10 @@ pub fn scene_info(args: &[String]) -> anyhow::Result<()> {
         println!("rooms        {}", scene.rooms.len());
         for r in &scene.rooms {
             let s = r.max_xz - r.min_xz;
-            println!("  {:<14} {:.2} × {:.2} m at ({:.2}, {:.2})", r.name, s.x, s.y, r.min_xz.x, r.min_xz.y);
+            println!(
+                "  {:<14} {:.2} × {:.2} m at ({:.2}, {:.2})",
+                r.name, s.x, s.y, r.min_xz.x, r.min_xz.y
+            );
         }
     }
     Ok(())
@@ -107,7 +122,10 @@ struct GeoArgs {
 fn parse_coords(s: &[String]) -> anyhow::Result<(Vec3, Vec3)> {
     let v: Vec<f32> = s
         .iter()
-        .map(|x| x.parse::<f32>().with_context(|| format!("bad coordinate `{x}`")))
+        .map(|x| {
+            x.parse::<f32>()
+                .with_context(|| format!("bad coordinate `{x}`"))
+        })
         .collect::<anyhow::Result<_>>()?;
     Ok((Vec3::new(v[0], v[1], v[2]), Vec3::new(v[3], v[4], v[5])))
 }
@@ -192,7 +210,12 @@ pub fn topdown(args: &[String]) -> anyhow::Result<()> {
     let mut tris: Vec<(f32, [Vec3; 3])> = (0..scene.mesh.triangle_count())
         .map(|t| scene.mesh.triangle(t))
         .filter(|tri| (tri[1] - tri[0]).cross(tri[2] - tri[0]).y > 0.0)
-        .map(|tri| (tri.iter().map(|p| p.y).fold(f32::NEG_INFINITY, f32::max) - floor_y, tri))
+        .map(|tri| {
+            (
+                tri.iter().map(|p| p.y).fold(f32::NEG_INFINITY, f32::max) - floor_y,
+                tri,
+            )
+        })
         .filter(|(top, _)| *top > 0.05 && *top < 3.0)
         .collect();
     tris.sort_by(|a, b| a.0.total_cmp(&b.0)); // taller drawn last
@@ -201,7 +224,12 @@ pub fn topdown(args: &[String]) -> anyhow::Result<()> {
         fill_triangle(&mut img, [px(tri[0]), px(tri[1]), px(tri[2])], [g, g, g]);
     }
     // navmesh polygons, coloured by island
-    let palette = [[150, 215, 150], [150, 190, 230], [230, 200, 140], [220, 160, 200]];
+    let palette = [
+        [150, 215, 150],
+        [150, 190, 230],
+        [230, 200, 140],
+        [220, 160, 200],
+    ];
     for i in 0..nav.polygon_count() {
         let v: Vec<Vec2> = nav.polygon(i).map(px).collect();
         let c = if nav.polygon_island(i) == nav.largest_island() {
@@ -245,7 +273,13 @@ pub fn topdown(args: &[String]) -> anyhow::Result<()> {
         }
     }
     // 1 m scale bar
-    draw_line(&mut img, Vec2::new(10.0, h as f32 - 10.0), Vec2::new(10.0 + s, h as f32 - 10.0), 2.0, [0, 0, 0]);
+    draw_line(
+        &mut img,
+        Vec2::new(10.0, h as f32 - 10.0),
+        Vec2::new(10.0 + s, h as f32 - 10.0),
+        2.0,
+        [0, 0, 0],
+    );
     if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
@@ -265,7 +299,10 @@ pub fn topdown(args: &[String]) -> anyhow::Result<()> {
 
 fn fill_triangle(img: &mut image::RgbImage, t: [Vec2; 3], c: [u8; 3]) {
     let lo = t[0].min(t[1]).min(t[2]).floor().max(Vec2::ZERO);
-    let hi = t[0].max(t[1]).max(t[2]).ceil().min(Vec2::new(img.width() as f32 - 1.0, img.height() as f32 - 1.0));
+    let hi = t[0].max(t[1]).max(t[2]).ceil().min(Vec2::new(
+        img.width() as f32 - 1.0,
+        img.height() as f32 - 1.0,
+    ));
     let area = (t[1] - t[0]).perp_dot(t[2] - t[0]);
     if area.abs() < 1e-6 {
         return;
@@ -287,7 +324,12 @@ fn draw_disc(img: &mut image::RgbImage, c: Vec2, r: f32, col: [u8; 3]) {
     let (w, h) = (img.width() as i64, img.height() as i64);
     for y in (c.y - r).floor() as i64..=(c.y + r).ceil() as i64 {
         for x in (c.x - r).floor() as i64..=(c.x + r).ceil() as i64 {
-            if x >= 0 && y >= 0 && x < w && y < h && Vec2::new(x as f32 + 0.5, y as f32 + 0.5).distance(c) <= r {
+            if x >= 0
+                && y >= 0
+                && x < w
+                && y < h
+                && Vec2::new(x as f32 + 0.5, y as f32 + 0.5).distance(c) <= r
+            {
                 img.put_pixel(x as u32, y as u32, image::Rgb(col));
             }
         }

@@ -6,18 +6,27 @@ use episodes::{GeneratorConfig, generate_scene_episodes};
 use rand::SeedableRng;
 
 fn bench(c: &mut Criterion) {
-    let scene = scene::Scene::procedural(0, &scene::HouseConfig::default(), &scene::SceneConfig::default())
-        .expect("house");
+    let scene = scene::Scene::procedural(
+        0,
+        &scene::HouseConfig::default(),
+        &scene::SceneConfig::default(),
+    )
+    .expect("house");
     let cfg = GeneratorConfig::default();
     let mut g = c.benchmark_group("episodes");
     g.sample_size(10);
     g.bench_function("generate_10000_episodes_one_house", |b| {
-        b.iter(|| generate_scene_episodes(&scene.navmesh, "procedural/house_0000.glb", 10_000, &cfg, 1).unwrap())
+        b.iter(|| {
+            generate_scene_episodes(&scene.navmesh, "procedural/house_0000.glb", 10_000, &cfg, 1)
+                .unwrap()
+        })
     });
     // baseline: 10 000 × (one start-goal geodesic + three person geodesics) between random points
     g.bench_function("baseline_40000_geodesics", |b| {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        let pts: Vec<_> = (0..80_000).map(|_| scene.navmesh.sample_navigable(&mut rng, true)).collect();
+        let pts: Vec<_> = (0..80_000)
+            .map(|_| scene.navmesh.sample_navigable(&mut rng, true))
+            .collect();
         b.iter(|| {
             let mut s = 0.0f32;
             for p in pts.chunks_exact(2) {

@@ -282,7 +282,10 @@ fn collect_scene_folders(dir: &Path, depth: usize, out: &mut Vec<PathBuf>) -> Re
         if !path.is_dir() {
             continue;
         }
-        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        let name = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default();
         if is_scene_folder_name(name) {
             out.push(path);
         } else {
@@ -298,7 +301,11 @@ const HOUSE_SEED_SALT: u64 = 0x0068_6f75_7365;
 /// Jobs for a procedural dataset: `houses.train` + `houses.val` + `houses.test` houses numbered
 /// `house_0000`, … across the splits in that order (so val/test houses are unseen in training),
 /// scene ids `procedural/house_NNNN.glb`, house seeds derived from the base seed and the id.
-pub fn procedural_jobs(houses: &EpisodeCounts, counts: &EpisodeCounts, base_seed: u64) -> Vec<SceneJob> {
+pub fn procedural_jobs(
+    houses: &EpisodeCounts,
+    counts: &EpisodeCounts,
+    base_seed: u64,
+) -> Vec<SceneJob> {
     let mut jobs = Vec::new();
     let mut index = 0usize;
     for split in Split::ALL {
@@ -424,7 +431,10 @@ pub fn generate_dataset(
             let path = content_file_path(out, job.split.as_str(), &job.name);
             let (status, stats) = match run_job(job, out, &path, cfg) {
                 Ok((status, eps)) => (status, eps.iter().map(EpisodeStats::of).collect()),
-                Err(e) => (SceneStatus::Failed(format!("{}: {e}", job.scene_id)), Vec::new()),
+                Err(e) => (
+                    SceneStatus::Failed(format!("{}: {e}", job.scene_id)),
+                    Vec::new(),
+                ),
             };
             let report = SceneReport {
                 split: job.split,

@@ -224,7 +224,10 @@ pub fn gzip_bytes(data: &[u8]) -> Vec<u8> {
     let mut enc = flate2::GzBuilder::new()
         .mtime(0)
         .operating_system(255)
-        .write(Vec::with_capacity(data.len() / 4 + 64), flate2::Compression::new(6));
+        .write(
+            Vec::with_capacity(data.len() / 4 + 64),
+            flate2::Compression::new(6),
+        );
     // writing into a Vec cannot fail
     enc.write_all(data).expect("gzip into memory");
     enc.finish().expect("gzip into memory")

@@ -148,8 +148,7 @@ fn compatible(
     }
     let euclid = start.distance(goal);
     let ratio = geodesic / euclid.max(1e-6);
-    if ratio < rules.min_geodesic_to_euclid_ratio
-        && rng.random::<f32>() > ratio_sample_rate(ratio)
+    if ratio < rules.min_geodesic_to_euclid_ratio && rng.random::<f32>() > ratio_sample_rate(ratio)
     {
         return None;
     }
@@ -265,7 +264,10 @@ pub fn check_episode(
     };
     let goal = Vec3::from_array(goal_json.position);
     if goal_json.radius != Some(GOAL_RADIUS_M) {
-        return v(format!("goal radius {:?} != {GOAL_RADIUS_M}", goal_json.radius));
+        return v(format!(
+            "goal radius {:?} != {GOAL_RADIUS_M}",
+            goal_json.radius
+        ));
     }
     for (name, p) in [("start", start), ("goal", goal)] {
         if !navmesh.is_navigable(p) {
@@ -273,7 +275,10 @@ pub fn check_episode(
         }
         let r = navmesh.island_radius(p);
         if r < rules.min_island_radius_m {
-            return v(format!("{name} island radius {r} < {}", rules.min_island_radius_m));
+            return v(format!(
+                "{name} island radius {r} < {}",
+                rules.min_island_radius_m
+            ));
         }
     }
     if navmesh.island_of(start) != navmesh.island_of(goal) {
@@ -294,7 +299,10 @@ pub fn check_episode(
         ));
     }
     if !(rules.min_geodesic_m..=rules.max_geodesic_m).contains(&geodesic) {
-        return v(format!("geodesic {geodesic} outside [{}, {}]", rules.min_geodesic_m, rules.max_geodesic_m));
+        return v(format!(
+            "geodesic {geodesic} outside [{}, {}]",
+            rules.min_geodesic_m, rules.max_geodesic_m
+        ));
     }
     let ratio = geodesic / start.distance(goal);
     if ratio < 0.99 {
@@ -318,7 +326,11 @@ pub fn check_people(
     cfg: &pedsim::SpawnConfig,
 ) -> std::result::Result<(), String> {
     if people.len() != cfg.num_people {
-        return Err(format!("{} people, expected {}", people.len(), cfg.num_people));
+        return Err(format!(
+            "{} people, expected {}",
+            people.len(),
+            cfg.num_people
+        ));
     }
     let island = navmesh.island_of(agent_start);
     for (i, p) in people.iter().enumerate() {

@@ -282,7 +282,7 @@ pub fn make_plots(
             "ESR",
             &cats,
             &esr,
-            Some(1.1),
+            Some(1.45),
         )?,
     });
     for class in MAIN_CLASSES {

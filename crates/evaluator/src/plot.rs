@@ -110,8 +110,9 @@ pub fn grouped_bars(
             .iter()
             .flat_map(|(_, v)| v.iter().flatten().copied())
             .fold(0.0f64, f64::max);
-        if m <= 0.0 { 1.0 } else { m * 1.15 }
+        if m <= 0.0 { 1.0 } else { m * 1.35 }
     });
+    let integer = y_max.is_none();
     render_png(name, (820, 420), |root| {
         let mut chart = ChartBuilder::on(root)
             .caption(title, (FAMILY, 20))
@@ -125,6 +126,7 @@ pub fn grouped_bars(
             .disable_x_mesh()
             .x_labels(0)
             .y_desc(y_label)
+            .y_label_formatter(&|v: &f64| if integer { format!("{v:.0}") } else { format!("{v:.1}") })
             .label_style((FAMILY, 13))
             .draw()
             .map_err(s)?;
@@ -148,7 +150,7 @@ pub fn grouped_bars(
             let texts = vals.iter().enumerate().map(|(ci, v)| {
                 let x = ci as f64 + 0.1 + (si as f64 + 0.46) * bw;
                 let (txt, y) = match v {
-                    Some(v) if v.fract() == 0.0 && *v >= 1.0 => (format!("{v:.0}"), *v),
+                    Some(v) if integer => (format!("{v:.0}"), *v),
                     Some(v) => (format!("{v:.2}"), *v),
                     None => ("n/a".to_string(), 0.0),
                 };
@@ -166,23 +168,24 @@ pub fn grouped_bars(
             });
             chart.draw_series(texts).map_err(s)?;
         }
-        // category names under the groups
-        let labels = categories.iter().enumerate().map(|(ci, c)| {
-            Text::new(
+        // category names under the axis, in the label area
+        for (ci, c) in categories.iter().enumerate() {
+            let (px, py) = chart.backend_coord(&(ci as f64 + 0.5, 0.0));
+            root.draw(&Text::new(
                 (*c).to_string(),
-                (ci as f64 + 0.5, 0.0),
+                (px, py + 8),
                 (FAMILY, 14).into_font().color(&BLACK).pos(
                     plotters::style::text_anchor::Pos::new(
                         plotters::style::text_anchor::HPos::Center,
                         plotters::style::text_anchor::VPos::Top,
                     ),
                 ),
-            )
-        });
-        chart.draw_series(labels).map_err(s)?;
+            ))
+            .map_err(s)?;
+        }
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
+            .position(SeriesLabelPosition::UpperLeft)
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK.mix(0.4))
             .label_font((FAMILY, 13))
@@ -199,11 +202,25 @@ pub fn completion_curves(
     class: EncounterClass,
     agents: &[(String, usize, &[Option<f64>], &[Option<f64>])],
 ) -> Result<Vec<u8>> {
-    render_png(name, (980, 400), |root| {
+    render_png(name, (980, 430), |canvas| {
         let title = format!("{}: AD and ALV vs encounter completion", class.label());
-        let root = root
-            .titled(&title, (FAMILY, 20))
-            .map_err(s)?;
+        let canvas = canvas.titled(&title, (FAMILY, 20)).map_err(s)?;
+        let (_, ch) = canvas.dim_in_pixel();
+        let (root, foot) = canvas.split_vertically(ch - 28);
+        let mut x = 60i32;
+        for (ai, (label, count, _, _)) in agents.iter().enumerate() {
+            let c = agent_colour(ai);
+            foot.draw(&PathElement::new(vec![(x, 12), (x + 22, 12)], c.stroke_width(3)))
+                .map_err(s)?;
+            let text = format!("{label} (n = {count})");
+            foot.draw(&Text::new(text.clone(), (x + 28, 5), (FAMILY, 13).into_font().color(&BLACK)))
+                .map_err(s)?;
+            x += 40 + 8 * text.len() as i32;
+        }
+        if agents.is_empty() {
+            foot.draw(&Text::new("no encounters of this class", (60, 5), (FAMILY, 13).into_font().color(&BLACK)))
+                .map_err(s)?;
+        }
         let (left, right) = root.split_horizontally(490);
         let ad_max = agents
             .iter()
@@ -226,7 +243,7 @@ pub fn completion_curves(
                 .label_style((FAMILY, 12))
                 .draw()
                 .map_err(s)?;
-            for (ai, (label, count, ad, alv)) in agents.iter().enumerate() {
+            for (ai, (_, _, ad, alv)) in agents.iter().enumerate() {
                 let curve = if is_ad { ad } else { alv };
                 let bins = curve.len().max(1) as f64;
                 let pts: Vec<(f64, f64)> = curve
@@ -237,23 +254,11 @@ pub fn completion_curves(
                 let c = agent_colour(ai);
                 chart
                     .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
-                    .map_err(s)?
-                    .label(format!("{label} (n = {count})"))
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2))
-                    });
+                    .map_err(s)?;
                 chart
                     .draw_series(pts.iter().map(|p| Circle::new(*p, 3, c.filled())))
                     .map_err(s)?;
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::LowerRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK.mix(0.4))
-                .label_font((FAMILY, 12))
-                .draw()
-                .map_err(s)?;
         }
         Ok(())
     })
@@ -296,8 +301,10 @@ pub fn encounter_map(
     let w = 760u32;
     let plot_w = f64::from(w - 90);
     let plot_h = (plot_w * (z1 - z0) / (x1 - x0)).clamp(200.0, 900.0);
-    let h = plot_h as u32 + 110;
-    render_png(name, (w, h), |root| {
+    let h = plot_h as u32 + 130;
+    render_png(name, (w, h), |canvas| {
+        let (root, foot) = canvas.split_vertically(h - 30);
+        let root = &root;
         let span = e.t2 - e.t1;
         let title = format!(
             "{} - {} episode {}, person {}, steps {}-{} ({} steps){}",
@@ -404,11 +411,11 @@ pub fn encounter_map(
         }
         // legend along the bottom
         let legend = format!(
-            "agent: dark blue -> yellow over the encounter; person: dark red -> orange; o start, [] end (hollow = person not visible); x goal; delta = {:.0} deg, d_diff(t1) = {:.2} m",
+            "agent blue→yellow, person red→orange over time; ● start, ■ end (hollow: person not visible); × goal; Δ = {:.0}°, d_diff(t1) = {:.2} m",
             e.delta_rad.to_degrees(),
             e.d_diff_t1_m
         );
-        root.draw(&Text::new(legend, (10, h as i32 - 16), (FAMILY, 11).into_font().color(&BLACK)))
+        foot.draw(&Text::new(legend, (12, 6), (FAMILY, 12).into_font().color(&BLACK)))
             .map_err(s)?;
         Ok(())
     })

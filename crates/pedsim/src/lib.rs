@@ -516,7 +516,10 @@ impl Crowd {
 fn validate_config(cfg: &PedsimConfig) -> Result<()> {
     let pos = |v: f32| v.is_finite() && v > 0.0;
     if !pos(cfg.dt_s) {
-        return Err(PedsimError::Config(format!("dt_s {} must be > 0", cfg.dt_s)));
+        return Err(PedsimError::Config(format!(
+            "dt_s {} must be > 0",
+            cfg.dt_s
+        )));
     }
     if !pos(cfg.turn_speed_deg_s) {
         return Err(PedsimError::Config(format!(

@@ -308,8 +308,24 @@ mod tests {
         let mut s = Scratch::default();
         let a = disc(0.0, 0.0, 0.5, 0.0);
         let b = disc(1.5, 0.0, -0.5, 0.0);
-        let va = solve(&a, Vec2::new(0.5, 0.0), 0.5, [(b, 0.5)].into_iter(), &cfg, 1.0, &mut s);
-        let vb = solve(&b, Vec2::new(-0.5, 0.0), 0.5, [(a, 0.5)].into_iter(), &cfg, 1.0, &mut s);
+        let va = solve(
+            &a,
+            Vec2::new(0.5, 0.0),
+            0.5,
+            [(b, 0.5)].into_iter(),
+            &cfg,
+            1.0,
+            &mut s,
+        );
+        let vb = solve(
+            &b,
+            Vec2::new(-0.5, 0.0),
+            0.5,
+            [(a, 0.5)].into_iter(),
+            &cfg,
+            1.0,
+            &mut s,
+        );
         assert!(va.y.abs() > 1e-3, "{va}");
         assert!(va.y * vb.y < 0.0, "{va} {vb}");
         // Relative motion over the horizon no longer brings the centres within 2 r.
@@ -325,8 +341,24 @@ mod tests {
         let mut s = Scratch::default();
         let a = disc(0.0, 0.0, 0.0, 0.0);
         let agent = disc(0.8, 0.0, -0.25, 0.0);
-        let half = solve(&a, Vec2::ZERO, 0.5, [(agent, 0.5)].into_iter(), &cfg, 1.0, &mut s);
-        let full = solve(&a, Vec2::ZERO, 0.5, [(agent, 1.0)].into_iter(), &cfg, 1.0, &mut s);
+        let half = solve(
+            &a,
+            Vec2::ZERO,
+            0.5,
+            [(agent, 0.5)].into_iter(),
+            &cfg,
+            1.0,
+            &mut s,
+        );
+        let full = solve(
+            &a,
+            Vec2::ZERO,
+            0.5,
+            [(agent, 1.0)].into_iter(),
+            &cfg,
+            1.0,
+            &mut s,
+        );
         assert!(full.length() > half.length(), "{half} {full}");
     }
 
@@ -343,7 +375,15 @@ mod tests {
             disc(0.0, 0.45, 0.0, 0.0),
             disc(0.0, -0.45, 0.0, 0.0),
         ];
-        let v = solve(&me, Vec2::X * 0.5, 0.5, ns.iter().map(|d| (*d, 0.5)), &cfg, 1.0, &mut s);
+        let v = solve(
+            &me,
+            Vec2::X * 0.5,
+            0.5,
+            ns.iter().map(|d| (*d, 0.5)),
+            &cfg,
+            1.0,
+            &mut s,
+        );
         assert!(v.is_finite() && v.length() <= 0.5 + 1e-5, "{v}");
     }
 }

@@ -10,7 +10,10 @@ use rand_chacha::ChaCha8Rng;
 use scene::{HouseConfig, LoadConfig, NavMesh, NavMeshConfig, UpAxis, generate_house, load_mesh};
 
 fn simple_room() -> scene::SceneMesh {
-    let p = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/scenes/simple_room.glb"));
+    let p = Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../../shared/data/scenes/simple_room.glb"
+    ));
     load_mesh(p, &LoadConfig { up_axis: UpAxis::Z }).expect("simple_room.glb")
 }
 
@@ -35,7 +38,12 @@ fn benches(c: &mut Criterion) {
     let nav = NavMesh::build(&house, &cfg).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let pairs: Vec<(Vec3, Vec3)> = (0..256)
-        .map(|_| (nav.sample_navigable(&mut rng, true), nav.sample_navigable(&mut rng, true)))
+        .map(|_| {
+            (
+                nav.sample_navigable(&mut rng, true),
+                nav.sample_navigable(&mut rng, true),
+            )
+        })
         .collect();
     let mut i = 0;
     c.bench_function("geodesic_distance/house7", |b| {

@@ -36,12 +36,15 @@ pub fn glb_bytes(mesh: &SceneMesh) -> Vec<u8> {
         views.len() - 1
     };
     let n = mesh.positions.len();
-    let f32s = |it: &mut dyn Iterator<Item = f32>| -> Vec<u8> { it.flat_map(f32::to_le_bytes).collect() };
+    let f32s =
+        |it: &mut dyn Iterator<Item = f32>| -> Vec<u8> { it.flat_map(f32::to_le_bytes).collect() };
     let pos = f32s(&mut mesh.positions.iter().flat_map(|p| p.to_array()));
     let (lo, hi) = mesh.bounds().unwrap_or_default();
     let v_pos = push_view(&mut bin, &pos, Some(34962));
-    accessors.push(json!({"bufferView": v_pos, "componentType": 5126, "count": n, "type": "VEC3",
-        "min": lo.to_array(), "max": hi.to_array()}));
+    accessors.push(
+        json!({"bufferView": v_pos, "componentType": 5126, "count": n, "type": "VEC3",
+        "min": lo.to_array(), "max": hi.to_array()}),
+    );
     let col = f32s(&mut mesh.colors.iter().flat_map(|c| *c));
     let v_col = push_view(&mut bin, &col, Some(34962));
     accessors.push(json!({"bufferView": v_col, "componentType": 5126, "count": n, "type": "VEC4"}));
@@ -115,7 +118,11 @@ pub fn glb_bytes(mesh: &SceneMesh) -> Vec<u8> {
     if !images.is_empty() {
         doc["images"] = json!(images);
         doc["samplers"] = json!([{}]);
-        doc["textures"] = json!((0..images.len()).map(|i| json!({"source": i, "sampler": 0})).collect::<Vec<_>>());
+        doc["textures"] = json!(
+            (0..images.len())
+                .map(|i| json!({"source": i, "sampler": 0}))
+                .collect::<Vec<_>>()
+        );
     }
     glb_container(doc, bin)
 }

@@ -159,7 +159,10 @@ fn append_primitive(
 ) -> std::result::Result<(), String> {
     use gltf::mesh::Mode;
     let mode = prim.mode();
-    if !matches!(mode, Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan) {
+    if !matches!(
+        mode,
+        Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
+    ) {
         return Ok(()); // points and lines carry no surface
     }
     let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
@@ -267,8 +270,14 @@ fn to_rgba8(img: &gltf::image::Data) -> Option<Texture> {
     let p = &img.pixels;
     let rgba: Vec<u8> = match img.format {
         Format::R8G8B8A8 => p.clone(),
-        Format::R8G8B8 => p.chunks_exact(3).flat_map(|c| [c[0], c[1], c[2], 255]).collect(),
-        Format::R8G8 => p.chunks_exact(2).flat_map(|c| [c[0], c[0], c[0], c[1]]).collect(),
+        Format::R8G8B8 => p
+            .chunks_exact(3)
+            .flat_map(|c| [c[0], c[1], c[2], 255])
+            .collect(),
+        Format::R8G8 => p
+            .chunks_exact(2)
+            .flat_map(|c| [c[0], c[0], c[0], c[1]])
+            .collect(),
         Format::R8 => p.iter().flat_map(|&c| [c, c, c, 255]).collect(),
         Format::R16G16B16A16 => p.chunks_exact(2).map(|c| c[1]).collect(),
         Format::R16G16B16 => p
@@ -331,7 +340,11 @@ pub fn load_obj_str(path: &Path, text: &str, cfg: &LoadConfig) -> Result<SceneMe
             }
             "vt" => {
                 let u = parse_f(it.next(), ln)?;
-                let w = it.next().map(|s| parse_f(Some(s), ln)).transpose()?.unwrap_or(0.0);
+                let w = it
+                    .next()
+                    .map(|s| parse_f(Some(s), ln))
+                    .transpose()?
+                    .unwrap_or(0.0);
                 vt.push(Vec2::new(u, 1.0 - w));
             }
             "mtllib" => {

@@ -269,13 +269,19 @@ impl NavMesh {
         let mut kept: Vec<usize> = (0..polys.len())
             .filter(|&pi| comp[pi] as usize == floor)
             .collect();
-        let others = if cfg.keep_all_floor_islands { &order[1..] } else { &[][..] };
+        let others = if cfg.keep_all_floor_islands {
+            &order[1..]
+        } else {
+            &[][..]
+        };
         for &c in others {
             let (y0, y1) = comp_y[c];
             if y0 < fy0 - cfg.floor_band_m || y1 > fy1 + cfg.floor_band_m {
                 continue;
             }
-            let members: Vec<usize> = (0..polys.len()).filter(|&pi| comp[pi] as usize == c).collect();
+            let members: Vec<usize> = (0..polys.len())
+                .filter(|&pi| comp[pi] as usize == c)
+                .collect();
             let overlaps = members.iter().any(|&a| {
                 kept.iter()
                     .any(|&b| convex_overlap(&verts, &polys[a], &polys[b]))
@@ -318,11 +324,10 @@ impl NavMesh {
             poly_verts.extend_from_slice(p);
             poly_nei.extend_from_slice(&nei[pi]);
             let pts = p.iter().map(|&i| verts[i as usize].xz());
-            let (min, max) = pts
-                .clone()
-                .fold((Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY)), |(lo, hi), q| {
-                    (lo.min(q), hi.max(q))
-                });
+            let (min, max) = pts.clone().fold(
+                (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY)),
+                |(lo, hi), q| (lo.min(q), hi.max(q)),
+            );
             polys.push(Poly {
                 first,
                 count: p.len() as u32,
@@ -371,7 +376,12 @@ impl NavMesh {
             start = end;
         }
         let largest = (0..islands.len())
-            .max_by(|&a, &b| islands[a].area_m2.total_cmp(&islands[b].area_m2).then(b.cmp(&a)))
+            .max_by(|&a, &b| {
+                islands[a]
+                    .area_m2
+                    .total_cmp(&islands[b].area_m2)
+                    .then(b.cmp(&a))
+            })
             .unwrap_or(0);
         let mut all_cum = Vec::with_capacity(polys.len());
         let mut acc = 0.0;
@@ -427,7 +437,10 @@ impl NavMesh {
 
     #[inline]
     fn contains_xz(&self, p: &Poly, q: Vec2) -> bool {
-        if q.x < p.min.x - 1e-6 || q.y < p.min.y - 1e-6 || q.x > p.max.x + 1e-6 || q.y > p.max.y + 1e-6
+        if q.x < p.min.x - 1e-6
+            || q.y < p.min.y - 1e-6
+            || q.x > p.max.x + 1e-6
+            || q.y > p.max.y + 1e-6
         {
             return false;
         }
@@ -554,7 +567,11 @@ impl NavMesh {
                             if (x - cx).abs() != r && (z - cz).abs() != r {
                                 continue;
                             }
-                            if x < 0 || z < 0 || x >= self.grid.nx as i64 || z >= self.grid.nz as i64 {
+                            if x < 0
+                                || z < 0
+                                || x >= self.grid.nx as i64
+                                || z >= self.grid.nz as i64
+                            {
                                 continue;
                             }
                             for &pi in self.grid.items(x as u32, z as u32) {
@@ -682,7 +699,11 @@ impl NavMesh {
     }
 
     /// A uniformly random navigable point (area-weighted), on the largest island if asked.
-    pub fn sample_navigable<R: rand::Rng + ?Sized>(&self, rng: &mut R, largest_island_only: bool) -> Vec3 {
+    pub fn sample_navigable<R: rand::Rng + ?Sized>(
+        &self,
+        rng: &mut R,
+        largest_island_only: bool,
+    ) -> Vec3 {
         let pi = if largest_island_only {
             let isl = &self.islands[self.largest];
             let cum = &self.island_cum[isl.first as usize..(isl.first + isl.count) as usize];
@@ -691,7 +712,9 @@ impl NavMesh {
             self.island_polys[isl.first as usize + k] as usize
         } else {
             let u = rng.random::<f32>() * self.navigable_area_m2();
-            self.all_cum.partition_point(|&c| c <= u).min(self.polys.len() - 1)
+            self.all_cum
+                .partition_point(|&c| c <= u)
+                .min(self.polys.len() - 1)
         };
         let p = &self.polys[pi];
         // pick a fan triangle by area, then a uniform point in it
@@ -808,11 +831,10 @@ impl NavMesh {
 
     /// Axis-aligned bounds `(min, max)` of the navmesh vertices.
     pub fn bounds(&self) -> (Vec3, Vec3) {
-        self.verts
-            .iter()
-            .fold((Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)), |(lo, hi), v| {
-                (lo.min(*v), hi.max(*v))
-            })
+        self.verts.iter().fold(
+            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+            |(lo, hi), v| (lo.min(*v), hi.max(*v)),
+        )
     }
 }
 
@@ -895,7 +917,9 @@ fn convex_overlap(verts: &[Vec3], a: &[u32], b: &[u32]) -> bool {
             let proj = |s: &Vec<Vec2>| {
                 s.iter()
                     .map(|v| v.dot(axis))
-                    .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), d| (lo.min(d), hi.max(d)))
+                    .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), d| {
+                        (lo.min(d), hi.max(d))
+                    })
             };
             let (a0, a1) = proj(&pa);
             let (b0, b1) = proj(&pb);
@@ -909,11 +933,10 @@ fn convex_overlap(verts: &[Vec3], a: &[u32], b: &[u32]) -> bool {
 }
 
 fn build_grid(polys: &[Poly]) -> Grid {
-    let (lo, hi) = polys
-        .iter()
-        .fold((Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY)), |(lo, hi), p| {
-            (lo.min(p.min), hi.max(p.max))
-        });
+    let (lo, hi) = polys.iter().fold(
+        (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY)),
+        |(lo, hi), p| (lo.min(p.min), hi.max(p.max)),
+    );
     let ext = (hi - lo).max(Vec2::splat(1e-3));
     // about two polygons a cell, cells no smaller than 0.25 m
     let target = ((ext.x * ext.y) / (polys.len().max(1) as f32 * 0.5)).sqrt();
@@ -1037,7 +1060,10 @@ fn recast_polygons(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<RawPolys> {
     aabb.min -= glam::Vec3::new(2.0 * cs, 0.0, 2.0 * cs);
     aabb.max += glam::Vec3::new(2.0 * cs, cfg.agent_height_m, 2.0 * cs);
     let cols = ((aabb.max.x - aabb.min.x) / cs) as f64 * ((aabb.max.z - aabb.min.z) / cs) as f64;
-    if (aabb.max.x - aabb.min.x) / cs > 65000.0 || (aabb.max.z - aabb.min.z) / cs > 65000.0 || cols > 4e8 {
+    if (aabb.max.x - aabb.min.x) / cs > 65000.0
+        || (aabb.max.z - aabb.min.z) / cs > 65000.0
+        || cols > 4e8
+    {
         return Err(nav_err(format!(
             "scene is too large for cell size {cs} m ({:.0} × {:.0} m)",
             aabb.max.x - aabb.min.x,

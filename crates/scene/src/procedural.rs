@@ -123,7 +123,10 @@ impl Rect {
         self.min.x < o.max.x && o.min.x < self.max.x && self.min.y < o.max.y && o.min.y < self.max.y
     }
     fn contains(&self, o: &Rect) -> bool {
-        o.min.x >= self.min.x && o.min.y >= self.min.y && o.max.x <= self.max.x && o.max.y <= self.max.y
+        o.min.x >= self.min.x
+            && o.min.y >= self.min.y
+            && o.max.x <= self.max.x
+            && o.max.y <= self.max.y
     }
 }
 
@@ -241,7 +244,10 @@ pub fn generate_house(seed: u64, cfg: &HouseConfig) -> House {
                 continue;
             }
             let dw = range(&mut rng, cfg.door_width_m);
-            let (z0, z1) = (a.min.y.max(b.min.y) + margin, a.max.y.min(b.max.y) - margin - dw);
+            let (z0, z1) = (
+                a.min.y.max(b.min.y) + margin,
+                a.max.y.min(b.max.y) - margin - dw,
+            );
             if z1 <= z0 {
                 continue;
             }
@@ -531,10 +537,26 @@ impl Builder {
         self.quad_up(r.min, r.max, y1, c);
         self.quad_down(r.min, r.max, y0, c);
         let v = |x, y, z| Vec3::new(x, y, z);
-        self.quad([v(x0, y0, z0), v(x1, y0, z0), v(x1, y1, z0), v(x0, y1, z0)], Vec3::NEG_Z, c);
-        self.quad([v(x0, y0, z1), v(x1, y0, z1), v(x1, y1, z1), v(x0, y1, z1)], Vec3::Z, c);
-        self.quad([v(x0, y0, z0), v(x0, y0, z1), v(x0, y1, z1), v(x0, y1, z0)], Vec3::NEG_X, c);
-        self.quad([v(x1, y0, z0), v(x1, y0, z1), v(x1, y1, z1), v(x1, y1, z0)], Vec3::X, c);
+        self.quad(
+            [v(x0, y0, z0), v(x1, y0, z0), v(x1, y1, z0), v(x0, y1, z0)],
+            Vec3::NEG_Z,
+            c,
+        );
+        self.quad(
+            [v(x0, y0, z1), v(x1, y0, z1), v(x1, y1, z1), v(x0, y1, z1)],
+            Vec3::Z,
+            c,
+        );
+        self.quad(
+            [v(x0, y0, z0), v(x0, y0, z1), v(x0, y1, z1), v(x0, y1, z0)],
+            Vec3::NEG_X,
+            c,
+        );
+        self.quad(
+            [v(x1, y0, z0), v(x1, y0, z1), v(x1, y1, z1), v(x1, y1, z0)],
+            Vec3::X,
+            c,
+        );
     }
     fn finish(mut self) -> SceneMesh {
         self.mesh.materials.push(Material::default());

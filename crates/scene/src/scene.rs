@@ -165,11 +165,27 @@ impl TriGrid {
         let sx = if dir.x > 0.0 { 1 } else { -1 };
         let sz = if dir.y > 0.0 { 1 } else { -1 };
         let inv = Vec2::new(
-            if dir.x != 0.0 { 1.0 / dir.x.abs() } else { f32::INFINITY },
-            if dir.y != 0.0 { 1.0 / dir.y.abs() } else { f32::INFINITY },
+            if dir.x != 0.0 {
+                1.0 / dir.x.abs()
+            } else {
+                f32::INFINITY
+            },
+            if dir.y != 0.0 {
+                1.0 / dir.y.abs()
+            } else {
+                f32::INFINITY
+            },
         );
-        let fx = if dir.x > 0.0 { x as f32 + 1.0 - a.x } else { a.x - x as f32 };
-        let fz = if dir.y > 0.0 { z as f32 + 1.0 - a.y } else { a.y - z as f32 };
+        let fx = if dir.x > 0.0 {
+            x as f32 + 1.0 - a.x
+        } else {
+            a.x - x as f32
+        };
+        let fz = if dir.y > 0.0 {
+            z as f32 + 1.0 - a.y
+        } else {
+            a.y - z as f32
+        };
         let mut tmax = Vec2::new(fx * inv.x, fz * inv.y);
         for _ in 0..steps.max(1) {
             if x >= 0 && z >= 0 && (x as u32) < self.nx && (z as u32) < self.nz {

@@ -17,19 +17,30 @@ fn setup() -> task::ProceduralEpisodes {
 /// Random actions, precomputed so the RNG is not measured.
 fn actions(n: usize) -> Vec<[f32; 2]> {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    (0..n).map(|_| [rng.random_range(-0.2..1.0), rng.random_range(-1.0..1.0)]).collect()
+    (0..n)
+        .map(|_| [rng.random_range(-0.2..1.0), rng.random_range(-1.0..1.0)])
+        .collect()
 }
 
 fn bench(c: &mut Criterion) {
     let set = setup();
     // Episodes do not end on collision or timeout here, so every iteration is a real step.
-    let cfg = TaskConfig { human_collision_distance_m: 0.0, max_steps: u32::MAX, ..TaskConfig::paper() };
+    let cfg = TaskConfig {
+        human_collision_distance_m: 0.0,
+        max_steps: u32::MAX,
+        ..TaskConfig::paper()
+    };
     let acts = actions(4096);
 
     let mut g = c.benchmark_group("env_step");
     g.throughput(Throughput::Elements(1));
     let e = set.episodes[0].clone();
-    let scene = set.scenes.iter().find(|s| s.name == e.scene_id).unwrap().clone();
+    let scene = set
+        .scenes
+        .iter()
+        .find(|s| s.name == e.scene_id)
+        .unwrap()
+        .clone();
     let mut env = Env::new(cfg.clone(), scene, e).unwrap();
     let mut k = 0usize;
     g.bench_function("one_env_3_people", |b| {
@@ -47,7 +58,9 @@ fn bench(c: &mut Criterion) {
     let goal = env.goal();
     let pts: Vec<_> = {
         let mut rng = ChaCha8Rng::seed_from_u64(2);
-        (0..256).map(|_| nav.sample_navigable(&mut rng, true)).collect()
+        (0..256)
+            .map(|_| nav.sample_navigable(&mut rng, true))
+            .collect()
     };
     let mut k = 0usize;
     g.bench_function("part_geodesic_to_goal", |b| {
@@ -70,7 +83,10 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("vec_env_step");
     g.throughput(Throughput::Elements(64));
     let list = Arc::new(EpisodeList::new(set.scene_map(), set.episodes.clone(), &cfg).unwrap());
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
     let mut v = VecEnv::new(&cfg, 64, list, 3, None).unwrap();
     let mut batch = vec![[0.0f32; 2]; 64];
     let mut k = 0usize;

@@ -169,7 +169,9 @@ impl TaskConfig {
             return Err(TaskError::Config("max_steps must be > 0".into()));
         }
         if self.proximity.compass_sectors == 0 {
-            return Err(TaskError::Config("proximity.compass_sectors must be > 0".into()));
+            return Err(TaskError::Config(
+                "proximity.compass_sectors must be > 0".into(),
+            ));
         }
         Ok(())
     }

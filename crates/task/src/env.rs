@@ -163,7 +163,8 @@ impl Env {
         };
         self.obs.prev_action = [0.0; 2];
         self.update_observation();
-        self.hash.add_state(&self.pose, [0.0; 2], self.crowd.poses());
+        self.hash
+            .add_state(&self.pose, [0.0; 2], self.crowd.poses());
         self.log = self.cfg.record_log.then(|| {
             let mut log = EpisodeLog::new(&self.spec, self.ell_m());
             log.steps.push(self.log_step([0.0; 2]));
@@ -242,10 +243,22 @@ impl Env {
         let r = &cfg.reward;
         let reward = -(self.d_goal - d_prev)
             - r.slack_penalty
-            - if hit_navmesh { r.hit_navmesh_penalty } else { 0.0 }
-            - if moving_backwards { r.backwards_penalty } else { 0.0 }
+            - if hit_navmesh {
+                r.hit_navmesh_penalty
+            } else {
+                0.0
+            }
+            - if moving_backwards {
+                r.backwards_penalty
+            } else {
+                0.0
+            }
             + if success { r.success_reward } else { 0.0 }
-            - if human_collision { r.human_collision_penalty } else { 0.0 };
+            - if human_collision {
+                r.human_collision_penalty
+            } else {
+                0.0
+            };
         let info = StepInfo {
             success,
             hit_navmesh,

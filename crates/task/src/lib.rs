@@ -35,5 +35,7 @@ pub use log::{EpisodeLog, PersonRecord, SCHEMA_VERSION, TrajectoryHash, Trajecto
 pub use metrics::{EpisodeMetrics, MetricsSummary, mean_std, optimal_time_s};
 pub use pedsim::PersonSpec;
 pub use procedural::{ProceduralConfig, ProceduralEpisodes, procedural_episodes, sample_episode};
-pub use source::{Episode, EpisodeList, EpisodeRequest, EpisodeSource, ProceduralSource, episode_rng};
+pub use source::{
+    Episode, EpisodeList, EpisodeRequest, EpisodeSource, ProceduralSource, episode_rng,
+};
 pub use vec_env::VecEnv;

@@ -98,8 +98,7 @@ pub fn sample_episode(
             continue;
         }
         let e = (goal - start).length();
-        if e > 0.0 && g / e < cfg.min_geodesic_ratio && rng.random::<f32>() > cfg.easy_accept_prob
-        {
+        if e > 0.0 && g / e < cfg.min_geodesic_ratio && rng.random::<f32>() > cfg.easy_accept_prob {
             continue;
         }
         let yaw = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);

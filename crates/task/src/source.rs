@@ -77,10 +77,12 @@ impl EpisodeList {
             return Err(TaskError::Source("episode list is empty".into()));
         }
         for e in &episodes {
-            let scene = scenes.get(&e.scene_id).ok_or_else(|| TaskError::BadEpisode {
-                episode_id: e.episode_id.clone(),
-                reason: format!("scene {:?} is not loaded", e.scene_id),
-            })?;
+            let scene = scenes
+                .get(&e.scene_id)
+                .ok_or_else(|| TaskError::BadEpisode {
+                    episode_id: e.episode_id.clone(),
+                    reason: format!("scene {:?} is not loaded", e.scene_id),
+                })?;
             validate_episode(&scene.navmesh, e, cfg)?;
         }
         Ok(Self { scenes, episodes })

@@ -130,10 +130,11 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
         Preset::Quickstart => {
             let mut policy = named.cpu();
             // narrow layers: the quickstart is sized for 2 CPU cores (docs/bench/trainer.md)
-            policy.hidden = 128;
-            policy.visual_features = 128;
+            policy.hidden = 64;
+            policy.visual_features = 64;
             let ppo = PpoConfig {
                 num_steps: 64,
+                ppo_epoch: 2,
                 lr: 5e-4,
                 ..PpoConfig::default()
             };
@@ -147,7 +148,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                 runs_dir: PathBuf::from("runs"),
                 seed: 0,
                 num_envs: 8,
-                total_steps: 300_000,
+                total_steps: 120_000,
                 checkpoint_interval: 20,
                 keep_checkpoints: 3,
                 log_interval: 10,

@@ -11,7 +11,11 @@ use episodes::{
 use crate::{scratch, shared_data, write_floor_obj};
 
 fn small_counts() -> EpisodeCounts {
-    EpisodeCounts { train: 30, val: 6, test: 4 }
+    EpisodeCounts {
+        train: 30,
+        val: 6,
+        test: 4,
+    }
 }
 
 /// Every file under `dir`, relative path → bytes.
@@ -32,20 +36,40 @@ fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     out
 }
 
-fn run_in_pool(threads: usize, jobs: &[SceneJob], out: &Path, cfg: &DatasetConfig) -> Vec<episodes::SceneReport> {
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+fn run_in_pool(
+    threads: usize,
+    jobs: &[SceneJob],
+    out: &Path,
+    cfg: &DatasetConfig,
+) -> Vec<episodes::SceneReport> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
     pool.install(|| generate_dataset(jobs, out, cfg, &|_| {}).unwrap())
 }
 
 #[test]
 fn same_seed_gives_byte_identical_files_on_one_or_two_threads() {
-    let houses = EpisodeCounts { train: 2, val: 1, test: 1 };
+    let houses = EpisodeCounts {
+        train: 2,
+        val: 1,
+        test: 1,
+    };
     let jobs = procedural_jobs(&houses, &small_counts(), 9);
-    let cfg = DatasetConfig { base_seed: 9, ..DatasetConfig::default() };
+    let cfg = DatasetConfig {
+        base_seed: 9,
+        ..DatasetConfig::default()
+    };
     let (d1, d2) = (scratch("det-1"), scratch("det-2"));
     let r1 = run_in_pool(1, &jobs, &d1, &cfg);
     let r2 = run_in_pool(2, &jobs, &d2, &cfg);
-    assert!(r1.iter().chain(&r2).all(|r| r.status == SceneStatus::Generated), "{r1:?}");
+    assert!(
+        r1.iter()
+            .chain(&r2)
+            .all(|r| r.status == SceneStatus::Generated),
+        "{r1:?}"
+    );
     let (t1, t2) = (tree(&d1), tree(&d2));
     // 3 split files + 4 content files + 4 house GLBs
     assert_eq!(t1.len(), 11, "{:?}", t1.keys().collect::<Vec<_>>());
@@ -54,24 +78,48 @@ fn same_seed_gives_byte_identical_files_on_one_or_two_threads() {
     let eps = load_split(&d1, "train").unwrap();
     assert_eq!(eps.len(), 60);
     let path = resolve_scene_path(&d1, &eps[0].scene_id);
-    assert!(path.ends_with("procedural/house_0000.glb") && path.is_file(), "{}", path.display());
+    assert!(
+        path.ends_with("procedural/house_0000.glb") && path.is_file(),
+        "{}",
+        path.display()
+    );
     assert_eq!(load_split(&d1, "val").unwrap().len(), 6);
     assert_eq!(load_split(&d1, "test").unwrap().len(), 4);
     // a different base seed changes the houses' episodes
     let d3 = scratch("det-3");
-    let cfg3 = DatasetConfig { base_seed: 10, ..DatasetConfig::default() };
-    run_in_pool(2, &procedural_jobs(&houses, &small_counts(), 10), &d3, &cfg3);
-    assert_ne!(tree(&d3)["train/content/house_0000.json.gz"], t1["train/content/house_0000.json.gz"]);
+    let cfg3 = DatasetConfig {
+        base_seed: 10,
+        ..DatasetConfig::default()
+    };
+    run_in_pool(
+        2,
+        &procedural_jobs(&houses, &small_counts(), 10),
+        &d3,
+        &cfg3,
+    );
+    assert_ne!(
+        tree(&d3)["train/content/house_0000.json.gz"],
+        t1["train/content/house_0000.json.gz"]
+    );
 }
 
 #[test]
 fn episodes_are_sampled_on_the_navmesh_of_the_exported_glb() {
-    let jobs = procedural_jobs(&EpisodeCounts { train: 1, val: 0, test: 0 }, &small_counts(), 0);
+    let jobs = procedural_jobs(
+        &EpisodeCounts {
+            train: 1,
+            val: 0,
+            test: 0,
+        },
+        &small_counts(),
+        0,
+    );
     let cfg = DatasetConfig::default();
     let out = scratch("glb-navmesh");
     run_in_pool(1, &jobs, &out, &cfg);
     let eps = load_split(&out, "train").unwrap();
-    let scene = scene::Scene::load(&resolve_scene_path(&out, &eps[0].scene_id), &cfg.scene).unwrap();
+    let scene =
+        scene::Scene::load(&resolve_scene_path(&out, &eps[0].scene_id), &cfg.scene).unwrap();
     for e in &eps {
         episodes::check_episode(&scene.navmesh, e, &cfg.generator).unwrap();
     }
@@ -82,7 +130,15 @@ fn bad_scenes_are_reported_by_name_and_the_rest_go_on() {
     let out = scratch("bad-scenes");
     let closet = out.join("closet.obj");
     write_floor_obj(&closet, 1.2, 1.2);
-    let mut jobs = procedural_jobs(&EpisodeCounts { train: 1, val: 0, test: 0 }, &small_counts(), 0);
+    let mut jobs = procedural_jobs(
+        &EpisodeCounts {
+            train: 1,
+            val: 0,
+            test: 0,
+        },
+        &small_counts(),
+        0,
+    );
     jobs.push(SceneJob {
         split: Split::Train,
         name: "closet".into(),
@@ -102,37 +158,80 @@ fn bad_scenes_are_reported_by_name_and_the_rest_go_on() {
         seen.lock().unwrap().push(r.name.clone())
     })
     .unwrap();
-    assert_eq!(seen.into_inner().unwrap().len(), 3, "callback once per scene");
+    assert_eq!(
+        seen.into_inner().unwrap().len(),
+        3,
+        "callback once per scene"
+    );
     assert_eq!(reports[0].status, SceneStatus::Generated);
-    let SceneStatus::Failed(msg) = &reports[1].status else { panic!("{:?}", reports[1]) };
-    assert!(msg.contains("mine/closet.obj") && msg.contains("too small"), "{msg}");
-    let SceneStatus::Failed(msg) = &reports[2].status else { panic!("{:?}", reports[2]) };
+    let SceneStatus::Failed(msg) = &reports[1].status else {
+        panic!("{:?}", reports[1])
+    };
+    assert!(
+        msg.contains("mine/closet.obj") && msg.contains("too small"),
+        "{msg}"
+    );
+    let SceneStatus::Failed(msg) = &reports[2].status else {
+        panic!("{:?}", reports[2])
+    };
     assert!(msg.contains("missing.glb"), "{msg}");
-    assert!(!reports[1].path.exists() && !reports[2].path.exists(), "no file for failed scenes");
+    assert!(
+        !reports[1].path.exists() && !reports[2].path.exists(),
+        "no file for failed scenes"
+    );
     assert_eq!(load_split(&out, "train").unwrap().len(), 30);
 }
 
 #[test]
 fn resume_keeps_finished_scenes_and_redoes_broken_ones() {
     let out = scratch("resume");
-    let jobs = procedural_jobs(&EpisodeCounts { train: 2, val: 0, test: 0 }, &small_counts(), 0);
+    let jobs = procedural_jobs(
+        &EpisodeCounts {
+            train: 2,
+            val: 0,
+            test: 0,
+        },
+        &small_counts(),
+        0,
+    );
     let cfg = DatasetConfig::default();
     run_in_pool(2, &jobs, &out, &cfg);
     let before = tree(&out);
     let again = run_in_pool(2, &jobs, &out, &cfg);
-    assert!(again.iter().all(|r| r.status == SceneStatus::Resumed), "{again:?}");
-    assert_eq!(again[0].stats.len(), 30, "stats of kept scenes still reported");
+    assert!(
+        again.iter().all(|r| r.status == SceneStatus::Resumed),
+        "{again:?}"
+    );
+    assert_eq!(
+        again[0].stats.len(),
+        30,
+        "stats of kept scenes still reported"
+    );
     assert_eq!(tree(&out), before);
     // a corrupt (e.g. interrupted by hand) content file and a lost GLB are redone, identically
     std::fs::write(out.join("train/content/house_0000.json.gz"), b"garbage").unwrap();
     std::fs::remove_file(out.join("procedural/house_0001.glb")).unwrap();
     let third = run_in_pool(1, &jobs, &out, &cfg);
-    assert!(third.iter().all(|r| r.status == SceneStatus::Generated), "{third:?}");
+    assert!(
+        third.iter().all(|r| r.status == SceneStatus::Generated),
+        "{third:?}"
+    );
     assert_eq!(tree(&out), before);
     // asking for more episodes regenerates
-    let more: Vec<SceneJob> = jobs.iter().cloned().map(|mut j| { j.episodes = 35; j }).collect();
+    let more: Vec<SceneJob> = jobs
+        .iter()
+        .cloned()
+        .map(|mut j| {
+            j.episodes = 35;
+            j
+        })
+        .collect();
     let fourth = run_in_pool(2, &more, &out, &cfg);
-    assert!(fourth.iter().all(|r| r.status == SceneStatus::Generated && r.stats.len() == 35));
+    assert!(
+        fourth
+            .iter()
+            .all(|r| r.status == SceneStatus::Generated && r.stats.len() == 35)
+    );
 }
 
 #[test]
@@ -169,14 +268,32 @@ fn hm3d_discovery_assigns_the_papers_splits() {
     assert_eq!(
         got,
         [
-            (Split::Train, "00001-aaa", "hm3d/train/00001-aaa/aaa.basis.glb", 10_000),
-            (Split::Train, "00002-bbb", "hm3d/train/00002-bbb/bbb.glb", 10_000),
-            (Split::Val, "00800-TEEsavR23oF", "hm3d/val/00800-TEEsavR23oF/TEEsavR23oF.basis.glb", 15),
+            (
+                Split::Train,
+                "00001-aaa",
+                "hm3d/train/00001-aaa/aaa.basis.glb",
+                10_000
+            ),
+            (
+                Split::Train,
+                "00002-bbb",
+                "hm3d/train/00002-bbb/bbb.glb",
+                10_000
+            ),
+            (
+                Split::Val,
+                "00800-TEEsavR23oF",
+                "hm3d/val/00800-TEEsavR23oF/TEEsavR23oF.basis.glb",
+                15
+            ),
         ]
     );
     assert_eq!(skipped.len(), 2, "{skipped:?}");
     // habitat resolves these ids against the folder holding `hm3d`
-    assert_eq!(resolve_scene_path(root.parent().unwrap(), &jobs[0].scene_id), root.join("train/00001-aaa/aaa.basis.glb"));
+    assert_eq!(
+        resolve_scene_path(root.parent().unwrap(), &jobs[0].scene_id),
+        root.join("train/00001-aaa/aaa.basis.glb")
+    );
 }
 
 #[test]

@@ -68,7 +68,10 @@ fn round_trip_write_read_is_identical_and_byte_stable() {
     assert_eq!(back[0].people_specs().len(), 2);
     assert!((back[0].people_specs()[0].speed_mps - 0.473_21).abs() < 1e-7);
     // no temporary file is left beside the output
-    let names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     assert_eq!(names.len(), 2, "{names:?}");
 }
 
@@ -80,15 +83,31 @@ fn spec9_fixture_in_habitat_format_reads_correctly() {
         episode_id: "7".into(),
         scene_id: "hm3d/val/00800-TEEsavR23oF/TEEsavR23oF.basis.glb".into(),
         start_position: [1.25, 0.0, -3.5],
-        start_rotation: [0.0, std::f32::consts::FRAC_1_SQRT_2, 0.0, std::f32::consts::FRAC_1_SQRT_2],
+        start_rotation: [
+            0.0,
+            std::f32::consts::FRAC_1_SQRT_2,
+            0.0,
+            std::f32::consts::FRAC_1_SQRT_2,
+        ],
         info: EpisodeInfo {
             geodesic_distance: 6.75,
             people: vec![
-                PersonJson { start: [2.0, 0.0, 1.0], end: [-1.5, 0.0, 4.25], speed: 0.47 },
-                PersonJson { start: [0.5, 0.0, -1.0], end: [3.0, 0.0, -6.0], speed: 0.45 },
+                PersonJson {
+                    start: [2.0, 0.0, 1.0],
+                    end: [-1.5, 0.0, 4.25],
+                    speed: 0.47,
+                },
+                PersonJson {
+                    start: [0.5, 0.0, -1.0],
+                    end: [3.0, 0.0, -6.0],
+                    speed: 0.45,
+                },
             ],
         },
-        goals: vec![Goal { position: [4.5, 0.0, 1.75], radius: Some(0.2) }],
+        goals: vec![Goal {
+            position: [4.5, 0.0, 1.75],
+            radius: Some(0.2),
+        }],
         start_room: None,
         shortest_paths: None,
     };
@@ -105,7 +124,10 @@ fn real_hm3ds_sample_loads_with_shortest_paths_and_no_people() {
     let ids: Vec<&str> = eps.iter().map(|e| e.episode_id.as_str()).collect();
     assert_eq!(ids, ["0", "1", "2", "12", "30"]);
     let e = &eps[0];
-    assert_eq!(e.scene_id, "hm3d/train/00000-kfPV7w3FaU5/kfPV7w3FaU5.basis.glb");
+    assert_eq!(
+        e.scene_id,
+        "hm3d/train/00000-kfPV7w3FaU5/kfPV7w3FaU5.basis.glb"
+    );
     assert_eq!(e.start_position, [1.494_328_5, -2.344_776_2, 0.235_488_4]);
     assert!((e.info.geodesic_distance - 5.640_23).abs() < 1e-5);
     assert_eq!(e.goals[0].radius, Some(0.2));
@@ -120,7 +142,10 @@ fn real_hm3ds_sample_loads_with_shortest_paths_and_no_people() {
         resolve_scene_path(Path::new("/x"), "data/scene_datasets/hm3d/a.glb"),
         Path::new("/x/hm3d/a.glb")
     );
-    assert_eq!(resolve_scene_path(Path::new("/x"), "/abs/a.glb"), Path::new("/abs/a.glb"));
+    assert_eq!(
+        resolve_scene_path(Path::new("/x"), "/abs/a.glb"),
+        Path::new("/abs/a.glb")
+    );
 }
 
 /// Keyword arguments habitat-lab's attrs classes accept (`NavigationEpisode(**episode)`,
@@ -139,8 +164,13 @@ const HABITAT_EPISODE_KEYS: [&str; 11] = [
     "shortest_paths",
     "reference_replay",
 ];
-const HABITAT_REQUIRED: [&str; 5] =
-    ["episode_id", "scene_id", "start_position", "start_rotation", "goals"];
+const HABITAT_REQUIRED: [&str; 5] = [
+    "episode_id",
+    "scene_id",
+    "start_position",
+    "start_rotation",
+    "goals",
+];
 
 #[test]
 fn written_file_carries_every_field_habitat_pointnav_v1_needs() {
@@ -158,7 +188,11 @@ fn written_file_carries_every_field_habitat_pointnav_v1_needs() {
     let ep = &v["episodes"][0];
     let keys: BTreeSet<&str> = ep.as_object().unwrap().keys().map(String::as_str).collect();
     let allowed: BTreeSet<&str> = HABITAT_EPISODE_KEYS.into_iter().collect();
-    assert!(keys.is_subset(&allowed), "keys habitat rejects: {:?}", keys.difference(&allowed));
+    assert!(
+        keys.is_subset(&allowed),
+        "keys habitat rejects: {:?}",
+        keys.difference(&allowed)
+    );
     for k in HABITAT_REQUIRED {
         assert!(!ep[k].is_null(), "habitat requires {k}");
     }
@@ -170,21 +204,42 @@ fn written_file_carries_every_field_habitat_pointnav_v1_needs() {
     assert!(ep["start_room"].is_null() && ep["shortest_paths"].is_null());
     assert!(ep["info"]["geodesic_distance"].is_number());
     let person = &ep["info"]["people"][0];
-    let pkeys: BTreeSet<&str> = person.as_object().unwrap().keys().map(String::as_str).collect();
+    let pkeys: BTreeSet<&str> = person
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(String::as_str)
+        .collect();
     assert_eq!(pkeys, BTreeSet::from(["start", "end", "speed"]));
     let goal = &ep["goals"][0];
-    let gkeys: BTreeSet<&str> = goal.as_object().unwrap().keys().map(String::as_str).collect();
+    let gkeys: BTreeSet<&str> = goal
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(String::as_str)
+        .collect();
     assert_eq!(gkeys, BTreeSet::from(["position", "radius"]));
     // shortest round-trip formatting of the f32: habitat reads exactly 0.2
     assert_eq!(goal["radius"].as_f64(), Some(0.2));
     // habitat's key order of its generator's episodes, in the raw text
     let order = [
-        "episode_id", "scene_id", "start_position", "start_rotation", "info", "goals",
-        "start_room", "shortest_paths",
+        "episode_id",
+        "scene_id",
+        "start_position",
+        "start_rotation",
+        "info",
+        "goals",
+        "start_room",
+        "shortest_paths",
     ];
-    let pos: Vec<usize> =
-        order.iter().map(|k| json.find(&format!("\"{k}\":")).expect(k)).collect();
-    assert!(pos.windows(2).all(|w| w[0] < w[1]), "key order {pos:?} in {json}");
+    let pos: Vec<usize> = order
+        .iter()
+        .map(|k| json.find(&format!("\"{k}\":")).expect(k))
+        .collect();
+    assert!(
+        pos.windows(2).all(|w| w[0] < w[1]),
+        "key order {pos:?} in {json}"
+    );
 }
 
 #[test]
@@ -192,11 +247,22 @@ fn write_split_layout_loads_like_habitat() {
     let dir = scratch("split-layout");
     let eps = sample_episodes();
     episodes::write_split_file(&dir, "val").unwrap();
-    write_episodes_file(&episodes::content_file_path(&dir, "val", "b_scene"), &eps[1..]).unwrap();
-    write_episodes_file(&episodes::content_file_path(&dir, "val", "a_scene"), &eps[..1]).unwrap();
+    write_episodes_file(
+        &episodes::content_file_path(&dir, "val", "b_scene"),
+        &eps[1..],
+    )
+    .unwrap();
+    write_episodes_file(
+        &episodes::content_file_path(&dir, "val", "a_scene"),
+        &eps[..1],
+    )
+    .unwrap();
     let all = load_split(&dir, "val").unwrap();
     assert_eq!(all, eps, "content files in name order");
-    assert_eq!(read_episodes_file(&episodes::split_file_path(&dir, "val")).unwrap(), vec![]);
+    assert_eq!(
+        read_episodes_file(&episodes::split_file_path(&dir, "val")).unwrap(),
+        vec![]
+    );
     let err = load_split(&dir, "test").unwrap_err();
     assert!(matches!(err, Error::MissingSplitFile { .. }), "{err}");
     assert!(err.to_string().contains("test.json.gz"), "{err}");
@@ -206,10 +272,17 @@ fn write_split_layout_loads_like_habitat() {
 fn non_finite_values_are_refused_before_writing() {
     let dir = scratch("non-finite");
     let mut eps = sample_episodes();
-    eps[1].info.people.push(PersonJson { start: [f32::NAN, 0.0, 0.0], end: [0.0; 3], speed: 0.5 });
+    eps[1].info.people.push(PersonJson {
+        start: [f32::NAN, 0.0, 0.0],
+        end: [0.0; 3],
+        speed: 0.5,
+    });
     let path = dir.join("x.json.gz");
     let err = write_episodes_file(&path, &eps).unwrap_err();
-    assert!(err.to_string().contains("episode 1") && err.to_string().contains("people"), "{err}");
+    assert!(
+        err.to_string().contains("episode 1") && err.to_string().contains("people"),
+        "{err}"
+    );
     assert!(!path.exists(), "no partial output");
 }
 
@@ -219,23 +292,40 @@ fn check_malformed(name: &str, bytes: &[u8], expect: &str) {
     std::fs::write(&path, bytes).unwrap();
     let err = read_episodes_file(&path).unwrap_err();
     let msg = err.to_string();
-    assert!(msg.contains(&path.display().to_string()), "error must name the file: {msg}");
-    assert!(msg.contains(expect), "{name}: expected `{expect}` in `{msg}`");
+    assert!(
+        msg.contains(&path.display().to_string()),
+        "error must name the file: {msg}"
+    );
+    assert!(
+        msg.contains(expect),
+        "{name}: expected `{expect}` in `{msg}`"
+    );
     assert_eq!(msg.lines().count(), 1, "one-line error: {msg}");
 }
 
 #[test]
 fn malformed_json_gz_gives_an_error_naming_the_file() {
     let gz = |s: &str| episodes::format::gzip_bytes(s.as_bytes());
-    let good = episodes::format::gzip_bytes(&episodes::format::to_json(&sample_episodes()).unwrap());
+    let good =
+        episodes::format::gzip_bytes(&episodes::format::to_json(&sample_episodes()).unwrap());
     check_malformed("not-gzip", b"{\"episodes\": []}", "invalid gzip");
     check_malformed("truncated", &good[..good.len() / 2], "invalid gzip");
-    check_malformed("bad-json", &gz("{\"episodes\": [ {"), "invalid episode json");
-    check_malformed("no-episodes", &gz("{\"foo\": 1}"), "missing field `episodes`");
+    check_malformed(
+        "bad-json",
+        &gz("{\"episodes\": [ {"),
+        "invalid episode json",
+    );
+    check_malformed(
+        "no-episodes",
+        &gz("{\"foo\": 1}"),
+        "missing field `episodes`",
+    );
     check_malformed(
         "no-goals",
-        &gz(r#"{"episodes": [{"episode_id": "0", "scene_id": "s", "start_position": [0,0,0],
-            "start_rotation": [0,0,0,1], "info": {"geodesic_distance": 1.0}}]}"#),
+        &gz(
+            r#"{"episodes": [{"episode_id": "0", "scene_id": "s", "start_position": [0,0,0],
+            "start_rotation": [0,0,0,1], "info": {"geodesic_distance": 1.0}}]}"#,
+        ),
         "missing field `goals`",
     );
     check_malformed(

@@ -1,8 +1,8 @@
 //! The sampling rules, re-checked episode by episode against the navmesh.
 
 use episodes::{
-    EpisodeRules, Error, GeneratorConfig, check_episode, generate_scene_episodes, ratio_sample_rate,
-    scene_seed,
+    EpisodeRules, Error, GeneratorConfig, check_episode, generate_scene_episodes,
+    ratio_sample_rate, scene_seed,
 };
 
 use crate::{house, scratch, write_floor_obj};
@@ -13,8 +13,8 @@ fn every_generated_episode_satisfies_the_rules() {
     for seed in [1u64, 2] {
         let scene = house(seed);
         let id = format!("procedural/house_{seed:04}.glb");
-        let eps = generate_scene_episodes(&scene.navmesh, &id, 300, &cfg, scene_seed(0, &id))
-            .unwrap();
+        let eps =
+            generate_scene_episodes(&scene.navmesh, &id, 300, &cfg, scene_seed(0, &id)).unwrap();
         assert_eq!(eps.len(), 300);
         for (i, e) in eps.iter().enumerate() {
             assert_eq!(e.episode_id, i.to_string());
@@ -34,13 +34,28 @@ fn every_generated_episode_satisfies_the_rules() {
                 e.info.geodesic_distance / s.distance(g) < 1.1
             })
             .count();
-        assert!(low < eps.len() / 2, "house {seed}: {low} of {} under ratio 1.1", eps.len());
+        assert!(
+            low < eps.len() / 2,
+            "house {seed}: {low} of {} under ratio 1.1",
+            eps.len()
+        );
         // random yaw, uniform in [0, 2π) as habitat: covers the circle
         let yaws: Vec<f32> = eps.iter().map(|e| e.start_pose().yaw_rad).collect();
-        assert!(yaws.iter().all(|&y| (0.0..std::f32::consts::TAU + 1e-5).contains(&y)));
-        let quarters = |k: f32| yaws.iter().filter(|&&y| (y / std::f32::consts::FRAC_PI_2).floor() == k).count();
+        assert!(
+            yaws.iter()
+                .all(|&y| (0.0..std::f32::consts::TAU + 1e-5).contains(&y))
+        );
+        let quarters = |k: f32| {
+            yaws.iter()
+                .filter(|&&y| (y / std::f32::consts::FRAC_PI_2).floor() == k)
+                .count()
+        };
         for k in 0..4 {
-            assert!(quarters(k as f32) > eps.len() / 8, "yaw quarter {k}: {}", quarters(k as f32));
+            assert!(
+                quarters(k as f32) > eps.len() / 8,
+                "yaw quarter {k}: {}",
+                quarters(k as f32)
+            );
         }
     }
 }
@@ -53,13 +68,23 @@ fn check_episode_catches_broken_episodes() {
     let eps = generate_scene_episodes(&scene.navmesh, id, 5, &cfg, 7).unwrap();
     let mut bad = eps[0].clone();
     bad.info.geodesic_distance += 0.5;
-    assert!(check_episode(&scene.navmesh, &bad, &cfg).unwrap_err().0.contains("geodesic"));
+    assert!(
+        check_episode(&scene.navmesh, &bad, &cfg)
+            .unwrap_err()
+            .0
+            .contains("geodesic")
+    );
     let mut bad = eps[0].clone();
     bad.start_position[1] += 3.0;
     assert!(check_episode(&scene.navmesh, &bad, &cfg).is_err());
     let mut bad = eps[0].clone();
     bad.info.people[1].speed = 2.0;
-    assert!(check_episode(&scene.navmesh, &bad, &cfg).unwrap_err().0.contains("speed"));
+    assert!(
+        check_episode(&scene.navmesh, &bad, &cfg)
+            .unwrap_err()
+            .0
+            .contains("speed")
+    );
     let mut bad = eps[0].clone();
     bad.info.people[0].start = bad.start_position;
     assert!(check_episode(&scene.navmesh, &bad, &cfg).is_err());
@@ -98,14 +123,24 @@ fn a_scene_too_small_is_reported_by_name() {
     let path = dir.join("closet.obj");
     write_floor_obj(&path, 1.2, 1.2);
     let scene = scene::Scene::load(&path, &scene::SceneConfig::default()).unwrap();
-    let err = generate_scene_episodes(&scene.navmesh, "tiny/closet.obj", 5, &GeneratorConfig::default(), 1)
-        .unwrap_err();
+    let err = generate_scene_episodes(
+        &scene.navmesh,
+        "tiny/closet.obj",
+        5,
+        &GeneratorConfig::default(),
+        1,
+    )
+    .unwrap_err();
     assert!(matches!(err, Error::SceneTooSmall { .. }), "{err}");
     assert!(err.to_string().contains("tiny/closet.obj"), "{err}");
     // a floor wide enough for the island radius but too short for 1 m geodesics with ratio
     // rules still terminates (bounded goal tries) instead of spinning
     let cfg = GeneratorConfig {
-        rules: EpisodeRules { min_geodesic_m: 25.0, max_failed_targets: 50, ..EpisodeRules::default() },
+        rules: EpisodeRules {
+            min_geodesic_m: 25.0,
+            max_failed_targets: 50,
+            ..EpisodeRules::default()
+        },
         ..GeneratorConfig::default()
     };
     let big = crate::house(5);
@@ -119,7 +154,11 @@ fn a_scene_too_small_is_reported_by_name() {
 fn invalid_rules_are_refused() {
     let scene = house(6);
     let cfg = GeneratorConfig {
-        rules: EpisodeRules { min_geodesic_m: 5.0, max_geodesic_m: 2.0, ..EpisodeRules::default() },
+        rules: EpisodeRules {
+            min_geodesic_m: 5.0,
+            max_geodesic_m: 2.0,
+            ..EpisodeRules::default()
+        },
         ..GeneratorConfig::default()
     };
     let err = generate_scene_episodes(&scene.navmesh, "s", 1, &cfg, 0).unwrap_err();

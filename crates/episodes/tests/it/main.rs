@@ -33,8 +33,6 @@ pub fn house(seed: u64) -> scene::Scene {
 
 /// Writes a Wavefront OBJ of one horizontal `w` × `d` metre floor quad at y = 0.
 pub fn write_floor_obj(path: &Path, w: f32, d: f32) {
-    let obj = format!(
-        "v 0 0 0\nv {w} 0 0\nv {w} 0 {d}\nv 0 0 {d}\nf 1 3 2\nf 1 4 3\n"
-    );
+    let obj = format!("v 0 0 0\nv {w} 0 0\nv {w} 0 {d}\nv 0 0 {d}\nf 1 3 2\nf 1 4 3\n");
     std::fs::write(path, obj).expect("write obj");
 }

@@ -1,1 +1,21 @@
-// tests come below
+//! Integration tests of the evaluator library: end to end on the shipped test split, bad
+//! checkpoints, atomic report folders, a trained checkpoint, and the Chromium check.
+
+mod checkpoint;
+mod end_to_end;
+mod report_check;
+
+use std::path::{Path, PathBuf};
+
+/// The shipped procedural dataset.
+pub fn dataset() -> PathBuf {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/hm3ds")).to_path_buf()
+}
+
+/// A fresh scratch folder named after the test.
+pub fn scratch(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("evaluator-it").join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("scratch folder");
+    d
+}

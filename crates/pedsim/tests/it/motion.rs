@@ -38,14 +38,23 @@ fn person_is_back_at_start_after_two_path_lengths_plus_turning() {
             let p = crowd.poses()[0].position;
             let t = step as f32;
             if t >= arrive && t <= arrive + 17.0 {
-                assert!(dist_xz(p, a) < 1e-3, "speed {speed} t {t}: {p} not at start");
+                assert!(
+                    dist_xz(p, a) < 1e-3,
+                    "speed {speed} t {t}: {p} not at start"
+                );
             }
             if t < arrive - 1.0 {
-                assert!(dist_xz(p, a) > 0.1, "speed {speed} t {t}: back too early at {p}");
+                assert!(
+                    dist_xz(p, a) > 0.1,
+                    "speed {speed} t {t}: back too early at {p}"
+                );
             }
         }
         let full = crowd.loop_time_s(0);
-        assert!((full - (arrive + std::f32::consts::PI / rate)).abs() < 1e-2, "{full} {arrive}");
+        assert!(
+            (full - (arrive + std::f32::consts::PI / rate)).abs() < 1e-2,
+            "{full} {arrive}"
+        );
     }
 }
 
@@ -60,7 +69,10 @@ fn turns_happen_in_place_at_the_configured_rate() {
         crowd.step(&nav, None);
         let now = crowd.poses()[0];
         let dyaw = wrap_angle(now.yaw_rad - prev.yaw_rad).abs();
-        assert!(dyaw <= 10f32.to_radians() * cfg.dt_s + 1e-4, "turned {dyaw} rad in a step");
+        assert!(
+            dyaw <= 10f32.to_radians() * cfg.dt_s + 1e-4,
+            "turned {dyaw} rad in a step"
+        );
         if dyaw > 1e-4 && dist_xz(now.position, prev.position) < 1e-6 {
             turning_steps += 1;
         }
@@ -68,7 +80,10 @@ fn turns_happen_in_place_at_the_configured_rate() {
         assert!(nav.is_navigable(now.position), "{now:?}");
         prev = now;
     }
-    assert!(turning_steps >= 30, "180° turns take 18 steps each: saw {turning_steps}");
+    assert!(
+        turning_steps >= 30,
+        "180° turns take 18 steps each: saw {turning_steps}"
+    );
 }
 
 #[test]
@@ -92,7 +107,14 @@ fn walking_heading_follows_the_segment() {
 #[test]
 fn same_specs_replay_identically_and_reset_restarts() {
     let nav = l_floor();
-    let specs = [person(0.47), PersonSpec { start: Vec3::new(5.0, 0.0, 6.0), end: Vec3::new(0.5, 0.0, 0.5), speed_mps: 0.45 }];
+    let specs = [
+        person(0.47),
+        PersonSpec {
+            start: Vec3::new(5.0, 0.0, 6.0),
+            end: Vec3::new(0.5, 0.0, 0.5),
+            speed_mps: 0.45,
+        },
+    ];
     let cfg = PedsimConfig::default();
     let mut a = Crowd::new(&specs, &nav, &cfg).unwrap();
     let mut b = Crowd::new(&specs, &nav, &cfg).unwrap();
@@ -112,17 +134,36 @@ fn bad_people_are_rejected() {
     let nav = l_floor();
     let cfg = PedsimConfig::default();
     let err = Crowd::new(&[person(0.0)], &nav, &cfg).unwrap_err();
-    assert!(matches!(err, PedsimError::InvalidSpeed { index: 0, .. }), "{err}");
-    let off = PersonSpec { end: Vec3::new(f32::NAN, 0.0, 0.0), ..person(0.5) };
-    assert!(matches!(Crowd::new(&[off], &nav, &cfg).unwrap_err(), PedsimError::NonFinite { .. }));
-    let bad_cfg = PedsimConfig { turn_speed_deg_s: 0.0, ..cfg };
-    assert!(matches!(Crowd::new(&[person(0.5)], &nav, &bad_cfg).unwrap_err(), PedsimError::Config(_)));
+    assert!(
+        matches!(err, PedsimError::InvalidSpeed { index: 0, .. }),
+        "{err}"
+    );
+    let off = PersonSpec {
+        end: Vec3::new(f32::NAN, 0.0, 0.0),
+        ..person(0.5)
+    };
+    assert!(matches!(
+        Crowd::new(&[off], &nav, &cfg).unwrap_err(),
+        PedsimError::NonFinite { .. }
+    ));
+    let bad_cfg = PedsimConfig {
+        turn_speed_deg_s: 0.0,
+        ..cfg
+    };
+    assert!(matches!(
+        Crowd::new(&[person(0.5)], &nav, &bad_cfg).unwrap_err(),
+        PedsimError::Config(_)
+    ));
 }
 
 #[test]
 fn a_person_whose_start_equals_its_end_stands_still() {
     let nav = l_floor();
-    let p = PersonSpec { start: Vec3::new(1.0, 0.0, 1.0), end: Vec3::new(1.0, 0.0, 1.0), speed_mps: 0.5 };
+    let p = PersonSpec {
+        start: Vec3::new(1.0, 0.0, 1.0),
+        end: Vec3::new(1.0, 0.0, 1.0),
+        speed_mps: 0.5,
+    };
     let mut crowd = Crowd::new(&[p], &nav, &PedsimConfig::default()).unwrap();
     for _ in 0..5 {
         crowd.step(&nav, None);

@@ -18,7 +18,10 @@ fn spawned_people_follow_the_rules_and_replay_from_the_seed() {
     let nav = &scene.navmesh;
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let agent = nav.sample_navigable(&mut rng, true);
-    for (cfg, lo, hi) in [(SpawnConfig::paper(), 0.45, 0.50), (SpawnConfig::reference(), 0.15, 0.25)] {
+    for (cfg, lo, hi) in [
+        (SpawnConfig::paper(), 0.45, 0.50),
+        (SpawnConfig::reference(), 0.15, 0.25),
+    ] {
         for seed in 0..20 {
             let mut r = ChaCha8Rng::seed_from_u64(seed);
             let people = spawn_people(nav, agent, &cfg, &mut r).unwrap();
@@ -60,8 +63,18 @@ fn zero_people_and_bad_configs() {
     let nav = &scene.navmesh;
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let agent = Vec3::ZERO;
-    let none = SpawnConfig { num_people: 0, ..SpawnConfig::paper() };
-    assert!(spawn_people(nav, agent, &none, &mut rng).unwrap().is_empty());
-    let bad = SpawnConfig { shrink: 1.5, ..SpawnConfig::paper() };
+    let none = SpawnConfig {
+        num_people: 0,
+        ..SpawnConfig::paper()
+    };
+    assert!(
+        spawn_people(nav, agent, &none, &mut rng)
+            .unwrap()
+            .is_empty()
+    );
+    let bad = SpawnConfig {
+        shrink: 1.5,
+        ..SpawnConfig::paper()
+    };
     assert!(spawn_people(nav, agent, &bad, &mut rng).is_err());
 }

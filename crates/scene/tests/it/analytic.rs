@@ -39,8 +39,15 @@ fn l_corridor_geodesic_within_one_percent_of_exact() {
         let want = around_discs(a, b, &[corner], R);
         let got = nav.geodesic_distance(Vec3::new(a.x, 0.0, a.y), Vec3::new(b.x, 0.0, b.y));
         let e = rel_err(got, want);
-        println!("l-corridor {a} → {b}: navmesh {got:.4} exact {want:.4} err {:.3}%", 100.0 * e);
-        assert!(e < 0.01, "{a} → {b}: {got} vs exact {want} ({:.2}%)", 100.0 * e);
+        println!(
+            "l-corridor {a} → {b}: navmesh {got:.4} exact {want:.4} err {:.3}%",
+            100.0 * e
+        );
+        assert!(
+            e < 0.01,
+            "{a} → {b}: {got} vs exact {want} ({:.2}%)",
+            100.0 * e
+        );
         assert!(got > a.distance(b), "must bend around the corner");
         // waypoints start and end at the query points and sum to the distance
         let path = nav
@@ -50,7 +57,10 @@ fn l_corridor_geodesic_within_one_percent_of_exact() {
         assert!((path[0].xz() - a).length() < 1e-4, "{path:?}");
         assert!((path.last().unwrap().xz() - b).length() < 1e-4, "{path:?}");
         let len: f32 = path.windows(2).map(|w| w[0].distance(w[1])).sum();
-        assert!((len - got).abs() < 1e-3 * got, "path length {len} vs distance {got}");
+        assert!(
+            (len - got).abs() < 1e-3 * got,
+            "path length {len} vs distance {got}"
+        );
     }
 }
 
@@ -83,8 +93,15 @@ fn wall_with_gap_geodesic_within_one_percent_of_exact() {
         let want = around_discs(a, b, discs.as_slice(), R);
         let got = nav.geodesic_distance(Vec3::new(a.x, 0.0, a.y), Vec3::new(b.x, 0.0, b.y));
         let e = rel_err(got, want);
-        println!("gap wall {a} → {b}: navmesh {got:.4} exact {want:.4} err {:.3}%", 100.0 * e);
-        assert!(e < 0.01, "{a} → {b}: {got} vs exact {want} ({:.2}%)", 100.0 * e);
+        println!(
+            "gap wall {a} → {b}: navmesh {got:.4} exact {want:.4} err {:.3}%",
+            100.0 * e
+        );
+        assert!(
+            e < 0.01,
+            "{a} → {b}: {got} vs exact {want} ({:.2}%)",
+            100.0 * e
+        );
     }
     // straight through the gap: the Euclidean distance
     let (a, b) = (Vec3::new(1.0, 0.0, 3.0), Vec3::new(7.0, 0.0, 3.0));
@@ -139,14 +156,26 @@ fn try_step_moves_freely_and_slides_along_walls() {
     let from = Vec3::new(2.0, 0.0, 0.4);
     let s = nav.try_step(from, Vec3::new(2.3, 0.0, 0.0));
     assert!(s.hit_navmesh);
-    assert!((s.position.x - 2.3).abs() < 0.02, "slid along the wall: {}", s.position);
-    assert!(s.position.z > 0.17 && s.position.z < 0.25, "stopped at the wall: {}", s.position);
+    assert!(
+        (s.position.x - 2.3).abs() < 0.02,
+        "slid along the wall: {}",
+        s.position
+    );
+    assert!(
+        s.position.z > 0.17 && s.position.z < 0.25,
+        "stopped at the wall: {}",
+        s.position
+    );
     assert!(nav.is_navigable(s.position));
     // straight into the dividing wall: stops before it, no tunnelling
     let from = Vec3::new(3.5, 0.0, 1.0);
     let s = nav.try_step(from, Vec3::new(4.5, 0.0, 1.0));
     assert!(s.hit_navmesh);
-    assert!(s.position.x < 3.95 - 0.17 && s.position.x > 3.5, "{}", s.position);
+    assert!(
+        s.position.x < 3.95 - 0.17 && s.position.x > 3.5,
+        "{}",
+        s.position
+    );
     // many random steps stay on the navmesh
     use rand::{Rng, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
@@ -159,7 +188,11 @@ fn try_step_moves_freely_and_slides_along_walls() {
         let moved = s.position.xz().distance(p.xz());
         // Detour's projection can overshoot the asked length near concave corners (habitat
         // has the same), never beyond twice the step
-        assert!(moved <= 2.0 * len + 1e-4, "{p} → {} moved {moved} > 2 × {len}", s.position);
+        assert!(
+            moved <= 2.0 * len + 1e-4,
+            "{p} → {} moved {moved} > 2 × {len}",
+            s.position
+        );
         assert_eq!(s.hit_navmesh, moved < len - 1e-5);
         assert_eq!(nav.island_of(s.position), nav.island_of(p));
     }
@@ -178,13 +211,21 @@ fn navigable_queries_snap_and_sampling() {
     // snap: to the nearest point of the eroded free space
     let s = nav.snap(Vec3::new(4.0, 0.0, 1.0)).unwrap();
     assert!(nav.is_navigable(s));
-    assert!((s.x - (3.95 - R)).abs() < 0.04 || (s.x - (4.05 + R)).abs() < 0.04, "{s}");
+    assert!(
+        (s.x - (3.95 - R)).abs() < 0.04 || (s.x - (4.05 + R)).abs() < 0.04,
+        "{s}"
+    );
     assert!((s.z - 1.0).abs() < 1e-3, "{s}");
     let s = nav.snap(Vec3::new(-3.0, 2.0, -3.0)).unwrap();
     assert!(s.distance(Vec3::new(R, 0.0, R)) < 0.1, "corner: {s}");
     // area ≈ (8 − 2r)(6 − 2r) − wall strip, within quantisation
-    let want = (8.0 - 2.0 * R) * (6.0 - 2.0 * R) - (0.1 + 2.0 * R) * (6.0 - 2.0 * R - (1.0 - 2.0 * R));
-    assert!(rel_err(nav.navigable_area_m2(), want) < 0.03, "{} vs {want}", nav.navigable_area_m2());
+    let want =
+        (8.0 - 2.0 * R) * (6.0 - 2.0 * R) - (0.1 + 2.0 * R) * (6.0 - 2.0 * R - (1.0 - 2.0 * R));
+    assert!(
+        rel_err(nav.navigable_area_m2(), want) < 0.03,
+        "{} vs {want}",
+        nav.navigable_area_m2()
+    );
     // sampling: seeded, navigable, spread over both halves
     use rand::SeedableRng;
     let mut r1 = rand_chacha::ChaCha8Rng::seed_from_u64(9);
@@ -196,7 +237,10 @@ fn navigable_queries_snap_and_sampling() {
         assert!(nav.is_navigable(p), "{p}");
         left += (p.x < 4.0) as usize;
     }
-    assert!((400..600).contains(&left), "area-uniform: {left} of 1000 on the left");
+    assert!(
+        (400..600).contains(&left),
+        "area-uniform: {left} of 1000 on the left"
+    );
     let ir = nav.island_radius(Vec3::new(1.0, 0.0, 1.0));
     assert!(ir > 4.0 && ir < 5.5, "island radius {ir}");
     assert_eq!(nav.island_radius(Vec3::new(-2.0, 0.0, 1.0)), 0.0);
@@ -206,8 +250,20 @@ fn navigable_queries_snap_and_sampling() {
 fn line_of_sight_is_blocked_by_walls_not_by_air() {
     let scene = Scene::from_mesh(wall_with_gap(), &SceneConfig::default()).unwrap();
     let a = Vec3::new(1.0, 0.0, 1.0);
-    assert!(scene.line_of_sight(a, Vec3::new(3.0, 0.0, 5.0), 1.0), "same half");
-    assert!(!scene.line_of_sight(a, Vec3::new(7.0, 0.0, 1.0), 1.0), "through the wall");
-    assert!(scene.line_of_sight(Vec3::new(1.0, 0.0, 3.0), Vec3::new(7.0, 0.0, 3.0), 1.0), "through the gap");
-    assert!(scene.line_of_sight(a, Vec3::new(7.0, 0.0, 1.0), 2.6), "over the 2.5 m wall");
+    assert!(
+        scene.line_of_sight(a, Vec3::new(3.0, 0.0, 5.0), 1.0),
+        "same half"
+    );
+    assert!(
+        !scene.line_of_sight(a, Vec3::new(7.0, 0.0, 1.0), 1.0),
+        "through the wall"
+    );
+    assert!(
+        scene.line_of_sight(Vec3::new(1.0, 0.0, 3.0), Vec3::new(7.0, 0.0, 3.0), 1.0),
+        "through the gap"
+    );
+    assert!(
+        scene.line_of_sight(a, Vec3::new(7.0, 0.0, 1.0), 2.6),
+        "over the 2.5 m wall"
+    );
 }

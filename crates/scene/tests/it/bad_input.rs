@@ -10,7 +10,10 @@ fn missing_file_names_the_file() {
     let e = load_mesh(p, &LoadConfig::default()).unwrap_err();
     assert!(matches!(e, Error::Io { .. }), "{e:?}");
     let msg = e.to_string();
-    assert!(msg.contains("/nonexistent/dir/room.glb") && msg.contains("No such file"), "{msg}");
+    assert!(
+        msg.contains("/nonexistent/dir/room.glb") && msg.contains("No such file"),
+        "{msg}"
+    );
     let e = Scene::load(p, &SceneConfig::default()).unwrap_err();
     assert!(e.to_string().contains("room.glb"));
 }
@@ -25,7 +28,10 @@ fn truncated_glb_is_a_gltf_error() {
         let e = load_mesh(&p, &LoadConfig::default()).unwrap_err();
         let msg = e.to_string();
         assert!(matches!(e, Error::Gltf { .. }), "{cut}: {e:?}");
-        assert!(msg.contains(&format!("cut{cut}.glb")) && msg.starts_with("invalid gltf file"), "{msg}");
+        assert!(
+            msg.contains(&format!("cut{cut}.glb")) && msg.starts_with("invalid gltf file"),
+            "{msg}"
+        );
         println!("{msg}");
     }
     std::fs::remove_dir_all(dir).ok();
@@ -38,7 +44,10 @@ fn glb_without_triangles_is_rejected() {
     write_glb(&SceneMesh::default(), &p).unwrap();
     let e = load_mesh(&p, &LoadConfig::default()).unwrap_err();
     assert!(matches!(e, Error::NoTriangles { .. }), "{e:?}");
-    assert_eq!(e.to_string(), format!("scene {} has no triangles", p.display()));
+    assert_eq!(
+        e.to_string(),
+        format!("scene {} has no triangles", p.display())
+    );
     std::fs::remove_dir_all(dir).ok();
 }
 
@@ -70,7 +79,10 @@ fn scene_without_walkable_floor_is_rejected() {
         let e = Scene::load(&p, &SceneConfig::default()).unwrap_err();
         assert!(matches!(e, Error::NoWalkableFloor { .. }), "{name}: {e:?}");
         let msg = e.to_string();
-        assert!(msg.starts_with("no walkable floor in ") && msg.contains(&format!("{name}.glb")), "{msg}");
+        assert!(
+            msg.starts_with("no walkable floor in ") && msg.contains(&format!("{name}.glb")),
+            "{msg}"
+        );
         println!("{msg}");
     }
     std::fs::remove_dir_all(dir).ok();
@@ -86,12 +98,24 @@ fn malformed_obj_and_unknown_extension() {
     assert!(e.to_string().contains("bad.obj"));
     let p = dir.join("room.fbx");
     std::fs::write(&p, "x").unwrap();
-    assert!(matches!(load_mesh(&p, &LoadConfig::default()), Err(Error::UnsupportedFormat { .. })));
+    assert!(matches!(
+        load_mesh(&p, &LoadConfig::default()),
+        Err(Error::UnsupportedFormat { .. })
+    ));
     // a good obj loads, with +Z up converted
     let p = dir.join("quad.obj");
     std::fs::write(&p, "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n").unwrap();
-    let m = load_mesh(&p, &LoadConfig { up_axis: scene::UpAxis::Z }).unwrap();
+    let m = load_mesh(
+        &p,
+        &LoadConfig {
+            up_axis: scene::UpAxis::Z,
+        },
+    )
+    .unwrap();
     assert_eq!(m.triangle_count(), 2);
-    assert!(m.positions.iter().all(|v| v.y.abs() < 1e-6), "z-up quad lies in y = 0");
+    assert!(
+        m.positions.iter().all(|v| v.y.abs() < 1e-6),
+        "z-up quad lies in y = 0"
+    );
     std::fs::remove_dir_all(dir).ok();
 }

@@ -1,7 +1,10 @@
 //! Procedural houses over many seeds: connectivity, sizes, determinism, GLB round trip.
 
 use glam::Vec3;
-use scene::{HouseConfig, NavMesh, NavMeshConfig, Scene, SceneConfig, generate_house, load_mesh, mesh_hash, write_glb};
+use scene::{
+    HouseConfig, NavMesh, NavMeshConfig, Scene, SceneConfig, generate_house, load_mesh, mesh_hash,
+    write_glb,
+};
 
 /// Points on a 0.15 m grid inside a room rectangle that lie on the given island.
 fn room_reachable(nav: &NavMesh, room: &scene::Room, island: usize) -> bool {
@@ -43,34 +46,64 @@ fn hundred_seeds_connected_sized_and_deterministic() {
         for r in &rooms[1..] {
             let size = r.max_xz - r.min_xz;
             // 3–6 m rooms, inner size = outer − wall thickness
-            assert!(size.min_element() >= 2.85 && size.max_element() <= 6.0, "seed {seed}: {} {size}", r.name);
+            assert!(
+                size.min_element() >= 2.85 && size.max_element() <= 6.0,
+                "seed {seed}: {} {size}",
+                r.name
+            );
         }
         let largest = nav.largest_island();
         let share = nav.island_area_m2(largest) / nav.navigable_area_m2();
         worst_share = worst_share.min(share);
-        assert!(share >= 0.9, "seed {seed}: largest island holds {:.1}%", 100.0 * share);
+        assert!(
+            share >= 0.9,
+            "seed {seed}: largest island holds {:.1}%",
+            100.0 * share
+        );
         for r in rooms {
-            assert!(room_reachable(nav, r, largest), "seed {seed}: {} unreachable", r.name);
+            assert!(
+                room_reachable(nav, r, largest),
+                "seed {seed}: {} unreachable",
+                r.name
+            );
         }
         let house = generate_house(seed, &house_cfg);
         for d in &house.doorways {
-            assert!((0.8 - 1e-4..=1.2 + 1e-4).contains(&d.width_m), "seed {seed}: door {}", d.width_m);
-            assert_eq!(nav.island_of(d.center), Some(largest), "seed {seed}: doorway at {} blocked", d.center);
+            assert!(
+                (0.8 - 1e-4..=1.2 + 1e-4).contains(&d.width_m),
+                "seed {seed}: door {}",
+                d.width_m
+            );
+            assert_eq!(
+                nav.island_of(d.center),
+                Some(largest),
+                "seed {seed}: doorway at {} blocked",
+                d.center
+            );
         }
         // same seed, same mesh; the mesh in the scene is the generated one
-        assert_eq!(mesh_hash(&house.mesh), mesh_hash(&generate_house(seed, &house_cfg).mesh));
+        assert_eq!(
+            mesh_hash(&house.mesh),
+            mesh_hash(&generate_house(seed, &house_cfg).mesh)
+        );
         assert_eq!(mesh_hash(&house.mesh), mesh_hash(&scene.mesh));
         hashes.insert(mesh_hash(&house.mesh));
     }
     assert_eq!(hashes.len(), 100, "different seeds give different houses");
-    println!("worst largest-island share over 100 seeds: {:.2}%", 100.0 * worst_share);
+    println!(
+        "worst largest-island share over 100 seeds: {:.2}%",
+        100.0 * worst_share
+    );
 }
 
 #[test]
 fn house_is_furnished_walled_and_coloured() {
     let house = generate_house(5, &HouseConfig::default());
     let (lo, hi) = house.mesh.bounds().unwrap();
-    assert!(lo.y.abs() < 1e-6 && (hi.y - 2.5).abs() < 1e-6, "floor at 0, walls 2.5 m: {lo} {hi}");
+    assert!(
+        lo.y.abs() < 1e-6 && (hi.y - 2.5).abs() < 1e-6,
+        "floor at 0, walls 2.5 m: {lo} {hi}"
+    );
     let mut colours: Vec<[u32; 3]> = house
         .mesh
         .colors
@@ -105,6 +138,10 @@ fn house_survives_a_glb_round_trip() {
     let a = NavMesh::build(&house.mesh, &NavMeshConfig::default()).unwrap();
     let b = Scene::load(&path, &SceneConfig::default()).unwrap();
     assert_eq!(a.navigable_area_m2(), b.navmesh.navigable_area_m2());
-    assert!(!dir.read_dir().unwrap().any(|e| e.unwrap().file_name().to_string_lossy().contains(".tmp")));
+    assert!(
+        !dir.read_dir()
+            .unwrap()
+            .any(|e| e.unwrap().file_name().to_string_lossy().contains(".tmp"))
+    );
     std::fs::remove_dir_all(dir).ok();
 }

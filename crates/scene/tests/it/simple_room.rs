@@ -33,10 +33,23 @@ fn navmesh_lies_on_the_room_floor() {
     let nav = &scene.navmesh;
     let (nlo, nhi) = nav.bounds();
     let r = 0.18;
-    assert!(nlo.x >= lo.x + r - 0.05 && nhi.x <= hi.x - r + 0.05, "{nlo} {nhi}");
-    assert!(nlo.z >= lo.z + r - 0.05 && nhi.z <= hi.z - r + 0.05, "{nlo} {nhi}");
-    assert!((nlo.y - FLOOR_Y).abs() < 0.02 && (nhi.y - FLOOR_Y).abs() < 0.02, "on the slab top");
-    assert_eq!(nav.island_count(), 1, "only the floor island (the box inside is dropped)");
+    assert!(
+        nlo.x >= lo.x + r - 0.05 && nhi.x <= hi.x - r + 0.05,
+        "{nlo} {nhi}"
+    );
+    assert!(
+        nlo.z >= lo.z + r - 0.05 && nhi.z <= hi.z - r + 0.05,
+        "{nlo} {nhi}"
+    );
+    assert!(
+        (nlo.y - FLOOR_Y).abs() < 0.02 && (nhi.y - FLOOR_Y).abs() < 0.02,
+        "on the slab top"
+    );
+    assert_eq!(
+        nav.island_count(),
+        1,
+        "only the floor island (the box inside is dropped)"
+    );
     // floor eroded by r, minus the box and the leg cluster, both inflated by r
     let floor = (hi.x - lo.x - 2.0 * r) * (hi.z - lo.z - 2.0 * r);
     let inflated = |w: f32| w * w + 4.0 * w * r + std::f32::consts::PI * r * r;
@@ -54,9 +67,15 @@ fn table_legs_block_but_the_agent_fits_under_the_top() {
     assert!(!nav.is_navigable(at(c.x, c.y)), "inside the table's legs");
     assert!(!nav.is_navigable(at(0.0, 0.0)), "a leg");
     assert!(!nav.is_navigable(at(2.37, 1.39)), "inside the closed box");
-    assert!(nav.is_navigable(at(0.85, 0.35)), "under the table top, clear of the legs");
+    assert!(
+        nav.is_navigable(at(0.85, 0.35)),
+        "under the table top, clear of the legs"
+    );
     assert!(nav.is_navigable(at(-3.0, 3.0)));
-    assert!(!nav.is_navigable(at(-3.0, 3.0) + Vec3::Y), "1 m above the floor");
+    assert!(
+        !nav.is_navigable(at(-3.0, 3.0) + Vec3::Y),
+        "1 m above the floor"
+    );
 }
 
 #[test]
@@ -73,10 +92,21 @@ fn geodesic_around_the_table_corner_is_exact_within_one_percent() {
         let want = around_discs(a, b, &[corner], 0.18);
         let got = nav.geodesic_distance(at(a.x, a.y), at(b.x, b.y));
         let e = rel_err(got, want);
-        println!("table {a} → {b}: navmesh {got:.4} exact {want:.4} straight {:.4} err {:.3}%", a.distance(b), 100.0 * e);
+        println!(
+            "table {a} → {b}: navmesh {got:.4} exact {want:.4} straight {:.4} err {:.3}%",
+            a.distance(b),
+            100.0 * e
+        );
         assert!(got > a.distance(b) + 0.01, "longer than the straight line");
         assert!(e < 0.01, "{got} vs {want} ({:.2}%)", 100.0 * e);
-        assert!(scene.navmesh.shortest_path(at(a.x, a.y), at(b.x, b.y)).unwrap().len() >= 3);
+        assert!(
+            scene
+                .navmesh
+                .shortest_path(at(a.x, a.y), at(b.x, b.y))
+                .unwrap()
+                .len()
+                >= 3
+        );
     }
     // line of sight: the legs block a ray at 0.5 m, the top blocks one at 1.13 m, none at 1.8 m
     let (a, b) = (at(-1.0, 0.0), at(1.5, 0.0));

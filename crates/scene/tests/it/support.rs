@@ -29,7 +29,11 @@ impl MeshBuilder {
     fn quad(&mut self, p: [Vec3; 4], normal: Vec3) {
         let v0 = self.mesh.positions.len() as u32;
         let n = (p[1] - p[0]).cross(p[2] - p[0]);
-        let order = if n.dot(normal) >= 0.0 { p } else { [p[0], p[3], p[2], p[1]] };
+        let order = if n.dot(normal) >= 0.0 {
+            p
+        } else {
+            [p[0], p[3], p[2], p[1]]
+        };
         for q in order {
             self.mesh.positions.push(q);
             self.mesh.colors.push([1.0; 4]);
@@ -49,12 +53,30 @@ impl MeshBuilder {
     pub fn cuboid(&mut self, lo: Vec3, hi: Vec3) -> &mut Self {
         let v = Vec3::new;
         let (x0, y0, z0, x1, y1, z1) = (lo.x, lo.y, lo.z, hi.x, hi.y, hi.z);
-        self.quad([v(x0, y1, z0), v(x1, y1, z0), v(x1, y1, z1), v(x0, y1, z1)], Vec3::Y);
-        self.quad([v(x0, y0, z0), v(x1, y0, z0), v(x1, y0, z1), v(x0, y0, z1)], Vec3::NEG_Y);
-        self.quad([v(x0, y0, z0), v(x1, y0, z0), v(x1, y1, z0), v(x0, y1, z0)], Vec3::NEG_Z);
-        self.quad([v(x0, y0, z1), v(x1, y0, z1), v(x1, y1, z1), v(x0, y1, z1)], Vec3::Z);
-        self.quad([v(x0, y0, z0), v(x0, y0, z1), v(x0, y1, z1), v(x0, y1, z0)], Vec3::NEG_X);
-        self.quad([v(x1, y0, z0), v(x1, y0, z1), v(x1, y1, z1), v(x1, y1, z0)], Vec3::X);
+        self.quad(
+            [v(x0, y1, z0), v(x1, y1, z0), v(x1, y1, z1), v(x0, y1, z1)],
+            Vec3::Y,
+        );
+        self.quad(
+            [v(x0, y0, z0), v(x1, y0, z0), v(x1, y0, z1), v(x0, y0, z1)],
+            Vec3::NEG_Y,
+        );
+        self.quad(
+            [v(x0, y0, z0), v(x1, y0, z0), v(x1, y1, z0), v(x0, y1, z0)],
+            Vec3::NEG_Z,
+        );
+        self.quad(
+            [v(x0, y0, z1), v(x1, y0, z1), v(x1, y1, z1), v(x0, y1, z1)],
+            Vec3::Z,
+        );
+        self.quad(
+            [v(x0, y0, z0), v(x0, y0, z1), v(x0, y1, z1), v(x0, y1, z0)],
+            Vec3::NEG_X,
+        );
+        self.quad(
+            [v(x1, y0, z0), v(x1, y0, z1), v(x1, y1, z1), v(x1, y1, z0)],
+            Vec3::X,
+        );
         self
     }
     /// A 2.5 m wall, `t` thick, over the xz rectangle.

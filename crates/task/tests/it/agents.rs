@@ -20,7 +20,8 @@ fn run_all(
         .iter()
         .enumerate()
         .map(|(i, e)| {
-            let mut env = Env::new(cfg.clone(), Arc::clone(&scene_of(&e.scene_id)), e.clone()).unwrap();
+            let mut env =
+                Env::new(cfg.clone(), Arc::clone(&scene_of(&e.scene_id)), e.clone()).unwrap();
             let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
             run_episode(&mut env, agent, &mut rng).unwrap()
         })
@@ -29,10 +30,20 @@ fn run_all(
 
 #[test]
 fn oracle_without_people_succeeds_with_high_spl() {
-    let pcfg = ProceduralConfig { spawn: pedsim::SpawnConfig { num_people: 0, ..Default::default() }, ..Default::default() };
+    let pcfg = ProceduralConfig {
+        spawn: pedsim::SpawnConfig {
+            num_people: 0,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
     let set = procedural_episodes(2023, 200, &HouseConfig::default(), &pcfg).unwrap();
     assert_eq!(set.episodes.len(), 200);
-    let m = run_all(&set, &TaskConfig::paper(), &mut Oracle::new(OracleConfig::default()));
+    let m = run_all(
+        &set,
+        &TaskConfig::paper(),
+        &mut Oracle::new(OracleConfig::default()),
+    );
     let s = MetricsSummary::of(&m);
     println!("oracle, no people, 200 episodes: {s:?}");
     for e in m.iter().filter(|e| !e.success) {
@@ -42,21 +53,41 @@ fn oracle_without_people_succeeds_with_high_spl() {
     assert!(s.spl >= 0.9, "spl {}", s.spl);
     assert!(s.stl > 0.5 && s.stl <= 1.0, "stl {}", s.stl);
     assert_eq!(s.human_collision, 0.0);
-    assert!(m.iter().all(|e| e.psc == 1.0 && e.min_person_distance_m.is_none()));
+    assert!(
+        m.iter()
+            .all(|e| e.psc == 1.0 && e.min_person_distance_m.is_none())
+    );
 }
 
 #[test]
 fn with_people_the_oracle_collides_and_yielding_collides_less() {
-    let set = procedural_episodes(2024, 200, &HouseConfig::default(), &ProceduralConfig::default()).unwrap();
+    let set = procedural_episodes(
+        2024,
+        200,
+        &HouseConfig::default(),
+        &ProceduralConfig::default(),
+    )
+    .unwrap();
     assert!(set.episodes.iter().all(|e| e.people.len() == 3));
     let cfg = TaskConfig::paper();
-    let blind = MetricsSummary::of(&run_all(&set, &cfg, &mut Oracle::new(OracleConfig::default())));
-    let yielding = MetricsSummary::of(&run_all(&set, &cfg, &mut Oracle::yielding(OracleConfig::default())));
+    let blind = MetricsSummary::of(&run_all(
+        &set,
+        &cfg,
+        &mut Oracle::new(OracleConfig::default()),
+    ));
+    let yielding = MetricsSummary::of(&run_all(
+        &set,
+        &cfg,
+        &mut Oracle::yielding(OracleConfig::default()),
+    ));
     let random = MetricsSummary::of(&run_all(&set, &cfg, &mut RandomAgent));
     println!("oracle, 3 people:       {blind:?}");
     println!("oracle_yield, 3 people: {yielding:?}");
     println!("random, 3 people:       {random:?}");
-    assert!(blind.human_collision > 0.0, "the blind oracle should hit someone");
+    assert!(
+        blind.human_collision > 0.0,
+        "the blind oracle should hit someone"
+    );
     assert!(yielding.human_collision < blind.human_collision);
     assert!(random.success < 0.2);
 }

@@ -23,13 +23,21 @@ fn episodes() -> task::ProceduralEpisodes {
 /// A config under which a random walk lasts the whole 500 steps: people still walk and are
 /// hashed, collisions are still measured, but do not end the episode.
 fn long_cfg() -> TaskConfig {
-    TaskConfig { human_collision_distance_m: 0.0, ..TaskConfig::paper() }
+    TaskConfig {
+        human_collision_distance_m: 0.0,
+        ..TaskConfig::paper()
+    }
 }
 
 fn golden_episode() -> (u32, u64) {
     let set = episodes();
     let e = set.episodes[0].clone();
-    let scene = set.scenes.iter().find(|s| s.name == e.scene_id).unwrap().clone();
+    let scene = set
+        .scenes
+        .iter()
+        .find(|s| s.name == e.scene_id)
+        .unwrap()
+        .clone();
     let mut env = Env::new(long_cfg(), scene, e).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut agent = RandomAgent;
@@ -41,7 +49,10 @@ fn golden_episode() -> (u32, u64) {
 }
 
 fn vec_run(set: &task::ProceduralEpisodes) -> u64 {
-    let cfg = TaskConfig { max_steps: 60, ..TaskConfig::paper() };
+    let cfg = TaskConfig {
+        max_steps: 60,
+        ..TaskConfig::paper()
+    };
     let list = EpisodeList::new(set.scene_map(), set.episodes.clone(), &cfg).unwrap();
     let mut v = VecEnv::new(&cfg, 4, Arc::new(list), 5, None).unwrap();
     let mut h = TrajectoryHash::new();
@@ -80,7 +91,12 @@ fn a_seeded_500_step_episode_has_a_fixed_hash() {
 #[test]
 fn vec_env_is_the_same_on_one_and_two_threads() {
     let set = episodes();
-    let pool = |n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap();
+    let pool = |n| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+    };
     let one = pool(1).install(|| vec_run(&set));
     let two = pool(2).install(|| vec_run(&set));
     let one_episode = pool(1).install(golden_episode);

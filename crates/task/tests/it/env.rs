@@ -8,7 +8,12 @@ use crate::{FACING_PLUS_X, corridor, dist_xz, episode};
 const EPS: f32 = 1e-4;
 
 fn open_env(start: Vec3, yaw: f32, goal: Vec3) -> Env {
-    Env::new(TaskConfig::paper(), corridor(), episode("e", start, yaw, goal, vec![])).unwrap()
+    Env::new(
+        TaskConfig::paper(),
+        corridor(),
+        episode("e", start, yaw, goal, vec![]),
+    )
+    .unwrap()
 }
 
 /// `-(d_t - d_{t-1}) - 0.002 - 0.02·hit - 0.02·back + 10·success`.
@@ -19,10 +24,18 @@ fn expected_reward(d_prev: f32, d: f32, hit: bool, back: bool, success: bool) ->
 
 #[test]
 fn forward_step_moves_v_max_and_earns_the_progress() {
-    let mut env = open_env(Vec3::new(2.0, 0.0, 1.0), FACING_PLUS_X, Vec3::new(10.0, 0.0, 1.0));
+    let mut env = open_env(
+        Vec3::new(2.0, 0.0, 1.0),
+        FACING_PLUS_X,
+        Vec3::new(10.0, 0.0, 1.0),
+    );
     let d0 = env.distance_to_goal_m();
     let out = env.step([1.0, 0.0]).unwrap();
-    assert!((env.pose().position.x - 2.25).abs() < EPS, "{}", env.pose().position);
+    assert!(
+        (env.pose().position.x - 2.25).abs() < EPS,
+        "{}",
+        env.pose().position
+    );
     assert!(!out.info.hit_navmesh && !out.info.moving_backwards && !out.done);
     let d1 = out.info.distance_to_goal_m;
     assert!((d0 - d1 - 0.25).abs() < 1e-3);
@@ -32,14 +45,22 @@ fn forward_step_moves_v_max_and_earns_the_progress() {
 
 #[test]
 fn moving_backwards_is_penalised() {
-    let mut env = open_env(Vec3::new(5.0, 0.0, 1.0), FACING_PLUS_X, Vec3::new(10.0, 0.0, 1.0));
+    let mut env = open_env(
+        Vec3::new(5.0, 0.0, 1.0),
+        FACING_PLUS_X,
+        Vec3::new(10.0, 0.0, 1.0),
+    );
     let d0 = env.distance_to_goal_m();
     let out = env.step([-1.0, 0.0]).unwrap();
     assert!(out.info.moving_backwards && !out.info.hit_navmesh);
     assert!((env.pose().position.x - 4.75).abs() < EPS);
     let d1 = out.info.distance_to_goal_m;
     assert!((out.reward - expected_reward(d0, d1, false, true, false)).abs() < 1e-6);
-    assert!((out.reward - (-0.25 - 0.022)).abs() < 1e-3, "{}", out.reward);
+    assert!(
+        (out.reward - (-0.25 - 0.022)).abs() < 1e-3,
+        "{}",
+        out.reward
+    );
 }
 
 #[test]
@@ -52,7 +73,10 @@ fn walking_into_a_wall_is_cut_short_and_penalised() {
     assert!(out.info.hit_navmesh);
     let moved = dist_xz(env.pose().position, start);
     assert!(moved < 0.2 && moved > 0.05, "moved {moved}");
-    assert!((out.reward - expected_reward(d0, out.info.distance_to_goal_m, true, false, false)).abs() < 1e-6);
+    assert!(
+        (out.reward - expected_reward(d0, out.info.distance_to_goal_m, true, false, false)).abs()
+            < 1e-6
+    );
     // Again: nothing left to move, still a hit.
     let out = env.step([1.0, 0.0]).unwrap();
     assert!(out.info.hit_navmesh);
@@ -81,7 +105,11 @@ fn turning_is_clockwise_for_positive_actions() {
         assert!(!out.info.hit_navmesh);
     }
     // 90° clockwise from facing -z is facing +x.
-    assert!((env.pose().yaw_rad - FACING_PLUS_X).abs() < 1e-4, "{}", env.pose().yaw_rad);
+    assert!(
+        (env.pose().yaw_rad - FACING_PLUS_X).abs() < 1e-4,
+        "{}",
+        env.pose().yaw_rad
+    );
     assert!(dist_xz(env.pose().position, Vec3::new(5.0, 0.0, 1.0)) < 1e-6);
     // A pure turn earns only the slack penalty.
     assert!((env.last_outcome().reward + 0.002).abs() < 1e-6);
@@ -89,7 +117,11 @@ fn turning_is_clockwise_for_positive_actions() {
 
 #[test]
 fn actions_are_clipped_and_counted() {
-    let mut env = open_env(Vec3::new(2.0, 0.0, 1.0), FACING_PLUS_X, Vec3::new(10.0, 0.0, 1.0));
+    let mut env = open_env(
+        Vec3::new(2.0, 0.0, 1.0),
+        FACING_PLUS_X,
+        Vec3::new(10.0, 0.0, 1.0),
+    );
     let out = env.step([3.0, f32::NAN]).unwrap();
     assert!(out.info.action_clipped);
     assert!((env.pose().position.x - 2.25).abs() < EPS);
@@ -107,24 +139,42 @@ fn the_success_step_pays_the_bonus_and_ends_the_episode() {
     assert!(!env.is_done());
     let out = env.step([1.0, 0.0]).unwrap();
     assert!(out.done && out.info.success && !out.info.timeout);
-    assert!((out.reward - expected_reward(d0, out.info.distance_to_goal_m, false, false, true)).abs() < 1e-5);
+    assert!(
+        (out.reward - expected_reward(d0, out.info.distance_to_goal_m, false, false, true)).abs()
+            < 1e-5
+    );
     assert!(out.reward > 10.0);
     let m = env.metrics();
     assert!(m.success && m.steps == 1);
-    assert!((m.spl - 1.0).abs() < 1e-3, "ℓ = p = 0.35 - goal radius … spl {}", m.spl);
-    assert!(env.step([1.0, 0.0]).is_err(), "stepping a finished episode is an error");
+    assert!(
+        (m.spl - 1.0).abs() < 1e-3,
+        "ℓ = p = 0.35 - goal radius … spl {}",
+        m.spl
+    );
+    assert!(
+        env.step([1.0, 0.0]).is_err(),
+        "stepping a finished episode is an error"
+    );
 }
 
 #[test]
 fn observation_is_the_goal_in_polar_agent_coordinates() {
     // Facing +x, the goal 3 m straight ahead.
-    let env = open_env(Vec3::new(2.0, 0.0, 1.0), FACING_PLUS_X, Vec3::new(5.0, 0.0, 1.0));
+    let env = open_env(
+        Vec3::new(2.0, 0.0, 1.0),
+        FACING_PLUS_X,
+        Vec3::new(5.0, 0.0, 1.0),
+    );
     let [rho, phi] = env.observation().goal_polar;
     assert!((rho - 3.0).abs() < 1e-3 && phi.abs() < 1e-3, "{rho} {phi}");
     let env = open_env(Vec3::new(5.0, 0.0, 1.5), 0.0, Vec3::new(4.0, 0.0, 1.5));
     // Facing -z; goal at -x = to the left (counter-clockwise): phi = +90°.
     let o = env.observation();
-    assert!((o.goal_polar[1] - std::f32::consts::FRAC_PI_2).abs() < 1e-3, "{:?}", o.goal_polar);
+    assert!(
+        (o.goal_polar[1] - std::f32::consts::FRAC_PI_2).abs() < 1e-3,
+        "{:?}",
+        o.goal_polar
+    );
     assert!((o.goal_input[0] - 1.0).abs() < 1e-3);
     assert!(o.goal_input[1].abs() < 1e-3 && (o.goal_input[2] - 1.0).abs() < 1e-3);
     assert_eq!(o.prev_action, [0.0, 0.0]);
@@ -134,8 +184,17 @@ fn observation_is_the_goal_in_polar_agent_coordinates() {
 
 #[test]
 fn the_episode_times_out_after_max_steps() {
-    let cfg = TaskConfig { max_steps: 5, ..TaskConfig::paper() };
-    let ep = episode("t", Vec3::new(2.0, 0.0, 1.0), 0.0, Vec3::new(10.0, 0.0, 1.0), vec![]);
+    let cfg = TaskConfig {
+        max_steps: 5,
+        ..TaskConfig::paper()
+    };
+    let ep = episode(
+        "t",
+        Vec3::new(2.0, 0.0, 1.0),
+        0.0,
+        Vec3::new(10.0, 0.0, 1.0),
+        vec![],
+    );
     let mut env = Env::new(cfg, corridor(), ep).unwrap();
     for k in 1..=5 {
         let out = env.step([0.0, 0.0]).unwrap();
@@ -155,7 +214,13 @@ fn crossing_episode() -> task::EpisodeSpec {
         end: Vec3::new(0.5, 0.0, 1.0),
         speed_mps: 0.5,
     };
-    episode("cross", Vec3::new(1.0, 0.0, 1.0), FACING_PLUS_X, Vec3::new(11.0, 0.0, 1.0), vec![person])
+    episode(
+        "cross",
+        Vec3::new(1.0, 0.0, 1.0),
+        FACING_PLUS_X,
+        Vec3::new(11.0, 0.0, 1.0),
+        vec![person],
+    )
 }
 
 #[test]
@@ -167,7 +232,11 @@ fn a_human_collision_inside_a_step_ends_the_episode() {
             assert!(!out.done, "step {k}");
         } else {
             assert!(out.done && out.info.human_collision && !out.info.success);
-            assert!(out.info.min_person_distance_m < 0.05, "{}", out.info.min_person_distance_m);
+            assert!(
+                out.info.min_person_distance_m < 0.05,
+                "{}",
+                out.info.min_person_distance_m
+            );
             // Neither end of the step is within 0.3 m.
             assert!(dist_xz(env.pose().position, env.people()[0].position) > 0.3);
         }
@@ -180,7 +249,10 @@ fn a_human_collision_inside_a_step_ends_the_episode() {
 
 #[test]
 fn end_of_step_checking_misses_that_collision() {
-    let cfg = TaskConfig { continuous_collision: false, ..TaskConfig::paper() };
+    let cfg = TaskConfig {
+        continuous_collision: false,
+        ..TaskConfig::paper()
+    };
     let mut env = Env::new(cfg, corridor(), crossing_episode()).unwrap();
     for _ in 0..15 {
         let out = env.step([1.0, 0.0]).unwrap();
@@ -192,7 +264,12 @@ fn end_of_step_checking_misses_that_collision() {
 fn closest_approach_solves_the_quadratic() {
     let z = Vec3::ZERO;
     // Crossing paths: agent (0,0)→(1,0), person (0.5,-0.5)→(0.5,0.5): meet at t = 0.5.
-    let d = closest_approach(z, Vec3::X, Vec3::new(0.5, 0.0, -0.5), Vec3::new(0.5, 0.0, 0.5));
+    let d = closest_approach(
+        z,
+        Vec3::X,
+        Vec3::new(0.5, 0.0, -0.5),
+        Vec3::new(0.5, 0.0, 0.5),
+    );
     assert!(d < 1e-6);
     // Parallel, 1 m apart: distance 1 throughout.
     let d = closest_approach(z, Vec3::X, Vec3::Z, Vec3::Z + Vec3::X);
@@ -225,7 +302,8 @@ fn reset_replays_the_episode_exactly() {
             if env.is_done() {
                 break;
             }
-            env.step([0.5, if k % 3 == 0 { 0.3 } else { -0.2 }]).unwrap();
+            env.step([0.5, if k % 3 == 0 { 0.3 } else { -0.2 }])
+                .unwrap();
         }
         (env.steps(), env.trajectory_hash())
     };

@@ -1,15 +1,38 @@
 //! Trajectory logs: recording, visibility, JSON lines round trip; off means nothing recorded.
 
 use glam::Vec3;
-use task::{EpisodeLog, Env, PersonSpec, TaskConfig};
+use task::{Env, EpisodeLog, PersonSpec, TaskConfig};
 
 use crate::{FACING_PLUS_X, corridor, episode};
 
 fn logged_env() -> Env {
-    let ahead = PersonSpec { start: Vec3::new(6.0, 0.0, 1.0), end: Vec3::new(9.0, 0.0, 1.0), speed_mps: 0.45 };
-    let behind = PersonSpec { start: Vec3::new(0.5, 0.0, 1.5), end: Vec3::new(0.5, 0.0, 0.5), speed_mps: 0.45 };
-    let cfg = TaskConfig { record_log: true, max_steps: 12, ..TaskConfig::paper() };
-    Env::new(cfg, corridor(), episode("log", Vec3::new(2.0, 0.0, 1.0), FACING_PLUS_X, Vec3::new(11.0, 0.0, 1.0), vec![ahead, behind])).unwrap()
+    let ahead = PersonSpec {
+        start: Vec3::new(6.0, 0.0, 1.0),
+        end: Vec3::new(9.0, 0.0, 1.0),
+        speed_mps: 0.45,
+    };
+    let behind = PersonSpec {
+        start: Vec3::new(0.5, 0.0, 1.5),
+        end: Vec3::new(0.5, 0.0, 0.5),
+        speed_mps: 0.45,
+    };
+    let cfg = TaskConfig {
+        record_log: true,
+        max_steps: 12,
+        ..TaskConfig::paper()
+    };
+    Env::new(
+        cfg,
+        corridor(),
+        episode(
+            "log",
+            Vec3::new(2.0, 0.0, 1.0),
+            FACING_PLUS_X,
+            Vec3::new(11.0, 0.0, 1.0),
+            vec![ahead, behind],
+        ),
+    )
+    .unwrap()
 }
 
 #[test]
@@ -42,7 +65,13 @@ fn a_log_records_every_step_and_round_trips_through_json_lines() {
 
 #[test]
 fn without_record_log_nothing_is_recorded() {
-    let ep = episode("n", Vec3::new(2.0, 0.0, 1.0), 0.0, Vec3::new(8.0, 0.0, 1.0), vec![]);
+    let ep = episode(
+        "n",
+        Vec3::new(2.0, 0.0, 1.0),
+        0.0,
+        Vec3::new(8.0, 0.0, 1.0),
+        vec![],
+    );
     let mut env = Env::new(TaskConfig::paper(), corridor(), ep).unwrap();
     env.step([1.0, 0.0]).unwrap();
     assert!(env.log().is_none());

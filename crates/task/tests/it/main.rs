@@ -47,7 +47,13 @@ pub fn corridor() -> Arc<Scene> {
 pub const FACING_PLUS_X: f32 = -std::f32::consts::FRAC_PI_2;
 
 /// An episode in `scene` from `start` (yaw) to `goal` with `people`.
-pub fn episode(id: &str, start: Vec3, yaw: f32, goal: Vec3, people: Vec<PersonSpec>) -> EpisodeSpec {
+pub fn episode(
+    id: &str,
+    start: Vec3,
+    yaw: f32,
+    goal: Vec3,
+    people: Vec<PersonSpec>,
+) -> EpisodeSpec {
     EpisodeSpec {
         episode_id: id.into(),
         scene_id: "test".into(),

@@ -13,14 +13,25 @@ use crate::{corridor, episode};
 fn list(n: usize) -> Arc<EpisodeList> {
     let scene = corridor();
     let eps = (0..n)
-        .map(|i| episode(&format!("{i}"), Vec3::new(1.0 + i as f32, 0.0, 1.0), 0.0, Vec3::new(10.0, 0.0, 1.0), vec![]))
+        .map(|i| {
+            episode(
+                &format!("{i}"),
+                Vec3::new(1.0 + i as f32, 0.0, 1.0),
+                0.0,
+                Vec3::new(10.0, 0.0, 1.0),
+                vec![],
+            )
+        })
         .collect();
     Arc::new(EpisodeList::new([("test".to_string(), scene)], eps, &TaskConfig::paper()).unwrap())
 }
 
 #[test]
 fn envs_auto_reset_to_their_next_episode() {
-    let cfg = TaskConfig { max_steps: 3, ..TaskConfig::paper() };
+    let cfg = TaskConfig {
+        max_steps: 3,
+        ..TaskConfig::paper()
+    };
     let mut v = VecEnv::new(&cfg, 2, list(5), 1, None).unwrap();
     assert_eq!(v.env(0).episode().episode_id, "0");
     assert_eq!(v.env(1).episode().episode_id, "1");
@@ -35,11 +46,21 @@ fn envs_auto_reset_to_their_next_episode() {
     assert_eq!(v.finished(0).unwrap().episode_id, "0");
     assert_eq!(v.env(0).episode().episode_id, "2");
     assert_eq!(v.env(1).episode().episode_id, "3");
-    assert_eq!(v.env(0).steps(), 0, "observation is the new episode's first");
+    assert_eq!(
+        v.env(0).steps(),
+        0,
+        "observation is the new episode's first"
+    );
     assert_eq!(v.episode_count(0), 1);
     v.step(&[[0.0, 0.0]; 2]).unwrap();
     assert!(v.finished(0).is_none());
-    assert!(matches!(v.step(&[[0.0, 0.0]; 3]), Err(TaskError::ActionCount { got: 3, expected: 2 })));
+    assert!(matches!(
+        v.step(&[[0.0, 0.0]; 3]),
+        Err(TaskError::ActionCount {
+            got: 3,
+            expected: 2
+        })
+    ));
     assert!(v.frames().is_none());
 }
 
@@ -72,9 +93,21 @@ impl Sensor for Painter {
 #[test]
 fn a_sensor_renders_every_env_in_one_batch_per_step() {
     let batches = Arc::new(AtomicUsize::new(0));
-    let sensor = Painter { cam: CameraConfig { width: 4, height: 2, ..CameraConfig::default() }, scenes: 0, batches: batches.clone() };
+    let sensor = Painter {
+        cam: CameraConfig {
+            width: 4,
+            height: 2,
+            ..CameraConfig::default()
+        },
+        scenes: 0,
+        batches: batches.clone(),
+    };
     let mut v = VecEnv::new(&TaskConfig::paper(), 3, list(3), 1, Some(Box::new(sensor))).unwrap();
-    assert_eq!(batches.load(Ordering::SeqCst), 1, "first frames at construction");
+    assert_eq!(
+        batches.load(Ordering::SeqCst),
+        1,
+        "first frames at construction"
+    );
     v.step(&[[1.0, 0.0]; 3]).unwrap();
     assert_eq!(batches.load(Ordering::SeqCst), 2);
     let frames = v.frames().unwrap();
@@ -89,7 +122,11 @@ fn a_sensor_renders_every_env_in_one_batch_per_step() {
 fn a_failing_source_is_reported() {
     struct Broken;
     impl EpisodeSource for Broken {
-        fn episode(&self, _: &task::EpisodeRequest, _: &mut rand_chacha::ChaCha8Rng) -> task::Result<task::Episode> {
+        fn episode(
+            &self,
+            _: &task::EpisodeRequest,
+            _: &mut rand_chacha::ChaCha8Rng,
+        ) -> task::Result<task::Episode> {
             Err(TaskError::Source("no episodes here".into()))
         }
     }

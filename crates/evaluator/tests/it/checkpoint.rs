@@ -1,0 +1,103 @@
+use evaluator::{AgentSpec, EvalConfig, evaluate};
+
+use crate::{dataset, scratch};
+
+fn with_checkpoint(path: std::path::PathBuf, out: std::path::PathBuf) -> EvalConfig {
+    EvalConfig {
+        agents: vec![AgentSpec::Checkpoint(path)],
+        dataset: dataset(),
+        episodes: Some(2),
+        seeds: 1,
+        out,
+        ..EvalConfig::default()
+    }
+}
+
+fn one_line_naming(err: &str, file: &std::path::Path) {
+    assert!(!err.contains('\n'), "not one line: {err}");
+    assert!(err.contains(&file.display().to_string()), "does not name the file: {err}");
+}
+
+#[test]
+fn missing_and_malformed_checkpoints_fail_in_one_line_and_leave_no_report() {
+    let dir = scratch("bad_ckpt");
+    let out = dir.join("report");
+    let missing = dir.join("nope.safetensors");
+    let e = evaluate(&with_checkpoint(missing.clone(), out.clone())).unwrap_err().to_string();
+    one_line_naming(&e, &missing);
+    assert!(e.contains("no such file"), "{e}");
+    assert!(!out.exists());
+
+    let garbage = dir.join("garbage.safetensors");
+    std::fs::write(&garbage, b"this is not a checkpoint").unwrap();
+    let e = evaluate(&with_checkpoint(garbage.clone(), out.clone())).unwrap_err().to_string();
+    one_line_naming(&e, &garbage);
+    assert!(!out.exists());
+}
+
+#[test]
+fn a_failed_evaluation_leaves_the_previous_report_untouched() {
+    let dir = scratch("keep_old");
+    let out = dir.join("report");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("metrics.json"), b"{\"old\": true}").unwrap();
+    let garbage = dir.join("garbage.safetensors");
+    std::fs::write(&garbage, [0u8; 64]).unwrap();
+    assert!(evaluate(&with_checkpoint(garbage, out.clone())).is_err());
+    assert_eq!(std::fs::read(out.join("metrics.json")).unwrap(), b"{\"old\": true}");
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2); // report/ and the garbage file
+}
+
+/// A one-update run of a tiny image policy, evaluated with the ray caster: the checkpoint
+/// loads, its episodes run batched, visibility comes from the rendered mask.
+#[test]
+fn a_trained_checkpoint_is_rebuilt_and_evaluated_with_images() {
+    let dir = scratch("trained");
+    let mut c = trainer::preset_config(trainer::Preset::Quickstart, "proximity_aux").unwrap();
+    c.num_envs = 2;
+    c.policy.image_size = (36, 36);
+    c.camera.width = 36;
+    c.camera.height = 36;
+    c.policy.hidden = 16;
+    c.policy.visual_features = 16;
+    c.policy.goal_embed = 8;
+    c.policy.prev_action_embed = 8;
+    c.ppo.num_steps = 4;
+    c.ppo.ppo_epoch = 1;
+    c.backend = render::Backend::Raycast;
+    c.total_steps = 1_000_000;
+    c.checkpoint_interval = 1;
+    c.eval.episodes = 0;
+    c.task.max_steps = 40;
+    c.dataset.root = dataset();
+    c.dataset.split = "val".into();
+    c.dataset.max_scenes = 1;
+    let run = dir.join("runs").join("tiny");
+    let mut o = trainer::TrainOptions::new(&run);
+    o.max_updates = Some(1);
+    o.quiet = true;
+    trainer::train(&c, &o).expect("one update trains");
+    // the default agent is the newest checkpoint under runs/
+    let ck = evaluator::newest_checkpoint(&dir.join("runs")).expect("a checkpoint");
+    let loaded = evaluator::load_policy(&ck, &candle_core::Device::Cpu).expect("loads");
+    assert_eq!(loaded.config.model, "proximity_aux");
+    let cfg = EvalConfig {
+        agents: Vec::new(),
+        runs_dir: dir.join("runs"),
+        backend: render::Backend::Raycast,
+        num_envs: 2,
+        episodes: Some(3),
+        seeds: 1,
+        dataset: dataset(),
+        out: dir.join("report"),
+        ..EvalConfig::default()
+    };
+    let got = evaluate(&cfg).expect("checkpoint evaluates");
+    let a = &got.report.agents[0];
+    assert_eq!((a.kind.as_str(), a.visibility.as_str()), ("checkpoint", "mask"));
+    assert_eq!(a.runs[0].episodes, 3);
+    let logs = encounters::read_jsonl(dir.join("report/trajectories.jsonl")).unwrap();
+    assert_eq!(logs.len(), 3);
+    // max_steps 40: every episode ends within 40 actions
+    assert!(logs.iter().all(|l| l.steps.len() <= 41));
+}
