@@ -34,7 +34,8 @@ struct Args {
     #[arg(long, default_value_t = 7)]
     test_per_scene: usize,
     /// Number of procedural houses, split in the paper's proportions (800 : 30 : 70, at least
-    /// one val and one test house from 3 houses on).
+    /// one val and one test house from 3 houses on); 13 when neither --scenes nor --houses is
+    /// given.
     #[arg(long, value_name = "N", conflicts_with = "houses")]
     procedural: Option<usize>,
     /// Procedural houses per split, `TRAIN,VAL,TEST` (instead of --procedural).
@@ -62,7 +63,14 @@ struct Args {
 }
 
 pub fn run(args: &[String]) -> anyhow::Result<()> {
-    let a = Args::try_parse_from(args)?;
+    let a = match Args::try_parse_from(args) {
+        Ok(a) => a,
+        Err(e) if matches!(e.kind(), clap::error::ErrorKind::DisplayHelp) => {
+            print!("{e}");
+            return Ok(());
+        }
+        Err(e) => return Err(e.into()),
+    };
     let counts = EpisodeCounts {
         train: a.train_per_scene,
         val: a.val_per_scene,
@@ -196,6 +204,7 @@ fn split_list_path(flag: Option<&Path>) -> Option<PathBuf> {
     ]
     .into_iter()
     .find(|p| p.is_file())
+    .map(|p| p.canonicalize().unwrap_or(p))
 }
 
 fn parse_houses(s: &str) -> anyhow::Result<EpisodeCounts> {

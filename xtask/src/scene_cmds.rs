@@ -255,22 +255,22 @@ pub fn topdown(args: &[String]) -> anyhow::Result<()> {
             best = Some((d, p, q));
         }
     }
-    if let Some((d, p, q)) = best {
-        if let Some(path) = nav.shortest_path(p, q) {
-            for w in path.windows(2) {
-                draw_line(&mut img, px(w[0]), px(w[1]), 2.0, [210, 30, 30]);
-            }
-            for w in &path {
-                draw_disc(&mut img, px(*w), 3.0, [210, 30, 30]);
-            }
-            draw_disc(&mut img, px(p), 6.0, [30, 60, 200]);
-            draw_disc(&mut img, px(q), 6.0, [240, 150, 0]);
-            println!(
-                "example path {p:.2} → {q:.2}: geodesic {d:.2} m, euclidean {:.2} m, {} waypoints",
-                p.distance(q),
-                path.len()
-            );
+    if let Some((d, p, q)) = best
+        && let Some(path) = nav.shortest_path(p, q)
+    {
+        for w in path.windows(2) {
+            draw_line(&mut img, px(w[0]), px(w[1]), 2.0, [210, 30, 30]);
         }
+        for w in &path {
+            draw_disc(&mut img, px(*w), 3.0, [210, 30, 30]);
+        }
+        draw_disc(&mut img, px(p), 6.0, [30, 60, 200]);
+        draw_disc(&mut img, px(q), 6.0, [240, 150, 0]);
+        println!(
+            "example path {p:.2} → {q:.2}: geodesic {d:.2} m, euclidean {:.2} m, {} waypoints",
+            p.distance(q),
+            path.len()
+        );
     }
     // 1 m scale bar
     draw_line(

@@ -26,7 +26,7 @@ pub enum EvalError {
         reason: String,
     },
     /// The simulator refused an episode or a step.
-    #[error("task: {0}")]
+    #[error(transparent)]
     Task(#[from] task::TaskError),
     /// The policy failed.
     #[error("policy: {0}")]

@@ -89,7 +89,11 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
     for s in &specs {
         agents.push(match s {
             AgentSpec::Scripted(name) => {
-                task::scripted_agent(name, task::OracleConfig::default())?;
+                if task::scripted_agent(name, task::OracleConfig::default()).is_err() {
+                    return Err(EvalError::Config(format!(
+                        "unknown scripted agent {name:?} (expected oracle, oracle_yield or random)"
+                    )));
+                }
                 Agent::Scripted(name.clone())
             }
             AgentSpec::Checkpoint(p) => Agent::Policy(Box::new(load_policy(p, &device)?)),

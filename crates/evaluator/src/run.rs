@@ -46,9 +46,15 @@ pub fn load_episodes(
         max_scenes: 0,
         max_geodesic_m: 0.0,
     };
-    let data = trainer::load_dataset(&cfg, split, task).map_err(|e| EvalError::Dataset {
-        path: abs.clone(),
-        reason: e.to_string(),
+    let data = trainer::load_dataset(&cfg, split, task).map_err(|e| {
+        // trainer says "dataset: ROOT: …"; we name the root once
+        let msg = e.to_string();
+        let msg = msg.strip_prefix("dataset: ").unwrap_or(&msg);
+        let root = format!("{}: ", abs.display());
+        EvalError::Dataset {
+            path: abs.clone(),
+            reason: msg.strip_prefix(&root).unwrap_or(msg).to_string(),
+        }
     })?;
     Ok(EvalEpisodes {
         scenes: data.scenes,

@@ -72,9 +72,9 @@ pub fn spawn_people<R: Rng + ?Sized>(
     cfg: &SpawnConfig,
     rng: &mut R,
 ) -> Result<Vec<PersonSpec>> {
-    if !(cfg.speed_min_mps > 0.0 && cfg.speed_max_mps >= cfg.speed_min_mps)
-        || !(cfg.shrink > 0.0 && cfg.shrink < 1.0)
-    {
+    let speeds_ok = cfg.speed_min_mps > 0.0 && cfg.speed_max_mps >= cfg.speed_min_mps;
+    let shrink_ok = cfg.shrink > 0.0 && cfg.shrink < 1.0;
+    if !(speeds_ok && shrink_ok) {
         return Err(PedsimError::Config(format!(
             "spawn speeds [{}, {}) must be positive and ordered, shrink {} in (0, 1)",
             cfg.speed_min_mps, cfg.speed_max_mps, cfg.shrink

@@ -33,6 +33,31 @@ fn input(cfg: &PolicyConfig, lead: &[usize], rng: &mut ChaCha8Rng) -> PolicyInpu
     }
 }
 
+/// Process CPU time (user + system) from `/proc/self/stat`, in seconds; 0 where unavailable.
+/// Printed beside criterion's wall time: on a loaded machine CPU time is the steadier measure.
+fn cpu_s() -> f64 {
+    let Ok(s) = std::fs::read_to_string("/proc/self/stat") else {
+        return 0.0;
+    };
+    let after = s.rsplit_once(')').map_or("", |x| x.1);
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
+}
+
+fn timed(g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>, name: String, mut f: impl FnMut()) {
+    let mut iters = 0u64;
+    let c0 = cpu_s();
+    g.bench_function(&name, |b| {
+        b.iter(|| {
+            iters += 1;
+            f()
+        })
+    });
+    let cpu = (cpu_s() - c0) / iters.max(1) as f64;
+    eprintln!("cpu {name} {:.2} ms/iter over {iters} iters", cpu * 1e3);
+}
+
 fn case(c: &mut Criterion, label: &str, cfg: &PolicyConfig, train: bool) {
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
     let vm = VarMap::new();
@@ -43,21 +68,19 @@ fn case(c: &mut Criterion, label: &str, cfg: &PolicyConfig, train: bool) {
     g.sample_size(10);
     let obs = input(cfg, &[n], &mut rng);
     let h0 = p.initial_hidden(n).unwrap();
-    g.bench_function(format!("{label}/act16"), |b| {
-        b.iter(|| black_box(p.act(&obs, &h0, false, &mut rng).unwrap()))
+    timed(&mut g, format!("{threads}t/{label}/act16"), || {
+        black_box(p.act(&obs, &h0, false, &mut rng).unwrap());
     });
     if train {
         let seq = input(cfg, &[t, n], &mut rng);
         let actions = Tensor::randn(0f32, 0.5, (t, n, 2), &Device::Cpu).unwrap();
         g.measurement_time(Duration::from_secs(3));
-        g.bench_function(format!("{label}/train16x32"), |b| {
-            b.iter(|| {
-                let ev = p.evaluate_actions(&seq, &h0, &actions).unwrap();
-                let loss = (ev.log_prob.mean_all().unwrap().neg().unwrap()
-                    + ev.value.sqr().unwrap().mean_all().unwrap())
-                .unwrap();
-                black_box(loss.backward().unwrap())
-            })
+        timed(&mut g, format!("{threads}t/{label}/train16x32"), || {
+            let ev = p.evaluate_actions(&seq, &h0, &actions).unwrap();
+            let loss = (ev.log_prob.mean_all().unwrap().neg().unwrap()
+                + ev.value.sqr().unwrap().mean_all().unwrap())
+            .unwrap();
+            black_box(loss.backward().unwrap());
         });
     }
     g.finish();

@@ -9,7 +9,7 @@ either the small Nature-DQN CNN at 64x64 or habitat's ResNet-18 (32 base planes,
   train16x32  evaluate 32 steps x 16 envs (GRU loop with mask resets), loss, backward
 
 Usage: python torch_ref.py THREADS [--full]    (pip install torch numpy)
-Prints one line per case: `torch/<threads>t/<case> median_ms`.
+Prints one line per case: `torch/<threads>t/<case> wall_ms <median> cpu_ms <mean process CPU>`.
 """
 import math
 import statistics
@@ -131,16 +131,18 @@ def inputs(l, size):
 
 
 def timeit(f, budget_s=3.0, min_iters=5):
+    """(median wall ms, mean process CPU ms) per call, after two warm-up calls."""
     f()
     f()
-    times, start = [], time.perf_counter()
+    times, start, cpu0 = [], time.perf_counter(), time.process_time()
     while len(times) < min_iters or time.perf_counter() - start < budget_s:
         t0 = time.perf_counter()
         f()
         times.append(time.perf_counter() - t0)
         if len(times) >= 100:
             break
-    return statistics.median(times) * 1e3
+    cpu = (time.process_time() - cpu0) / len(times)
+    return statistics.median(times) * 1e3, cpu * 1e3
 
 
 def main():
@@ -157,8 +159,8 @@ def main():
         obs = inputs(n, size)
         h0 = torch.zeros(n, 512)
         with torch.no_grad():
-            ms = timeit(lambda: p.act(obs, h0))
-        print(f"torch/{threads}t/{label}/act16 {ms:.2f}", flush=True)
+            ms, cpu = timeit(lambda: p.act(obs, h0))
+        print(f"torch/{threads}t/{label}/act16 wall_ms {ms:.2f} cpu_ms {cpu:.2f}", flush=True)
         if train:
             seq = inputs(t * n, size)
             actions = torch.randn(t * n, 2) * 0.5
@@ -168,8 +170,8 @@ def main():
                 lp, v = p.evaluate(seq, h0, actions, t, n)
                 (-lp.mean() + v.pow(2).mean()).backward()
 
-            ms = timeit(step)
-            print(f"torch/{threads}t/{label}/train16x32 {ms:.2f}", flush=True)
+            ms, cpu = timeit(step)
+            print(f"torch/{threads}t/{label}/train16x32 wall_ms {ms:.2f} cpu_ms {cpu:.2f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ pub fn glb_bytes(mesh: &SceneMesh) -> Vec<u8> {
     let mut views: Vec<serde_json::Value> = Vec::new();
     let mut accessors: Vec<serde_json::Value> = Vec::new();
     let mut push_view = |bin: &mut Vec<u8>, bytes: &[u8], target: Option<u32>| -> usize {
-        while bin.len() % 4 != 0 {
+        while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
         let offset = bin.len();
@@ -99,7 +99,7 @@ pub fn glb_bytes(mesh: &SceneMesh) -> Vec<u8> {
             json!({"pbrMetallicRoughness": pbr, "doubleSided": false})
         })
         .collect();
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let mut doc = json!({
@@ -129,7 +129,7 @@ pub fn glb_bytes(mesh: &SceneMesh) -> Vec<u8> {
 
 fn glb_container(doc: serde_json::Value, bin: Vec<u8>) -> Vec<u8> {
     let mut js = serde_json::to_vec(&doc).unwrap_or_default();
-    while js.len() % 4 != 0 {
+    while !js.len().is_multiple_of(4) {
         js.push(b' ');
     }
     let total = 12 + 8 + js.len() + if bin.is_empty() { 0 } else { 8 + bin.len() };

@@ -104,7 +104,7 @@ impl NavMeshConfig {
                 self.max_slope_deg
             )));
         }
-        if !(self.max_climb_m >= 0.0) {
+        if self.max_climb_m.is_nan() || self.max_climb_m < 0.0 {
             return Err(Error::InvalidConfig(format!(
                 "navmesh max_climb_m must be >= 0, got {}",
                 self.max_climb_m

@@ -160,7 +160,8 @@ impl TaskConfig {
                 return Err(TaskError::Config(format!("{name} = {v} must be > 0")));
             }
         }
-        if !(self.human_collision_distance_m >= 0.0) || !(self.hit_eps_m >= 0.0) {
+        let non_negative = |v: f32| v.is_finite() && v >= 0.0;
+        if !non_negative(self.human_collision_distance_m) || !non_negative(self.hit_eps_m) {
             return Err(TaskError::Config(
                 "human_collision_distance_m and hit_eps_m must be >= 0".into(),
             ));

@@ -131,9 +131,9 @@ impl VecEnv {
         for slot in &self.slots {
             let scene = slot.env.scene();
             let key = Arc::as_ptr(scene) as usize;
-            if !self.handles.contains_key(&key) {
+            if let std::collections::hash_map::Entry::Vacant(e) = self.handles.entry(key) {
                 let h = sensor.add_scene(&scene.mesh)?;
-                self.handles.insert(key, (scene.clone(), h));
+                e.insert((scene.clone(), h));
             }
         }
         let views: Vec<View<'_>> = self

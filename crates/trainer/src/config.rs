@@ -148,7 +148,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                 runs_dir: PathBuf::from("runs"),
                 seed: 0,
                 num_envs: 8,
-                total_steps: 120_000,
+                total_steps: 80_000,
                 checkpoint_interval: 20,
                 keep_checkpoints: 3,
                 log_interval: 10,

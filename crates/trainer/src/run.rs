@@ -315,7 +315,8 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
     ));
     let dev = device();
     let (varmap, policy) = build_policy(&cfg.policy, cfg.seed, &dev)?;
-    say(format!("policy: {} ({})", cfg.model, policy::summary(&varmap).lines().last().unwrap_or_default()));
+    let n_params: usize = varmap.all_vars().iter().map(|v| v.elem_count()).sum();
+    say(format!("policy: {} ({n_params} parameters in {} tensors)", cfg.model, varmap.all_vars().len()));
     let mut rng_act = ChaCha8Rng::seed_from_u64(cfg.seed);
     rng_act.set_stream(1 + rank as u64);
     let mut rng_update = ChaCha8Rng::seed_from_u64(cfg.seed);
