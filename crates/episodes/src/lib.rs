@@ -1,7 +1,7 @@
 //! HM3D-S episode datasets: habitat PointNav-v1 `json.gz` reading/writing and the episode
 //! generator (SPEC §9).
 //!
-//! - [`format`]: the habitat JSON types ([`Episode`]), deterministic gzip files, split layout
+//! - [`format`](mod@format): the habitat JSON types ([`Episode`]), deterministic gzip files, split layout
 //!   (`{split}/{split}.json.gz` + `{split}/content/{scene}.json.gz`), [`load_split`] and
 //!   [`resolve_scene_path`].
 //! - [`generate`]: habitat's PointNav sampling rules on a `scene::NavMesh`, people from `pedsim`,

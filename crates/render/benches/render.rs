@@ -124,6 +124,24 @@ fn wgpu_house(c: &mut Criterion) {
             return;
         };
         let h = r.add_scene(&setup.mesh).unwrap();
+        if size == 64 {
+            let views: Vec<View> = setup.cams[..16]
+                .iter()
+                .map(|&agent| View {
+                    scene: h,
+                    agent,
+                    people: &setup.people,
+                })
+                .collect();
+            let mut out = vec![Frame::default(); 16];
+            r.render(&views, &mut out).unwrap();
+            eprintln!(
+                "house: {} triangles, {:.0} submitted per view after culling ({})",
+                setup.mesh.triangle_count(),
+                r.last_submitted_triangles() as f64 / 16.0,
+                r.adapter_info().name
+            );
+        }
         for batch in [1, 16, 64] {
             let id = BenchmarkId::new(format!("{size}x{size}"), format!("batch{batch}"));
             bench_batch(&mut g, id, &mut r, &setup, h, batch);

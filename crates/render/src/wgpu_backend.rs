@@ -96,6 +96,7 @@ pub struct WgpuRenderer {
     camera_bytes: Vec<CameraUniform>,
     instances: Vec<Instance>,
     runs: Vec<(u32, u32)>,
+    visible: Vec<(f32, u32, u32)>,
     draws: Vec<ViewDraws>,
     submitted_triangles: u64,
 }
@@ -262,6 +263,7 @@ impl WgpuRenderer {
             camera_bytes: Vec::new(),
             instances: Vec::new(),
             runs: Vec::new(),
+            visible: Vec::new(),
             draws: Vec::new(),
             submitted_triangles: 0,
         })
@@ -447,17 +449,24 @@ impl WgpuRenderer {
                 forward: rig.forward.extend(0.0).to_array(),
             });
             let planes = rig.frustum_planes();
-            let first_run = self.runs.len();
+            // visible chunks, nearest first so that the depth test rejects hidden fragments
+            // before they are shaded; adjacent runs are merged into one draw
+            self.visible.clear();
             for c in &self.scenes[v.scene.0].chunks {
                 if aabb_in_frustum(&planes, c.min, c.max) {
                     triangles += u64::from(c.count / 3);
-                    let own_runs = self.runs.len() > first_run;
-                    match self.runs.last_mut() {
-                        Some(last) if own_runs && last.1 == c.first => {
-                            last.1 += c.count;
-                        }
-                        _ => self.runs.push((c.first, c.first + c.count)),
-                    }
+                    let d = (rig.eye.clamp(c.min, c.max) - rig.eye).length_squared();
+                    self.visible.push((d, c.first, c.first + c.count));
+                }
+            }
+            self.visible.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+            let first_run = self.runs.len();
+            for &(_, a, b) in &self.visible {
+                let n = self.runs.len();
+                if n > first_run && self.runs[n - 1].1 == a {
+                    self.runs[n - 1].1 = b;
+                } else {
+                    self.runs.push((a, b));
                 }
             }
             let first_inst = self.instances.len() as u32;

@@ -57,7 +57,8 @@ pub struct NavMeshConfig {
     /// navigable point is reachable from every other.
     pub keep_all_floor_islands: bool,
     /// With `keep_all_floor_islands`, other islands are kept only if they lie within this height
-    /// of the floor island (and do not overlap it seen from above).
+    /// of the floor island (and do not overlap it seen from above). 0.3 m: just above the
+    /// climb, below sofa seats (0.45 m) and beds, so furniture tops are never "floor".
     pub floor_band_m: f32,
     /// Point queries accept a point this far above / below the navmesh surface.
     pub max_y_delta_m: f32,
@@ -77,7 +78,7 @@ impl Default for NavMeshConfig {
             min_region_area_m2: 0.05,
             merge_region_area_m2: 0.5,
             keep_all_floor_islands: false,
-            floor_band_m: 0.6,
+            floor_band_m: 0.3,
             max_y_delta_m: 0.5,
         }
     }
