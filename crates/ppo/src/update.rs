@@ -222,7 +222,7 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
         - entropy.affine(f64::from(cfg.entropy_coef), 0.0)?)?;
     let total = (total + &aux)?;
 
-    let clip_frac = log_ratio.exp()?.affine(1.0, -1.0)?.abs()?.gt(c)?.to_dtype(DType::F32)?.mean_all()?;
+    let clip_frac = ratio.affine(1.0, -1.0)?.abs()?.gt(c)?.to_dtype(DType::F32)?.mean_all()?;
     let approx_kl = (&old_lp - &new_lp)?.mean_all()?;
     let scalars = Tensor::stack(&[&total, &action_loss, &value_loss, &entropy, &aux, &clip_frac, &approx_kl], 0)?
         .to_dtype(DType::F32)?

@@ -95,6 +95,7 @@ pub fn load_gltf_bytes(path: &Path, bytes: &[u8], cfg: &LoadConfig) -> Result<Sc
     let mut out = SceneMesh::default();
     let mut material_map: HashMap<Option<usize>, u32> = HashMap::new();
     let mut texture_map: HashMap<usize, usize> = HashMap::new();
+    let mut vertex_map: HashMap<VertexKey, u32> = HashMap::new();
 
     // Roots: the default scene, else the first scene, else every parentless node.
     let roots: Vec<gltf::Node> = match doc.default_scene().or_else(|| doc.scenes().next()) {
@@ -121,6 +122,8 @@ pub fn load_gltf_bytes(path: &Path, bytes: &[u8], cfg: &LoadConfig) -> Result<Sc
                 append_primitive(
                     &mut out,
                     &prim,
+                    node.index(),
+                    &mut vertex_map,
                     world,
                     cfg.up_axis,
                     &buffers,
@@ -146,10 +149,15 @@ fn describe_gltf_error(e: &gltf::Error) -> String {
     }
 }
 
+/// Primitives of one node that share their vertex accessors share their vertices.
+type VertexKey = (usize, usize, Option<usize>, Option<usize>);
+
 #[allow(clippy::too_many_arguments)]
 fn append_primitive(
     out: &mut SceneMesh,
     prim: &gltf::Primitive,
+    node: usize,
+    vertex_map: &mut HashMap<VertexKey, u32>,
     world: Mat4,
     up: UpAxis,
     buffers: &[gltf::buffer::Data],
@@ -244,14 +252,28 @@ fn append_primitive(
         }
     };
 
-    let v0 = out.positions.len() as u32;
-    out.positions.extend(
-        positions
-            .iter()
-            .map(|p| up.to_y_up(world.transform_point3(Vec3::from_array(*p)))),
+    let accessor = |s: gltf::Semantic| prim.get(&s).map(|a| a.index());
+    let key = (
+        node,
+        accessor(gltf::Semantic::Positions).unwrap_or(usize::MAX),
+        accessor(gltf::Semantic::Colors(0)),
+        accessor(gltf::Semantic::TexCoords(0)),
     );
-    out.colors.extend_from_slice(&colors);
-    out.uvs.extend(uvs.iter().map(|t| Vec2::from_array(*t)));
+    let v0 = match vertex_map.get(&key) {
+        Some(&v0) => v0,
+        None => {
+            let v0 = out.positions.len() as u32;
+            out.positions.extend(
+                positions
+                    .iter()
+                    .map(|p| up.to_y_up(world.transform_point3(Vec3::from_array(*p)))),
+            );
+            out.colors.extend_from_slice(&colors);
+            out.uvs.extend(uvs.iter().map(|t| Vec2::from_array(*t)));
+            vertex_map.insert(key, v0);
+            v0
+        }
+    };
     for t in tris {
         if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
             continue;
@@ -435,5 +457,25 @@ fn parse_mtl(text: &str, colors: &mut HashMap<String, [f32; 4]>) {
             }
             _ => {}
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn z_up_maps_to_y_up_as_a_rotation() {
+        let z = UpAxis::Z;
+        assert_eq!(z.to_y_up(Vec3::Z), Vec3::Y);
+        assert_eq!(z.to_y_up(Vec3::Y), Vec3::NEG_Z);
+        assert_eq!(z.to_y_up(Vec3::X), Vec3::X);
+        // right-handed: x × y = z survives the mapping
+        let (x, y) = (z.to_y_up(Vec3::X), z.to_y_up(Vec3::Y));
+        assert_eq!(x.cross(y), z.to_y_up(Vec3::Z));
+        assert_eq!(
+            UpAxis::Y.to_y_up(Vec3::new(1.0, 2.0, 3.0)),
+            Vec3::new(1.0, 2.0, 3.0)
+        );
     }
 }

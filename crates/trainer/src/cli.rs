@@ -73,7 +73,10 @@ fn config_of(cli: &Cli) -> anyhow::Result<(TrainConfig, PathBuf, bool)> {
         Some(dir) if !dir.as_os_str().is_empty() => {
             let file = dir.join("config.toml");
             if !file.is_file() {
-                anyhow::bail!("resume: {} has no config.toml (not a run folder)", dir.display());
+                anyhow::bail!(
+                    "resume: {} has no config.toml (not a run folder)",
+                    dir.display()
+                );
             }
             let mut cfg = resolve_config(&ConfigSources {
                 preset: None,
@@ -138,7 +141,9 @@ pub fn run_cli(cli: Cli) -> anyhow::Result<()> {
     };
     let summary = train(&cfg, &opts)?;
     if cli.check_ddppo_sync && summary.world_size < 2 {
-        anyhow::bail!("--check-ddppo-sync ran on a single process (world size 1): launch it with mpirun -np 2 and the distributed feature");
+        anyhow::bail!(
+            "--check-ddppo-sync ran on a single process (world size 1): launch it with mpirun -np 2 and the distributed feature"
+        );
     }
     Ok(())
 }

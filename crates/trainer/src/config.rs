@@ -33,7 +33,9 @@ impl std::str::FromStr for Preset {
         match s {
             "quickstart" => Ok(Self::Quickstart),
             "paper" => Ok(Self::Paper),
-            other => Err(format!("unknown preset `{other}` (expected quickstart or paper)")),
+            other => Err(format!(
+                "unknown preset `{other}` (expected quickstart or paper)"
+            )),
         }
     }
 }
@@ -226,7 +228,10 @@ impl TrainConfig {
         if self.ppo.num_mini_batch > self.num_envs {
             return bad(
                 "ppo.num_mini_batch",
-                format!("{} exceeds num_envs {} (minibatches split the environments)", self.ppo.num_mini_batch, self.num_envs),
+                format!(
+                    "{} exceeds num_envs {} (minibatches split the environments)",
+                    self.ppo.num_mini_batch, self.num_envs
+                ),
             );
         }
         if self.metrics_window == 0 {
@@ -248,12 +253,21 @@ impl TrainConfig {
         if self.policy.aux_params.compass_sectors != self.task.proximity.compass_sectors {
             return bad(
                 "policy.aux_params.compass_sectors",
-                format!("{} differs from task.proximity.compass_sectors {}", self.policy.aux_params.compass_sectors, self.task.proximity.compass_sectors),
+                format!(
+                    "{} differs from task.proximity.compass_sectors {}",
+                    self.policy.aux_params.compass_sectors, self.task.proximity.compass_sectors
+                ),
             );
         }
-        self.policy.validate().map_err(|e| Error::Config(format!("policy: {e}")))?;
-        self.ppo.validate().map_err(|e| Error::Config(e.to_string()))?;
-        self.task.validate().map_err(|e| Error::Config(format!("task: {e}")))?;
+        self.policy
+            .validate()
+            .map_err(|e| Error::Config(format!("policy: {e}")))?;
+        self.ppo
+            .validate()
+            .map_err(|e| Error::Config(e.to_string()))?;
+        self.task
+            .validate()
+            .map_err(|e| Error::Config(format!("task: {e}")))?;
         Ok(())
     }
 
@@ -272,7 +286,8 @@ impl TrainConfig {
 
     /// The configuration as TOML text (what `config.toml` holds).
     pub fn to_toml(&self) -> Result<String> {
-        toml::to_string_pretty(self).map_err(|e| Error::Config(format!("cannot write the config as toml: {e}")))
+        toml::to_string_pretty(self)
+            .map_err(|e| Error::Config(format!("cannot write the config as toml: {e}")))
     }
 }
 
@@ -314,7 +329,11 @@ fn one_line(s: &str) -> String {
 /// key came from in the error). Tables merge; anything else replaces.
 fn merge(base: &mut toml::Table, over: &toml::Table, prefix: &str, origin: &str) -> Result<()> {
     for (k, v) in over {
-        let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+        let key = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
         let Some(slot) = base.get_mut(k) else {
             return Err(Error::UnknownKey {
                 key,
@@ -365,7 +384,11 @@ pub fn resolve_config(src: &ConfigSources) -> Result<TrainConfig> {
         Some(p) => Some((p.clone(), read_config_file(p)?)),
         None => None,
     };
-    let sets = src.sets.iter().map(|s| parse_override(s)).collect::<Result<Vec<_>>>()?;
+    let sets = src
+        .sets
+        .iter()
+        .map(|s| parse_override(s))
+        .collect::<Result<Vec<_>>>()?;
     let str_of = |v: &toml::Value, what: &str| -> Result<String> {
         v.as_str()
             .map(str::to_string)
@@ -395,13 +418,19 @@ pub fn resolve_config(src: &ConfigSources) -> Result<TrainConfig> {
         if preset.is_none()
             && let Some(v) = t.get("preset")
         {
-            preset = Some(str_of(v, "preset").map_err(|e| fe(e.to_string()))?.parse().map_err(fe)?);
+            preset = Some(
+                str_of(v, "preset")
+                    .map_err(|e| fe(e.to_string()))?
+                    .parse()
+                    .map_err(fe)?,
+            );
         }
     }
     let preset = preset.unwrap_or_default();
     let model = model.unwrap_or_else(|| "proximity_aux".to_string());
     let base = preset_config(preset, &model)?;
-    let mut tree = toml::Table::try_from(&base).map_err(|e| Error::Config(format!("preset does not serialise: {e}")))?;
+    let mut tree = toml::Table::try_from(&base)
+        .map_err(|e| Error::Config(format!("preset does not serialise: {e}")))?;
     if let Some((path, t)) = &file {
         merge(&mut tree, t, "", &path.display().to_string()).map_err(|e| match e {
             Error::UnknownKey { key, .. } => Error::ConfigFile {
@@ -425,7 +454,9 @@ pub fn resolve_config(src: &ConfigSources) -> Result<TrainConfig> {
     };
     let cfg: TrainConfig = toml::Value::Table(tree)
         .try_into()
-        .map_err(|e: toml::de::Error| Error::Config(format!("{origin}: {}", one_line(&e.to_string()))))?;
+        .map_err(|e: toml::de::Error| {
+            Error::Config(format!("{origin}: {}", one_line(&e.to_string())))
+        })?;
     cfg.validate()?;
     Ok(cfg)
 }
@@ -439,7 +470,9 @@ pub fn workspace_root() -> PathBuf {
             .unwrap_or(false)
     };
     let starts = [
-        std::env::current_exe().ok().and_then(|p| p.parent().map(Path::to_path_buf)),
+        std::env::current_exe()
+            .ok()
+            .and_then(|p| p.parent().map(Path::to_path_buf)),
         std::env::current_dir().ok(),
     ];
     for start in starts.into_iter().flatten() {
@@ -452,5 +485,9 @@ pub fn workspace_root() -> PathBuf {
 
 /// `p` itself when absolute, else under the workspace root.
 pub fn resolve_data_path(p: &Path) -> PathBuf {
-    if p.is_absolute() { p.to_path_buf() } else { workspace_root().join(p) }
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        workspace_root().join(p)
+    }
 }

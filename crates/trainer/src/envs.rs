@@ -14,7 +14,10 @@ use rayon::prelude::*;
 use scene::{Scene, SceneConfig};
 use serde::{Deserialize, Serialize};
 use task::sensor::{Frame, SceneHandle, Sensor, View};
-use task::{Env, Episode, EpisodeMetrics, EpisodeRequest, EpisodeSource, EpisodeSpec, TaskConfig, episode_rng};
+use task::{
+    Env, Episode, EpisodeMetrics, EpisodeRequest, EpisodeSource, EpisodeSpec, TaskConfig,
+    episode_rng,
+};
 
 use crate::config::{DatasetConfig, resolve_data_path};
 use crate::model::{AUX_COMPASS, AUX_RISK, OBS_DEPTH, OBS_GOAL, OBS_PREV_ACTION, OBS_RGB};
@@ -33,9 +36,19 @@ pub struct Dataset {
 /// `max_scenes`), their scenes (in parallel), each episode validated against its scene.
 pub fn load_dataset(cfg: &DatasetConfig, split: &str, task: &TaskConfig) -> Result<Dataset> {
     let root = resolve_data_path(&cfg.root);
-    let raw = episodes::load_split(&root, split).map_err(|e| Error::Dataset(format!("{}: split {split}: {e}", root.display())))?;
-    let scenes_dir = if cfg.scenes_dir.as_os_str().is_empty() { root.clone() } else { resolve_data_path(&cfg.scenes_dir) };
-    let mut ids: Vec<String> = raw.iter().map(|e| e.scene_id.clone()).collect::<BTreeSet<_>>().into_iter().collect();
+    let raw = episodes::load_split(&root, split)
+        .map_err(|e| Error::Dataset(format!("{}: split {split}: {e}", root.display())))?;
+    let scenes_dir = if cfg.scenes_dir.as_os_str().is_empty() {
+        root.clone()
+    } else {
+        resolve_data_path(&cfg.scenes_dir)
+    };
+    let mut ids: Vec<String> = raw
+        .iter()
+        .map(|e| e.scene_id.clone())
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
     if cfg.max_scenes > 0 {
         ids.truncate(cfg.max_scenes);
     }
@@ -48,7 +61,13 @@ pub fn load_dataset(cfg: &DatasetConfig, split: &str, task: &TaskConfig) -> Resu
         if cfg.max_geodesic_m > 0.0 && e.geodesic_distance_m() > cfg.max_geodesic_m {
             continue;
         }
-        let goal = e.goal_position().ok_or_else(|| Error::Dataset(format!("{}: split {split}: episode {} has no goal", root.display(), e.episode_id)))?;
+        let goal = e.goal_position().ok_or_else(|| {
+            Error::Dataset(format!(
+                "{}: split {split}: episode {} has no goal",
+                root.display(),
+                e.episode_id
+            ))
+        })?;
         specs.push(EpisodeSpec {
             episode_id: e.episode_id.clone(),
             scene_id: e.scene_id.clone(),
@@ -85,9 +104,16 @@ pub fn load_dataset(cfg: &DatasetConfig, split: &str, task: &TaskConfig) -> Resu
             (s, ok)
         })
         .collect();
-    let episodes: Vec<EpisodeSpec> = checked.into_iter().filter(|(_, ok)| *ok).map(|(s, _)| s).collect();
+    let episodes: Vec<EpisodeSpec> = checked
+        .into_iter()
+        .filter(|(_, ok)| *ok)
+        .map(|(s, _)| s)
+        .collect();
     if episodes.is_empty() {
-        return Err(Error::Dataset(format!("{}: split {split}: all {total} episodes fail validation against the navmesh", root.display())));
+        return Err(Error::Dataset(format!(
+            "{}: split {split}: all {total} episodes fail validation against the navmesh",
+            root.display()
+        )));
     }
     Ok(Dataset {
         rejected: total - episodes.len(),
@@ -175,7 +201,9 @@ pub struct EnvPool {
 
 impl std::fmt::Debug for EnvPool {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("EnvPool").field("num_envs", &self.slots.len()).finish_non_exhaustive()
+        f.debug_struct("EnvPool")
+            .field("num_envs", &self.slots.len())
+            .finish_non_exhaustive()
     }
 }
 
@@ -232,7 +260,11 @@ impl EnvPool {
                 for (k, a) in st.actions.iter().enumerate() {
                     let out = env.step(*a)?;
                     if out.done {
-                        return Err(Error::Resume(format!("environment {i}: replayed episode ended at step {} of {}", k + 1, st.actions.len())));
+                        return Err(Error::Resume(format!(
+                            "environment {i}: replayed episode ended at step {} of {}",
+                            k + 1,
+                            st.actions.len()
+                        )));
                     }
                 }
                 Ok(Slot {
@@ -289,7 +321,12 @@ impl EnvPool {
 
     /// Steps every active environment (resetting those whose episode ends), writes rewards and
     /// masks (1 − done; inactive environments get reward 0, mask 1), and renders the new views.
-    pub fn step(&mut self, actions: &[[f32; 2]], rewards: &mut [f32], masks: &mut [f32]) -> Result<StepTiming> {
+    pub fn step(
+        &mut self,
+        actions: &[[f32; 2]],
+        rewards: &mut [f32],
+        masks: &mut [f32],
+    ) -> Result<StepTiming> {
         let t0 = Instant::now();
         let source = &*self.source;
         let (seed, total) = (self.seed, self.total_envs);
@@ -318,7 +355,8 @@ impl EnvPool {
                     slot.actions.clear();
                     slot.ret = 0.0;
                     let mut rng = episode_rng(seed, slot.index, slot.episode_count);
-                    let ep = source.episode(&request(slot.index, total, slot.episode_count), &mut rng)?;
+                    let ep = source
+                        .episode(&request(slot.index, total, slot.episode_count), &mut rng)?;
                     slot.env.reset_to(ep.scene, ep.spec)?;
                 }
                 Ok(())
@@ -336,7 +374,10 @@ impl EnvPool {
             let scene = slot.env.scene();
             let key = Arc::as_ptr(scene) as usize;
             if !self.handles.contains_key(&key) {
-                let h = self.sensor.add_scene(&scene.mesh).map_err(|e| Error::Render(e.to_string()))?;
+                let h = self
+                    .sensor
+                    .add_scene(&scene.mesh)
+                    .map_err(|e| Error::Render(e.to_string()))?;
                 self.handles.insert(key, (scene.clone(), h));
             }
         }
@@ -349,13 +390,18 @@ impl EnvPool {
                 people: s.env.people(),
             })
             .collect();
-        self.sensor.render(&views, &mut self.frames).map_err(|e| Error::Render(e.to_string()))?;
+        self.sensor
+            .render(&views, &mut self.frames)
+            .map_err(|e| Error::Render(e.to_string()))?;
         Ok(())
     }
 
     /// Episodes that ended in the last step: `(env, result)`.
     pub fn finished(&self) -> impl Iterator<Item = (usize, &Finished)> + '_ {
-        self.slots.iter().enumerate().filter_map(|(i, s)| s.finished.as_ref().map(|f| (i, f)))
+        self.slots
+            .iter()
+            .enumerate()
+            .filter_map(|(i, s)| s.finished.as_ref().map(|f| (i, f)))
     }
 
     /// Writes the current observations into `out` (one slice per buffer name, N × len each, in
@@ -367,28 +413,30 @@ impl EnvPool {
             let frames = &self.frames;
             let slots = &self.slots;
             let scale = self.depth_scale;
-            buf.par_chunks_mut(w).enumerate().for_each(|(i, dst)| match *name {
-                OBS_RGB => {
-                    for (d, s) in dst.iter_mut().zip(&frames[i].rgb) {
-                        *d = f32::from(*s) * (1.0 / 255.0);
+            buf.par_chunks_mut(w)
+                .enumerate()
+                .for_each(|(i, dst)| match *name {
+                    OBS_RGB => {
+                        for (d, s) in dst.iter_mut().zip(&frames[i].rgb) {
+                            *d = f32::from(*s) * (1.0 / 255.0);
+                        }
                     }
-                }
-                OBS_DEPTH => {
-                    for (d, s) in dst.iter_mut().zip(&frames[i].depth_m) {
-                        *d = (s * scale).clamp(0.0, 1.0);
+                    OBS_DEPTH => {
+                        for (d, s) in dst.iter_mut().zip(&frames[i].depth_m) {
+                            *d = (s * scale).clamp(0.0, 1.0);
+                        }
                     }
-                }
-                OBS_GOAL => dst.copy_from_slice(&slots[i].env.observation().goal_input),
-                OBS_PREV_ACTION => dst.copy_from_slice(&slots[i].env.observation().prev_action),
-                AUX_RISK => dst[0] = slots[i].env.observation().proximity.risk,
-                AUX_COMPASS => {
-                    let c = &slots[i].env.observation().proximity.compass;
-                    let k = dst.len().min(c.len());
-                    dst[..k].copy_from_slice(&c[..k]);
-                    dst[k..].fill(0.0);
-                }
-                _ => dst.fill(0.0),
-            });
+                    OBS_GOAL => dst.copy_from_slice(&slots[i].env.observation().goal_input),
+                    OBS_PREV_ACTION => dst.copy_from_slice(&slots[i].env.observation().prev_action),
+                    AUX_RISK => dst[0] = slots[i].env.observation().proximity.risk,
+                    AUX_COMPASS => {
+                        let c = &slots[i].env.observation().proximity.compass;
+                        let k = dst.len().min(c.len());
+                        dst[..k].copy_from_slice(&c[..k]);
+                        dst[k..].fill(0.0);
+                    }
+                    _ => dst.fill(0.0),
+                });
         }
     }
 }

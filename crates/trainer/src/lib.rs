@@ -23,8 +23,13 @@ mod model;
 mod run;
 
 pub use cli::{Cli, run_cli};
-pub use config::{ConfigSources, DatasetConfig, EvalConfig, Preset, TrainConfig, parse_override, preset_config, resolve_config, resolve_data_path, workspace_root};
-pub use envs::{Dataset, EnvPool, EnvState, Finished, OrderedEpisodes, SampledEpisodes, load_dataset};
+pub use config::{
+    ConfigSources, DatasetConfig, EvalConfig, Preset, TrainConfig, parse_override, preset_config,
+    resolve_config, resolve_data_path, workspace_root,
+};
+pub use envs::{
+    Dataset, EnvPool, EnvState, Finished, OrderedEpisodes, SampledEpisodes, load_dataset,
+};
 pub use metrics::{EpisodeStats, MetricsLog, Window, plot_curve};
 pub use model::{PolicyAdapter, build_policy, named_vars, params_hash};
 pub use run::{RunSummary, TrainOptions, evaluate, latest_checkpoint, train};
@@ -58,8 +63,14 @@ pub enum Error {
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
     /// A NaN or inf appeared in a loss, gradient or parameter; the run stopped.
-    #[error("non-finite {what} at update {update}: training stopped; the last good checkpoint is {last_good}")]
-    NonFinite { what: String, update: u64, last_good: String },
+    #[error(
+        "non-finite {what} at update {update}: training stopped; the last good checkpoint is {last_good}"
+    )]
+    NonFinite {
+        what: String,
+        update: u64,
+        last_good: String,
+    },
     /// A checkpoint cannot be resumed from.
     #[error("resume: {0}")]
     Resume(String),

@@ -43,7 +43,15 @@ impl EpisodeStats {
         }
         if s.episodes > 0 {
             let k = s.episodes as f64;
-            for v in [&mut s.success, &mut s.spl, &mut s.human_collision, &mut s.timeout, &mut s.psc, &mut s.ret, &mut s.steps] {
+            for v in [
+                &mut s.success,
+                &mut s.spl,
+                &mut s.human_collision,
+                &mut s.timeout,
+                &mut s.psc,
+                &mut s.ret,
+                &mut s.steps,
+            ] {
                 *v /= k;
             }
         }
@@ -117,7 +125,11 @@ impl MetricsLog {
                         .is_some_and(|x| x <= u as f64)
                 };
                 let text = std::fs::read_to_string(&jsonl).unwrap_or_default();
-                let kept: String = text.lines().filter(|l| keep(l)).map(|l| format!("{l}\n")).collect();
+                let kept: String = text
+                    .lines()
+                    .filter(|l| keep(l))
+                    .map(|l| format!("{l}\n"))
+                    .collect();
                 std::fs::write(&jsonl, kept).map_err(io(&jsonl))?;
                 let text = std::fs::read_to_string(&csv).unwrap_or_default();
                 let mut lines = text.lines();
@@ -144,12 +156,21 @@ impl MetricsLog {
     pub fn write(&mut self, row: &Row) -> Result<()> {
         let mut obj = serde_json::Map::new();
         for (k, v) in row {
-            let val = serde_json::Number::from_f64(*v).map_or(serde_json::Value::Null, serde_json::Value::Number);
+            let val = serde_json::Number::from_f64(*v)
+                .map_or(serde_json::Value::Null, serde_json::Value::Number);
             obj.insert(k.clone(), val);
         }
-        let mut f = std::fs::OpenOptions::new().append(true).create(true).open(&self.jsonl).map_err(io(&self.jsonl))?;
+        let mut f = std::fs::OpenOptions::new()
+            .append(true)
+            .create(true)
+            .open(&self.jsonl)
+            .map_err(io(&self.jsonl))?;
         writeln!(f, "{}", serde_json::Value::Object(obj)).map_err(io(&self.jsonl))?;
-        let mut c = std::fs::OpenOptions::new().append(true).create(true).open(&self.csv).map_err(io(&self.csv))?;
+        let mut c = std::fs::OpenOptions::new()
+            .append(true)
+            .create(true)
+            .open(&self.csv)
+            .map_err(io(&self.csv))?;
         let header = match &self.header {
             Some(h) => h.clone(),
             None => {
@@ -161,7 +182,12 @@ impl MetricsLog {
         };
         let vals: Vec<String> = header
             .iter()
-            .map(|k| row.iter().find(|(n, _)| n == k).map(|(_, v)| format!("{v}")).unwrap_or_default())
+            .map(|k| {
+                row.iter()
+                    .find(|(n, _)| n == k)
+                    .map(|(_, v)| format!("{v}"))
+                    .unwrap_or_default()
+            })
             .collect();
         writeln!(c, "{}", vals.join(",")).map_err(io(&self.csv))?;
         Ok(())
@@ -173,8 +199,12 @@ pub fn read_series(jsonl: &Path, keys: &[&str]) -> Result<Vec<Vec<(f64, f64)>>> 
     let text = std::fs::read_to_string(jsonl).map_err(io(jsonl))?;
     let mut out = vec![Vec::new(); keys.len()];
     for line in text.lines() {
-        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else { continue };
-        let Some(x) = v.get("env_steps").and_then(serde_json::Value::as_f64) else { continue };
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+            continue;
+        };
+        let Some(x) = v.get("env_steps").and_then(serde_json::Value::as_f64) else {
+            continue;
+        };
         for (k, s) in keys.iter().zip(out.iter_mut()) {
             if let Some(y) = v.get(*k).and_then(serde_json::Value::as_f64) {
                 s.push((x, y));
@@ -185,16 +215,31 @@ pub fn read_series(jsonl: &Path, keys: &[&str]) -> Result<Vec<Vec<(f64, f64)>>> 
 }
 
 /// 8×8 bitmap text (font8x8): plot labels without system fonts.
-fn text<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, s: &str, x: i32, y: i32, scale: i32, color: &RGBColor) {
+fn text<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    s: &str,
+    x: i32,
+    y: i32,
+    scale: i32,
+    color: &RGBColor,
+) {
     use font8x8::UnicodeFonts;
     for (k, ch) in s.chars().enumerate() {
-        let Some(glyph) = font8x8::BASIC_FONTS.get(ch) else { continue };
+        let Some(glyph) = font8x8::BASIC_FONTS.get(ch) else {
+            continue;
+        };
         for (row, bits) in glyph.iter().enumerate() {
             for col in 0..8 {
                 if bits & (1 << col) != 0 {
                     for dy in 0..scale {
                         for dx in 0..scale {
-                            let _ = area.draw_pixel((x + (k as i32 * 8 + col) * scale + dx, y + row as i32 * scale + dy), color);
+                            let _ = area.draw_pixel(
+                                (
+                                    x + (k as i32 * 8 + col) * scale + dx,
+                                    y + row as i32 * scale + dy,
+                                ),
+                                color,
+                            );
                         }
                     }
                 }
@@ -215,15 +260,34 @@ fn fmt_num(v: f64) -> String {
     }
 }
 
-/// One panel: series with their colours and names, y range, title.
-fn panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, title: &str, series: &[(&[(f64, f64)], RGBColor, &str)], baselines: &[(f64, RGBColor)]) -> Result<()> {
+/// A named, coloured `(x, y)` series of a panel.
+type Series<'a> = (&'a [(f64, f64)], RGBColor, &'a str);
+
+/// One panel: series with their colours and names, dashed baselines, title.
+fn panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    series: &[Series<'_>],
+    baselines: &[(f64, RGBColor)],
+) -> Result<()> {
     let err = |e: String| Error::Plot(e);
     area.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let (w, h) = area.dim_in_pixel();
     let (l, r, t, b) = (70i32, 20i32, 40i32, 40i32);
-    let x_max = series.iter().flat_map(|(s, _, _)| s.iter().map(|p| p.0)).fold(1.0f64, f64::max);
-    let mut y_min = series.iter().flat_map(|(s, _, _)| s.iter().map(|p| p.1)).chain(baselines.iter().map(|b| b.0)).fold(f64::INFINITY, f64::min);
-    let mut y_max = series.iter().flat_map(|(s, _, _)| s.iter().map(|p| p.1)).chain(baselines.iter().map(|b| b.0)).fold(f64::NEG_INFINITY, f64::max);
+    let x_max = series
+        .iter()
+        .flat_map(|(s, _, _)| s.iter().map(|p| p.0))
+        .fold(1.0f64, f64::max);
+    let mut y_min = series
+        .iter()
+        .flat_map(|(s, _, _)| s.iter().map(|p| p.1))
+        .chain(baselines.iter().map(|b| b.0))
+        .fold(f64::INFINITY, f64::min);
+    let mut y_max = series
+        .iter()
+        .flat_map(|(s, _, _)| s.iter().map(|p| p.1))
+        .chain(baselines.iter().map(|b| b.0))
+        .fold(f64::NEG_INFINITY, f64::max);
     if !y_min.is_finite() {
         (y_min, y_max) = (0.0, 1.0);
     }
@@ -236,10 +300,15 @@ fn panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, tit
     let px = |x: f64| l + ((x / x_max) * f64::from(pw)) as i32;
     let py = |y: f64| t + ph - (((y - y_lo) / (y_hi - y_lo)) * f64::from(ph)) as i32;
     let grey = RGBColor(200, 200, 200);
-    area.draw(&Rectangle::new([(l, t), (l + pw, t + ph)], BLACK.stroke_width(1))).map_err(|e| err(e.to_string()))?;
+    area.draw(&Rectangle::new(
+        [(l, t), (l + pw, t + ph)],
+        BLACK.stroke_width(1),
+    ))
+    .map_err(|e| err(e.to_string()))?;
     for i in 0..=4 {
         let y = y_lo + (y_hi - y_lo) * f64::from(i) / 4.0;
-        area.draw(&PathElement::new(vec![(l, py(y)), (l + pw, py(y))], grey)).map_err(|e| err(e.to_string()))?;
+        area.draw(&PathElement::new(vec![(l, py(y)), (l + pw, py(y))], grey))
+            .map_err(|e| err(e.to_string()))?;
         let s = fmt_num(y);
         text(area, &s, l - 8 - 8 * s.len() as i32, py(y) - 4, 1, &BLACK);
         let x = x_max * f64::from(i) / 4.0;
@@ -251,7 +320,11 @@ fn panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, tit
     for (y, c) in baselines {
         let mut x = l;
         while x < l + pw {
-            area.draw(&PathElement::new(vec![(x, py(*y)), ((x + 6).min(l + pw), py(*y))], c.stroke_width(2))).map_err(|e| err(e.to_string()))?;
+            area.draw(&PathElement::new(
+                vec![(x, py(*y)), ((x + 6).min(l + pw), py(*y))],
+                c.stroke_width(2),
+            ))
+            .map_err(|e| err(e.to_string()))?;
             x += 12;
         }
     }
@@ -261,9 +334,14 @@ fn panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, tit
             continue;
         }
         let pts: Vec<(i32, i32)> = s.iter().map(|&(x, y)| (px(x), py(y))).collect();
-        area.draw(&PathElement::new(pts, c.stroke_width(2))).map_err(|e| err(e.to_string()))?;
+        area.draw(&PathElement::new(pts, c.stroke_width(2)))
+            .map_err(|e| err(e.to_string()))?;
         lx -= 8 * name.len() as i32 + 24;
-        area.draw(&Rectangle::new([(lx, t + 8), (lx + 12, t + 14)], c.filled())).map_err(|e| err(e.to_string()))?;
+        area.draw(&Rectangle::new(
+            [(lx, t + 8), (lx + 12, t + 14)],
+            c.filled(),
+        ))
+        .map_err(|e| err(e.to_string()))?;
         text(area, name, lx + 16, t + 7, 1, c);
     }
     Ok(())
@@ -283,10 +361,20 @@ pub fn plot_curve(jsonl: &Path, png: &Path, before: Option<(f64, f64)>) -> Resul
     panel(
         &top,
         "recent episodes (dashed: untrained eval)",
-        &[(&s[0], RGBColor(30, 120, 30), "success"), (&s[1], RGBColor(40, 80, 200), "spl"), (&s[2], RGBColor(200, 40, 40), "human coll.")],
+        &[
+            (&s[0], RGBColor(30, 120, 30), "success"),
+            (&s[1], RGBColor(40, 80, 200), "spl"),
+            (&s[2], RGBColor(200, 40, 40), "human coll."),
+        ],
         &base,
     )?;
-    panel(&bottom, "mean episode return", &[(&s[3], RGBColor(120, 60, 160), "return")], &[])?;
-    root.present().map_err(|e| Error::Plot(format!("{}: {e}", png.display())))?;
+    panel(
+        &bottom,
+        "mean episode return",
+        &[(&s[3], RGBColor(120, 60, 160), "return")],
+        &[],
+    )?;
+    root.present()
+        .map_err(|e| Error::Plot(format!("{}: {e}", png.display())))?;
     Ok(())
 }

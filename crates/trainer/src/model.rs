@@ -41,7 +41,9 @@ struct SeededVarMap {
 
 fn draw(init: Init, shape: &Shape, rng: &mut ChaCha8Rng) -> Vec<f32> {
     let n = shape.elem_count();
-    let uniform = |lo: f64, up: f64, rng: &mut ChaCha8Rng| -> Vec<f32> { (0..n).map(|_| rng.random_range(lo..up) as f32).collect() };
+    let uniform = |lo: f64, up: f64, rng: &mut ChaCha8Rng| -> Vec<f32> {
+        (0..n).map(|_| rng.random_range(lo..up) as f32).collect()
+    };
     let normal = |mean: f64, std: f64, rng: &mut ChaCha8Rng| -> Vec<f32> {
         (0..n)
             .map(|_| {
@@ -55,7 +57,11 @@ fn draw(init: Init, shape: &Shape, rng: &mut ChaCha8Rng) -> Vec<f32> {
         Init::Uniform { lo, up } if lo < up => uniform(lo, up, rng),
         Init::Uniform { lo, .. } => vec![lo as f32; n],
         Init::Randn { mean, stdev } => normal(mean, stdev, rng),
-        Init::Kaiming { dist, fan, non_linearity } => {
+        Init::Kaiming {
+            dist,
+            fan,
+            non_linearity,
+        } => {
             let std = non_linearity.gain() / (fan.for_shape(shape) as f64).sqrt();
             match dist {
                 candle_nn::init::NormalOrUniform::Uniform => {
@@ -69,8 +75,19 @@ fn draw(init: Init, shape: &Shape, rng: &mut ChaCha8Rng) -> Vec<f32> {
 }
 
 impl SimpleBackend for SeededVarMap {
-    fn get(&self, s: Shape, name: &str, h: Init, dtype: DType, dev: &Device) -> candle_core::Result<Tensor> {
-        let mut data = self.map.data().lock().map_err(|_| candle_core::Error::Msg("variable map lock poisoned".into()))?;
+    fn get(
+        &self,
+        s: Shape,
+        name: &str,
+        h: Init,
+        dtype: DType,
+        dev: &Device,
+    ) -> candle_core::Result<Tensor> {
+        let mut data = self
+            .map
+            .data()
+            .lock()
+            .map_err(|_| candle_core::Error::Msg("variable map lock poisoned".into()))?;
         if let Some(v) = data.get(name) {
             let t = v.as_tensor();
             if t.shape() != &s {
@@ -86,22 +103,42 @@ impl SimpleBackend for SeededVarMap {
         Ok(t)
     }
 
-    fn get_unchecked(&self, name: &str, _dtype: DType, _dev: &Device) -> candle_core::Result<Tensor> {
-        let data = self.map.data().lock().map_err(|_| candle_core::Error::Msg("variable map lock poisoned".into()))?;
+    fn get_unchecked(
+        &self,
+        name: &str,
+        _dtype: DType,
+        _dev: &Device,
+    ) -> candle_core::Result<Tensor> {
+        let data = self
+            .map
+            .data()
+            .lock()
+            .map_err(|_| candle_core::Error::Msg("variable map lock poisoned".into()))?;
         data.get(name)
             .map(|v| v.as_tensor().clone())
             .ok_or_else(|| candle_core::Error::Msg(format!("variable {name} not found")))
     }
 
     fn contains_tensor(&self, name: &str) -> bool {
-        self.map.data().lock().map(|d| d.contains_key(name)).unwrap_or(false)
+        self.map
+            .data()
+            .lock()
+            .map(|d| d.contains_key(name))
+            .unwrap_or(false)
     }
 }
 
 /// Builds the policy with weights drawn from `seed` (same seed → same weights, any machine).
-pub fn build_policy(cfg: &PolicyConfig, seed: u64, device: &Device) -> policy::Result<(VarMap, Policy)> {
+pub fn build_policy(
+    cfg: &PolicyConfig,
+    seed: u64,
+    device: &Device,
+) -> policy::Result<(VarMap, Policy)> {
     let map = VarMap::new();
-    let backend = SeededVarMap { map: map.clone(), seed };
+    let backend = SeededVarMap {
+        map: map.clone(),
+        seed,
+    };
     let vb = VarBuilder::from_backend(Box::new(backend), DType::F32, device.clone());
     let policy = Policy::new(cfg, vb)?;
     Ok((map, policy))
@@ -132,11 +169,19 @@ pub fn obs_specs(cfg: &PolicyConfig) -> Vec<BufferSpec> {
 
 /// Auxiliary target buffers (always both; a model without those tasks ignores them).
 pub fn aux_specs(compass_sectors: usize) -> Vec<BufferSpec> {
-    vec![BufferSpec::new(AUX_RISK, &[1]), BufferSpec::new(AUX_COMPASS, &[compass_sectors])]
+    vec![
+        BufferSpec::new(AUX_RISK, &[1]),
+        BufferSpec::new(AUX_COMPASS, &[compass_sectors]),
+    ]
 }
 
 /// `PolicyInput` for one acting step from the storage's current rows (N envs).
-pub fn step_input(specs: &[BufferSpec], rows: &[&[f32]], masks: &[f32], device: &Device) -> candle_core::Result<PolicyInput> {
+pub fn step_input(
+    specs: &[BufferSpec],
+    rows: &[&[f32]],
+    masks: &[f32],
+    device: &Device,
+) -> candle_core::Result<PolicyInput> {
     let n = masks.len();
     let mut input = PolicyInput {
         rgb: None,
@@ -196,7 +241,13 @@ impl PolicyAdapter {
 impl ActorCritic for PolicyAdapter {
     fn evaluate(&self, batch: &MiniBatch) -> ppo::Result<Evaluated> {
         let t = batch.num_steps;
-        let get = |name: &str| batch.obs.iter().find(|(n, _)| n == name).map(|(_, x)| x.clone());
+        let get = |name: &str| {
+            batch
+                .obs
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, x)| x.clone())
+        };
         let input = PolicyInput {
             rgb: get(OBS_RGB),
             depth: get(OBS_DEPTH),
@@ -217,7 +268,13 @@ impl ActorCritic for PolicyAdapter {
             };
             let losses = self
                 .policy
-                .aux_losses(&out, &batch.actions, &batch.masks, &targets, &mut self.rng.borrow_mut())
+                .aux_losses(
+                    &out,
+                    &batch.actions,
+                    &batch.masks,
+                    &targets,
+                    &mut self.rng.borrow_mut(),
+                )
                 .map_err(ppo::Error::model)?;
             let mut total: Option<Tensor> = None;
             let mut terms = Vec::with_capacity(losses.len());

@@ -8,13 +8,18 @@ use std::time::Instant;
 use candle_core::{Device, Tensor};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use policy::Policy;
-use ppo::{Adam, AdamConfig, Communicator, RngState, RolloutStorage, SingleProcess, StorageSpec, Step, UpdateStats};
+use ppo::{
+    Adam, AdamConfig, Communicator, RngState, RolloutStorage, SingleProcess, Step, StorageSpec,
+    UpdateStats,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::config::TrainConfig;
-use crate::envs::{Dataset, EnvPool, EnvState, Finished, OrderedEpisodes, SampledEpisodes, has_split, load_dataset};
+use crate::envs::{
+    Dataset, EnvPool, EnvState, Finished, OrderedEpisodes, SampledEpisodes, has_split, load_dataset,
+};
 use crate::metrics::{EpisodeStats, MetricsLog, Row, Window, plot_curve};
 use crate::model::{PolicyAdapter, aux_specs, build_policy, obs_specs, params_hash, step_input};
 use crate::{Error, Result};
@@ -105,7 +110,10 @@ pub fn latest_checkpoint(run_dir: &Path) -> Option<PathBuf> {
 }
 
 fn rank_file(main: &Path, rank: usize) -> PathBuf {
-    let stem = main.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let stem = main
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
     main.with_file_name(format!("{stem}.rank{rank}.safetensors"))
 }
 
@@ -132,7 +140,9 @@ fn device() -> Device {
 pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<RunSummary> {
     #[cfg(feature = "distributed")]
     {
-        let launched = ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_RANK"].iter().any(|v| std::env::var_os(v).is_some());
+        let launched = ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_RANK"]
+            .iter()
+            .any(|v| std::env::var_os(v).is_some());
         if launched {
             let mut comm = ppo::MpiCommunicator::init()?;
             return train_with(cfg, opts, &mut comm);
@@ -146,7 +156,12 @@ fn eval_dataset(cfg: &TrainConfig, say: &dyn Fn(String)) -> Result<Arc<Dataset>>
     let split = if has_split(&cfg.dataset.root, &cfg.eval.split) {
         cfg.eval.split.clone()
     } else {
-        say(format!("eval: split {} not found under {}; evaluating on {}", cfg.eval.split, cfg.dataset.root.display(), cfg.dataset.split));
+        say(format!(
+            "eval: split {} not found under {}; evaluating on {}",
+            cfg.eval.split,
+            cfg.dataset.root.display(),
+            cfg.dataset.split
+        ));
         cfg.dataset.split.clone()
     };
     let dcfg = crate::config::DatasetConfig {
@@ -159,7 +174,14 @@ fn eval_dataset(cfg: &TrainConfig, say: &dyn Fn(String)) -> Result<Arc<Dataset>>
 /// Evaluates `policy` on the first `episodes` episodes of `data` (split order; all of them
 /// when there are fewer), with the Gaussian mean when `deterministic`; `cfg` gives the task,
 /// camera, backend and env count.
-pub fn evaluate(policy: &Policy, cfg: &TrainConfig, data: Arc<Dataset>, episodes: usize, deterministic: bool, seed: u64) -> Result<EpisodeStats> {
+pub fn evaluate(
+    policy: &Policy,
+    cfg: &TrainConfig,
+    data: Arc<Dataset>,
+    episodes: usize,
+    deterministic: bool,
+    seed: u64,
+) -> Result<EpisodeStats> {
     let episodes = episodes.min(data.episodes.len());
     if episodes == 0 {
         return Ok(EpisodeStats::default());
@@ -167,8 +189,17 @@ pub fn evaluate(policy: &Policy, cfg: &TrainConfig, data: Arc<Dataset>, episodes
     let dev = policy.initial_hidden(1)?.device().clone();
     let n = cfg.num_envs.min(episodes);
     let quota: Vec<usize> = (0..n).map(|i| (episodes - i).div_ceil(n)).collect();
-    let (sensor, _) = render::create_sensor(cfg.backend, cfg.camera).map_err(|e| Error::Render(e.to_string()))?;
-    let mut pool = EnvPool::new(&cfg.task, n, Arc::new(OrderedEpisodes(data)), seed, 0, n, sensor)?;
+    let (sensor, _) =
+        render::create_sensor(cfg.backend, cfg.camera).map_err(|e| Error::Render(e.to_string()))?;
+    let mut pool = EnvPool::new(
+        &cfg.task,
+        n,
+        Arc::new(OrderedEpisodes(data)),
+        seed,
+        0,
+        n,
+        sensor,
+    )?;
     let specs = obs_specs(policy.config());
     let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
     let mut bufs: Vec<Vec<f32>> = specs.iter().map(|s| vec![0.0; n * s.len()]).collect();
@@ -219,20 +250,35 @@ fn stats_row(prefix: &str, s: &EpisodeStats) -> Row {
     ]
 }
 
-fn write_eval(run_dir: &Path, when: &str, update: u64, env_steps: u64, s: &EpisodeStats) -> Result<()> {
+fn write_eval(
+    run_dir: &Path,
+    when: &str,
+    update: u64,
+    env_steps: u64,
+    s: &EpisodeStats,
+) -> Result<()> {
     use std::io::Write;
     let path = run_dir.join("eval.jsonl");
     let mut obj = serde_json::json!({ "when": when, "update": update, "env_steps": env_steps });
-    if let (Some(o), Ok(serde_json::Value::Object(m))) = (obj.as_object_mut(), serde_json::to_value(s)) {
+    if let (Some(o), Ok(serde_json::Value::Object(m))) =
+        (obj.as_object_mut(), serde_json::to_value(s))
+    {
         o.extend(m);
     }
-    let mut f = std::fs::OpenOptions::new().append(true).create(true).open(&path).map_err(io_err(&path))?;
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .create(true)
+        .open(&path)
+        .map_err(io_err(&path))?;
     writeln!(f, "{obj}").map_err(io_err(&path))
 }
 
 fn read_before(run_dir: &Path) -> Option<(f64, f64)> {
     let text = std::fs::read_to_string(run_dir.join("eval.jsonl")).ok()?;
-    text.lines().filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()).find(|v| v["when"] == "start").and_then(|v| Some((v["success"].as_f64()?, v["human_collision"].as_f64()?)))
+    text.lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .find(|v| v["when"] == "start")
+        .and_then(|v| Some((v["success"].as_f64()?, v["human_collision"].as_f64()?)))
 }
 
 /// Every rank's parameters equal rank 0's, bit for bit (collective).
@@ -241,11 +287,19 @@ fn check_in_sync(comm: &mut impl Communicator, adapter: &PolicyAdapter) -> Resul
     let mine = ppo::flat_params(&vars)?;
     let mut root = mine.clone();
     comm.broadcast_f32(&mut root, 0)?;
-    let differ = mine.iter().zip(&root).filter(|(a, b)| a.to_bits() != b.to_bits()).count();
+    let differ = mine
+        .iter()
+        .zip(&root)
+        .filter(|(a, b)| a.to_bits() != b.to_bits())
+        .count();
     let mut flag = [differ as f64];
     comm.allreduce_sum_f64(&mut flag)?;
     if flag[0] > 0.0 {
-        return Err(Error::Distributed(format!("parameters differ between ranks ({} values differ on rank {})", differ, comm.rank())));
+        return Err(Error::Distributed(format!(
+            "parameters differ between ranks ({} values differ on rank {})",
+            differ,
+            comm.rank()
+        )));
     }
     Ok(params_hash(&vars)?)
 }
@@ -258,7 +312,11 @@ struct Timing {
 }
 
 #[allow(clippy::too_many_lines)]
-fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mut C) -> Result<RunSummary> {
+fn train_with<C: Communicator>(
+    cfg: &TrainConfig,
+    opts: &TrainOptions,
+    comm: &mut C,
+) -> Result<RunSummary> {
     cfg.validate()?;
     let t_start = Instant::now();
     let (rank, world) = (comm.rank(), comm.world_size());
@@ -269,9 +327,11 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
         ProgressBar::hidden()
     };
     pb.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {human_pos}/{human_len} steps {per_sec} eta {eta} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {human_pos}/{human_len} steps {per_sec} eta {eta} {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
     );
     let say = |s: String| {
         if root && !opts.quiet {
@@ -287,13 +347,23 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
     let ckpt_dir = run_dir.join("checkpoints");
     if cfg.threads > 0 {
         // fails harmlessly when the global pool already exists (second run in one process)
-        let _ = rayon::ThreadPoolBuilder::new().num_threads(cfg.threads).build_global();
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(cfg.threads)
+            .build_global();
     }
     let resume_from = if opts.resume {
-        Some(latest_checkpoint(run_dir).ok_or_else(|| Error::Resume(format!("{}: no checkpoint (checkpoints/latest) to resume from", run_dir.display())))?)
+        Some(latest_checkpoint(run_dir).ok_or_else(|| {
+            Error::Resume(format!(
+                "{}: no checkpoint (checkpoints/latest) to resume from",
+                run_dir.display()
+            ))
+        })?)
     } else {
         if root && latest_checkpoint(run_dir).is_some() {
-            return Err(Error::Resume(format!("{} already holds a run; pass --resume to continue it or --run-name for a new one", run_dir.display())));
+            return Err(Error::Resume(format!(
+                "{} already holds a run; pass --resume to continue it or --run-name for a new one",
+                run_dir.display()
+            )));
         }
         None
     };
@@ -316,7 +386,11 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
     let dev = device();
     let (varmap, policy) = build_policy(&cfg.policy, cfg.seed, &dev)?;
     let n_params: usize = varmap.all_vars().iter().map(|v| v.elem_count()).sum();
-    say(format!("policy: {} ({n_params} parameters in {} tensors)", cfg.model, varmap.all_vars().len()));
+    say(format!(
+        "policy: {} ({n_params} parameters in {} tensors)",
+        cfg.model,
+        varmap.all_vars().len()
+    ));
     let mut rng_act = ChaCha8Rng::seed_from_u64(cfg.seed);
     rng_act.set_stream(1 + rank as u64);
     let mut rng_update = ChaCha8Rng::seed_from_u64(cfg.seed);
@@ -345,7 +419,8 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
     let mut obs_bufs: Vec<Vec<f32>> = specs.iter().map(|s| vec![0.0; n * s.len()]).collect();
     let mut aux_bufs: Vec<Vec<f32>> = aspecs.iter().map(|s| vec![0.0; n * s.len()]).collect();
     let source = Arc::new(SampledEpisodes(data.clone()));
-    let (sensor, choice) = render::create_sensor(cfg.backend, cfg.camera).map_err(|e| Error::Render(e.to_string()))?;
+    let (sensor, choice) =
+        render::create_sensor(cfg.backend, cfg.camera).map_err(|e| Error::Render(e.to_string()))?;
     say(format!("render: {:?} ({})", choice.backend, choice.reason));
 
     let mut update: u64 = 0;
@@ -356,18 +431,34 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
         Some(main_path) => {
             let main: ppo::Checkpoint<MainMeta> = ppo::load_checkpoint(main_path, &dev)?;
             if main.meta.format != FORMAT {
-                return Err(Error::Resume(format!("{}: format {:?}, expected {FORMAT:?}", main_path.display(), main.meta.format)));
+                return Err(Error::Resume(format!(
+                    "{}: format {:?}, expected {FORMAT:?}",
+                    main_path.display(),
+                    main.meta.format
+                )));
             }
             if main.meta.world_size != world {
-                return Err(Error::Resume(format!("{}: saved by {} ranks, resumed with {world}", main_path.display(), main.meta.world_size)));
+                return Err(Error::Resume(format!(
+                    "{}: saved by {} ranks, resumed with {world}",
+                    main_path.display(),
+                    main.meta.world_size
+                )));
             }
             ppo::assign_vars(&vars, &main.tensors)?;
-            let st = main.optimizer.ok_or_else(|| Error::Resume(format!("{}: no optimizer state", main_path.display())))?;
+            let st = main.optimizer.ok_or_else(|| {
+                Error::Resume(format!("{}: no optimizer state", main_path.display()))
+            })?;
             opt.load_state(&st)?;
             let rp = rank_file(main_path, rank);
             let rk: ppo::Checkpoint<RankMeta> = ppo::load_checkpoint(&rp, &dev)?;
             if rk.meta.update != main.meta.update || rk.meta.rank != rank {
-                return Err(Error::Resume(format!("{}: rank {} update {} does not match {}", rp.display(), rk.meta.rank, rk.meta.update, main_path.display())));
+                return Err(Error::Resume(format!(
+                    "{}: rank {} update {} does not match {}",
+                    rp.display(),
+                    rk.meta.rank,
+                    rk.meta.update,
+                    main_path.display()
+                )));
             }
             storage.load_carry(&rk.tensors)?;
             rng_act = rk.meta.rng_act.restore()?;
@@ -378,10 +469,25 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
             env_steps = main.meta.env_steps;
             wall_before = main.meta.wall_s;
             if rk.meta.envs.len() != n {
-                return Err(Error::Resume(format!("{}: {} environments saved, config has {n}", rp.display(), rk.meta.envs.len())));
+                return Err(Error::Resume(format!(
+                    "{}: {} environments saved, config has {n}",
+                    rp.display(),
+                    rk.meta.envs.len()
+                )));
             }
-            say(format!("resume: {} (update {update}, {env_steps} steps)", main_path.display()));
-            EnvPool::restore(&cfg.task, &rk.meta.envs, source, cfg.seed, rank * n, world * n, sensor)?
+            say(format!(
+                "resume: {} (update {update}, {env_steps} steps)",
+                main_path.display()
+            ));
+            EnvPool::restore(
+                &cfg.task,
+                &rk.meta.envs,
+                source,
+                cfg.seed,
+                rank * n,
+                world * n,
+                sensor,
+            )?
         }
         None => {
             let pool = EnvPool::new(&cfg.task, n, source, cfg.seed, rank * n, world * n, sensor)?;
@@ -397,7 +503,14 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
             pool
         }
     };
-    let mut log = if root { Some(MetricsLog::open(run_dir, resume_from.as_ref().map(|_| update))?) } else { None };
+    let mut log = if root {
+        Some(MetricsLog::open(
+            run_dir,
+            resume_from.as_ref().map(|_| update),
+        )?)
+    } else {
+        None
+    };
     let mut last_ckpt: Option<PathBuf> = resume_from.clone();
 
     // --- evaluation of the untrained policy
@@ -405,7 +518,14 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
     if root && cfg.eval.episodes > 0 && cfg.eval.at_start && resume_from.is_none() {
         let t = Instant::now();
         let ed = eval_dataset(cfg, &say)?;
-        let s = evaluate(&adapter.policy, cfg, ed, cfg.eval.episodes, cfg.eval.deterministic, cfg.seed ^ 0xe7a1)?;
+        let s = evaluate(
+            &adapter.policy,
+            cfg,
+            ed,
+            cfg.eval.episodes,
+            cfg.eval.deterministic,
+            cfg.seed ^ 0xe7a1,
+        )?;
         say(format!(
             "eval (untrained, {} episodes, {:.0} s): success {:.3} spl {:.3} human collision {:.3} timeout {:.3}",
             s.episodes,
@@ -425,12 +545,25 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
     pb.set_position(env_steps.min(cfg.total_steps));
     let mut updates_here = 0u64;
     let mut stopped = false;
-    let mut saved_at = if resume_from.is_some() { Some(update) } else { None };
+    let mut saved_at = if resume_from.is_some() {
+        Some(update)
+    } else {
+        None
+    };
     let mut actions = vec![[0.0f32; 2]; n];
     let mut flat_actions = vec![0.0f32; 2 * n];
     let mut rewards = vec![0.0f32; n];
     let mut masks = vec![0.0f32; n];
-    let save = |update: u64, env_steps: u64, wall: f64, storage: &RolloutStorage, pool: &EnvPool, rngs: (&ChaCha8Rng, &ChaCha8Rng), window: &Window, opt: &Adam, comm: &mut C| -> Result<PathBuf> {
+    let save = |update: u64,
+                env_steps: u64,
+                wall: f64,
+                storage: &RolloutStorage,
+                pool: &EnvPool,
+                rngs: (&ChaCha8Rng, &ChaCha8Rng),
+                window: &Window,
+                opt: &Adam,
+                comm: &mut C|
+     -> Result<PathBuf> {
         let stem = format!("ckpt-{update:06}");
         let main_path = ckpt_dir.join(format!("{stem}.safetensors"));
         let rmeta = RankMeta {
@@ -444,7 +577,12 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
             window: window.clone(),
         };
         std::fs::create_dir_all(&ckpt_dir).map_err(io_err(&ckpt_dir))?;
-        ppo::save_checkpoint(&rank_file(&main_path, rank), &storage.carry_tensors(&Device::Cpu)?, None, &rmeta)?;
+        ppo::save_checkpoint(
+            &rank_file(&main_path, rank),
+            &storage.carry_tensors(&Device::Cpu)?,
+            None,
+            &rmeta,
+        )?;
         let mut barrier = [0.0f64];
         comm.allreduce_sum_f64(&mut barrier)?;
         if root {
@@ -525,13 +663,20 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
         let rows: Vec<&[f32]> = (0..specs.len()).map(|i| storage.current_obs(i)).collect();
         let input = step_input(&specs, &rows, storage.current_masks(), &dev)?;
         let hidden = Tensor::from_slice(storage.current_hidden(), (nb, n, hs), &dev)?;
-        let boot = adapter.policy.act(&input, &hidden, true, &mut ChaCha8Rng::seed_from_u64(0))?;
+        let boot = adapter
+            .policy
+            .act(&input, &hidden, true, &mut ChaCha8Rng::seed_from_u64(0))?;
         let next_value = boot.value.flatten_all()?.to_vec1::<f32>()?;
         tm.inference += t0.elapsed().as_secs_f64();
 
         // update
         let t0 = Instant::now();
-        storage.compute_returns(&next_value, cfg.ppo.use_gae, cfg.ppo.gamma, cfg.ppo.gae_lambda)?;
+        storage.compute_returns(
+            &next_value,
+            cfg.ppo.use_gae,
+            cfg.ppo.gamma,
+            cfg.ppo.gae_lambda,
+        )?;
         let progress = env_steps as f64 / cfg.total_steps as f64;
         let (lr, clip) = cfg.ppo.schedule(progress);
         opt.set_lr(lr);
@@ -539,19 +684,25 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
             clip_param: clip,
             ..cfg.ppo.clone()
         };
-        let last_good = || last_ckpt.as_ref().map_or_else(|| "none (no checkpoint written yet)".to_string(), |p| p.display().to_string());
-        let stats: UpdateStats = match ppo::ppo_update(&adapter, &mut opt, &storage, &pcfg, comm, &mut rng_update) {
-            Ok(s) => s,
-            Err(ppo::Error::NonFinite { what }) => {
-                pb.abandon();
-                return Err(Error::NonFinite {
-                    what,
-                    update: update + 1,
-                    last_good: last_good(),
-                });
-            }
-            Err(e) => return Err(e.into()),
+        let last_good = || {
+            last_ckpt.as_ref().map_or_else(
+                || "none (no checkpoint written yet)".to_string(),
+                |p| p.display().to_string(),
+            )
         };
+        let stats: UpdateStats =
+            match ppo::ppo_update(&adapter, &mut opt, &storage, &pcfg, comm, &mut rng_update) {
+                Ok(s) => s,
+                Err(ppo::Error::NonFinite { what }) => {
+                    pb.abandon();
+                    return Err(Error::NonFinite {
+                        what,
+                        update: update + 1,
+                        last_good: last_good(),
+                    });
+                }
+                Err(e) => return Err(e.into()),
+            };
         for (name, v) in &opt.vars().to_vec() {
             let s = v.as_tensor().sqr()?.sum_all()?.to_scalar::<f32>()?;
             if !s.is_finite() {
@@ -566,12 +717,19 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
         let samples_local = storage.step() * n;
         storage.after_update();
         tm.update = t0.elapsed().as_secs_f64();
-        let mut sums = [samples_local as f64, f64::from(u8::from(opts.stop.load(Ordering::SeqCst)))];
+        let mut sums = [
+            samples_local as f64,
+            f64::from(u8::from(opts.stop.load(Ordering::SeqCst))),
+        ];
         comm.allreduce_sum_f64(&mut sums)?;
         env_steps += sums[0] as u64;
         update += 1;
         updates_here += 1;
-        let sync_hash = if opts.check_sync { Some(check_in_sync(comm, &adapter)?) } else { None };
+        let sync_hash = if opts.check_sync {
+            Some(check_in_sync(comm, &adapter)?)
+        } else {
+            None
+        };
 
         // metrics (rank 0's episodes)
         let dt = t_upd.elapsed().as_secs_f64();
@@ -581,7 +739,10 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
                 ("update".into(), update as f64),
                 ("env_steps".into(), env_steps as f64),
                 ("steps_per_s".into(), sums[0] / dt),
-                ("wall_s".into(), wall_before + t_loop.elapsed().as_secs_f64()),
+                (
+                    "wall_s".into(),
+                    wall_before + t_loop.elapsed().as_secs_f64(),
+                ),
                 ("lr".into(), lr),
             ];
             row.extend(stats_row("", &ws));
@@ -592,7 +753,12 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
                 ("entropy".into(), f64::from(stats.entropy)),
                 ("aux_loss".into(), f64::from(stats.aux_loss)),
             ]);
-            row.extend(stats.aux_terms.iter().map(|(k, v)| (format!("aux_{k}"), f64::from(*v))));
+            row.extend(
+                stats
+                    .aux_terms
+                    .iter()
+                    .map(|(k, v)| (format!("aux_{k}"), f64::from(*v))),
+            );
             row.extend([
                 ("grad_norm".into(), f64::from(stats.grad_norm)),
                 ("clip_frac".into(), f64::from(stats.clip_frac)),
@@ -606,7 +772,10 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
             log.write(&row)?;
         }
         pb.set_position(env_steps.min(cfg.total_steps));
-        pb.set_message(format!("succ {:.2} coll {:.2} ({} eps) upd {update}", ws.success, ws.human_collision, ws.episodes));
+        pb.set_message(format!(
+            "succ {:.2} coll {:.2} ({} eps) upd {update}",
+            ws.success, ws.human_collision, ws.episodes
+        ));
         if update.is_multiple_of(cfg.log_interval) || opts.check_sync {
             let tot = tm.render + tm.env + tm.inference + tm.update;
             let pc = |x: f64| 100.0 * x / tot.max(1e-9);
@@ -627,24 +796,48 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
                 pc(tm.env),
                 pc(tm.inference),
                 pc(tm.update),
-                sync_hash.map_or(String::new(), |h| format!(" | params in sync on {world} ranks, hash {h:016x}")),
+                sync_hash.map_or(String::new(), |h| format!(
+                    " | params in sync on {world} ranks, hash {h:016x}"
+                )),
             ));
         }
         stopped = sums[1] > 0.0;
         let due = cfg.checkpoint_interval > 0 && update.is_multiple_of(cfg.checkpoint_interval);
         if due || stopped {
             let wall = wall_before + t_loop.elapsed().as_secs_f64();
-            last_ckpt = Some(save(update, env_steps, wall, &storage, &pool, (&rng_act, &rng_update), &window, &opt, comm)?);
+            last_ckpt = Some(save(
+                update,
+                env_steps,
+                wall,
+                &storage,
+                &pool,
+                (&rng_act, &rng_update),
+                &window,
+                &opt,
+                comm,
+            )?);
             saved_at = Some(update);
         }
         if stopped {
-            say(format!("stopped by Ctrl-C after update {update}; checkpoint written"));
+            say(format!(
+                "stopped by Ctrl-C after update {update}; checkpoint written"
+            ));
             break;
         }
     }
     if saved_at != Some(update) {
         let wall = wall_before + t_loop.elapsed().as_secs_f64();
-        last_ckpt = Some(save(update, env_steps, wall, &storage, &pool, (&rng_act, &rng_update), &window, &opt, comm)?);
+        last_ckpt = Some(save(
+            update,
+            env_steps,
+            wall,
+            &storage,
+            &pool,
+            (&rng_act, &rng_update),
+            &window,
+            &opt,
+            comm,
+        )?);
     }
     pb.finish_and_clear();
     let loop_s = t_loop.elapsed().as_secs_f64();
@@ -656,7 +849,14 @@ fn train_with<C: Communicator>(cfg: &TrainConfig, opts: &TrainOptions, comm: &mu
     if root && finished && !stopped && cfg.eval.episodes > 0 && cfg.eval.at_end {
         let t = Instant::now();
         let ed = eval_dataset(cfg, &say)?;
-        let s = evaluate(&adapter.policy, cfg, ed, cfg.eval.episodes, cfg.eval.deterministic, cfg.seed ^ 0xe7a1)?;
+        let s = evaluate(
+            &adapter.policy,
+            cfg,
+            ed,
+            cfg.eval.episodes,
+            cfg.eval.deterministic,
+            cfg.seed ^ 0xe7a1,
+        )?;
         say(format!(
             "eval (trained, {} episodes, {:.0} s): success {:.3} spl {:.3} human collision {:.3} timeout {:.3}",
             s.episodes,
@@ -702,16 +902,25 @@ fn prune(dir: &Path, keep: usize) -> Result<()> {
         .map_err(io_err(dir))?
         .filter_map(|e| e.ok())
         .filter_map(|e| e.file_name().to_str().map(str::to_string))
-        .filter_map(|n| n.strip_suffix(".safetensors").filter(|s| s.starts_with("ckpt-") && !s.contains(".rank")).map(str::to_string))
+        .filter_map(|n| {
+            n.strip_suffix(".safetensors")
+                .filter(|s| s.starts_with("ckpt-") && !s.contains(".rank"))
+                .map(str::to_string)
+        })
         .collect();
     stems.sort();
     if stems.len() <= keep {
         return Ok(());
     }
     for stem in &stems[..stems.len() - keep] {
-        for e in std::fs::read_dir(dir).map_err(io_err(dir))?.filter_map(|e| e.ok()) {
+        for e in std::fs::read_dir(dir)
+            .map_err(io_err(dir))?
+            .filter_map(|e| e.ok())
+        {
             let name = e.file_name().to_string_lossy().into_owned();
-            if name == format!("{stem}.safetensors") || (name.starts_with(&format!("{stem}.rank")) && name.ends_with(".safetensors")) {
+            if name == format!("{stem}.safetensors")
+                || (name.starts_with(&format!("{stem}.rank")) && name.ends_with(".safetensors"))
+            {
                 let _ = std::fs::remove_file(e.path());
             }
         }

@@ -2,6 +2,7 @@
 
 mod analytic;
 mod bad_input;
+mod gltf;
 mod procedural;
 mod simple_room;
 mod support;

@@ -10,10 +10,19 @@ pub fn dataset() -> &'static Path {
     DIR.get_or_init(|| {
         let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trainer-it-dataset");
         if !dir.join("train/train.json.gz").is_file() {
-            let houses = EpisodeCounts { train: 1, val: 1, test: 0 };
-            let counts = EpisodeCounts { train: 40, val: 10, test: 0 };
+            let houses = EpisodeCounts {
+                train: 1,
+                val: 1,
+                test: 0,
+            };
+            let counts = EpisodeCounts {
+                train: 40,
+                val: 10,
+                test: 0,
+            };
             let jobs = procedural_jobs(&houses, &counts, 7);
-            generate_dataset(&jobs, &dir, &DatasetConfig::default(), &|_| {}).expect("dataset generates");
+            generate_dataset(&jobs, &dir, &DatasetConfig::default(), &|_| {})
+                .expect("dataset generates");
         }
         dir
     })
@@ -45,7 +54,9 @@ pub fn tiny_config() -> TrainConfig {
 
 /// A fresh, empty run folder named after the test.
 pub fn run_dir(name: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trainer-it-runs").join(name);
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("trainer-it-runs")
+        .join(name);
     let _ = std::fs::remove_dir_all(&d);
     d
 }

@@ -24,7 +24,10 @@ fn default_is_the_quickstart_and_round_trips_through_toml() {
     let cfg = resolve_config(&ConfigSources::default()).unwrap();
     assert_eq!(cfg.preset, Preset::Quickstart);
     assert_eq!(cfg.model, "proximity_aux");
-    assert_eq!((cfg.num_envs, cfg.policy.image_size, cfg.camera.width), (8, (64, 64), 64));
+    assert_eq!(
+        (cfg.num_envs, cfg.policy.image_size, cfg.camera.width),
+        (8, (64, 64), 64)
+    );
     assert!(cfg.policy.rgb && cfg.policy.depth && cfg.policy.aux.len() == 5);
     let back: TrainConfig = toml::from_str(&cfg.to_toml().unwrap()).unwrap();
     assert_eq!(back, cfg);
@@ -35,8 +38,25 @@ fn default_is_the_quickstart_and_round_trips_through_toml() {
 
 #[test]
 fn overrides_model_and_preset() {
-    let cfg = resolve_config(&sources(None, &["ppo.lr=1e-4", "num_envs=4", "task.max_steps=300", "run_name=abc"])).unwrap();
-    assert_eq!((cfg.ppo.lr, cfg.num_envs, cfg.task.max_steps, cfg.run_name.as_str()), (1e-4, 4, 300, "abc"));
+    let cfg = resolve_config(&sources(
+        None,
+        &[
+            "ppo.lr=1e-4",
+            "num_envs=4",
+            "task.max_steps=300",
+            "run_name=abc",
+        ],
+    ))
+    .unwrap();
+    assert_eq!(
+        (
+            cfg.ppo.lr,
+            cfg.num_envs,
+            cfg.task.max_steps,
+            cfg.run_name.as_str()
+        ),
+        (1e-4, 4, 300, "abc")
+    );
     let cfg = resolve_config(&ConfigSources {
         model: Some("baseline".into()),
         ..ConfigSources::default()
@@ -48,10 +68,24 @@ fn overrides_model_and_preset() {
         ..ConfigSources::default()
     })
     .unwrap();
-    assert_eq!((cfg.policy.image_size, cfg.camera.width, cfg.ppo.num_steps, cfg.policy.hidden), ((224, 224), 224, 128, 512));
-    let p = tmp("model.toml", "model = \"risk\"\nnum_envs = 2\n[ppo]\nnum_mini_batch = 1\n");
+    assert_eq!(
+        (
+            cfg.policy.image_size,
+            cfg.camera.width,
+            cfg.ppo.num_steps,
+            cfg.policy.hidden
+        ),
+        ((224, 224), 224, 128, 512)
+    );
+    let p = tmp(
+        "model.toml",
+        "model = \"risk\"\nnum_envs = 2\n[ppo]\nnum_mini_batch = 1\n",
+    );
     let cfg = resolve_config(&sources(Some(p), &[])).unwrap();
-    assert_eq!((cfg.model.as_str(), cfg.num_envs, cfg.ppo.num_mini_batch), ("risk", 2, 1));
+    assert_eq!(
+        (cfg.model.as_str(), cfg.num_envs, cfg.ppo.num_mini_batch),
+        ("risk", 2, 1)
+    );
     assert_eq!(cfg.policy.aux, vec![policy::AuxTask::Risk]);
 }
 
@@ -67,11 +101,20 @@ fn bad_input_gives_one_line_errors_naming_the_file_or_key() {
     let missing = PathBuf::from("/nonexistent/train.toml");
     check(sources(Some(missing), &[]), &["/nonexistent/train.toml"]);
     let bad = tmp("bad.toml", "num_envs = [\n");
-    check(sources(Some(bad.clone()), &[]), &[&bad.display().to_string(), "malformed"]);
+    check(
+        sources(Some(bad.clone()), &[]),
+        &[&bad.display().to_string(), "malformed"],
+    );
     let unknown = tmp("unknown.toml", "[ppo]\nnum_stepz = 3\n");
-    check(sources(Some(unknown.clone()), &[]), &[&unknown.display().to_string(), "ppo.num_stepz"]);
+    check(
+        sources(Some(unknown.clone()), &[]),
+        &[&unknown.display().to_string(), "ppo.num_stepz"],
+    );
     check(sources(None, &["ppo.clip=0.2"]), &["ppo.clip"]);
-    check(sources(None, &["nonsense.deep.key=1"]), &["nonsense.deep.key"]);
+    check(
+        sources(None, &["nonsense.deep.key=1"]),
+        &["nonsense.deep.key"],
+    );
     check(sources(None, &["num_envs"]), &["num_envs"]);
     check(sources(None, &["num_envs=\"many\""]), &["num_envs"]);
     check(sources(None, &["num_envs=1"]), &["num_mini_batch"]);

@@ -12,21 +12,34 @@ fn two_updates_then_resume_one_equals_three_updates() {
     let b = run_dir("resumed");
     let first = train(&cfg, &opts(&b, false, 2)).expect("2 updates");
     assert_eq!(first.updates, 2);
-    assert_ne!(first.params_hash, straight.params_hash, "2 updates must differ from 3");
+    assert_ne!(
+        first.params_hash, straight.params_hash,
+        "2 updates must differ from 3"
+    );
     let second = train(&cfg, &opts(&b, true, 1)).expect("resume 1 update");
     assert_eq!(second.updates, 3);
     assert_eq!(second.env_steps, straight.env_steps);
-    assert_eq!(second.params_hash, straight.params_hash, "resume must continue the run exactly");
+    assert_eq!(
+        second.params_hash, straight.params_hash,
+        "resume must continue the run exactly"
+    );
 
     // the logs agree too (losses and episode statistics of update 3; timings aside)
     let row3 = |dir: &std::path::Path| -> serde_json::Value {
         let text = std::fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
-        let mut v: serde_json::Value = serde_json::from_str(text.lines().nth(2).expect("three rows")).unwrap();
+        let mut v: serde_json::Value =
+            serde_json::from_str(text.lines().nth(2).expect("three rows")).unwrap();
         let o = v.as_object_mut().unwrap();
         o.retain(|k, _| !k.starts_with("time_") && k != "steps_per_s" && k != "wall_s");
         v
     };
-    assert_eq!(std::fs::read_to_string(b.join("metrics.jsonl")).unwrap().lines().count(), 3);
+    assert_eq!(
+        std::fs::read_to_string(b.join("metrics.jsonl"))
+            .unwrap()
+            .lines()
+            .count(),
+        3
+    );
     assert_eq!(row3(&a), row3(&b));
 }
 
@@ -41,10 +54,17 @@ fn non_finite_loss_stops_and_keeps_the_last_good_checkpoint() {
     let err = train(&cfg, &opts(&dir, true, 3)).expect_err("lr 1e30 must blow up");
     assert!(matches!(err, Error::NonFinite { .. }), "{err}");
     let msg = err.to_string();
-    assert!(msg.contains("non-finite") && msg.contains(&ckpt.display().to_string()), "{msg}");
+    assert!(
+        msg.contains("non-finite") && msg.contains(&ckpt.display().to_string()),
+        "{msg}"
+    );
     assert!(!msg.contains('\n'), "one line: {msg}");
     assert_eq!(latest_checkpoint(&dir).as_deref(), Some(ckpt.as_path()));
-    assert_eq!(std::fs::read(&ckpt).unwrap(), before, "last good checkpoint untouched");
+    assert_eq!(
+        std::fs::read(&ckpt).unwrap(),
+        before,
+        "last good checkpoint untouched"
+    );
 }
 
 #[test]
@@ -62,11 +82,19 @@ fn evaluation_runs_each_requested_episode_once_and_is_deterministic() {
     let mut cfg = tiny_config();
     cfg.task.max_steps = 30;
     let data = Arc::new(trainer::load_dataset(&cfg.dataset, "val", &cfg.task).expect("val split"));
-    let (_, policy) = trainer::build_policy(&cfg.policy, 1, &candle_core::Device::Cpu).expect("policy");
+    let (_, policy) =
+        trainer::build_policy(&cfg.policy, 1, &candle_core::Device::Cpu).expect("policy");
     let s = trainer::evaluate(&policy, &cfg, data.clone(), 5, true, 0).expect("eval");
     assert_eq!(s.episodes, 5);
-    assert_eq!(s.success + s.human_collision + s.timeout, 1.0, "every episode ends one way: {s:?}");
+    assert_eq!(
+        s.success + s.human_collision + s.timeout,
+        1.0,
+        "every episode ends one way: {s:?}"
+    );
     let all = trainer::evaluate(&policy, &cfg, data.clone(), 1000, true, 0).expect("eval all");
     assert_eq!(all.episodes, data.episodes.len());
-    assert_eq!(trainer::evaluate(&policy, &cfg, data, 5, true, 0).expect("eval again"), s);
+    assert_eq!(
+        trainer::evaluate(&policy, &cfg, data, 5, true, 0).expect("eval again"),
+        s
+    );
 }
