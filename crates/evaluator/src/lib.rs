@@ -290,14 +290,15 @@ pub fn make_plots(
         )?,
     });
     for class in MAIN_CLASSES {
-        let curves: Vec<(String, usize, &[Option<f64>], &[Option<f64>])> = report
+        let curves: Vec<(usize, String, usize, &[Option<f64>], &[Option<f64>])> = report
             .agents
             .iter()
-            .map(|a| {
+            .enumerate()
+            .map(|(i, a)| {
                 let c = a.encounters.pooled.class(class);
-                (a.name.clone(), c.count, c.ad_curve.as_slice(), c.alv_curve.as_slice())
+                (i, a.name.clone(), c.count, c.ad_curve.as_slice(), c.alv_curve.as_slice())
             })
-            .filter(|c| c.1 > 0)
+            .filter(|c| c.2 > 0)
             .collect();
         if curves.is_empty() && class != EncounterClass::BlindCorner {
             continue;

@@ -196,11 +196,12 @@ pub fn grouped_bars(
 }
 
 /// AD (left) and ALV (right) against the percentage of encounter completion, one line per
-/// agent; each curve has one value per bin (`None` = no step in that bin).
+/// agent (`(colour index, name, encounters, AD curve, ALV curve)`); each curve has one value
+/// per bin (`None` = no step in that bin).
 pub fn completion_curves(
     name: &str,
     class: EncounterClass,
-    agents: &[(String, usize, &[Option<f64>], &[Option<f64>])],
+    agents: &[(usize, String, usize, &[Option<f64>], &[Option<f64>])],
 ) -> Result<Vec<u8>> {
     render_png(name, (980, 430), |canvas| {
         let title = format!("{}: AD and ALV vs encounter completion", class.label());
@@ -208,8 +209,8 @@ pub fn completion_curves(
         let (_, ch) = canvas.dim_in_pixel();
         let (root, foot) = canvas.split_vertically(ch - 28);
         let mut x = 60i32;
-        for (ai, (label, count, _, _)) in agents.iter().enumerate() {
-            let c = agent_colour(ai);
+        for (ci, label, count, _, _) in agents {
+            let c = agent_colour(*ci);
             foot.draw(&PathElement::new(vec![(x, 12), (x + 22, 12)], c.stroke_width(3)))
                 .map_err(s)?;
             let text = format!("{label} (n = {count})");
@@ -224,7 +225,7 @@ pub fn completion_curves(
         let (left, right) = root.split_horizontally(490);
         let ad_max = agents
             .iter()
-            .flat_map(|a| a.2.iter().flatten().copied())
+            .flat_map(|a| a.3.iter().flatten().copied())
             .fold(0.0f64, f64::max)
             .max(0.5)
             * 1.1;
@@ -243,7 +244,7 @@ pub fn completion_curves(
                 .label_style((FAMILY, 12))
                 .draw()
                 .map_err(s)?;
-            for (ai, (_, _, ad, alv)) in agents.iter().enumerate() {
+            for (ci, _, _, ad, alv) in agents {
                 let curve = if is_ad { ad } else { alv };
                 let bins = curve.len().max(1) as f64;
                 let pts: Vec<(f64, f64)> = curve
@@ -251,7 +252,7 @@ pub fn completion_curves(
                     .enumerate()
                     .filter_map(|(b, v)| v.map(|v| ((b as f64 + 0.5) * 100.0 / bins, v)))
                     .collect();
-                let c = agent_colour(ai);
+                let c = agent_colour(*ci);
                 chart
                     .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
                     .map_err(s)?;

@@ -98,7 +98,7 @@ pub fn index_html(report: &Report, table_md: &str, plots: &[Plot]) -> String {
          body{font-family:system-ui,-apple-system,'Segoe UI',Roboto,sans-serif;margin:2em auto;max-width:1100px;padding:0 1em;color:#222}\n\
          table{border-collapse:collapse;margin:.5em 0 1.5em;font-size:14px}\n\
          th,td{border:1px solid #ccc;padding:4px 8px;text-align:right}\n\
-         th{background:#f0f3f7}td:first-child,td:nth-child(2){text-align:left}\n\
+         th{background:#f0f3f7}td:first-child,td:nth-child(2),th:first-child,th:nth-child(2){text-align:left}\n\
          figure{margin:1em 0 2em}figure img{max-width:100%;border:1px solid #ddd}\n\
          figcaption{font-size:13px;color:#555;margin-top:.3em}\n\
          code{background:#f4f4f4;padding:1px 4px}dl{font-size:14px}dt{font-weight:600}\n\

@@ -23,7 +23,9 @@ fn input(cfg: &PolicyConfig, lead: &[usize], rng: &mut ChaCha8Rng) -> PolicyInpu
     let depth: Vec<f32> = (0..l * h * w).map(|_| rng.random()).collect();
     let goal: Vec<f32> = (0..l * 3).map(|_| rng.random()).collect();
     let prev: Vec<f32> = (0..l * 2).map(|_| rng.random_range(-1.0..1.0)).collect();
-    let masks: Vec<f32> = (0..l).map(|i| if i % 50 == 0 { 0.0 } else { 1.0 }).collect();
+    let masks: Vec<f32> = (0..l)
+        .map(|i| if i % 50 == 0 { 0.0 } else { 1.0 })
+        .collect();
     PolicyInput {
         rgb: Some(Tensor::from_vec(rgb, sh(&[3, h, w]), &dev).unwrap()),
         depth: Some(Tensor::from_vec(depth, sh(&[1, h, w]), &dev).unwrap()),
@@ -45,7 +47,11 @@ fn cpu_s() -> f64 {
     (tick(11) + tick(12)) / 100.0
 }
 
-fn timed(g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>, name: String, mut f: impl FnMut()) {
+fn timed(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: String,
+    mut f: impl FnMut(),
+) {
     let mut iters = 0u64;
     let c0 = cpu_s();
     g.bench_function(&name, |b| {
@@ -99,9 +105,19 @@ fn benches(c: &mut Criterion) {
         };
         let with = |c: &PolicyConfig| PolicyConfig { conv, ..c.clone() };
         case(c, &format!("small64/{tag}"), &with(&small), true);
-        case(c, &format!("resnet18_32_128/{tag}"), &with(&resnet128), conv == ConvImpl::Im2col || full);
+        case(
+            c,
+            &format!("resnet18_32_128/{tag}"),
+            &with(&resnet128),
+            conv == ConvImpl::Im2col || full,
+        );
         if full {
-            case(c, &format!("resnet18_32_224/{tag}"), &with(&resnet224), conv == ConvImpl::Im2col);
+            case(
+                c,
+                &format!("resnet18_32_224/{tag}"),
+                &with(&resnet224),
+                conv == ConvImpl::Im2col,
+            );
         }
     }
 }

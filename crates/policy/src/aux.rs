@@ -104,9 +104,17 @@ impl AuxHead {
         let h = cfg.hidden;
         let head = match task {
             AuxTask::Risk | AuxTask::Compass => {
-                let out = if task == AuxTask::Risk { 1 } else { p.compass_sectors };
+                let out = if task == AuxTask::Risk {
+                    1
+                } else {
+                    p.compass_sectors
+                };
                 Head::Regressor(Regressor {
-                    action_embed: candle_nn::linear(ACTION_DIM, p.action_embed, vb.pp("action_embed"))?,
+                    action_embed: candle_nn::linear(
+                        ACTION_DIM,
+                        p.action_embed,
+                        vb.pp("action_embed"),
+                    )?,
                     gru: Gru::new(p.action_embed, h, vb.pp("gru"))?,
                     head: candle_nn::linear(h, out, vb.pp("head"))?,
                 })
@@ -114,7 +122,11 @@ impl AuxHead {
             AuxTask::CpcA4 | AuxTask::CpcA2 => Head::Cpca(Cpca {
                 action_embed: candle_nn::linear(ACTION_DIM, p.action_embed, vb.pp("action_embed"))?,
                 gru: Gru::new(p.action_embed, h, vb.pp("gru"))?,
-                fc1: candle_nn::linear(h + cfg.visual_features, p.cpca_hidden, vb.pp("classifier.0"))?,
+                fc1: candle_nn::linear(
+                    h + cfg.visual_features,
+                    p.cpca_hidden,
+                    vb.pp("classifier.0"),
+                )?,
                 fc2: candle_nn::linear(p.cpca_hidden, 1, vb.pp("classifier.2"))?,
             }),
             AuxTask::Gid4 => Head::Gid(Gid {
@@ -249,11 +261,18 @@ impl Policy {
                 Head::Regressor(r) => {
                     let tgt_all = match head.task {
                         AuxTask::Risk => targets.risk.as_ref().map(|x| (x, "risk", 1)),
-                        _ => targets.compass.as_ref().map(|x| (x, "compass", p.compass_sectors)),
+                        _ => targets
+                            .compass
+                            .as_ref()
+                            .map(|x| (x, "compass", p.compass_sectors)),
                     };
                     let Some((tgt_all, name, dim)) = tgt_all else {
                         return Err(PolicyError::BadInput {
-                            input: if head.task == AuxTask::Risk { "targets.risk" } else { "targets.compass" },
+                            input: if head.task == AuxTask::Risk {
+                                "targets.risk"
+                            } else {
+                                "targets.compass"
+                            },
                             expected: "a target tensor for this auxiliary task".into(),
                             got: vec![],
                         });
@@ -300,7 +319,9 @@ impl Policy {
                     let neg = rows(&visual, &neg_idx)?;
                     let score = |v: &Tensor| -> candle_core::Result<Tensor> {
                         let x = Tensor::cat(&[&q, v], 1)?;
-                        c.fc2.forward(&c.fc1.forward(&x)?.relu()?)?.reshape((k, m, 1))
+                        c.fc2
+                            .forward(&c.fc1.forward(&x)?.relu()?)?
+                            .reshape((k, m, 1))
                     };
                     let lp = softplus(&score(&pos)?.neg()?)?;
                     let ln = softplus(&score(&neg)?)?;

@@ -4,11 +4,16 @@ use candle_core::{Module, Tensor};
 use candle_nn::{Linear, VarBuilder};
 
 use crate::config::{Backbone, ConvImpl, PolicyConfig};
-use crate::conv::{
-    Conv2d, ConvSpec, GroupNormNhwc, avg_pool_nhwc, max_pool_nhwc,
-};
+use crate::conv::{Conv2d, ConvSpec, GroupNormNhwc, avg_pool_nhwc, max_pool_nhwc};
 
-fn spec(cfg: &PolicyConfig, cin: usize, cout: usize, kernel: usize, stride: usize, pad: usize) -> ConvSpec {
+fn spec(
+    cfg: &PolicyConfig,
+    cin: usize,
+    cout: usize,
+    kernel: usize,
+    stride: usize,
+    pad: usize,
+) -> ConvSpec {
     ConvSpec {
         candle: cfg.conv == ConvImpl::Candle,
         cin,
@@ -72,7 +77,14 @@ struct BasicBlock {
 }
 
 impl BasicBlock {
-    fn new(cfg: &PolicyConfig, cin: usize, planes: usize, stride: usize, groups: usize, vb: VarBuilder) -> candle_core::Result<Self> {
+    fn new(
+        cfg: &PolicyConfig,
+        cin: usize,
+        planes: usize,
+        stride: usize,
+        groups: usize,
+        vb: VarBuilder,
+    ) -> candle_core::Result<Self> {
         let down = if stride != 1 || cin != planes {
             Some((
                 Conv2d::new(spec(cfg, cin, planes, 1, stride, 0), vb.pp("downsample.0"))?,
@@ -113,7 +125,12 @@ struct ResNet {
 }
 
 impl ResNet {
-    fn new(cfg: &PolicyConfig, base: usize, groups: usize, vb: VarBuilder) -> candle_core::Result<Self> {
+    fn new(
+        cfg: &PolicyConfig,
+        base: usize,
+        groups: usize,
+        vb: VarBuilder,
+    ) -> candle_core::Result<Self> {
         let (h0, w0) = cfg.image_size;
         // 2×2 average pool before the stem.
         let (mut h, mut w) = (h0 / 2, w0 / 2);
@@ -134,7 +151,14 @@ impl ResNet {
             let planes = base * mult;
             for bi in 0..2 {
                 let stride = if li > 0 && bi == 0 { 2 } else { 1 };
-                let b = BasicBlock::new(cfg, cin, planes, stride, groups, vbb.pp(format!("layer{}.{bi}", li + 1)))?;
+                let b = BasicBlock::new(
+                    cfg,
+                    cin,
+                    planes,
+                    stride,
+                    groups,
+                    vbb.pp(format!("layer{}.{bi}", li + 1)),
+                )?;
                 if stride == 2 {
                     (h, w) = b.conv1.out_hw(h, w);
                 }
@@ -186,9 +210,10 @@ impl VisualEncoder {
     pub fn new(cfg: &PolicyConfig, vb: VarBuilder) -> candle_core::Result<Self> {
         Ok(Self(match cfg.backbone {
             Backbone::SmallCnn => Inner::Small(SmallCnn::new(cfg, vb)?),
-            Backbone::ResNet18 { base_planes, groups } => {
-                Inner::ResNet(ResNet::new(cfg, base_planes, groups, vb)?)
-            }
+            Backbone::ResNet18 {
+                base_planes,
+                groups,
+            } => Inner::ResNet(ResNet::new(cfg, base_planes, groups, vb)?),
         }))
     }
 

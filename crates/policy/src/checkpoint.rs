@@ -51,10 +51,11 @@ pub fn load_checkpoint(varmap: &VarMap, path: &Path) -> Result<()> {
         Some(v) => v.device().clone(),
         None => candle_core::Device::Cpu,
     };
-    let file = candle_core::safetensors::load(path, &device).map_err(|e| PolicyError::Checkpoint {
-        path: p.clone(),
-        reason: format!("cannot read safetensors: {e}"),
-    })?;
+    let file =
+        candle_core::safetensors::load(path, &device).map_err(|e| PolicyError::Checkpoint {
+            path: p.clone(),
+            reason: format!("cannot read safetensors: {e}"),
+        })?;
     let names: BTreeSet<&String> = data.keys().chain(file.keys()).collect();
     for name in names {
         match (data.get(name), file.get(name)) {
@@ -127,7 +128,10 @@ pub fn summary(varmap: &VarMap) -> String {
     }
     let total: usize = per.values().map(|v| v.0).sum();
     let width = per.keys().map(String::len).max().unwrap_or(6).max(6);
-    let mut s = format!("{:<width$} {:>12} {:>8}\n", "module", "parameters", "tensors");
+    let mut s = format!(
+        "{:<width$} {:>12} {:>8}\n",
+        "module", "parameters", "tensors"
+    );
     for (m, (count, tensors)) in &per {
         s += &format!("{m:<width$} {count:>12} {tensors:>8}\n");
     }

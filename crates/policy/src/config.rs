@@ -245,9 +245,13 @@ impl PolicyConfig {
 
     /// Checks the values that the network cannot be built with.
     pub fn validate(&self) -> Result<()> {
-        let bad = |field: &'static str, reason: String| PolicyError::InvalidConfig { field, reason };
+        let bad =
+            |field: &'static str, reason: String| PolicyError::InvalidConfig { field, reason };
         if !self.rgb && !self.depth {
-            return Err(bad("rgb/depth", "at least one visual sensor is needed".into()));
+            return Err(bad(
+                "rgb/depth",
+                "at least one visual sensor is needed".into(),
+            ));
         }
         for (field, v) in [
             ("hidden", self.hidden),
@@ -262,7 +266,10 @@ impl PolicyConfig {
         if !(self.min_std > 0.0 && self.min_std <= self.max_std) {
             return Err(bad(
                 "min_std/max_std",
-                format!("need 0 < min_std <= max_std, got {} and {}", self.min_std, self.max_std),
+                format!(
+                    "need 0 < min_std <= max_std, got {} and {}",
+                    self.min_std, self.max_std
+                ),
             ));
         }
         let mut seen = std::collections::HashSet::new();
@@ -276,12 +283,21 @@ impl PolicyConfig {
             return Err(bad("aux_params.regressor_k", "must be positive".into()));
         }
         if p.regressor_target_offset > 1 {
-            return Err(bad("aux_params.regressor_target_offset", "must be 0 or 1".into()));
+            return Err(bad(
+                "aux_params.regressor_target_offset",
+                "must be 0 or 1".into(),
+            ));
         }
         if !(p.subsample > 0.0 && p.subsample <= 1.0) {
-            return Err(bad("aux_params.subsample", format!("must be in (0, 1], got {}", p.subsample)));
+            return Err(bad(
+                "aux_params.subsample",
+                format!("must be in (0, 1], got {}", p.subsample),
+            ));
         }
-        if let Backbone::ResNet18 { base_planes, groups } = self.backbone
+        if let Backbone::ResNet18 {
+            base_planes,
+            groups,
+        } = self.backbone
             && (groups == 0 || base_planes == 0 || !base_planes.is_multiple_of(groups))
         {
             return Err(bad(
@@ -296,7 +312,10 @@ impl PolicyConfig {
             Backbone::ResNet18 { .. } => 64,
         };
         if h < min || w < min {
-            return Err(bad("image_size", format!("{h}x{w} is smaller than the backbone's minimum {min}x{min}")));
+            return Err(bad(
+                "image_size",
+                format!("{h}x{w} is smaller than the backbone's minimum {min}x{min}"),
+            ));
         }
         Ok(())
     }

@@ -456,14 +456,30 @@ mod tests {
     #[test]
     fn im2col_conv_matches_candle_conv2d_and_gradients() -> candle_core::Result<()> {
         let dev = Device::Cpu;
-        for &(k, s, p, cin, cout) in &[(3, 1, 1, 3, 4), (3, 2, 1, 2, 5), (1, 2, 0, 3, 2), (4, 2, 0, 2, 3), (1, 1, 0, 3, 2)] {
+        for &(k, s, p, cin, cout) in &[
+            (3, 1, 1, 3, 4),
+            (3, 2, 1, 2, 5),
+            (1, 2, 0, 3, 2),
+            (4, 2, 0, 2, 3),
+            (1, 1, 0, 3, 2),
+        ] {
             let vm = VarMap::new();
             let vb = VarBuilder::from_varmap(&vm, DType::F32, &dev);
             let conv = Conv2d::new(
-                ConvSpec { cin, cout, kernel: k, stride: s, pad: p, bias: true, input_grad: true, candle: false },
+                ConvSpec {
+                    cin,
+                    cout,
+                    kernel: k,
+                    stride: s,
+                    pad: p,
+                    bias: true,
+                    input_grad: true,
+                    candle: false,
+                },
                 vb.pp("c"),
             )?;
-            let xn = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (2, cin, 7, 7), &dev)?)?;
+            let xn =
+                candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (2, cin, 7, 7), &dev)?)?;
             let x_nhwc = xn.permute((0, 2, 3, 1))?;
             let y = conv.forward(&x_nhwc)?;
             let y_ref = xn

@@ -20,7 +20,8 @@ pub(crate) fn gru_cell(gi: &Tensor, gh: &Tensor, h: &Tensor) -> candle_core::Res
     let hs = h.dim(D::Minus1)?;
     let r = sigmoid(&(gi.narrow(D::Minus1, 0, hs)? + gh.narrow(D::Minus1, 0, hs)?)?)?;
     let z = sigmoid(&(gi.narrow(D::Minus1, hs, hs)? + gh.narrow(D::Minus1, hs, hs)?)?)?;
-    let n = (gi.narrow(D::Minus1, 2 * hs, hs)? + (r * gh.narrow(D::Minus1, 2 * hs, hs)?)?)?.tanh()?;
+    let n =
+        (gi.narrow(D::Minus1, 2 * hs, hs)? + (r * gh.narrow(D::Minus1, 2 * hs, hs)?)?)?.tanh()?;
     // h' = n + z (h - n)
     &n + (z * (h - &n)?)?
 }
@@ -46,7 +47,8 @@ impl Gru {
 
     /// Input gates of `x (…, input)` → `(…, 3H)`.
     pub fn input_gates(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        x.broadcast_matmul(&self.w_ih.t()?)?.broadcast_add(&self.b_ih)
+        x.broadcast_matmul(&self.w_ih.t()?)?
+            .broadcast_add(&self.b_ih)
     }
 
     /// One step from input gates `gi (M, 3H)` and state `h (M, H)`.
@@ -69,7 +71,12 @@ pub(crate) struct GruStack {
 }
 
 impl GruStack {
-    pub fn new(beliefs: usize, input: usize, hidden: usize, vb: VarBuilder) -> candle_core::Result<Self> {
+    pub fn new(
+        beliefs: usize,
+        input: usize,
+        hidden: usize,
+        vb: VarBuilder,
+    ) -> candle_core::Result<Self> {
         Ok(Self {
             w_ih: vb.get_with_hints((beliefs, 3 * hidden, input), "weight_ih", init(hidden))?,
             w_hh: vb.get_with_hints((beliefs, 3 * hidden, hidden), "weight_hh", init(hidden))?,
@@ -84,7 +91,9 @@ impl GruStack {
     pub fn input_gates(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let l = x.dim(0)?;
         let in_dim = x.dim(1)?;
-        let w = self.w_ih.reshape((self.beliefs * 3 * self.hidden, in_dim))?;
+        let w = self
+            .w_ih
+            .reshape((self.beliefs * 3 * self.hidden, in_dim))?;
         x.matmul(&w.t()?)?
             .broadcast_add(&self.b_ih.flatten_all()?)?
             .reshape((l, self.beliefs, 3 * self.hidden))

@@ -302,7 +302,9 @@ impl Policy {
         self.check_hidden(hidden0, n)?;
         let actions = self.check(actions, "actions", &[t, n], ACTION_DIM)?;
         let (visual, feat, gru_in) = self.encode(obs, &[t, n])?;
-        let masks = self.check(&obs.masks, "masks", &[t, n], 1)?.reshape((t, 1, n, 1))?;
+        let masks = self
+            .check(&obs.masks, "masks", &[t, n], 1)?
+            .reshape((t, 1, n, 1))?;
         let b = self.num_beliefs();
         let hs = self.cfg.hidden;
         let gi = self

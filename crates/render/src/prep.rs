@@ -290,7 +290,7 @@ pub static SRGB_TO_LINEAR: std::sync::LazyLock<[f32; 256]> = std::sync::LazyLock
 
 /// Linear value in `[0, 1]` → sRGB-encoded byte (the formula the shader uses).
 #[inline]
-pub fn linear_to_srgb8(x: f32) -> u8 {
+pub fn linear_to_srgb8_exact(x: f32) -> u8 {
     let x = x.clamp(0.0, 1.0);
     let s = if x <= 0.003_130_8 {
         x * 12.92
@@ -298,6 +298,23 @@ pub fn linear_to_srgb8(x: f32) -> u8 {
         1.055 * x.powf(1.0 / 2.4) - 0.055
     };
     (s * 255.0 + 0.5) as u8
+}
+
+const LUT_STEPS: usize = 1 << 16;
+
+/// [`linear_to_srgb8_exact`] tabulated at 2¹⁶ steps (the ray caster's hot loop; off by at most
+/// one level from the exact formula near black).
+static LINEAR_TO_SRGB8: std::sync::LazyLock<Vec<u8>> = std::sync::LazyLock::new(|| {
+    (0..LUT_STEPS)
+        .map(|i| linear_to_srgb8_exact(i as f32 / (LUT_STEPS - 1) as f32))
+        .collect()
+});
+
+/// Linear value in `[0, 1]` → sRGB-encoded byte, by table.
+#[inline]
+pub fn linear_to_srgb8(x: f32) -> u8 {
+    let i = (x.clamp(0.0, 1.0) * (LUT_STEPS - 1) as f32 + 0.5) as usize;
+    LINEAR_TO_SRGB8[i]
 }
 
 #[cfg(test)]
@@ -326,7 +343,12 @@ mod tests {
     #[test]
     fn srgb_round_trips() {
         for i in 0..=255u8 {
+            assert_eq!(linear_to_srgb8_exact(SRGB_TO_LINEAR[i as usize]), i);
             assert_eq!(linear_to_srgb8(SRGB_TO_LINEAR[i as usize]), i);
+        }
+        for k in 0..=1000 {
+            let x = k as f32 / 1000.0;
+            assert!(linear_to_srgb8(x).abs_diff(linear_to_srgb8_exact(x)) <= 1, "{x}");
         }
     }
 

@@ -96,7 +96,6 @@ pub struct WgpuRenderer {
     camera_bytes: Vec<CameraUniform>,
     instances: Vec<Instance>,
     runs: Vec<(u32, u32)>,
-    visible: Vec<(f32, u32, u32)>,
     draws: Vec<ViewDraws>,
     submitted_triangles: u64,
 }
@@ -263,7 +262,6 @@ impl WgpuRenderer {
             camera_bytes: Vec::new(),
             instances: Vec::new(),
             runs: Vec::new(),
-            visible: Vec::new(),
             draws: Vec::new(),
             submitted_triangles: 0,
         })
@@ -449,24 +447,18 @@ impl WgpuRenderer {
                 forward: rig.forward.extend(0.0).to_array(),
             });
             let planes = rig.frustum_planes();
-            // visible chunks, nearest first so that the depth test rejects hidden fragments
-            // before they are shaded; adjacent runs are merged into one draw
-            self.visible.clear();
+            // visible chunks in memory order, adjacent runs merged into one draw: few, large
+            // draws (nearest-first ordering for early-z was tried and not shown to pay off)
+            let first_run = self.runs.len();
             for c in &self.scenes[v.scene.0].chunks {
                 if aabb_in_frustum(&planes, c.min, c.max) {
                     triangles += u64::from(c.count / 3);
-                    let d = (rig.eye.clamp(c.min, c.max) - rig.eye).length_squared();
-                    self.visible.push((d, c.first, c.first + c.count));
-                }
-            }
-            self.visible.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-            let first_run = self.runs.len();
-            for &(_, a, b) in &self.visible {
-                let n = self.runs.len();
-                if n > first_run && self.runs[n - 1].1 == a {
-                    self.runs[n - 1].1 = b;
-                } else {
-                    self.runs.push((a, b));
+                    let n = self.runs.len();
+                    if n > first_run && self.runs[n - 1].1 == c.first {
+                        self.runs[n - 1].1 += c.count;
+                    } else {
+                        self.runs.push((c.first, c.first + c.count));
+                    }
                 }
             }
             let first_inst = self.instances.len() as u32;

@@ -30,7 +30,10 @@ fn attention_with_one_belief_is_identity() -> TestResult {
     let h = Tensor::new(&[[[0.3f32, -1.5, 2.0]], [[4.0, 0.0, -0.1]]], &dev)?;
     let k = Tensor::new(&[[9f32, -3., 1.], [0.5, 0.5, 0.5]], &dev)?;
     let fused = state_attention(&h, &k)?;
-    let diff = (fused - h.squeeze(1)?)?.abs()?.max_all()?.to_scalar::<f32>()?;
+    let diff = (fused - h.squeeze(1)?)?
+        .abs()?
+        .max_all()?
+        .to_scalar::<f32>()?;
     assert!(diff < 1e-6);
     Ok(())
 }

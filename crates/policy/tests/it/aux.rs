@@ -20,7 +20,9 @@ fn synthetic(cfg: &PolicyConfig, t: usize, n: usize, seed: u64) -> Synthetic {
     let dev = Device::Cpu;
     let (h, w) = cfg.image_size;
     let s = cfg.aux_params.compass_sectors;
-    let imgs: Vec<Vec<f32>> = (0..n).map(|_| (0..h * w).map(|_| rng.random()).collect()).collect();
+    let imgs: Vec<Vec<f32>> = (0..n)
+        .map(|_| (0..h * w).map(|_| rng.random()).collect())
+        .collect();
     let goals: Vec<[f32; 3]> = (0..n)
         .map(|_| {
             let phi: f32 = rng.random_range(-3.1..3.1);
@@ -67,20 +69,34 @@ const N: usize = 32;
 /// Each auxiliary loss alone, minimised with AdamW, falls by ≥ 80% within 300 steps.
 #[test]
 fn each_aux_loss_alone_falls_by_80_percent() -> TestResult {
-    for task in [AuxTask::Risk, AuxTask::Compass, AuxTask::CpcA4, AuxTask::CpcA2, AuxTask::Gid4] {
+    for task in [
+        AuxTask::Risk,
+        AuxTask::Compass,
+        AuxTask::CpcA4,
+        AuxTask::CpcA2,
+        AuxTask::Gid4,
+    ] {
         let mut cfg = tiny("baseline");
         cfg.aux = vec![task];
         cfg.aux_params.subsample = 1.0;
         let (vm, p) = build(&cfg);
         let data = synthetic(&cfg, 6, N, 11);
-        let mut opt = AdamW::new(vm.all_vars(), ParamsAdamW { lr: 5e-3, weight_decay: 0.0, ..Default::default() })?;
+        let mut opt = AdamW::new(
+            vm.all_vars(),
+            ParamsAdamW {
+                lr: 5e-3,
+                weight_decay: 0.0,
+                ..Default::default()
+            },
+        )?;
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let h0 = p.initial_hidden(N)?;
         let mut first = None;
         let mut best = f32::INFINITY;
         for step in 0..300 {
             let ev = p.evaluate_actions(&data.obs, &h0, &data.actions)?;
-            let losses = p.aux_losses(&ev, &data.actions, &data.obs.masks, &data.targets, &mut rng)?;
+            let losses =
+                p.aux_losses(&ev, &data.actions, &data.obs.masks, &data.targets, &mut rng)?;
             let loss = &losses[0].1;
             let v = loss.to_scalar::<f32>()?;
             first.get_or_insert(v);
@@ -92,7 +108,10 @@ fn each_aux_loss_alone_falls_by_80_percent() -> TestResult {
             opt.backward_step(loss)?;
         }
         let first = first.unwrap_or(0.0);
-        assert!(first > 0.0 && best <= 0.2 * first, "{task:?}: loss {first} -> {best} (< 80% drop)");
+        assert!(
+            first > 0.0 && best <= 0.2 * first,
+            "{task:?}: loss {first} -> {best} (< 80% drop)"
+        );
     }
     Ok(())
 }
@@ -108,9 +127,23 @@ fn future_validity_stops_at_an_episode_start() -> TestResult {
     let v = future_validity(&masks(), 2)?;
     let at = |t: usize, e: usize| [v[(t * 2 + e) * 2], v[(t * 2 + e) * 2 + 1]];
     // env 0: t=1 may look 1 ahead (t=2) but not 2 (t=3 is a new episode); t=2 sees nothing.
-    let want0 = [[true, true], [true, false], [false, false], [true, true], [true, false], [false, false]];
+    let want0 = [
+        [true, true],
+        [true, false],
+        [false, false],
+        [true, true],
+        [true, false],
+        [false, false],
+    ];
     // env 1: only the end of the segment limits it.
-    let want1 = [[true, true], [true, true], [true, true], [true, true], [true, false], [false, false]];
+    let want1 = [
+        [true, true],
+        [true, true],
+        [true, true],
+        [true, true],
+        [true, false],
+        [false, false],
+    ];
     for t in 0..6 {
         assert_eq!(at(t, 0), want0[t], "env 0, t {t}");
         assert_eq!(at(t, 1), want1[t], "env 1, t {t}");
@@ -144,25 +177,60 @@ fn a_done_inside_the_window_excludes_later_steps() -> TestResult {
         Tensor::from_vec(r, (t, n, 1), &dev).unwrap()
     };
     let loss = |risk: Tensor| -> f32 {
-        let targets = AuxTargets { risk: Some(risk), compass: None };
+        let targets = AuxTargets {
+            risk: Some(risk),
+            compass: None,
+        };
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let l = p.aux_losses(&ev, &actions, &masks(), &targets, &mut rng).unwrap();
+        let l = p
+            .aux_losses(&ev, &actions, &masks(), &targets, &mut rng)
+            .unwrap();
         l[0].1.to_scalar::<f32>().unwrap()
     };
     let base = loss(risk_with(3, 0.25));
-    assert_eq!(base, loss(risk_with(3, 0.99)), "target of the new episode's first step was used");
-    assert_ne!(base, loss(risk_with(2, 0.99)), "control: target at t = 2 is used from t = 0, 1");
+    assert_eq!(
+        base,
+        loss(risk_with(3, 0.99)),
+        "target of the new episode's first step was used"
+    );
+    assert_ne!(
+        base,
+        loss(risk_with(2, 0.99)),
+        "control: target at t = 2 is used from t = 0, 1"
+    );
 
-    let targets = AuxTargets { risk: Some(risk_with(3, 0.25)), compass: None };
+    let targets = AuxTargets {
+        risk: Some(risk_with(3, 0.25)),
+        compass: None,
+    };
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let l = p.aux_losses(&ev, &actions, &masks(), &targets, &mut rng)?;
     let grads = l[0].1.backward()?;
-    let g = grads.get(beliefs.as_tensor()).expect("beliefs get a gradient");
+    let g = grads
+        .get(beliefs.as_tensor())
+        .expect("beliefs get a gradient");
     let norm = |t_: usize, e: usize| -> f32 {
-        g.get(t_).unwrap().get(e).unwrap().abs().unwrap().sum_all().unwrap().to_scalar().unwrap()
+        g.get(t_)
+            .unwrap()
+            .get(e)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .to_scalar()
+            .unwrap()
     };
-    assert_eq!(norm(2, 0), 0.0, "belief at t = 2 of env 0 predicts only past the episode end");
-    assert_eq!(norm(5, 1), 0.0, "the last step has no future inside the segment");
+    assert_eq!(
+        norm(2, 0),
+        0.0,
+        "belief at t = 2 of env 0 predicts only past the episode end"
+    );
+    assert_eq!(
+        norm(5, 1),
+        0.0,
+        "the last step has no future inside the segment"
+    );
     assert!(norm(1, 0) > 0.0 && norm(2, 1) > 0.0 && norm(3, 0) > 0.0);
     Ok(())
 }

@@ -74,7 +74,10 @@ fn all_nine_configs_act_and_train_with_the_small_cnn() -> TestResult {
 fn resnet_configs_act_and_train() -> TestResult {
     for name in ["baseline", "proximity_aux"] {
         let mut cfg = tiny(name);
-        cfg.backbone = Backbone::ResNet18 { base_planes: 8, groups: 4 };
+        cfg.backbone = Backbone::ResNet18 {
+            base_planes: 8,
+            groups: 4,
+        };
         cfg.image_size = (64, 64);
         check_config(&cfg).map_err(|e| format!("{name}: {e}"))?;
     }
@@ -86,16 +89,31 @@ fn paper_presets_have_the_table_one_sensors_and_tasks() -> TestResult {
     use policy::AuxTask::*;
     let b = PolicyConfig::named("baseline")?;
     assert!(!b.rgb && b.depth && b.aux.is_empty());
-    assert_eq!(b.backbone, Backbone::ResNet18 { base_planes: 32, groups: 16 });
+    assert_eq!(
+        b.backbone,
+        Backbone::ResNet18 {
+            base_planes: 32,
+            groups: 16
+        }
+    );
     assert_eq!(b.hidden, 512);
     let full = PolicyConfig::named("proximity_aux")?;
     assert_eq!(full.aux, vec![CpcA4, Gid4, CpcA2, Risk, Compass]);
     assert!(full.rgb && full.depth);
-    assert_eq!(PolicyConfig::named("aux_compass")?.aux, vec![CpcA4, Gid4, CpcA2, Compass]);
+    assert_eq!(
+        PolicyConfig::named("aux_compass")?.aux,
+        vec![CpcA4, Gid4, CpcA2, Compass]
+    );
     let cpu = PolicyConfig::named_cpu("risk")?;
-    assert_eq!((cpu.backbone, cpu.image_size, cpu.aux.clone()), (Backbone::SmallCnn, (64, 64), vec![Risk]));
+    assert_eq!(
+        (cpu.backbone, cpu.image_size, cpu.aux.clone()),
+        (Backbone::SmallCnn, (64, 64), vec![Risk])
+    );
     let err = PolicyConfig::named("nope").unwrap_err().to_string();
-    assert!(err.contains("unknown policy config `nope`") && err.contains("proximity_aux"), "{err}");
+    assert!(
+        err.contains("unknown policy config `nope`") && err.contains("proximity_aux"),
+        "{err}"
+    );
     Ok(())
 }
 
@@ -107,7 +125,11 @@ fn sampling_is_deterministic_given_the_seed() -> TestResult {
     let h = p.initial_hidden(4)?;
     let run = |seed| -> Vec<Vec<f32>> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        p.act(&obs, &h, false, &mut rng).unwrap().action.to_vec2().unwrap()
+        p.act(&obs, &h, false, &mut rng)
+            .unwrap()
+            .action
+            .to_vec2()
+            .unwrap()
     };
     assert_eq!(run(5), run(5));
     assert_ne!(run(5), run(6));
@@ -144,15 +166,21 @@ fn bad_inputs_are_errors_naming_the_input() -> TestResult {
     let e = p.act(&obs, &h, true, &mut rng).unwrap_err().to_string();
     assert!(e.contains("depth") && e.contains("[2, 1, 16, 16]"), "{e}");
     let obs = random_input(&cfg, &[2], 4);
-    let e = p.act(&obs, &p.initial_hidden(3)?, true, &mut rng).unwrap_err().to_string();
+    let e = p
+        .act(&obs, &p.initial_hidden(3)?, true, &mut rng)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("hidden"), "{e}");
     let mut bad = cfg.clone();
     bad.rgb = false;
     bad.depth = false;
     let vm = candle_nn::VarMap::new();
-    let e = Policy::new(&bad, candle_nn::VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu))
-        .unwrap_err()
-        .to_string();
+    let e = Policy::new(
+        &bad,
+        candle_nn::VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu),
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("visual sensor"), "{e}");
     Ok(())
 }
