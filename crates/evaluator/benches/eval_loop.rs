@@ -14,7 +14,10 @@ use evaluator::run::{load_episodes, run_episodes, run_scripted};
 use indicatif::ProgressBar;
 
 fn bench(c: &mut Criterion) {
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("rayon pool");
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("rayon pool");
     let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/hm3ds"));
     let task = task::TaskConfig::paper();
     let data = load_episodes(root, None, "test", &task).expect("shipped test split");
@@ -22,7 +25,9 @@ fn bench(c: &mut Criterion) {
     let eps = run_episodes(&data, n, 0, false, &task).expect("episodes");
     let steps: u64 = {
         let pb = ProgressBar::hidden();
-        let r = pool.install(|| run_scripted("oracle", &task, &data, &eps, 0, &pb)).expect("run");
+        let r = pool
+            .install(|| run_scripted("oracle", &task, &data, &eps, 0, &pb))
+            .expect("run");
         r.logs.iter().map(|l| l.steps.len() as u64 - 1).sum()
     };
     eprintln!("{n} episodes, {steps} steps per iteration");
@@ -36,19 +41,26 @@ fn bench(c: &mut Criterion) {
                 let mut env = task::Env::new(task.clone(), scene, spec.clone()).expect("env");
                 let mut agent = task::Oracle::new(task::OracleConfig::default());
                 let mut rng = task::episode_rng(0, j, 0);
-                std::hint::black_box(task::run_episode(&mut env, &mut agent, &mut rng).expect("episode"));
+                std::hint::black_box(
+                    task::run_episode(&mut env, &mut agent, &mut rng).expect("episode"),
+                );
             }
         });
     });
     g.bench_function("logged", |b| {
         let pb = ProgressBar::hidden();
-        b.iter(|| pool.install(|| run_scripted("oracle", &task, &data, &eps, 0, &pb)).expect("run"));
+        b.iter(|| {
+            pool.install(|| run_scripted("oracle", &task, &data, &eps, 0, &pb))
+                .expect("run")
+        });
     });
     g.bench_function("scored", |b| {
         let pb = ProgressBar::hidden();
         let enc = EncounterConfig::default();
         b.iter(|| {
-            let r = pool.install(|| run_scripted("oracle", &task, &data, &eps, 0, &pb)).expect("run");
+            let r = pool
+                .install(|| run_scripted("oracle", &task, &data, &eps, 0, &pb))
+                .expect("run");
             std::hint::black_box(evaluator::summary::summarise_run(&r, &enc))
         });
     });

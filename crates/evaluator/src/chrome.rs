@@ -32,7 +32,11 @@ impl CheckOutcome {
 
 /// Loads `html` in headless Chromium (`browser`, default `/usr/bin/chromium`, or `$CHROMIUM`)
 /// and reports what happened; an error when the browser cannot run or times out.
-pub fn check_report(html: &Path, browser: Option<&Path>, timeout: Duration) -> Result<CheckOutcome> {
+pub fn check_report(
+    html: &Path,
+    browser: Option<&Path>,
+    timeout: Duration,
+) -> Result<CheckOutcome> {
     let fail = |reason: String| EvalError::Check {
         path: html.to_path_buf(),
         reason,
@@ -99,7 +103,10 @@ pub fn check_report(html: &Path, browser: Option<&Path>, timeout: Duration) -> R
                 let _ = child.kill();
                 let _ = child.wait();
                 let _ = std::fs::remove_dir_all(&profile);
-                return Err(fail(format!("{} did not finish within {timeout:?}", browser.display())));
+                return Err(fail(format!(
+                    "{} did not finish within {timeout:?}",
+                    browser.display()
+                )));
             }
             Ok(None) => std::thread::sleep(Duration::from_millis(50)),
             Err(e) => return Err(fail(format!("waiting for {}: {e}", browser.display()))),
@@ -110,7 +117,10 @@ pub fn check_report(html: &Path, browser: Option<&Path>, timeout: Duration) -> R
     let _ = std::fs::remove_dir_all(&profile);
     if !status.success() {
         let last = log.lines().last().unwrap_or_default().to_string();
-        return Err(fail(format!("{} exited with {status}: {last}", browser.display())));
+        return Err(fail(format!(
+            "{} exited with {status}: {last}",
+            browser.display()
+        )));
     }
     if dom.trim().is_empty() {
         return Err(fail("the browser dumped an empty DOM".into()));

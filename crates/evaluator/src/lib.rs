@@ -101,7 +101,12 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
     }
     let mut scripted_task = task::TaskConfig::preset(&cfg.task_preset)?;
     scripted_task.psc_distance_m = cfg.psc_threshold_m;
-    let data = load_episodes(&cfg.dataset, cfg.scenes_dir.as_deref(), &cfg.split, &scripted_task)?;
+    let data = load_episodes(
+        &cfg.dataset,
+        cfg.scenes_dir.as_deref(),
+        &cfg.split,
+        &scripted_task,
+    )?;
     let available = data.episodes.len();
     let count = cfg.episodes.unwrap_or(available);
     if count == 0 {
@@ -139,8 +144,16 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
             Agent::Scripted(n) => {
                 pb.set_message(n.clone());
                 for &seed in &seeds {
-                    let eps = run::run_episodes(&data, count, seed, cfg.resample_people, &scripted_task)?;
-                    runs.push(run::run_scripted(n, &scripted_task, &data, &eps, seed, &pb)?);
+                    let eps =
+                        run::run_episodes(&data, count, seed, cfg.resample_people, &scripted_task)?;
+                    runs.push(run::run_scripted(
+                        n,
+                        &scripted_task,
+                        &data,
+                        &eps,
+                        seed,
+                        &pb,
+                    )?);
                 }
                 (name, kind, ckpt, model, visibility) =
                     (n.clone(), "scripted", None, None, "line_of_sight_fov");
@@ -179,7 +192,11 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
                     "checkpoint",
                     Some(lp.path.display().to_string()),
                     Some(lp.config.model.clone()),
-                    if needs_images { "mask" } else { "line_of_sight_fov" },
+                    if needs_images {
+                        "mask"
+                    } else {
+                        "line_of_sight_fov"
+                    },
                 );
             }
         }
@@ -208,7 +225,13 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
         encounter_config: cfg.encounter,
         agents: reports,
     };
-    let plots = make_plots(&report, &all_runs, &data, &cfg.encounter, cfg.maps_per_class)?;
+    let plots = make_plots(
+        &report,
+        &all_runs,
+        &data,
+        &cfg.encounter,
+        cfg.maps_per_class,
+    )?;
     let mut logs = all_runs.iter().flatten().flat_map(|r| r.logs.iter());
     report::write_report(&cfg.out, &report, &plots, &mut logs)?;
     Ok(EvalOutcome {
@@ -296,7 +319,13 @@ pub fn make_plots(
             .enumerate()
             .map(|(i, a)| {
                 let c = a.encounters.pooled.class(class);
-                (i, a.name.clone(), c.count, c.ad_curve.as_slice(), c.alv_curve.as_slice())
+                (
+                    i,
+                    a.name.clone(),
+                    c.count,
+                    c.ad_curve.as_slice(),
+                    c.alv_curve.as_slice(),
+                )
             })
             .filter(|c| c.2 > 0)
             .collect();
@@ -310,7 +339,11 @@ pub fn make_plots(
                 "Average agent-person distance and normalised linear velocity against the \
                  percentage of encounter completion ({} bins), pooled over runs (paper Fig. 5).{}",
                 enc.bins,
-                if curves.is_empty() { " No encounter of this class occurred." } else { "" }
+                if curves.is_empty() {
+                    " No encounter of this class occurred."
+                } else {
+                    ""
+                }
             ),
             png: plot::completion_curves(&file, class, &curves)?,
             file,

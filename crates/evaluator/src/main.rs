@@ -73,7 +73,11 @@ struct Args {
 
 fn main() -> anyhow::Result<()> {
     let a = Args::parse();
-    let mut agents: Vec<AgentSpec> = a.checkpoint.into_iter().map(AgentSpec::Checkpoint).collect();
+    let mut agents: Vec<AgentSpec> = a
+        .checkpoint
+        .into_iter()
+        .map(AgentSpec::Checkpoint)
+        .collect();
     agents.extend(a.agent.into_iter().map(AgentSpec::Scripted));
     let cfg = EvalConfig {
         agents,

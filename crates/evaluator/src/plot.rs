@@ -126,7 +126,13 @@ pub fn grouped_bars(
             .disable_x_mesh()
             .x_labels(0)
             .y_desc(y_label)
-            .y_label_formatter(&|v: &f64| if integer { format!("{v:.0}") } else { format!("{v:.1}") })
+            .y_label_formatter(&|v: &f64| {
+                if integer {
+                    format!("{v:.0}")
+                } else {
+                    format!("{v:.1}")
+                }
+            })
             .label_style((FAMILY, 13))
             .draw()
             .map_err(s)?;
@@ -157,13 +163,12 @@ pub fn grouped_bars(
                 Text::new(
                     txt,
                     (x, y + top * 0.01),
-                    (FAMILY, 11)
-                        .into_font()
-                        .color(&BLACK)
-                        .pos(plotters::style::text_anchor::Pos::new(
+                    (FAMILY, 11).into_font().color(&BLACK).pos(
+                        plotters::style::text_anchor::Pos::new(
                             plotters::style::text_anchor::HPos::Center,
                             plotters::style::text_anchor::VPos::Bottom,
-                        )),
+                        ),
+                    ),
                 )
             });
             chart.draw_series(texts).map_err(s)?;
@@ -174,12 +179,13 @@ pub fn grouped_bars(
             root.draw(&Text::new(
                 (*c).to_string(),
                 (px, py + 8),
-                (FAMILY, 14).into_font().color(&BLACK).pos(
-                    plotters::style::text_anchor::Pos::new(
+                (FAMILY, 14)
+                    .into_font()
+                    .color(&BLACK)
+                    .pos(plotters::style::text_anchor::Pos::new(
                         plotters::style::text_anchor::HPos::Center,
                         plotters::style::text_anchor::VPos::Top,
-                    ),
-                ),
+                    )),
             ))
             .map_err(s)?;
         }
@@ -211,16 +217,27 @@ pub fn completion_curves(
         let mut x = 60i32;
         for (ci, label, count, _, _) in agents {
             let c = agent_colour(*ci);
-            foot.draw(&PathElement::new(vec![(x, 12), (x + 22, 12)], c.stroke_width(3)))
-                .map_err(s)?;
+            foot.draw(&PathElement::new(
+                vec![(x, 12), (x + 22, 12)],
+                c.stroke_width(3),
+            ))
+            .map_err(s)?;
             let text = format!("{label} (n = {count})");
-            foot.draw(&Text::new(text.clone(), (x + 28, 5), (FAMILY, 13).into_font().color(&BLACK)))
-                .map_err(s)?;
+            foot.draw(&Text::new(
+                text.clone(),
+                (x + 28, 5),
+                (FAMILY, 13).into_font().color(&BLACK),
+            ))
+            .map_err(s)?;
             x += 40 + 8 * text.len() as i32;
         }
         if agents.is_empty() {
-            foot.draw(&Text::new("no encounters of this class", (60, 5), (FAMILY, 13).into_font().color(&BLACK)))
-                .map_err(s)?;
+            foot.draw(&Text::new(
+                "no encounters of this class",
+                (60, 5),
+                (FAMILY, 13).into_font().color(&BLACK),
+            ))
+            .map_err(s)?;
         }
         let (left, right) = root.split_horizontally(490);
         let ad_max = agents
@@ -240,7 +257,11 @@ pub fn completion_curves(
             chart
                 .configure_mesh()
                 .x_desc("encounter completion (%)")
-                .y_desc(if is_ad { "AD: agent-person distance (m)" } else { "ALV: normalised linear velocity" })
+                .y_desc(if is_ad {
+                    "AD: agent-person distance (m)"
+                } else {
+                    "ALV: normalised linear velocity"
+                })
                 .label_style((FAMILY, 12))
                 .draw()
                 .map_err(s)?;
@@ -337,7 +358,10 @@ pub fn encounter_map(
         chart
             .draw_series(walls.iter().map(|(a, b)| {
                 PathElement::new(
-                    vec![(f64::from(a.x), f64::from(a.z)), (f64::from(b.x), f64::from(b.z))],
+                    vec![
+                        (f64::from(a.x), f64::from(a.z)),
+                        (f64::from(b.x), f64::from(b.z)),
+                    ],
                     wall.stroke_width(2),
                 )
             }))
@@ -351,10 +375,16 @@ pub fn encounter_map(
             .filter_map(|st| st.people.get(e.person).map(|p| pt(p.position)))
             .collect();
         chart
-            .draw_series(LineSeries::new(agent_all, RGBColor(59, 82, 139).mix(0.25).stroke_width(2)))
+            .draw_series(LineSeries::new(
+                agent_all,
+                RGBColor(59, 82, 139).mix(0.25).stroke_width(2),
+            ))
             .map_err(s)?;
         chart
-            .draw_series(LineSeries::new(person_all, RGBColor(200, 30, 40).mix(0.2).stroke_width(2)))
+            .draw_series(LineSeries::new(
+                person_all,
+                RGBColor(200, 30, 40).mix(0.2).stroke_width(2),
+            ))
             .map_err(s)?;
         // the encounter, coloured by time
         let steps = &log.steps[e.t1..=e.t2];
@@ -381,25 +411,42 @@ pub fn encounter_map(
         }
         // markers: circles at t1, squares at t2; hollow when the person is not visible
         let r = 0.12;
-        for (k, st) in [(0usize, &steps[0]), (steps.len() - 1, &steps[steps.len() - 1])] {
+        for (k, st) in [
+            (0usize, &steps[0]),
+            (steps.len() - 1, &steps[steps.len() - 1]),
+        ] {
             let a = pt(st.agent.position);
             let ca = ramp(&VIRIDIS, frac(k));
             if k == 0 {
-                chart.draw_series(std::iter::once(Circle::new(a, 6, ca.filled()))).map_err(s)?;
+                chart
+                    .draw_series(std::iter::once(Circle::new(a, 6, ca.filled())))
+                    .map_err(s)?;
             } else {
                 chart
-                    .draw_series(std::iter::once(Rectangle::new([(a.0 - r, a.1 - r), (a.0 + r, a.1 + r)], ca.filled())))
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(a.0 - r, a.1 - r), (a.0 + r, a.1 + r)],
+                        ca.filled(),
+                    )))
                     .map_err(s)?;
             }
             if let Some(p) = st.people.get(e.person) {
                 let q = pt(p.position);
                 let cp = ramp(&PERSON, frac(k));
-                let style = if p.visible { cp.filled() } else { cp.stroke_width(2) };
+                let style = if p.visible {
+                    cp.filled()
+                } else {
+                    cp.stroke_width(2)
+                };
                 if k == 0 {
-                    chart.draw_series(std::iter::once(Circle::new(q, 6, style))).map_err(s)?;
+                    chart
+                        .draw_series(std::iter::once(Circle::new(q, 6, style)))
+                        .map_err(s)?;
                 } else {
                     chart
-                        .draw_series(std::iter::once(Rectangle::new([(q.0 - r, q.1 - r), (q.0 + r, q.1 + r)], style)))
+                        .draw_series(std::iter::once(Rectangle::new(
+                            [(q.0 - r, q.1 - r), (q.0 + r, q.1 + r)],
+                            style,
+                        )))
                         .map_err(s)?;
                 }
             }
@@ -407,7 +454,11 @@ pub fn encounter_map(
         if let Some(g) = log.goal_position {
             let g = pt(g);
             chart
-                .draw_series(std::iter::once(Cross::new(g, 7, RGBColor(0, 140, 60).stroke_width(3))))
+                .draw_series(std::iter::once(Cross::new(
+                    g,
+                    7,
+                    RGBColor(0, 140, 60).stroke_width(3),
+                )))
                 .map_err(s)?;
         }
         // legend along the bottom
@@ -416,8 +467,12 @@ pub fn encounter_map(
             e.delta_rad.to_degrees(),
             e.d_diff_t1_m
         );
-        foot.draw(&Text::new(legend, (12, 6), (FAMILY, 12).into_font().color(&BLACK)))
-            .map_err(s)?;
+        foot.draw(&Text::new(
+            legend,
+            (12, 6),
+            (FAMILY, 12).into_font().color(&BLACK),
+        ))
+        .map_err(s)?;
         Ok(())
     })
 }

@@ -57,7 +57,10 @@ fn md_to_html(md: &str) -> String {
         let l = line.trim();
         if l.starts_with('|') {
             let cells: Vec<&str> = l.trim_matches('|').split('|').map(str::trim).collect();
-            if cells.iter().all(|c| c.chars().all(|ch| ch == '-' || ch == ':')) {
+            if cells
+                .iter()
+                .all(|c| c.chars().all(|ch| ch == '-' || ch == ':'))
+            {
                 continue;
             }
             let tag = if in_table { "td" } else { "th" };
@@ -115,7 +118,11 @@ pub fn index_html(report: &Report, table_md: &str, plots: &[Plot]) -> String {
         report.episodes_per_run,
         report.rejected_episodes,
         report.seeds,
-        if report.resample_people { "resampled per seed" } else { "as stored in the episodes" },
+        if report.resample_people {
+            "resampled per seed"
+        } else {
+            "as stored in the episodes"
+        },
         report.encounter_config.d_max_m,
         report.encounter_config.theta_max_deg,
         report.encounter_config.t_front,
@@ -135,7 +142,11 @@ pub fn index_html(report: &Report, table_md: &str, plots: &[Plot]) -> String {
                 .as_deref()
                 .map(|c| format!(" <code>{}</code>", esc(c)))
                 .unwrap_or_default(),
-            if a.visibility == "mask" { "the rendered person mask" } else { "line of sight + field of view" }
+            if a.visibility == "mask" {
+                "the rendered person mask"
+            } else {
+                "line of sight + field of view"
+            }
         );
     }
     h.push_str("</dl>\n");
@@ -191,7 +202,8 @@ pub fn write_report(
             let p = tmp.join(file);
             std::fs::write(&p, bytes).map_err(io_err(&p))
         };
-        let json = serde_json::to_string_pretty(report).map_err(|e| EvalError::Report(e.to_string()))?;
+        let json =
+            serde_json::to_string_pretty(report).map_err(|e| EvalError::Report(e.to_string()))?;
         put("metrics.json", json.as_bytes())?;
         let table = markdown_table(report);
         put("table.md", table.as_bytes())?;

@@ -42,7 +42,9 @@ pub fn load_episodes(
     let cfg = trainer::DatasetConfig {
         root: abs.clone(),
         split: split.into(),
-        scenes_dir: scenes_dir.map(trainer::resolve_data_path).unwrap_or_default(),
+        scenes_dir: scenes_dir
+            .map(trainer::resolve_data_path)
+            .unwrap_or_default(),
         max_scenes: 0,
         max_geodesic_m: 0.0,
     };
@@ -130,18 +132,20 @@ pub fn run_scripted(
     let results = episodes
         .par_iter()
         .enumerate()
-        .map(|(j, spec)| -> Result<(EpisodeMetrics, encounters::EpisodeLog)> {
-            let mut agent = task::scripted_agent(name, task::OracleConfig::default())?;
-            let scene = data.scenes[&spec.scene_id].clone();
-            let mut env = task::Env::new(cfg.clone(), scene, spec.clone())?;
-            let mut rng = episode_rng(seed, j, 0);
-            let m = task::run_episode(&mut env, agent.as_mut(), &mut rng)?;
-            let log = env.take_log().ok_or_else(|| {
-                EvalError::Config(format!("episode {}: no trajectory log", spec.episode_id))
-            })?;
-            pb.inc(1);
-            Ok((m, convert_log(log, name, seed)))
-        })
+        .map(
+            |(j, spec)| -> Result<(EpisodeMetrics, encounters::EpisodeLog)> {
+                let mut agent = task::scripted_agent(name, task::OracleConfig::default())?;
+                let scene = data.scenes[&spec.scene_id].clone();
+                let mut env = task::Env::new(cfg.clone(), scene, spec.clone())?;
+                let mut rng = episode_rng(seed, j, 0);
+                let m = task::run_episode(&mut env, agent.as_mut(), &mut rng)?;
+                let log = env.take_log().ok_or_else(|| {
+                    EvalError::Config(format!("episode {}: no trajectory log", spec.episode_id))
+                })?;
+                pb.inc(1);
+                Ok((m, convert_log(log, name, seed)))
+            },
+        )
         .collect::<Result<Vec<_>>>()?;
     let (metrics, logs) = results.into_iter().unzip();
     Ok(RunOutput {
@@ -223,8 +227,16 @@ pub fn run_policy(
             prev[i * 2..i * 2 + 2].copy_from_slice(&o.prev_action);
         }
         if let Some(frames) = venv.frames() {
-            pack_images(frames, pcfg.rgb, pcfg.depth, (h, w), depth_scale, &mut rgb, &mut depth)
-                .map_err(EvalError::Render)?;
+            pack_images(
+                frames,
+                pcfg.rgb,
+                pcfg.depth,
+                (h, w),
+                depth_scale,
+                &mut rgb,
+                &mut depth,
+            )
+            .map_err(EvalError::Render)?;
         }
         let input = policy::PolicyInput {
             rgb: if pcfg.rgb {

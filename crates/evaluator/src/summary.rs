@@ -148,7 +148,10 @@ pub fn summarise_run(run: &RunOutput, cfg: &EncounterConfig) -> RunSummary {
         human_collision: mean(m.iter().map(|e| b(e.human_collision))).unwrap_or(f64::NAN),
         psc: mean(m.iter().map(|e| f64::from(e.psc))).unwrap_or(f64::NAN),
         stl: mean(m.iter().map(|e| f64::from(e.stl))).unwrap_or(f64::NAN),
-        min_distance_m: mean(m.iter().filter_map(|e| e.min_person_distance_m.map(f64::from))),
+        min_distance_m: mean(
+            m.iter()
+                .filter_map(|e| e.min_person_distance_m.map(f64::from)),
+        ),
         timeout: mean(m.iter().map(|e| b(e.timeout))).unwrap_or(f64::NAN),
         steps: mean(m.iter().map(|e| f64::from(e.steps))).unwrap_or(f64::NAN),
         encounters: encounters::analyse(&run.logs, cfg),

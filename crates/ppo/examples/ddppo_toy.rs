@@ -6,21 +6,36 @@
 
 use candle_core::Device;
 use ppo::toy::{MlpActorCritic, PointMass, PointMassConfig, point_mass_spec};
-use ppo::{ActorCritic, Adam, AdamConfig, Communicator, MpiCommunicator, PpoConfig, RolloutStorage};
+use ppo::{
+    ActorCritic, Adam, AdamConfig, Communicator, MpiCommunicator, PpoConfig, RolloutStorage,
+};
 use rand::SeedableRng;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut comm = MpiCommunicator::init()?;
     let rank = comm.rank() as u64;
-    let updates: usize = std::env::args().nth(1).map(|s| s.parse()).transpose()?.unwrap_or(3);
-    let cfg = PpoConfig { num_steps: 64, ..PpoConfig::default() };
+    let updates: usize = std::env::args()
+        .nth(1)
+        .map(|s| s.parse())
+        .transpose()?
+        .unwrap_or(3);
+    let cfg = PpoConfig {
+        num_steps: 64,
+        ..PpoConfig::default()
+    };
     let dev = Device::Cpu;
     // a different init per rank on purpose: broadcast_vars must make them equal
     let model = MlpActorCritic::new("goal", 2, 2, 64, Some(("dist", 0.1)), 100 + rank, &dev)?;
     ppo::broadcast_vars(&mut comm, &model.named_vars())?;
     let mut opt = Adam::new(model.named_vars(), AdamConfig::from(&cfg))?;
     let n = 4;
-    let mut env = PointMass::new(PointMassConfig { num_envs: n, ..PointMassConfig::default() }, 7 + 31 * rank);
+    let mut env = PointMass::new(
+        PointMassConfig {
+            num_envs: n,
+            ..PointMassConfig::default()
+        },
+        7 + 31 * rank,
+    );
     let mut storage = RolloutStorage::new(point_mass_spec(n, cfg.num_steps))?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1000 + rank);
     ppo::toy::start(&env, &mut storage)?;
@@ -32,19 +47,37 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let steps = ppo::toy::collect(&model, &mut env, &mut storage, &cfg, &mut comm, &mut rng)?;
         let stats = ppo::ppo_update(&model, &mut opt, &storage, &cfg, &mut comm, &mut rng)?;
         storage.after_update();
-        println!("rank {rank} update {u}: {steps} steps, value loss {:.4}, grad norm {:.4}", stats.value_loss, stats.grad_norm);
+        println!(
+            "rank {rank} update {u}: {steps} steps, value loss {:.4}, grad norm {:.4}",
+            stats.value_loss, stats.grad_norm
+        );
     }
     let mine = ppo::flat_params(&model.named_vars())?;
     let mut root = mine.clone();
     comm.broadcast_f32(&mut root, 0)?;
-    let same = mine.iter().zip(&root).all(|(a, b)| a.to_bits() == b.to_bits());
+    let same = mine
+        .iter()
+        .zip(&root)
+        .all(|(a, b)| a.to_bits() == b.to_bits());
     let mut flag = [if same { 0.0 } else { 1.0 }];
     comm.allreduce_sum_f64(&mut flag)?;
     if comm.is_root() {
-        println!("{} ranks, {} parameters, {}", comm.world_size(), mine.len(), if flag[0] == 0.0 { "bit-identical" } else { "DIFFERENT" });
+        println!(
+            "{} ranks, {} parameters, {}",
+            comm.world_size(),
+            mine.len(),
+            if flag[0] == 0.0 {
+                "bit-identical"
+            } else {
+                "DIFFERENT"
+            }
+        );
     }
     if flag[0] != 0.0 {
-        return Err(format!("rank {rank}: parameters differ from rank 0's after {updates} updates").into());
+        return Err(format!(
+            "rank {rank}: parameters differ from rank 0's after {updates} updates"
+        )
+        .into());
     }
     Ok(())
 }

@@ -54,10 +54,16 @@ impl Adam {
     pub fn new(mut vars: Vec<(String, Var)>, cfg: AdamConfig) -> Result<Self> {
         vars.sort_by(|a, b| a.0.cmp(&b.0));
         if let Some(w) = vars.windows(2).find(|w| w[0].0 == w[1].0) {
-            return Err(Error::invalid("optimizer variables", format!("name {:?} used twice", w[0].0)));
+            return Err(Error::invalid(
+                "optimizer variables",
+                format!("name {:?} used twice", w[0].0),
+            ));
         }
         if vars.is_empty() {
-            return Err(Error::invalid("optimizer variables", "no variables to optimise"));
+            return Err(Error::invalid(
+                "optimizer variables",
+                "no variables to optimise",
+            ));
         }
         for (name, v) in &vars {
             if v.dtype() != DType::F32 {
@@ -102,15 +108,28 @@ impl Adam {
     /// One Adam step; `grads[i]` is the gradient of `vars()[i]` (same shape).
     pub fn step(&mut self, grads: &[Tensor]) -> Result<()> {
         if grads.len() != self.vars.len() {
-            return Err(Error::shape("gradients", format!("{} tensors", self.vars.len()), grads.len()));
+            return Err(Error::shape(
+                "gradients",
+                format!("{} tensors", self.vars.len()),
+                grads.len(),
+            ));
         }
         for ((name, var), g) in self.vars.iter().zip(grads) {
             if g.dims() != var.dims() {
-                return Err(Error::shape(format!("gradient of {name:?}"), format!("{:?}", var.dims()), format!("{:?}", g.dims())));
+                return Err(Error::shape(
+                    format!("gradient of {name:?}"),
+                    format!("{:?}", var.dims()),
+                    format!("{:?}", g.dims()),
+                ));
             }
         }
         let t = self.step + 1;
-        let AdamConfig { lr, beta1, beta2, eps } = self.cfg;
+        let AdamConfig {
+            lr,
+            beta1,
+            beta2,
+            eps,
+        } = self.cfg;
         let bc1 = 1.0 - beta1.powf(t as f64);
         let bc2 = 1.0 - beta2.powf(t as f64);
         let step_size = lr / bc1;
@@ -120,7 +139,8 @@ impl Adam {
         let mut new_p = Vec::with_capacity(grads.len());
         for (i, ((_, var), g)) in self.vars.iter().zip(grads).enumerate() {
             let m = (self.exp_avg[i].affine(beta1, 0.0)? + g.affine(1.0 - beta1, 0.0)?)?;
-            let v = (self.exp_avg_sq[i].affine(beta2, 0.0)? + g.sqr()?.affine(1.0 - beta2, 0.0)?)?;
+            let v =
+                (self.exp_avg_sq[i].affine(beta2, 0.0)? + g.sqr()?.affine(1.0 - beta2, 0.0)?)?;
             let denom = v.sqrt()?.affine(inv_sqrt_bc2, eps)?;
             let p = (var.as_tensor() - (m.div(&denom)?.affine(step_size, 0.0))?)?;
             new_m.push(m);
@@ -170,7 +190,12 @@ impl Adam {
                         .iter()
                         .find(|(n, _)| n == name)
                         .map(|(_, t)| t)
-                        .ok_or_else(|| Error::invalid(format!("optimizer {which}"), format!("no entry for variable {name:?}")))?;
+                        .ok_or_else(|| {
+                            Error::invalid(
+                                format!("optimizer {which}"),
+                                format!("no entry for variable {name:?}"),
+                            )
+                        })?;
                     if t.dims() != var.dims() {
                         return Err(Error::shape(
                             format!("optimizer {which} of {name:?}"),
@@ -201,7 +226,12 @@ mod tests {
     fn matches_a_hand_computed_adam_step() {
         let dev = Device::Cpu;
         let p = Var::from_slice(&[1.0f32, -2.0], 2, &dev).unwrap();
-        let cfg = AdamConfig { lr: 0.1, beta1: 0.9, beta2: 0.999, eps: 1e-8 };
+        let cfg = AdamConfig {
+            lr: 0.1,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+        };
         let mut opt = Adam::new(vec![("p".into(), p.clone())], cfg).unwrap();
         let gs = [[0.5f64, -1.0], [0.25, 2.0]];
         let mut expect = [1.0f64, -2.0];
@@ -219,7 +249,10 @@ mod tests {
         }
         let got = p.as_tensor().to_vec1::<f32>().unwrap();
         for i in 0..2 {
-            assert!((got[i] as f64 - expect[i]).abs() < 1e-6, "{got:?} vs {expect:?}");
+            assert!(
+                (got[i] as f64 - expect[i]).abs() < 1e-6,
+                "{got:?} vs {expect:?}"
+            );
         }
         assert_eq!(opt.step_count(), 2);
     }
@@ -228,7 +261,12 @@ mod tests {
     fn rejects_duplicate_names_and_wrong_gradient_shapes() {
         let dev = Device::Cpu;
         let a = Var::zeros(3, DType::F32, &dev).unwrap();
-        let cfg = AdamConfig { lr: 0.1, beta1: 0.9, beta2: 0.999, eps: 1e-8 };
+        let cfg = AdamConfig {
+            lr: 0.1,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+        };
         assert!(Adam::new(vec![("a".into(), a.clone()), ("a".into(), a.clone())], cfg).is_err());
         let mut opt = Adam::new(vec![("a".into(), a)], cfg).unwrap();
         let g = Tensor::zeros(4, DType::F32, &dev).unwrap();

@@ -75,18 +75,27 @@ pub struct Checkpoint<M> {
 
 /// Current values of named variables, for [`save_checkpoint`].
 pub fn var_tensors(vars: &[(String, Var)]) -> Vec<(String, Tensor)> {
-    vars.iter().map(|(n, v)| (n.clone(), v.as_tensor().clone())).collect()
+    vars.iter()
+        .map(|(n, v)| (n.clone(), v.as_tensor().clone()))
+        .collect()
 }
 
 /// Sets every variable from the tensor of the same name (shapes must match exactly).
 pub fn assign_vars(vars: &[(String, Var)], tensors: &BTreeMap<String, Tensor>) -> Result<()> {
     let mut values = Vec::with_capacity(vars.len());
     for (name, var) in vars {
-        let t = tensors
-            .get(name)
-            .ok_or_else(|| Error::invalid("checkpoint weights", format!("no tensor for variable {name:?}")))?;
+        let t = tensors.get(name).ok_or_else(|| {
+            Error::invalid(
+                "checkpoint weights",
+                format!("no tensor for variable {name:?}"),
+            )
+        })?;
         if t.dims() != var.dims() {
-            return Err(Error::shape(format!("weights of {name:?}"), format!("{:?}", var.dims()), format!("{:?}", t.dims())));
+            return Err(Error::shape(
+                format!("weights of {name:?}"),
+                format!("{:?}", var.dims()),
+                format!("{:?}", t.dims()),
+            ));
         }
         values.push(t.to_dtype(var.dtype())?.to_device(var.device())?);
     }
@@ -102,7 +111,12 @@ pub fn flat_params(vars: &[(String, Var)]) -> Result<Vec<f32>> {
     sorted.sort_by(|a, b| a.0.cmp(&b.0));
     let mut out = Vec::new();
     for (_, v) in sorted {
-        out.extend(v.as_tensor().flatten_all()?.to_dtype(DType::F32)?.to_vec1::<f32>()?);
+        out.extend(
+            v.as_tensor()
+                .flatten_all()?
+                .to_dtype(DType::F32)?
+                .to_vec1::<f32>()?,
+        );
     }
     Ok(out)
 }
@@ -114,12 +128,43 @@ fn to_bytes(t: &Tensor) -> Result<Raw> {
     let shape = t.dims().to_vec();
     let flat = t.flatten_all()?;
     Ok(match t.dtype() {
-        DType::F32 => (Dtype::F32, shape, flat.to_vec1::<f32>()?.iter().flat_map(|x| x.to_le_bytes()).collect()),
-        DType::F64 => (Dtype::F64, shape, flat.to_vec1::<f64>()?.iter().flat_map(|x| x.to_le_bytes()).collect()),
-        DType::U32 => (Dtype::U32, shape, flat.to_vec1::<u32>()?.iter().flat_map(|x| x.to_le_bytes()).collect()),
-        DType::I64 => (Dtype::I64, shape, flat.to_vec1::<i64>()?.iter().flat_map(|x| x.to_le_bytes()).collect()),
+        DType::F32 => (
+            Dtype::F32,
+            shape,
+            flat.to_vec1::<f32>()?
+                .iter()
+                .flat_map(|x| x.to_le_bytes())
+                .collect(),
+        ),
+        DType::F64 => (
+            Dtype::F64,
+            shape,
+            flat.to_vec1::<f64>()?
+                .iter()
+                .flat_map(|x| x.to_le_bytes())
+                .collect(),
+        ),
+        DType::U32 => (
+            Dtype::U32,
+            shape,
+            flat.to_vec1::<u32>()?
+                .iter()
+                .flat_map(|x| x.to_le_bytes())
+                .collect(),
+        ),
+        DType::I64 => (
+            Dtype::I64,
+            shape,
+            flat.to_vec1::<i64>()?
+                .iter()
+                .flat_map(|x| x.to_le_bytes())
+                .collect(),
+        ),
         other => {
-            return Err(Error::invalid("checkpoint tensor", format!("dtype {other:?} is not supported (f32, f64, u32, i64)")));
+            return Err(Error::invalid(
+                "checkpoint tensor",
+                format!("dtype {other:?} is not supported (f32, f64, u32, i64)"),
+            ));
         }
     })
 }
@@ -129,7 +174,10 @@ fn from_view(view: &TensorView<'_>, device: &Device) -> std::result::Result<Tens
     let d = view.data();
     macro_rules! read {
         ($t:ty, $n:expr) => {{
-            let v: Vec<$t> = d.chunks_exact($n).map(|c| <$t>::from_le_bytes(c.try_into().expect("chunk size"))).collect();
+            let v: Vec<$t> = d
+                .chunks_exact($n)
+                .map(|c| <$t>::from_le_bytes(c.try_into().expect("chunk size")))
+                .collect();
             Tensor::from_vec(v, shape, device).map_err(|e| e.to_string())
         }};
     }
@@ -152,9 +200,12 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder, flushed to
 /// disk, then renamed over `path`. A crash leaves either the old file or the new one.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let file_name = path
-        .file_name()
-        .ok_or_else(|| Error::invalid("checkpoint path", format!("{} has no file name", path.display())))?;
+    let file_name = path.file_name().ok_or_else(|| {
+        Error::invalid(
+            "checkpoint path",
+            format!("{} has no file name", path.display()),
+        )
+    })?;
     let mut tmp_name = file_name.to_os_string();
     tmp_name.push(format!(".tmp{}", std::process::id()));
     let tmp: PathBuf = path.with_file_name(tmp_name);
@@ -171,7 +222,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     }
     // make the rename itself durable (best effort: not every platform can open a folder)
     if let Some(dir) = path.parent() {
-        let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
+        let dir = if dir.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            dir
+        };
         if let Ok(d) = std::fs::File::open(dir) {
             let _ = d.sync_all();
         }
@@ -181,15 +236,26 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 
 /// Saves `tensors`, the optimizer state (when given) and `meta` (any serde value) to `path`
 /// atomically. Names starting with `optimizer.` are reserved.
-pub fn save_checkpoint<M: Serialize>(path: &Path, tensors: &[(String, Tensor)], opt: Option<&Adam>, meta: &M) -> Result<()> {
+pub fn save_checkpoint<M: Serialize>(
+    path: &Path,
+    tensors: &[(String, Tensor)],
+    opt: Option<&Adam>,
+    meta: &M,
+) -> Result<()> {
     let mut entries: Vec<(String, Raw)> = Vec::with_capacity(tensors.len());
     let mut seen = std::collections::BTreeSet::new();
     for (name, t) in tensors {
         if name.starts_with("optimizer.") {
-            return Err(Error::invalid("checkpoint tensor name", format!("{name:?} uses the reserved prefix \"optimizer.\"")));
+            return Err(Error::invalid(
+                "checkpoint tensor name",
+                format!("{name:?} uses the reserved prefix \"optimizer.\""),
+            ));
         }
         if !seen.insert(name.as_str()) {
-            return Err(Error::invalid("checkpoint tensor name", format!("{name:?} given twice")));
+            return Err(Error::invalid(
+                "checkpoint tensor name",
+                format!("{name:?} given twice"),
+            ));
         }
         entries.push((name.clone(), to_bytes(t)?));
     }
@@ -212,16 +278,19 @@ pub fn save_checkpoint<M: Serialize>(path: &Path, tensors: &[(String, Tensor)], 
     info.insert("meta".to_string(), json);
     let views = entries
         .iter()
-        .map(|(n, (dt, shape, bytes))| TensorView::new(*dt, shape.clone(), bytes).map(|v| (n.as_str(), v)))
+        .map(|(n, (dt, shape, bytes))| {
+            TensorView::new(*dt, shape.clone(), bytes).map(|v| (n.as_str(), v))
+        })
         .collect::<std::result::Result<Vec<_>, _>>()
         .map_err(|e| Error::Checkpoint {
             path: path.to_path_buf(),
             reason: e.to_string(),
         })?;
-    let bytes = safetensors::tensor::serialize(views, Some(info)).map_err(|e| Error::Checkpoint {
-        path: path.to_path_buf(),
-        reason: e.to_string(),
-    })?;
+    let bytes =
+        safetensors::tensor::serialize(views, Some(info)).map_err(|e| Error::Checkpoint {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
     write_atomic(path, &bytes)
 }
 
@@ -232,14 +301,21 @@ pub fn load_checkpoint<M: DeserializeOwned>(path: &Path, device: &Device) -> Res
         reason,
     };
     let bytes = std::fs::read(path).map_err(io(path))?;
-    let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+    let (_, header) = SafeTensors::read_metadata(&bytes)
+        .map_err(|e| bad(format!("not a safetensors file: {e}")))?;
     let info = header.metadata().clone().unwrap_or_default();
     match info.get("format") {
         Some(f) if f == FORMAT => {}
         Some(f) => return Err(bad(format!("format {f:?}, expected {FORMAT:?}"))),
-        None => return Err(bad("no format entry in the metadata: not a socnav checkpoint".into())),
+        None => {
+            return Err(bad(
+                "no format entry in the metadata: not a socnav checkpoint".into(),
+            ));
+        }
     }
-    let meta_json = info.get("meta").ok_or_else(|| bad("no meta entry".into()))?;
+    let meta_json = info
+        .get("meta")
+        .ok_or_else(|| bad("no meta entry".into()))?;
     let meta: M = serde_json::from_str(meta_json).map_err(|e| bad(format!("metadata: {e}")))?;
     let st = SafeTensors::deserialize(&bytes).map_err(|e| bad(e.to_string()))?;
     let mut tensors = BTreeMap::new();
@@ -257,7 +333,9 @@ pub fn load_checkpoint<M: DeserializeOwned>(path: &Path, device: &Device) -> Res
     }
     let optimizer = match info.get("optimizer.step") {
         Some(s) => {
-            let step = s.parse().map_err(|_| bad(format!("optimizer.step {s:?} is not an integer")))?;
+            let step = s
+                .parse()
+                .map_err(|_| bad(format!("optimizer.step {s:?} is not an integer")))?;
             m.sort_by(|a, b| a.0.cmp(&b.0));
             v.sort_by(|a, b| a.0.cmp(&b.0));
             Some(AdamState {
@@ -289,7 +367,10 @@ mod tests {
         }
         let st = RngState::capture(&rng);
         let json = serde_json::to_string(&st).unwrap();
-        let mut back = serde_json::from_str::<RngState>(&json).unwrap().restore().unwrap();
+        let mut back = serde_json::from_str::<RngState>(&json)
+            .unwrap()
+            .restore()
+            .unwrap();
         for _ in 0..100 {
             assert_eq!(rng.next_u64(), back.next_u64());
         }

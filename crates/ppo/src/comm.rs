@@ -49,7 +49,9 @@ impl Communicator for SingleProcess {
         if root == 0 {
             Ok(())
         } else {
-            Err(Error::Comm(format!("broadcast root {root} out of a world of 1")))
+            Err(Error::Comm(format!(
+                "broadcast root {root} out of a world of 1"
+            )))
         }
     }
     fn finished_rollouts(&mut self) -> Result<usize> {
@@ -64,7 +66,11 @@ impl Communicator for SingleProcess {
 /// stop collecting because at least `short_rollout_frac` of the rollout is in and more than
 /// `sync_frac` × world size ranks have finished theirs (habitat-lab's
 /// `num_done > sync_frac * world_size`). Never true for a single process.
-pub fn should_preempt(comm: &mut impl Communicator, cfg: &PpoConfig, steps_collected: usize) -> Result<bool> {
+pub fn should_preempt(
+    comm: &mut impl Communicator,
+    cfg: &PpoConfig,
+    steps_collected: usize,
+) -> Result<bool> {
     if comm.world_size() <= 1 || steps_collected >= cfg.num_steps {
         return Ok(false);
     }
@@ -92,7 +98,11 @@ pub fn broadcast_vars(comm: &mut impl Communicator, vars: &[(String, Var)]) -> R
     let mut off = 0;
     for (_, v) in &vars {
         let n = v.elem_count();
-        v.set(&Tensor::from_slice(&buf[off..off + n], v.dims(), v.device())?)?;
+        v.set(&Tensor::from_slice(
+            &buf[off..off + n],
+            v.dims(),
+            v.device(),
+        )?)?;
         off += n;
     }
     Ok(())

@@ -103,7 +103,10 @@ impl PpoConfig {
             if ok {
                 Ok(())
             } else {
-                Err(Error::invalid(format!("ppo.{name}"), format!("{v} must lie in [0, 1]")))
+                Err(Error::invalid(
+                    format!("ppo.{name}"),
+                    format!("{v} must lie in [0, 1]"),
+                ))
             }
         };
         let nonneg = |name: &str, v: f64| {
@@ -148,7 +151,11 @@ impl PpoConfig {
     /// `use_linear_lr_decay` / `use_linear_clip_decay` (habitat's `1 - progress` schedule).
     pub fn schedule(&self, progress: f64) -> (f64, f32) {
         let keep = (1.0 - progress).clamp(0.0, 1.0);
-        let lr = if self.use_linear_lr_decay { self.lr * keep } else { self.lr };
+        let lr = if self.use_linear_lr_decay {
+            self.lr * keep
+        } else {
+            self.lr
+        };
         let clip = if self.use_linear_clip_decay {
             self.clip_param * keep as f32
         } else {
@@ -169,9 +176,17 @@ mod tests {
             (c.clip_param, c.ppo_epoch, c.num_mini_batch, c.num_steps),
             (0.1, 4, 2, 128)
         );
-        assert_eq!((c.gamma, c.gae_lambda, c.lr, c.eps), (0.99, 0.95, 2.5e-4, 1e-5));
         assert_eq!(
-            (c.max_grad_norm, c.value_loss_coef, c.entropy_coef, c.sync_frac),
+            (c.gamma, c.gae_lambda, c.lr, c.eps),
+            (0.99, 0.95, 2.5e-4, 1e-5)
+        );
+        assert_eq!(
+            (
+                c.max_grad_norm,
+                c.value_loss_coef,
+                c.entropy_coef,
+                c.sync_frac
+            ),
             (0.5, 0.5, 0.01, 0.6)
         );
         assert!(c.use_gae && c.use_clipped_value_loss);
@@ -188,7 +203,12 @@ mod tests {
             gamma: 1.5,
             ..PpoConfig::default()
         };
-        assert!(bad.validate().unwrap_err().to_string().contains("ppo.gamma"));
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("ppo.gamma")
+        );
     }
 
     #[test]

@@ -48,7 +48,11 @@ impl Error {
         Self::Model(Box::new(e))
     }
 
-    pub(crate) fn shape(what: impl Into<String>, expected: impl ToString, got: impl ToString) -> Self {
+    pub(crate) fn shape(
+        what: impl Into<String>,
+        expected: impl ToString,
+        got: impl ToString,
+    ) -> Self {
         Self::Shape {
             what: what.into(),
             expected: expected.to_string(),

@@ -27,7 +27,10 @@ pub mod toy;
 mod update;
 
 pub use adam::{Adam, AdamConfig, AdamState};
-pub use checkpoint::{Checkpoint, RngState, assign_vars, flat_params, load_checkpoint, save_checkpoint, var_tensors, write_atomic};
+pub use checkpoint::{
+    Checkpoint, RngState, assign_vars, flat_params, load_checkpoint, save_checkpoint, var_tensors,
+    write_atomic,
+};
 pub use comm::{Communicator, SingleProcess, broadcast_vars, should_preempt};
 pub use config::PpoConfig;
 pub use error::{Error, Result};

@@ -49,8 +49,10 @@ impl MpiCommunicator {
         let (universe, _level) = mpi::initialize_with_threading(mpi::Threading::Funneled)
             .ok_or_else(|| Error::Comm("mpi is already initialised in this process".into()))?;
         let world = universe.world();
-        let rank = usize::try_from(world.rank()).map_err(|_| Error::Comm("negative mpi rank".into()))?;
-        let size = usize::try_from(world.size()).map_err(|_| Error::Comm("negative mpi world size".into()))?;
+        let rank =
+            usize::try_from(world.rank()).map_err(|_| Error::Comm("negative mpi rank".into()))?;
+        let size = usize::try_from(world.size())
+            .map_err(|_| Error::Comm("negative mpi world size".into()))?;
         Ok(Self {
             world,
             rank,
@@ -92,7 +94,8 @@ impl Communicator for MpiCommunicator {
         }
         self.scratch.clear();
         self.scratch.extend_from_slice(buf);
-        self.world.all_reduce_into(&self.scratch[..], buf, SystemOperation::sum());
+        self.world
+            .all_reduce_into(&self.scratch[..], buf, SystemOperation::sum());
         let inv = 1.0 / self.size as f32;
         for x in buf.iter_mut() {
             *x *= inv;
@@ -105,7 +108,8 @@ impl Communicator for MpiCommunicator {
             return Ok(());
         }
         let send = buf.to_vec();
-        self.world.all_reduce_into(&send[..], buf, SystemOperation::sum());
+        self.world
+            .all_reduce_into(&send[..], buf, SystemOperation::sum());
         Ok(())
     }
 
@@ -113,13 +117,22 @@ impl Communicator for MpiCommunicator {
         let r = i32::try_from(root)
             .ok()
             .filter(|_| root < self.size)
-            .ok_or_else(|| Error::Comm(format!("broadcast root {root} out of a world of {}", self.size)))?;
+            .ok_or_else(|| {
+                Error::Comm(format!(
+                    "broadcast root {root} out of a world of {}",
+                    self.size
+                ))
+            })?;
         self.world.process_at_rank(r).broadcast_into(buf);
         Ok(())
     }
 
     fn finished_rollouts(&mut self) -> Result<usize> {
-        while let Some((msg, _)) = self.world.any_process().immediate_matched_probe_with_tag(DONE_TAG) {
+        while let Some((msg, _)) = self
+            .world
+            .any_process()
+            .immediate_matched_probe_with_tag(DONE_TAG)
+        {
             self.take_done_message(msg)?;
         }
         Ok(self.others_done)
@@ -135,7 +148,11 @@ impl Communicator for MpiCommunicator {
             let expected_round = self.round;
             mpi::request::multiple_scope(self.size - 1, |scope, sends| {
                 for r in (0..self.size).filter(|&r| r != me) {
-                    sends.add(world.process_at_rank(r as i32).immediate_send_with_tag(scope, &round, DONE_TAG));
+                    sends.add(
+                        world
+                            .process_at_rank(r as i32)
+                            .immediate_send_with_tag(scope, &round, DONE_TAG),
+                    );
                 }
                 while *others_done < self.size - 1 {
                     let (msg, _) = world.any_process().matched_probe_with_tag(DONE_TAG);

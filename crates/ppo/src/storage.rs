@@ -110,7 +110,11 @@ fn check_len(what: &str, got: usize, expected: usize) -> Result<()> {
     if got == expected {
         Ok(())
     } else {
-        Err(Error::shape(what, format!("{expected} values"), format!("{got}")))
+        Err(Error::shape(
+            what,
+            format!("{expected} values"),
+            format!("{got}"),
+        ))
     }
 }
 
@@ -132,10 +136,18 @@ impl RolloutStorage {
                 "num_beliefs and hidden_size must be both 0 or both positive",
             ));
         }
-        let mut names: Vec<&str> = spec.obs.iter().chain(&spec.aux).map(|b| b.name.as_str()).collect();
+        let mut names: Vec<&str> = spec
+            .obs
+            .iter()
+            .chain(&spec.aux)
+            .map(|b| b.name.as_str())
+            .collect();
         names.sort_unstable();
         if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-            return Err(Error::invalid("rollout storage spec", format!("buffer name {:?} used twice", w[0])));
+            return Err(Error::invalid(
+                "rollout storage spec",
+                format!("buffer name {:?} used twice", w[0]),
+            ));
         }
         let (n, t) = (spec.num_envs, spec.num_steps);
         let rows = |b: &BufferSpec| vec![0.0; (t + 1) * n * b.len()];
@@ -195,7 +207,11 @@ impl RolloutStorage {
             check_len(&format!("observation {:?}", b.name), src.len(), n * b.len())?;
         }
         for (b, src) in self.spec.aux.iter().zip(aux) {
-            check_len(&format!("auxiliary target {:?}", b.name), src.len(), n * b.len())?;
+            check_len(
+                &format!("auxiliary target {:?}", b.name),
+                src.len(),
+                n * b.len(),
+            )?;
         }
         for ((b, dst), src) in self.spec.obs.iter().zip(&mut self.obs).zip(obs) {
             let w = n * b.len();
@@ -299,7 +315,13 @@ impl RolloutStorage {
 
     /// Computes returns over the collected steps, bootstrapping with `next_value` (N), the value
     /// of the observation after the last step.
-    pub fn compute_returns(&mut self, next_value: &[f32], use_gae: bool, gamma: f32, gae_lambda: f32) -> Result<()> {
+    pub fn compute_returns(
+        &mut self,
+        next_value: &[f32],
+        use_gae: bool,
+        gamma: f32,
+        gae_lambda: f32,
+    ) -> Result<()> {
         let (n, t) = (self.spec.num_envs, self.step);
         if t == 0 {
             return Err(Error::Storage("compute_returns on an empty rollout".into()));
@@ -323,10 +345,16 @@ impl RolloutStorage {
     /// Advantages `returns − values` over the collected steps (step × N), time-major.
     pub fn advantages(&self) -> Result<Vec<f32>> {
         if !self.returns_ready {
-            return Err(Error::Storage("advantages asked before compute_returns".into()));
+            return Err(Error::Storage(
+                "advantages asked before compute_returns".into(),
+            ));
         }
         let m = self.step * self.spec.num_envs;
-        Ok(self.returns[..m].iter().zip(&self.values[..m]).map(|(r, v)| r - v).collect())
+        Ok(self.returns[..m]
+            .iter()
+            .zip(&self.values[..m])
+            .map(|(r, v)| r - v)
+            .collect())
     }
 
     /// Splits the environments, shuffled, into `num_mini_batch` groups of near-equal size
@@ -353,17 +381,27 @@ impl RolloutStorage {
 
     /// Builds the tensors of one minibatch: whole sequences of the environments `envs` (in that
     /// order), with their recurrent state at row 0 and `advantages` (step × N, time-major).
-    pub fn minibatch(&self, envs: &[usize], advantages: &[f32], device: &Device) -> Result<MiniBatch> {
+    pub fn minibatch(
+        &self,
+        envs: &[usize],
+        advantages: &[f32],
+        device: &Device,
+    ) -> Result<MiniBatch> {
         let (n, t) = (self.spec.num_envs, self.step);
         if !self.returns_ready {
-            return Err(Error::Storage("minibatch asked before compute_returns".into()));
+            return Err(Error::Storage(
+                "minibatch asked before compute_returns".into(),
+            ));
         }
         check_len("advantages", advantages.len(), t * n)?;
         if envs.is_empty() {
             return Err(Error::invalid("minibatch", "no environments"));
         }
         if let Some(&e) = envs.iter().find(|&&e| e >= n) {
-            return Err(Error::invalid("minibatch", format!("environment {e} out of 0..{n}")));
+            return Err(Error::invalid(
+                "minibatch",
+                format!("environment {e} out of 0..{n}"),
+            ));
         }
         let k = envs.len();
         // rows × N × w, time-major → rows × k × w for the chosen envs
@@ -384,11 +422,17 @@ impl RolloutStorage {
         };
         let mut obs = Vec::with_capacity(self.spec.obs.len());
         for (b, buf) in self.spec.obs.iter().zip(&self.obs) {
-            obs.push((b.name.clone(), tensor(gather(buf, t, b.len()), t, &b.shape)?));
+            obs.push((
+                b.name.clone(),
+                tensor(gather(buf, t, b.len()), t, &b.shape)?,
+            ));
         }
         let mut aux = Vec::with_capacity(self.spec.aux.len());
         for (b, buf) in self.spec.aux.iter().zip(&self.aux) {
-            aux.push((b.name.clone(), tensor(gather(buf, t + 1, b.len()), t + 1, &b.shape)?));
+            aux.push((
+                b.name.clone(),
+                tensor(gather(buf, t + 1, b.len()), t + 1, &b.shape)?,
+            ));
         }
         let (bl, h) = (self.spec.num_beliefs, self.spec.hidden_size);
         let mut hidden = Vec::with_capacity(bl * k * h);
@@ -403,7 +447,11 @@ impl RolloutStorage {
             num_steps: t,
             obs,
             aux,
-            actions: tensor(gather(&self.actions, t, self.spec.action_dim), t, &[self.spec.action_dim])?,
+            actions: tensor(
+                gather(&self.actions, t, self.spec.action_dim),
+                t,
+                &[self.spec.action_dim],
+            )?,
             masks: tensor(gather(&self.masks, t, 1), t, &[1])?,
             hidden: Tensor::from_vec(hidden, (bl, k, h), device)?,
             old_log_probs: tensor(gather(&self.log_probs, t, 1), t, &[1])?,
@@ -446,16 +494,28 @@ impl RolloutStorage {
         for (i, b) in self.spec.obs.iter().enumerate() {
             let mut dims = vec![n];
             dims.extend_from_slice(&b.shape);
-            out.push((format!("rollout.obs.{}", b.name), Tensor::from_slice(self.obs_row(i, 0), dims, device)?));
+            out.push((
+                format!("rollout.obs.{}", b.name),
+                Tensor::from_slice(self.obs_row(i, 0), dims, device)?,
+            ));
         }
         for (i, b) in self.spec.aux.iter().enumerate() {
             let mut dims = vec![n];
             dims.extend_from_slice(&b.shape);
-            out.push((format!("rollout.aux.{}", b.name), Tensor::from_slice(self.aux_row(i, 0), dims, device)?));
+            out.push((
+                format!("rollout.aux.{}", b.name),
+                Tensor::from_slice(self.aux_row(i, 0), dims, device)?,
+            ));
         }
-        out.push(("rollout.masks".into(), Tensor::from_slice(self.masks_row(0), n, device)?));
+        out.push((
+            "rollout.masks".into(),
+            Tensor::from_slice(self.masks_row(0), n, device)?,
+        ));
         let (bl, h) = (self.spec.num_beliefs, self.spec.hidden_size);
-        out.push(("rollout.hidden".into(), Tensor::from_slice(&self.hidden0, (bl, n, h), device)?));
+        out.push((
+            "rollout.hidden".into(),
+            Tensor::from_slice(&self.hidden0, (bl, n, h), device)?,
+        ));
         Ok(out)
     }
 
@@ -465,7 +525,10 @@ impl RolloutStorage {
             let t = tensors
                 .get(name)
                 .ok_or_else(|| Error::Storage(format!("carried state lacks tensor {name:?}")))?;
-            let v = t.flatten_all()?.to_dtype(candle_core::DType::F32)?.to_vec1::<f32>()?;
+            let v = t
+                .flatten_all()?
+                .to_dtype(candle_core::DType::F32)?
+                .to_vec1::<f32>()?;
             check_len(name, v.len(), len)?;
             Ok(v)
         };
@@ -516,10 +579,18 @@ pub fn discounted_returns(
 ) -> Result<()> {
     let n = num_envs;
     if n == 0 || !rewards.len().is_multiple_of(n) {
-        return Err(Error::shape("rewards", format!("a multiple of {n} values"), rewards.len()));
+        return Err(Error::shape(
+            "rewards",
+            format!("a multiple of {n} values"),
+            rewards.len(),
+        ));
     }
     let rows = rewards.len() / n;
-    check_len("values (with the bootstrap row)", values.len(), (rows + 1) * n)?;
+    check_len(
+        "values (with the bootstrap row)",
+        values.len(),
+        (rows + 1) * n,
+    )?;
     check_len("masks", masks.len(), (rows + 1) * n)?;
     check_len("returns", out.len(), (rows + 1) * n)?;
     if use_gae {
@@ -527,7 +598,8 @@ pub fn discounted_returns(
             let mut gae = 0.0f32;
             for t in (0..rows).rev() {
                 let m = masks[(t + 1) * n + e];
-                let delta = rewards[t * n + e] + gamma * values[(t + 1) * n + e] * m - values[t * n + e];
+                let delta =
+                    rewards[t * n + e] + gamma * values[(t + 1) * n + e] * m - values[t * n + e];
                 gae = delta + gamma * gae_lambda * m * gae;
                 out[t * n + e] = gae + values[t * n + e];
             }
@@ -537,7 +609,8 @@ pub fn discounted_returns(
         out[rows * n..].copy_from_slice(&values[rows * n..]);
         for t in (0..rows).rev() {
             for e in 0..n {
-                out[t * n + e] = rewards[t * n + e] + gamma * masks[(t + 1) * n + e] * out[(t + 1) * n + e];
+                out[t * n + e] =
+                    rewards[t * n + e] + gamma * masks[(t + 1) * n + e] * out[(t + 1) * n + e];
             }
         }
     }
@@ -584,7 +657,12 @@ impl MiniBatch {
             .iter()
             .find(|(n, _)| n == name)
             .map(|(_, t)| t)
-            .ok_or_else(|| Error::invalid("minibatch observation", format!("no observation named {name:?}")))
+            .ok_or_else(|| {
+                Error::invalid(
+                    "minibatch observation",
+                    format!("no observation named {name:?}"),
+                )
+            })
     }
 
     /// Auxiliary target by name.
@@ -593,6 +671,11 @@ impl MiniBatch {
             .iter()
             .find(|(n, _)| n == name)
             .map(|(_, t)| t)
-            .ok_or_else(|| Error::invalid("minibatch auxiliary target", format!("no target named {name:?}")))
+            .ok_or_else(|| {
+                Error::invalid(
+                    "minibatch auxiliary target",
+                    format!("no target named {name:?}"),
+                )
+            })
     }
 }

@@ -15,8 +15,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use crate::{
-    ActorCritic, BufferSpec, Communicator, Evaluated, MiniBatch, PpoConfig, Result, RolloutStorage, StorageSpec, Step,
-    should_preempt,
+    ActorCritic, BufferSpec, Communicator, Evaluated, MiniBatch, PpoConfig, Result, RolloutStorage,
+    Step, StorageSpec, should_preempt,
 };
 
 /// Point-mass environment parameters.
@@ -125,7 +125,12 @@ impl PointMass {
             self.t[e] += 1;
             let after = self.dist(e);
             let success = after < self.cfg.goal_radius;
-            let r = before - after - self.cfg.slack + if success { self.cfg.success_reward } else { 0.0 };
+            let r = before - after - self.cfg.slack
+                + if success {
+                    self.cfg.success_reward
+                } else {
+                    0.0
+                };
             self.ret[e] += r;
             rewards[e] = r;
             let done = success || self.t[e] >= self.cfg.max_steps;
@@ -142,10 +147,20 @@ impl PointMass {
     }
 }
 
-fn seeded_linear(rng: &mut ChaCha8Rng, name: &str, inp: usize, out: usize, scale: f32, dev: &Device, vars: &mut Vec<(String, Var)>) -> Result<Linear> {
+fn seeded_linear(
+    rng: &mut ChaCha8Rng,
+    name: &str,
+    inp: usize,
+    out: usize,
+    scale: f32,
+    dev: &Device,
+    vars: &mut Vec<(String, Var)>,
+) -> Result<Linear> {
     // PyTorch's default Linear init, U(±1/√in), optionally scaled down (output heads)
     let bound = scale / (inp as f32).sqrt();
-    let w: Vec<f32> = (0..inp * out).map(|_| rng.random_range(-bound..bound)).collect();
+    let w: Vec<f32> = (0..inp * out)
+        .map(|_| rng.random_range(-bound..bound))
+        .collect();
     let b: Vec<f32> = (0..out).map(|_| rng.random_range(-bound..bound)).collect();
     let w = Var::from_vec(w, (out, inp), dev)?;
     let b = Var::from_vec(b, out, dev)?;
@@ -171,23 +186,39 @@ pub struct MlpActorCritic {
 
 impl MlpActorCritic {
     /// Seeded initialisation (candle's CPU RNG cannot be seeded). `aux`: (target name, coef).
-    pub fn new(obs_name: &str, obs_dim: usize, act_dim: usize, hidden: usize, aux: Option<(&str, f32)>, seed: u64, device: &Device) -> Result<Self> {
+    pub fn new(
+        obs_name: &str,
+        obs_dim: usize,
+        act_dim: usize,
+        hidden: usize,
+        aux: Option<(&str, f32)>,
+        seed: u64,
+        device: &Device,
+    ) -> Result<Self> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut vars = Vec::new();
         let actor = [
             seeded_linear(&mut rng, "actor.0", obs_dim, hidden, 1.0, device, &mut vars)?,
             seeded_linear(&mut rng, "actor.1", hidden, hidden, 1.0, device, &mut vars)?,
-            seeded_linear(&mut rng, "actor.mu", hidden, act_dim, 0.01, device, &mut vars)?,
+            seeded_linear(
+                &mut rng, "actor.mu", hidden, act_dim, 0.01, device, &mut vars,
+            )?,
         ];
         let critic = [
-            seeded_linear(&mut rng, "critic.0", obs_dim, hidden, 1.0, device, &mut vars)?,
+            seeded_linear(
+                &mut rng, "critic.0", obs_dim, hidden, 1.0, device, &mut vars,
+            )?,
             seeded_linear(&mut rng, "critic.1", hidden, hidden, 1.0, device, &mut vars)?,
             seeded_linear(&mut rng, "critic.v", hidden, 1, 1.0, device, &mut vars)?,
         ];
         let log_std = Var::from_vec(vec![-0.5f32; act_dim], act_dim, device)?;
         vars.push(("log_std".into(), log_std.clone()));
         let aux = match aux {
-            Some((name, coef)) => Some((name.to_string(), coef, seeded_linear(&mut rng, "aux", hidden, 1, 1.0, device, &mut vars)?)),
+            Some((name, coef)) => Some((
+                name.to_string(),
+                coef,
+                seeded_linear(&mut rng, "aux", hidden, 1, 1.0, device, &mut vars)?,
+            )),
             None => None,
         };
         Ok(Self {
@@ -206,13 +237,22 @@ impl MlpActorCritic {
         let h1 = self.actor[0].forward(obs)?.tanh()?;
         let h2 = self.actor[1].forward(&h1)?.tanh()?;
         let mu = self.actor[2].forward(&h2)?.tanh()?;
-        let c = self.critic[1].forward(&self.critic[0].forward(obs)?.tanh()?)?.tanh()?;
+        let c = self.critic[1]
+            .forward(&self.critic[0].forward(obs)?.tanh()?)?
+            .tanh()?;
         let v = self.critic[2].forward(&c)?;
         Ok((mu, h1, v))
     }
 
     /// Samples actions for N observations (N × obs_dim), writing actions, log-probs, values.
-    pub fn act(&self, obs: &[f32], rng: &mut impl Rng, actions: &mut [f32], log_probs: &mut [f32], values: &mut [f32]) -> Result<()> {
+    pub fn act(
+        &self,
+        obs: &[f32],
+        rng: &mut impl Rng,
+        actions: &mut [f32],
+        log_probs: &mut [f32],
+        values: &mut [f32],
+    ) -> Result<()> {
         let n = values.len();
         let x = Tensor::from_slice(obs, (n, obs.len() / n), &self.device)?;
         let (mu, _, v) = self.forward(&x)?;
@@ -250,8 +290,12 @@ impl ActorCritic for MlpActorCritic {
         let (mu, h1, value) = self.forward(obs)?;
         let log_std = self.log_std.as_tensor();
         let half_log_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
-        let z = batch.actions.broadcast_sub(&mu)?.broadcast_div(&log_std.exp()?)?;
-        let log_prob = ((z.sqr()?.affine(-0.5, -half_log_2pi)?).broadcast_sub(log_std)?).sum_keepdim(2)?;
+        let z = batch
+            .actions
+            .broadcast_sub(&mu)?
+            .broadcast_div(&log_std.exp()?)?;
+        let log_prob =
+            ((z.sqr()?.affine(-0.5, -half_log_2pi)?).broadcast_sub(log_std)?).sum_keepdim(2)?;
         let entropy = log_std.affine(1.0, 0.5 + half_log_2pi)?.sum_all()?;
         let (aux_loss, aux_terms) = match &self.aux {
             Some((name, coef, head)) if batch.num_steps > 1 => {
@@ -263,7 +307,10 @@ impl ActorCritic for MlpActorCritic {
                 let se = ((pred - target)?.sqr()? * &valid)?.sum_all()?;
                 let count = valid.sum_all()?.affine(1.0, 1e-6)?;
                 let mse = se.div(&count)?;
-                (Some(mse.affine(f64::from(*coef), 0.0)?), vec![(name.clone(), mse)])
+                (
+                    Some(mse.affine(f64::from(*coef), 0.0)?),
+                    vec![(name.clone(), mse)],
+                )
             }
             _ => (None, Vec::new()),
         };
@@ -305,13 +352,26 @@ pub fn start(env: &PointMass, storage: &mut RolloutStorage) -> Result<()> {
 
 /// Collects one rollout (until full, or preempted by DD-PPO), then computes its returns.
 /// Returns the number of steps collected.
-pub fn collect(model: &MlpActorCritic, env: &mut PointMass, storage: &mut RolloutStorage, cfg: &PpoConfig, comm: &mut impl Communicator, rng: &mut impl Rng) -> Result<usize> {
+pub fn collect(
+    model: &MlpActorCritic,
+    env: &mut PointMass,
+    storage: &mut RolloutStorage,
+    cfg: &PpoConfig,
+    comm: &mut impl Communicator,
+    rng: &mut impl Rng,
+) -> Result<usize> {
     let n = env.cfg.num_envs;
     let (mut actions, mut lp, mut values) = (vec![0.0; 2 * n], vec![0.0; n], vec![0.0; n]);
     let (mut rewards, mut masks) = (vec![0.0; n], vec![0.0; n]);
     let (mut obs, mut aux) = (vec![0.0; 2 * n], vec![0.0; n]);
     while !storage.is_full() {
-        model.act(storage.current_obs(0), rng, &mut actions, &mut lp, &mut values)?;
+        model.act(
+            storage.current_obs(0),
+            rng,
+            &mut actions,
+            &mut lp,
+            &mut values,
+        )?;
         env.step(&actions, &mut rewards, &mut masks);
         env.observe(&mut obs);
         env.aux_target(&mut aux);

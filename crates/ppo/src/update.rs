@@ -72,7 +72,10 @@ pub fn normalized_advantages(adv: &[f32], comm: &mut impl Communicator) -> Resul
     let mean = sums[0] / sums[2];
     let var = (sums[1] / sums[2] - mean * mean).max(0.0);
     let denom = var.sqrt() + 1e-5;
-    Ok(adv.iter().map(|&a| ((f64::from(a) - mean) / denom) as f32).collect())
+    Ok(adv
+        .iter()
+        .map(|&a| ((f64::from(a) - mean) / denom) as f32)
+        .collect())
 }
 
 /// One PPO update over a rollout whose returns are computed
@@ -156,7 +159,10 @@ fn update_inner<M: ActorCritic + ?Sized>(
     acc.clip_frac = mean(5);
     acc.approx_kl = mean(6);
     acc.grad_norm = mean(7);
-    acc.aux_terms = aux_sums.into_iter().map(|(n, v)| (n, (v / k) as f32)).collect();
+    acc.aux_terms = aux_sums
+        .into_iter()
+        .map(|(n, v)| (n, (v / k) as f32))
+        .collect();
     Ok(acc)
 }
 
@@ -192,7 +198,13 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
     let entropy = match eval.entropy.elem_count() {
         1 => eval.entropy.flatten_all()?.mean_all()?,
         n if n == m => eval.entropy.flatten_all()?.mean_all()?,
-        _ => return Err(Error::shape("model output entropy", format!("{m} elements or a scalar"), format!("{:?}", eval.entropy.dims()))),
+        _ => {
+            return Err(Error::shape(
+                "model output entropy",
+                format!("{m} elements or a scalar"),
+                format!("{:?}", eval.entropy.dims()),
+            ));
+        }
     };
     let old_lp = mb.old_log_probs.flatten_all()?;
     let adv = mb.advantages.flatten_all()?;
@@ -214,20 +226,52 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
         (&ret - &value)?.sqr()?.mean_all()?.affine(0.5, 0.0)?
     };
     let aux = match &eval.aux_loss {
-        Some(a) if a.elem_count() == 1 => a.flatten_all()?.mean_all()?.to_dtype(DType::F32)?.affine(f64::from(cfg.aux_loss_coef), 0.0)?,
-        Some(a) => return Err(Error::shape("model output aux_loss", "a scalar", format!("{:?}", a.dims()))),
+        Some(a) if a.elem_count() == 1 => a
+            .flatten_all()?
+            .mean_all()?
+            .to_dtype(DType::F32)?
+            .affine(f64::from(cfg.aux_loss_coef), 0.0)?,
+        Some(a) => {
+            return Err(Error::shape(
+                "model output aux_loss",
+                "a scalar",
+                format!("{:?}", a.dims()),
+            ));
+        }
         None => Tensor::zeros((), DType::F32, device)?,
     };
     let total = ((value_loss.affine(f64::from(cfg.value_loss_coef), 0.0)? + &action_loss)?
         - entropy.affine(f64::from(cfg.entropy_coef), 0.0)?)?;
     let total = (total + &aux)?;
 
-    let clip_frac = ratio.affine(1.0, -1.0)?.abs()?.gt(c)?.to_dtype(DType::F32)?.mean_all()?;
-    let approx_kl = (&old_lp - &new_lp)?.mean_all()?;
-    let scalars = Tensor::stack(&[&total, &action_loss, &value_loss, &entropy, &aux, &clip_frac, &approx_kl], 0)?
+    let clip_frac = ratio
+        .affine(1.0, -1.0)?
+        .abs()?
+        .gt(c)?
         .to_dtype(DType::F32)?
-        .to_vec1::<f32>()?;
-    let names = ["total loss", "action loss", "value loss", "entropy", "auxiliary loss"];
+        .mean_all()?;
+    let approx_kl = (&old_lp - &new_lp)?.mean_all()?;
+    let scalars = Tensor::stack(
+        &[
+            &total,
+            &action_loss,
+            &value_loss,
+            &entropy,
+            &aux,
+            &clip_frac,
+            &approx_kl,
+        ],
+        0,
+    )?
+    .to_dtype(DType::F32)?
+    .to_vec1::<f32>()?;
+    let names = [
+        "total loss",
+        "action loss",
+        "value loss",
+        "entropy",
+        "auxiliary loss",
+    ];
     let mut bad: Vec<String> = names
         .iter()
         .zip(&scalars)
@@ -236,7 +280,11 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
         .collect();
     let mut aux_terms = Vec::with_capacity(eval.aux_terms.len());
     for (name, t) in &eval.aux_terms {
-        let v = t.flatten_all()?.mean_all()?.to_dtype(DType::F32)?.to_scalar::<f32>()?;
+        let v = t
+            .flatten_all()?
+            .mean_all()?
+            .to_dtype(DType::F32)?
+            .to_scalar::<f32>()?;
         if !v.is_finite() {
             bad.push(format!("auxiliary term {name}"));
         }
@@ -292,11 +340,18 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
         (out, norm_sq)
     } else {
         if local_bad {
-            return Err(Error::NonFinite { what: bad.join(", ") });
+            return Err(Error::NonFinite {
+                what: bad.join(", "),
+            });
         }
         let mut norm_sq = 0.0f64;
         for g in &grads {
-            norm_sq += f64::from(g.sqr()?.sum_all()?.to_dtype(DType::F32)?.to_scalar::<f32>()?);
+            norm_sq += f64::from(
+                g.sqr()?
+                    .sum_all()?
+                    .to_dtype(DType::F32)?
+                    .to_scalar::<f32>()?,
+            );
         }
         (grads, norm_sq)
     };
@@ -310,13 +365,23 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
             }
         }
         return Err(Error::NonFinite {
-            what: format!("gradient of {}", if which.is_empty() { "the model (norm overflow)".to_string() } else { which.join(", ") }),
+            what: format!(
+                "gradient of {}",
+                if which.is_empty() {
+                    "the model (norm overflow)".to_string()
+                } else {
+                    which.join(", ")
+                }
+            ),
         });
     }
     // torch.nn.utils.clip_grad_norm_: scale by max_norm / (norm + 1e-6) when that is < 1
     let coef = f64::from(cfg.max_grad_norm) / (norm + 1e-6);
     let grads = if coef < 1.0 {
-        grads.iter().map(|g| g.affine(coef, 0.0)).collect::<candle_core::Result<Vec<_>>>()?
+        grads
+            .iter()
+            .map(|g| g.affine(coef, 0.0))
+            .collect::<candle_core::Result<Vec<_>>>()?
     } else {
         grads
     };

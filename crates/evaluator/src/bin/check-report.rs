@@ -24,7 +24,11 @@ struct Args {
 
 fn main() -> anyhow::Result<()> {
     let a = Args::parse();
-    let out = evaluator::check_report(&a.html, a.browser.as_deref(), Duration::from_secs(a.timeout_s))?;
+    let out = evaluator::check_report(
+        &a.html,
+        a.browser.as_deref(),
+        Duration::from_secs(a.timeout_s),
+    )?;
     for line in &out.console {
         eprintln!("console: {line}");
     }
@@ -33,7 +37,11 @@ fn main() -> anyhow::Result<()> {
             "{}: {} console message(s){}",
             a.html.display(),
             out.console.len(),
-            if out.images_ok { "" } else { ", images not all decoded (data-images != ok)" }
+            if out.images_ok {
+                ""
+            } else {
+                ", images not all decoded (data-images != ok)"
+            }
         );
     }
     println!(

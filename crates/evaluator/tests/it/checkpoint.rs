@@ -15,7 +15,10 @@ fn with_checkpoint(path: std::path::PathBuf, out: std::path::PathBuf) -> EvalCon
 
 fn one_line_naming(err: &str, file: &std::path::Path) {
     assert!(!err.contains('\n'), "not one line: {err}");
-    assert!(err.contains(&file.display().to_string()), "does not name the file: {err}");
+    assert!(
+        err.contains(&file.display().to_string()),
+        "does not name the file: {err}"
+    );
 }
 
 #[test]
@@ -23,14 +26,18 @@ fn missing_and_malformed_checkpoints_fail_in_one_line_and_leave_no_report() {
     let dir = scratch("bad_ckpt");
     let out = dir.join("report");
     let missing = dir.join("nope.safetensors");
-    let e = evaluate(&with_checkpoint(missing.clone(), out.clone())).unwrap_err().to_string();
+    let e = evaluate(&with_checkpoint(missing.clone(), out.clone()))
+        .unwrap_err()
+        .to_string();
     one_line_naming(&e, &missing);
     assert!(e.contains("no such file"), "{e}");
     assert!(!out.exists());
 
     let garbage = dir.join("garbage.safetensors");
     std::fs::write(&garbage, b"this is not a checkpoint").unwrap();
-    let e = evaluate(&with_checkpoint(garbage.clone(), out.clone())).unwrap_err().to_string();
+    let e = evaluate(&with_checkpoint(garbage.clone(), out.clone()))
+        .unwrap_err()
+        .to_string();
     one_line_naming(&e, &garbage);
     assert!(!out.exists());
 }
@@ -44,7 +51,10 @@ fn a_failed_evaluation_leaves_the_previous_report_untouched() {
     let garbage = dir.join("garbage.safetensors");
     std::fs::write(&garbage, [0u8; 64]).unwrap();
     assert!(evaluate(&with_checkpoint(garbage, out.clone())).is_err());
-    assert_eq!(std::fs::read(out.join("metrics.json")).unwrap(), b"{\"old\": true}");
+    assert_eq!(
+        std::fs::read(out.join("metrics.json")).unwrap(),
+        b"{\"old\": true}"
+    );
     assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2); // report/ and the garbage file
 }
 
@@ -94,7 +104,10 @@ fn a_trained_checkpoint_is_rebuilt_and_evaluated_with_images() {
     };
     let got = evaluate(&cfg).expect("checkpoint evaluates");
     let a = &got.report.agents[0];
-    assert_eq!((a.kind.as_str(), a.visibility.as_str()), ("checkpoint", "mask"));
+    assert_eq!(
+        (a.kind.as_str(), a.visibility.as_str()),
+        ("checkpoint", "mask")
+    );
     assert_eq!(a.runs[0].episodes, 3);
     let logs = encounters::read_jsonl(dir.join("report/trajectories.jsonl")).unwrap();
     assert_eq!(logs.len(), 3);

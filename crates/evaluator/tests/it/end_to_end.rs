@@ -29,7 +29,10 @@ fn oracle_on_a_small_split_writes_a_plausible_report() {
         "curves_blind_corner.png",
     ] {
         let p = out.join(f);
-        assert!(p.is_file() && std::fs::metadata(&p).unwrap().len() > 0, "{f} missing");
+        assert!(
+            p.is_file() && std::fs::metadata(&p).unwrap().len() > 0,
+            "{f} missing"
+        );
     }
     // no temporary folder left beside the report
     let leftovers: Vec<_> = std::fs::read_dir(&dir)
@@ -42,7 +45,10 @@ fn oracle_on_a_small_split_writes_a_plausible_report() {
     let text = std::fs::read_to_string(out.join("metrics.json")).unwrap();
     let r: Report = serde_json::from_str(&text).expect("metrics.json parses");
     assert_eq!(r.schema, "socnav-evaluator-report-1");
-    assert_eq!((r.episodes_per_run, r.seeds.as_slice()), (4, &[0u64, 1][..]));
+    assert_eq!(
+        (r.episodes_per_run, r.seeds.as_slice()),
+        (4, &[0u64, 1][..])
+    );
     let a = &r.agents[0];
     assert_eq!((a.name.as_str(), a.runs.len()), ("oracle", 2));
     let t = &a.table;
@@ -93,7 +99,8 @@ fn more_episodes_than_the_split_needs_resampled_people() {
 
 #[test]
 fn resampled_people_differ_between_seeds_and_repeat_with_the_seed() {
-    let data = evaluator::load_episodes(&dataset(), None, "test", &task::TaskConfig::paper()).unwrap();
+    let data =
+        evaluator::load_episodes(&dataset(), None, "test", &task::TaskConfig::paper()).unwrap();
     let cfg = task::TaskConfig::paper();
     let a = evaluator::run::run_episodes(&data, 3, 1, true, &cfg).unwrap();
     let b = evaluator::run::run_episodes(&data, 3, 1, true, &cfg).unwrap();
@@ -106,13 +113,22 @@ fn resampled_people_differ_between_seeds_and_repeat_with_the_seed() {
     // cycling names the pass
     let n = data.episodes.len();
     let cyc = evaluator::run::run_episodes(&data, n + 1, 1, true, &cfg).unwrap();
-    assert_eq!(cyc[n].episode_id, format!("{}~1", data.episodes[0].episode_id));
+    assert_eq!(
+        cyc[n].episode_id,
+        format!("{}~1", data.episodes[0].episode_id)
+    );
 }
 
 #[test]
 fn base64_matches_rfc4648_vectors() {
     use evaluator::report::base64;
-    for (i, o) in [("", ""), ("f", "Zg=="), ("fo", "Zm8="), ("foo", "Zm9v"), ("foobar", "Zm9vYmFy")] {
+    for (i, o) in [
+        ("", ""),
+        ("f", "Zg=="),
+        ("fo", "Zm8="),
+        ("foo", "Zm9v"),
+        ("foobar", "Zm9vYmFy"),
+    ] {
         assert_eq!(base64(i.as_bytes()), o);
     }
 }

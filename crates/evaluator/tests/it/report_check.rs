@@ -17,10 +17,18 @@ fn chromium_flags_console_errors_and_broken_images() {
     }
     let dir = scratch("chromium_bad");
     let bad = dir.join("bad.html");
-    std::fs::write(&bad, "<!DOCTYPE html><html><body><script>console.error('boom');</script></body></html>").unwrap();
+    std::fs::write(
+        &bad,
+        "<!DOCTYPE html><html><body><script>console.error('boom');</script></body></html>",
+    )
+    .unwrap();
     let out = evaluator::check_report(&bad, None, Duration::from_secs(60)).expect("browser runs");
     assert!(!out.passed());
-    assert!(out.console.iter().any(|l| l.contains("boom")), "{:?}", out.console);
+    assert!(
+        out.console.iter().any(|l| l.contains("boom")),
+        "{:?}",
+        out.console
+    );
 }
 
 #[test]
@@ -39,6 +47,11 @@ fn chromium_loads_a_real_report_cleanly() {
         ..evaluator::EvalConfig::default()
     };
     evaluator::evaluate(&cfg).unwrap();
-    let out = evaluator::check_report(&dir.join("report/index.html"), None, Duration::from_secs(60)).unwrap();
+    let out = evaluator::check_report(
+        &dir.join("report/index.html"),
+        None,
+        Duration::from_secs(60),
+    )
+    .unwrap();
     assert!(out.passed(), "{out:?}");
 }

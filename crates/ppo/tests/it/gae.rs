@@ -10,7 +10,12 @@ fn check(use_gae: bool, expected: [f32; 8]) {
     let mut out = [0.0f32; 8];
     discounted_returns(&R, &V, &M, N, use_gae, 0.9, 0.8, &mut out).unwrap();
     for (i, (g, e)) in out.iter().zip(&expected).enumerate() {
-        assert!((g - e).abs() < 1e-6, "row {} env {}: {g} vs {e}\n{out:?}", i / N, i % N);
+        assert!(
+            (g - e).abs() < 1e-6,
+            "row {} env {}: {g} vs {e}\n{out:?}",
+            i / N,
+            i % N
+        );
     }
 }
 

@@ -18,11 +18,22 @@ fn ppo_learns_to_reach_the_goal() {
         let success = eps.iter().filter(|e| e.success).count() as f32 / eps.len().max(1) as f32;
         let ret = eps.iter().map(|e| e.ret).sum::<f32>() / eps.len().max(1) as f32;
         first.get_or_insert((success, ret));
-        history.push((u, success, ret, stats.value_loss, stats.entropy, stats.grad_norm, stats.clip_frac));
+        history.push((
+            u,
+            success,
+            ret,
+            stats.value_loss,
+            stats.entropy,
+            stats.grad_norm,
+            stats.clip_frac,
+        ));
         assert!(stats.grad_norm.is_finite() && stats.minibatch_steps == 8);
         if u >= 5 && success >= 0.9 {
             let (s0, r0) = first.unwrap();
-            assert!(s0 < 0.5, "untrained success {s0} is already high: the test would not show learning");
+            assert!(
+                s0 < 0.5,
+                "untrained success {s0} is already high: the test would not show learning"
+            );
             assert!(ret > r0 + 0.5, "return {ret} vs untrained {r0}");
             assert_eq!(stats.aux_terms.len(), 1);
             eprintln!("update {u}: success {s0:.2} -> {success:.2}, return {r0:.2} -> {ret:.2}");
@@ -45,9 +56,18 @@ fn save(run: &Run, path: &std::path::Path, update: u64) {
     let mut tensors = ppo::var_tensors(&run.model.named_vars());
     tensors.extend(run.storage.carry_tensors(&dev).unwrap());
     let n = run.env.cfg.num_envs;
-    tensors.push(("env.pos".into(), Tensor::from_slice(&run.env.pos, (n, 2), &dev).unwrap()));
-    tensors.push(("env.goal".into(), Tensor::from_slice(&run.env.goal, (n, 2), &dev).unwrap()));
-    tensors.push(("env.ret".into(), Tensor::from_slice(&run.env.ret, n, &dev).unwrap()));
+    tensors.push((
+        "env.pos".into(),
+        Tensor::from_slice(&run.env.pos, (n, 2), &dev).unwrap(),
+    ));
+    tensors.push((
+        "env.goal".into(),
+        Tensor::from_slice(&run.env.goal, (n, 2), &dev).unwrap(),
+    ));
+    tensors.push((
+        "env.ret".into(),
+        Tensor::from_slice(&run.env.ret, n, &dev).unwrap(),
+    ));
     let meta = Meta {
         update,
         train_rng: RngState::capture(&run.rng),
@@ -62,7 +82,13 @@ fn load(run: &mut Run, path: &std::path::Path) -> u64 {
     ppo::assign_vars(&run.model.named_vars(), &ck.tensors).unwrap();
     run.opt.load_state(ck.optimizer.as_ref().unwrap()).unwrap();
     run.storage.load_carry(&ck.tensors).unwrap();
-    let vec = |name: &str| ck.tensors[name].flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let vec = |name: &str| {
+        ck.tensors[name]
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap()
+    };
     run.env.pos = vec("env.pos");
     run.env.goal = vec("env.goal");
     run.env.ret = vec("env.ret");
@@ -105,11 +131,25 @@ fn resume_is_bit_identical() {
     let st_a = straight.opt.state();
     let st_b = resumed.opt.state();
     for ((_, x), (_, y)) in st_a.exp_avg_sq.iter().zip(&st_b.exp_avg_sq) {
-        let d = (x - y).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        let d = (x - y)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
         assert_eq!(d, 0.0);
     }
     // and a run that was not resumed from the checkpoint does differ (the test can fail)
-    let mut other = toy_run(PpoConfig { num_steps: 32, ..PpoConfig::default() }, 4, 99);
+    let mut other = toy_run(
+        PpoConfig {
+            num_steps: 32,
+            ..PpoConfig::default()
+        },
+        4,
+        99,
+    );
     other.update();
     let c = ppo::flat_params(&other.model.named_vars()).unwrap();
     assert!(a.iter().zip(&c).any(|(x, y)| x != y));

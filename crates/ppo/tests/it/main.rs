@@ -51,8 +51,24 @@ impl Run {
     /// Collect, update, start the next rollout.
     pub fn update(&mut self) -> ppo::UpdateStats {
         let mut comm = ppo::SingleProcess;
-        ppo::toy::collect(&self.model, &mut self.env, &mut self.storage, &self.cfg, &mut comm, &mut self.rng).unwrap();
-        let stats = ppo::ppo_update(&self.model, &mut self.opt, &self.storage, &self.cfg, &mut comm, &mut self.rng).unwrap();
+        ppo::toy::collect(
+            &self.model,
+            &mut self.env,
+            &mut self.storage,
+            &self.cfg,
+            &mut comm,
+            &mut self.rng,
+        )
+        .unwrap();
+        let stats = ppo::ppo_update(
+            &self.model,
+            &mut self.opt,
+            &self.storage,
+            &self.cfg,
+            &mut comm,
+            &mut self.rng,
+        )
+        .unwrap();
         self.storage.after_update();
         stats
     }

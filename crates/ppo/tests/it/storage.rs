@@ -13,8 +13,14 @@ fn spec() -> StorageSpec {
     StorageSpec {
         num_envs: N,
         num_steps: T,
-        obs: vec![BufferSpec::new("img", &[2, 1]), BufferSpec::new("goal", &[3])],
-        aux: vec![BufferSpec::new("risk", &[1]), BufferSpec::new("compass", &[8])],
+        obs: vec![
+            BufferSpec::new("img", &[2, 1]),
+            BufferSpec::new("goal", &[3]),
+        ],
+        aux: vec![
+            BufferSpec::new("risk", &[1]),
+            BufferSpec::new("compass", &[8]),
+        ],
         action_dim: 2,
         num_beliefs: B,
         hidden_size: H,
@@ -27,16 +33,25 @@ fn code(row: usize, env: usize, k: usize, buf: usize) -> f32 {
 }
 
 fn row(row: usize, width: usize, buf: usize) -> Vec<f32> {
-    (0..N).flat_map(|e| (0..width).map(move |k| code(row, e, k, buf))).collect()
+    (0..N)
+        .flat_map(|e| (0..width).map(move |k| code(row, e, k, buf)))
+        .collect()
 }
 
 /// Fills a storage with coded values; env 2 ends its episode after step 1.
 fn filled() -> RolloutStorage {
     let mut s = RolloutStorage::new(spec()).unwrap();
     let hidden0: Vec<f32> = (0..B * N * H).map(|i| -(i as f32)).collect();
-    s.set_first(&[&row(0, 2, 0), &row(0, 3, 1)], &[&row(0, 1, 2), &row(0, 8, 3)], &hidden0).unwrap();
+    s.set_first(
+        &[&row(0, 2, 0), &row(0, 3, 1)],
+        &[&row(0, 1, 2), &row(0, 8, 3)],
+        &hidden0,
+    )
+    .unwrap();
     for t in 0..T {
-        let masks: Vec<f32> = (0..N).map(|e| if t == 1 && e == 2 { 0.0 } else { 1.0 }).collect();
+        let masks: Vec<f32> = (0..N)
+            .map(|e| if t == 1 && e == 2 { 0.0 } else { 1.0 })
+            .collect();
         let hidden: Vec<f32> = (0..B * N * H).map(|i| (100 * (t + 1) + i) as f32).collect();
         s.insert(&Step {
             obs: &[&row(t + 1, 2, 0), &row(t + 1, 3, 1)],
@@ -64,25 +79,85 @@ fn minibatch_holds_whole_sequences_of_the_chosen_envs() {
     let img = mb.obs("img").unwrap();
     assert_eq!(img.dims(), &[T, 2, 2, 1]);
     let img = img.flatten_all().unwrap().to_vec1::<f32>().unwrap();
-    let expect: Vec<f32> = (0..T).flat_map(|t| [3, 1].into_iter().flat_map(move |e| (0..2).map(move |k| code(t, e, k, 0)))).collect();
+    let expect: Vec<f32> = (0..T)
+        .flat_map(|t| {
+            [3, 1]
+                .into_iter()
+                .flat_map(move |e| (0..2).map(move |k| code(t, e, k, 0)))
+        })
+        .collect();
     assert_eq!(img, expect);
     let compass = mb.aux("compass").unwrap();
     assert_eq!(compass.dims(), &[T + 1, 2, 8]);
-    assert_eq!(compass.get(3).unwrap().get(0).unwrap().to_vec1::<f32>().unwrap(), (0..8).map(|k| code(3, 3, k, 3)).collect::<Vec<_>>());
+    assert_eq!(
+        compass
+            .get(3)
+            .unwrap()
+            .get(0)
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap(),
+        (0..8).map(|k| code(3, 3, k, 3)).collect::<Vec<_>>()
+    );
     assert_eq!(mb.actions.dims(), &[T, 2, 2]);
-    assert_eq!(mb.actions.get(2).unwrap().get(1).unwrap().to_vec1::<f32>().unwrap(), vec![code(2, 1, 0, 4), code(2, 1, 1, 4)]);
+    assert_eq!(
+        mb.actions
+            .get(2)
+            .unwrap()
+            .get(1)
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap(),
+        vec![code(2, 1, 0, 4), code(2, 1, 1, 4)]
+    );
     // hidden at row 0, [beliefs, k, H], env order of the batch
     let h = mb.hidden.to_vec3::<f32>().unwrap();
-    assert_eq!(h, vec![vec![vec![-6.0, -7.0], vec![-2.0, -3.0]], vec![vec![-14.0, -15.0], vec![-10.0, -11.0]]]);
+    assert_eq!(
+        h,
+        vec![
+            vec![vec![-6.0, -7.0], vec![-2.0, -3.0]],
+            vec![vec![-14.0, -15.0], vec![-10.0, -11.0]]
+        ]
+    );
     // masks: rows 0..T, row 0 = 0 (fresh episodes); env 2 is not in this batch
-    assert_eq!(mb.masks.flatten_all().unwrap().to_vec1::<f32>().unwrap(), vec![0.0, 0.0, 1.0, 1.0, 1.0, 1.0]);
+    assert_eq!(
+        mb.masks.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+        vec![0.0, 0.0, 1.0, 1.0, 1.0, 1.0]
+    );
     let mb2 = s.minibatch(&[2], &adv, &Device::Cpu).unwrap();
-    assert_eq!(mb2.masks.flatten_all().unwrap().to_vec1::<f32>().unwrap(), vec![0.0, 1.0, 0.0]);
-    let lp = mb.old_log_probs.flatten_all().unwrap().to_vec1::<f32>().unwrap();
-    assert_eq!(lp, vec![code(0, 3, 0, 5), code(0, 1, 0, 5), code(1, 3, 0, 5), code(1, 1, 0, 5), code(2, 3, 0, 5), code(2, 1, 0, 5)]);
+    assert_eq!(
+        mb2.masks.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+        vec![0.0, 1.0, 0.0]
+    );
+    let lp = mb
+        .old_log_probs
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
+    assert_eq!(
+        lp,
+        vec![
+            code(0, 3, 0, 5),
+            code(0, 1, 0, 5),
+            code(1, 3, 0, 5),
+            code(1, 1, 0, 5),
+            code(2, 3, 0, 5),
+            code(2, 1, 0, 5)
+        ]
+    );
     // returns − values = the advantages handed in
     let (r, v, a) = (&mb.returns, &mb.old_values, &mb.advantages);
-    let diff = (r - v).unwrap().sub(a).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+    let diff = (r - v)
+        .unwrap()
+        .sub(a)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .max_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap();
     assert!(diff < 1e-3);
 }
 
@@ -96,7 +171,10 @@ fn env_groups_partition_the_envs() {
         let mut all: Vec<usize> = groups.iter().flatten().copied().collect();
         all.sort_unstable();
         assert_eq!(all, (0..N).collect::<Vec<_>>());
-        let (lo, hi) = (groups.iter().map(Vec::len).min().unwrap(), groups.iter().map(Vec::len).max().unwrap());
+        let (lo, hi) = (
+            groups.iter().map(Vec::len).min().unwrap(),
+            groups.iter().map(Vec::len).max().unwrap(),
+        );
         assert!(hi - lo <= 1);
     }
     assert!(s.env_groups(N + 1, &mut rng).is_err());
@@ -137,16 +215,28 @@ fn misuse_is_an_error_not_a_panic() {
         rewards: &z[..N],
         masks: &z[..N],
     };
-    assert!(matches!(s.insert(&step), Err(Error::Storage(_))), "insert into a full rollout");
+    assert!(
+        matches!(s.insert(&step), Err(Error::Storage(_))),
+        "insert into a full rollout"
+    );
     assert!(s.advantages().is_err(), "advantages before returns");
     assert!(s.carry_tensors(&Device::Cpu).is_err(), "carry mid-rollout");
     s.after_update();
-    let bad = Step { rewards: &z[..N - 1], ..step };
+    let bad = Step {
+        rewards: &z[..N - 1],
+        ..step
+    };
     let e = s.insert(&bad).unwrap_err();
     assert!(e.to_string().contains("rewards"), "{e}");
-    let bad = Step { obs: &[&z[..2 * N]], ..step };
+    let bad = Step {
+        obs: &[&z[..2 * N]],
+        ..step
+    };
     assert!(s.insert(&bad).is_err());
-    assert!(s.compute_returns(&[0.0; N], true, 0.99, 0.95).is_err(), "empty rollout");
+    assert!(
+        s.compute_returns(&[0.0; N], true, 0.99, 0.95).is_err(),
+        "empty rollout"
+    );
     let mut dup = spec();
     dup.aux[0].name = "img".into();
     assert!(RolloutStorage::new(dup).is_err());

@@ -2,7 +2,10 @@ use std::cell::Cell;
 
 use candle_core::{DType, Device, Tensor, Var};
 use ppo::toy::point_mass_spec;
-use ppo::{ActorCritic, Adam, AdamConfig, Error, Evaluated, MiniBatch, PpoConfig, RolloutStorage, SingleProcess, Step};
+use ppo::{
+    ActorCritic, Adam, AdamConfig, Error, Evaluated, MiniBatch, PpoConfig, RolloutStorage,
+    SingleProcess, Step,
+};
 use rand::{Rng, SeedableRng};
 
 #[derive(Clone, Copy, PartialEq)]
@@ -40,14 +43,24 @@ impl ActorCritic for Probe {
     fn evaluate(&self, b: &MiniBatch) -> ppo::Result<Evaluated> {
         self.calls.set(self.calls.get() + 1);
         let shape = b.old_values.shape().clone();
-        let mut value = self.wv.as_tensor().reshape((1, 1, 1))?.broadcast_as(shape.clone())?;
-        if self.mode == Mode::NanLoss || (self.mode == Mode::NanOnSecondCall && self.calls.get() == 2) {
+        let mut value = self
+            .wv
+            .as_tensor()
+            .reshape((1, 1, 1))?
+            .broadcast_as(shape.clone())?;
+        if self.mode == Mode::NanLoss
+            || (self.mode == Mode::NanOnSecondCall && self.calls.get() == 2)
+        {
             value = value.affine(f64::NAN, 0.0)?;
         }
         let wp = self.wp.as_tensor().reshape((1, 1, 1))?;
         let log_prob = (&b.old_log_probs + b.advantages.broadcast_mul(&wp)?)?;
         let we = self.we.as_tensor().sum_all()?;
-        let entropy = if self.mode == Mode::InfGrad { we.sqrt()? } else { we.clone() };
+        let entropy = if self.mode == Mode::InfGrad {
+            we.sqrt()?
+        } else {
+            we.clone()
+        };
         Ok(Evaluated {
             log_prob,
             entropy,
@@ -58,7 +71,11 @@ impl ActorCritic for Probe {
     }
 
     fn named_vars(&self) -> Vec<(String, Var)> {
-        vec![("wv".into(), self.wv.clone()), ("wp".into(), self.wp.clone()), ("we".into(), self.we.clone())]
+        vec![
+            ("wv".into(), self.wv.clone()),
+            ("wp".into(), self.wp.clone()),
+            ("we".into(), self.we.clone()),
+        ]
     }
 }
 
@@ -69,7 +86,10 @@ fn random_storage(n: usize, t: usize) -> RolloutStorage {
     let mut r = |k: usize| -> Vec<f32> { (0..k).map(|_| rng.random_range(-1.0..1.0)).collect() };
     s.set_first(&[&r(2 * n)], &[&r(n)], &[]).unwrap();
     for _ in 0..t {
-        let masks: Vec<f32> = r(n).iter().map(|&x| if x > 0.8 { 0.0 } else { 1.0 }).collect();
+        let masks: Vec<f32> = r(n)
+            .iter()
+            .map(|&x| if x > 0.8 { 0.0 } else { 1.0 })
+            .collect();
         s.insert(&Step {
             obs: &[&r(2 * n)],
             aux: &[&r(n)],
@@ -117,12 +137,22 @@ fn loss_terms_combine_with_their_coefficients() {
     let gp = -adv.iter().map(|a| f64::from(a * a)).sum::<f64>() / m as f64;
     let ge = -0.01 + 2.0;
     let norm = (gv * gv + gp * gp + ge * ge).sqrt();
-    assert!((f64::from(stats.grad_norm) - norm).abs() < 1e-4, "{} vs {norm}", stats.grad_norm);
+    assert!(
+        (f64::from(stats.grad_norm) - norm).abs() < 1e-4,
+        "{} vs {norm}",
+        stats.grad_norm
+    );
     let vl = 0.5 * rets.iter().map(|r| f64::from(0.3 - r).powi(2)).sum::<f64>() / m as f64;
     assert!((f64::from(stats.value_loss) - vl).abs() < 1e-5);
-    assert!(stats.action_loss.abs() < 1e-5, "mean of normalised advantages is 0");
+    assert!(
+        stats.action_loss.abs() < 1e-5,
+        "mean of normalised advantages is 0"
+    );
     assert!((stats.total_loss - (0.5 * stats.value_loss + stats.action_loss)).abs() < 1e-5);
-    assert_eq!((stats.minibatch_steps, stats.samples, stats.clip_frac), (1, m, 0.0));
+    assert_eq!(
+        (stats.minibatch_steps, stats.samples, stats.clip_frac),
+        (1, m, 0.0)
+    );
     assert_eq!(stats.aux_terms, vec![("probe".to_string(), 0.0)]);
 }
 
@@ -141,10 +171,19 @@ fn gradients_are_clipped_to_the_global_norm() {
         let probe = Probe::new(Mode::Fine);
         let before = params(&probe);
         let mut opt = Adam::new(probe.named_vars(), AdamConfig::from(&cfg)).unwrap();
-        let stats = ppo::ppo_update(&probe, &mut opt, &s, &cfg, &mut SingleProcess, &mut rng).unwrap();
-        let step: f32 = params(&probe).iter().zip(&before).map(|(a, b)| (a - b) * (a - b)).sum::<f32>().sqrt();
+        let stats =
+            ppo::ppo_update(&probe, &mut opt, &s, &cfg, &mut SingleProcess, &mut rng).unwrap();
+        let step: f32 = params(&probe)
+            .iter()
+            .zip(&before)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f32>()
+            .sqrt();
         let expect = stats.grad_norm.min(max);
-        assert!((step - expect).abs() < 2e-3 * expect.max(1.0), "max {max}: step {step}, expected {expect}");
+        assert!(
+            (step - expect).abs() < 2e-3 * expect.max(1.0),
+            "max {max}: step {step}, expected {expect}"
+        );
     }
 }
 
@@ -152,12 +191,20 @@ fn gradients_are_clipped_to_the_global_norm() {
 fn non_finite_loss_or_gradient_leaves_the_parameters_untouched() {
     let s = random_storage(4, 16);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    for (mode, what) in [(Mode::NanLoss, "value loss"), (Mode::InfGrad, "gradient of we"), (Mode::NanOnSecondCall, "value loss")] {
-        let cfg = PpoConfig { ppo_epoch: 2, ..one_step_cfg() };
+    for (mode, what) in [
+        (Mode::NanLoss, "value loss"),
+        (Mode::InfGrad, "gradient of we"),
+        (Mode::NanOnSecondCall, "value loss"),
+    ] {
+        let cfg = PpoConfig {
+            ppo_epoch: 2,
+            ..one_step_cfg()
+        };
         let probe = Probe::new(mode);
         let before = params(&probe);
         let mut opt = Adam::new(probe.named_vars(), AdamConfig::from(&cfg)).unwrap();
-        let err = ppo::ppo_update(&probe, &mut opt, &s, &cfg, &mut SingleProcess, &mut rng).unwrap_err();
+        let err =
+            ppo::ppo_update(&probe, &mut opt, &s, &cfg, &mut SingleProcess, &mut rng).unwrap_err();
         match &err {
             Error::NonFinite { what: w } => assert!(w.contains(what), "{w}"),
             other => panic!("expected NonFinite, got {other}"),
@@ -165,7 +212,15 @@ fn non_finite_loss_or_gradient_leaves_the_parameters_untouched() {
         assert_eq!(params(&probe), before, "{err}");
         assert_eq!(opt.step_count(), 0);
         let st = opt.state();
-        assert!(st.exp_avg.iter().all(|(_, t)| t.abs().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap() == 0.0));
+        assert!(st.exp_avg.iter().all(|(_, t)| {
+            t.abs()
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap()
+                == 0.0
+        }));
     }
 }
 
@@ -192,8 +247,19 @@ fn wrong_output_shapes_are_errors() {
     let bad = Bad(Var::zeros(1, DType::F32, &Device::Cpu).unwrap());
     let cfg = one_step_cfg();
     let mut opt = Adam::new(bad.named_vars(), AdamConfig::from(&cfg)).unwrap();
-    let e = ppo::ppo_update(&bad, &mut opt, &s, &cfg, &mut SingleProcess, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap_err();
-    assert!(e.to_string().contains("value") && e.to_string().contains("32 elements"), "{e}");
+    let e = ppo::ppo_update(
+        &bad,
+        &mut opt,
+        &s,
+        &cfg,
+        &mut SingleProcess,
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(0),
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("value") && e.to_string().contains("32 elements"),
+        "{e}"
+    );
 }
 
 /// Preemption: a fake communicator of 5 ranks where `done` others have finished.
@@ -226,7 +292,8 @@ fn preemption_threshold_follows_ddppo() {
         }
     }
     let cfg = PpoConfig::default(); // T 128, sync_frac 0.6, 25% minimum
-    let check = |done: usize, steps: usize| ppo::should_preempt(&mut Fake { done }, &cfg, steps).unwrap();
+    let check =
+        |done: usize, steps: usize| ppo::should_preempt(&mut Fake { done }, &cfg, steps).unwrap();
     // more than 0.6 × 5 = 3 ranks done, i.e. 4
     assert!(check(4, 32));
     assert!(!check(3, 100));
