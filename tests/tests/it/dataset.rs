@@ -80,9 +80,17 @@ fn the_shipped_test_split_is_valid_for_the_task_and_the_oracle_solves_it() {
         };
         let mut env = Env::new(cfg.clone(), scenes[&s.scene_id].clone(), spec).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let m = run_episode(&mut env, &mut Oracle::new(OracleConfig::default()), &mut rng)
-            .unwrap();
-        assert!(m.success, "{} / {}: oracle failed: {m:?}", s.scene_id, s.episode_id);
+        let m = run_episode(
+            &mut env,
+            &mut Oracle::new(OracleConfig::default()),
+            &mut rng,
+        )
+        .unwrap();
+        assert!(
+            m.success,
+            "{} / {}: oracle failed: {m:?}",
+            s.scene_id, s.episode_id
+        );
         assert!(!m.human_collision && !m.timeout);
         assert!(m.distance_to_goal_m < cfg.success_distance_m);
         assert!(m.spl > 0.9, "{}: oracle spl {}", s.episode_id, m.spl);

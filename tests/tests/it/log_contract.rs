@@ -75,7 +75,11 @@ fn task_logs_read_back_through_encounters_with_the_same_steps_and_metrics() {
     let mut successes = 0;
     let mut failures = 0;
     for ((ours, m), theirs) in runs.iter().zip(&back) {
-        let id = format!("{} ({})", ours.episode_id, theirs.agent.as_deref().unwrap_or("?"));
+        let id = format!(
+            "{} ({})",
+            ours.episode_id,
+            theirs.agent.as_deref().unwrap_or("?")
+        );
         theirs.validate().unwrap_or_else(|e| panic!("{id}: {e}"));
         assert_eq!(theirs.schema_version, encounters::SCHEMA_VERSION);
         assert_eq!(ours.schema_version, theirs.schema_version);
@@ -83,11 +87,18 @@ fn task_logs_read_back_through_encounters_with_the_same_steps_and_metrics() {
         assert_eq!(theirs.scene_id, ours.scene_id);
         assert_eq!(theirs.agent, ours.agent);
         assert_eq!(theirs.seed, Some(SEED));
-        assert_eq!(theirs.goal_position, ours.goal_position.map(|g| g.to_array()));
+        assert_eq!(
+            theirs.goal_position,
+            ours.goal_position.map(|g| g.to_array())
+        );
         assert_eq!(theirs.start_goal_geodesic_m, ours.start_goal_geodesic_m);
 
         // Same steps, same values.
-        assert_eq!(ours.steps.len(), m.steps as usize + 1, "{id}: reset + one per step");
+        assert_eq!(
+            ours.steps.len(),
+            m.steps as usize + 1,
+            "{id}: reset + one per step"
+        );
         assert_eq!(theirs.steps.len(), ours.steps.len(), "{id}: step count");
         assert_eq!(theirs.people_count(), 3, "{id}");
         for (a, b) in ours.steps.iter().zip(&theirs.steps) {
@@ -105,7 +116,11 @@ fn task_logs_read_back_through_encounters_with_the_same_steps_and_metrics() {
                 assert_eq!(q.yaw_rad, p.yaw_rad, "{id} t={t}");
                 assert_eq!(q.visible, p.visible, "{id} t={t}");
                 assert_eq!(q.euclidean_m, p.euclidean_m, "{id} t={t}");
-                assert_eq!(q.geodesic_m, p.geodesic_m.unwrap_or(f32::INFINITY), "{id} t={t}");
+                assert_eq!(
+                    q.geodesic_m,
+                    p.geodesic_m.unwrap_or(f32::INFINITY),
+                    "{id} t={t}"
+                );
                 assert_eq!(q.collision, p.collision, "{id} t={t}");
             }
         }
@@ -114,11 +129,21 @@ fn task_logs_read_back_through_encounters_with_the_same_steps_and_metrics() {
         assert_eq!(theirs.success, m.success, "{id}: success");
         assert_eq!(theirs.human_collision, m.human_collision, "{id}: collision");
         let last = theirs.steps.last().unwrap();
-        assert_eq!(last.human_collision, m.human_collision, "{id}: the last step ends it");
+        assert_eq!(
+            last.human_collision, m.human_collision,
+            "{id}: the last step ends it"
+        );
         let flagged = theirs.steps.iter().filter(|s| s.human_collision).count();
-        assert_eq!(flagged, usize::from(m.human_collision), "{id}: collisions end episodes");
+        assert_eq!(
+            flagged,
+            usize::from(m.human_collision),
+            "{id}: collisions end episodes"
+        );
         if m.human_collision {
-            assert!(last.people.iter().any(|p| p.collision), "{id}: a person is blamed");
+            assert!(
+                last.people.iter().any(|p| p.collision),
+                "{id}: a person is blamed"
+            );
         }
 
         // Metrics from the log alone agree with task's.
@@ -127,7 +152,11 @@ fn task_logs_read_back_through_encounters_with_the_same_steps_and_metrics() {
         assert_eq!(e.human_collision, m.human_collision, "{id}");
         assert_eq!(e.steps, m.steps as usize, "{id}: steps");
         let spl = e.spl.expect("the log carries ℓ");
-        assert!((spl - f64::from(m.spl)).abs() < 1e-4, "{id}: spl {spl} vs {}", m.spl);
+        assert!(
+            (spl - f64::from(m.spl)).abs() < 1e-4,
+            "{id}: spl {spl} vs {}",
+            m.spl
+        );
         let p = f64::from(m.path_length_m);
         assert!(
             (e.path_length_m - p).abs() < 1e-4 * p.max(1.0),
@@ -137,24 +166,36 @@ fn task_logs_read_back_through_encounters_with_the_same_steps_and_metrics() {
         // PSC as task defines it (share of the `steps` moves ending with everyone ≥ the
         // threshold), recomputed from the log's records t ≥ 1.
         let threshold = cfg.psc_distance_m;
-        let complies = |s: &encounters::TrajectoryStep| {
-            s.people.iter().all(|p| p.euclidean_m >= threshold)
-        };
+        let complies =
+            |s: &encounters::TrajectoryStep| s.people.iter().all(|p| p.euclidean_m >= threshold);
         let moves_ok = theirs.steps[1..].iter().filter(|s| complies(s)).count();
         let psc_moves = moves_ok as f64 / m.steps as f64;
-        assert!((psc_moves - f64::from(m.psc)).abs() < 1e-6, "{id}: psc {psc_moves} vs {}", m.psc);
+        assert!(
+            (psc_moves - f64::from(m.psc)).abs() < 1e-6,
+            "{id}: psc {psc_moves} vs {}",
+            m.psc
+        );
         // KNOWN DISCREPANCY (reported to the lead): `encounters::episode_metrics` also counts
         // the reset record t = 0 and divides by `steps + 1` records, while task (and
         // encounters' own `steps`) count moves only. Pinned exactly here so that either fix
         // (or a further drift) shows up; when encounters is aligned with task, replace this
         // by `psc == m.psc`.
         let psc = e.psc.expect("the log has steps");
-        let psc_records = (moves_ok + usize::from(complies(&theirs.steps[0]))) as f64
-            / theirs.steps.len() as f64;
-        assert!((psc - psc_records).abs() < 1e-12, "{id}: encounters psc {psc}");
+        let psc_records =
+            (moves_ok + usize::from(complies(&theirs.steps[0]))) as f64 / theirs.steps.len() as f64;
+        assert!(
+            (psc - psc_records).abs() < 1e-12,
+            "{id}: encounters psc {psc}"
+        );
         // task's minimum is continuous over each step, the log's only at the step ends.
-        let (lo, hi) = (m.min_person_distance_m.unwrap(), e.min_person_distance_m.unwrap());
-        assert!(hi >= f64::from(lo) - 1e-5, "{id}: min distance {hi} below task's {lo}");
+        let (lo, hi) = (
+            m.min_person_distance_m.unwrap(),
+            e.min_person_distance_m.unwrap(),
+        );
+        assert!(
+            hi >= f64::from(lo) - 1e-5,
+            "{id}: min distance {hi} below task's {lo}"
+        );
         if m.success {
             successes += 1;
             assert!(spl > 0.0, "{id}");
@@ -164,5 +205,8 @@ fn task_logs_read_back_through_encounters_with_the_same_steps_and_metrics() {
         }
     }
     // Both outcomes are covered, so the comparisons above are not vacuous.
-    assert!(successes > 0 && failures > 0, "{successes} successes, {failures} failures");
+    assert!(
+        successes > 0 && failures > 0,
+        "{successes} successes, {failures} failures"
+    );
 }

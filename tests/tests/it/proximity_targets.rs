@@ -43,7 +43,13 @@ fn proximity_targets_from_task_state_equal_the_observation_targets() {
                     &cfg.proximity,
                     Some(&geo),
                 );
-                assert_eq!(ours, obs.proximity, "{} step {}", spec.episode_id, env.steps());
+                assert_eq!(
+                    ours,
+                    obs.proximity,
+                    "{} step {}",
+                    spec.episode_id,
+                    env.steps()
+                );
                 assert_eq!(ours.compass.len(), 8);
 
                 // And against the definition, independently of proximity's composition.
@@ -76,6 +82,9 @@ fn proximity_targets_from_task_state_equal_the_observation_targets() {
             }
         }
         assert!(checked > 20, "{checked} steps checked");
-        assert!(risky > 0 && compass_on > 0, "risk {risky}, compass {compass_on}");
+        assert!(
+            risky > 0 && compass_on > 0,
+            "risk {risky}, compass {compass_on}"
+        );
     }
 }

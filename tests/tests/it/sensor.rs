@@ -48,8 +48,8 @@ fn raycast_frames_in_a_vec_env_show_the_person_in_front() {
         record_log: true,
         ..TaskConfig::paper()
     };
-    let source = EpisodeList::new([("floor".to_string(), scene)], vec![ahead, behind], &cfg)
-        .unwrap();
+    let source =
+        EpisodeList::new([("floor".to_string(), scene)], vec![ahead, behind], &cfg).unwrap();
     let camera = CameraConfig {
         width: W,
         height: H,
@@ -66,7 +66,10 @@ fn raycast_frames_in_a_vec_env_show_the_person_in_front() {
     for step in 0..4 {
         if step > 0 {
             venv.step(&[[0.0, 0.0]; 2]).unwrap();
-            assert!(!venv.outcome(0).done && !venv.outcome(1).done, "step {step}");
+            assert!(
+                !venv.outcome(0).done && !venv.outcome(1).done,
+                "step {step}"
+            );
         }
         let frames = venv.frames().expect("a sensor is set");
         assert_eq!(frames.len(), 2);
@@ -76,7 +79,10 @@ fn raycast_frames_in_a_vec_env_show_the_person_in_front() {
             assert_eq!(f.depth_m.len(), n);
             assert_eq!(f.mask.len(), n);
             for d in &f.depth_m {
-                assert!((0.0..=camera.max_depth_m).contains(d), "step {step}: depth {d}");
+                assert!(
+                    (0.0..=camera.max_depth_m).contains(d),
+                    "step {step}: depth {d}"
+                );
             }
         }
         let (a, b) = (&frames[0], &frames[1]);
@@ -84,7 +90,11 @@ fn raycast_frames_in_a_vec_env_show_the_person_in_front() {
         // Env 0: person 1 (index 0) in view, nearer than the floor behind it.
         let px = mask_pixels(&a.mask, 1);
         assert!(px > 0, "step {step}: person 1 is not in the mask");
-        assert_eq!(px + mask_pixels(&a.mask, 0), n, "only person 1 and background");
+        assert_eq!(
+            px + mask_pixels(&a.mask, 0),
+            n,
+            "only person 1 and background"
+        );
         let dist = venv.env(0).people()[0].position.x - venv.env(0).pose().position.x;
         for (d, m) in a.depth_m.iter().zip(&a.mask) {
             if *m == 1 {
@@ -96,16 +106,27 @@ fn raycast_frames_in_a_vec_env_show_the_person_in_front() {
         }
         person_pixels.push(px);
         let log0 = venv.env(0).log().unwrap();
-        assert!(log0.steps.last().unwrap().people[0].visible, "mask → log visibility");
+        assert!(
+            log0.steps.last().unwrap().people[0].visible,
+            "mask → log visibility"
+        );
 
         // Env 1: nobody in view; the floor below the horizon, nothing above it.
-        assert_eq!(mask_pixels(&b.mask, 0), n, "step {step}: the person behind shows");
+        assert_eq!(
+            mask_pixels(&b.mask, 0),
+            n,
+            "step {step}: the person behind shows"
+        );
         assert!(!venv.env(1).log().unwrap().steps.last().unwrap().people[0].visible);
         let at = |row: u32, col: u32| b.depth_m[(row * W + col) as usize];
         // Bottom row centre: the floor 1.25 / tan(atan(31/32)) m ahead along the axis.
         let expected = camera.height_m / (((H - 1) as f32) / H as f32);
         for col in [W / 2 - 1, W / 2] {
-            assert!((at(H - 1, col) - expected).abs() < 0.05, "floor depth {}", at(H - 1, col));
+            assert!(
+                (at(H - 1, col) - expected).abs() < 0.05,
+                "floor depth {}",
+                at(H - 1, col)
+            );
             assert_eq!(at(0, col), camera.max_depth_m, "sky reads max depth");
         }
         let rgb_floor = &b.rgb[(((H - 1) * W + W / 2) * 3) as usize..][..3];
