@@ -57,7 +57,10 @@ fn parse_pose(s: &str) -> anyhow::Result<Pose> {
         .collect::<Result<_, _>>()
         .with_context(|| format!("pose `{s}`: expected four numbers x,y,z,yaw"))?;
     let [x, y, z, yaw] = v[..] else {
-        bail!("pose `{s}`: expected four numbers x,y,z,yaw, got {}", v.len());
+        bail!(
+            "pose `{s}`: expected four numbers x,y,z,yaw, got {}",
+            v.len()
+        );
     };
     Ok(Pose::new(Vec3::new(x, y, z), yaw.to_radians()))
 }
@@ -75,10 +78,12 @@ fn floor_height(mesh: &scene::SceneMesh) -> Option<f32> {
         }
     }
     let (&bin, _) = bins.iter().max_by(|x, y| x.1.total_cmp(y.1))?;
-    let ys = (0..mesh.triangle_count()).map(|t| mesh.triangle(t)).filter_map(|[a, b, c]| {
-        let y = (a.y + b.y + c.y) / 3.0;
-        ((y / 0.05).round() as i32 == bin).then_some(y)
-    });
+    let ys = (0..mesh.triangle_count())
+        .map(|t| mesh.triangle(t))
+        .filter_map(|[a, b, c]| {
+            let y = (a.y + b.y + c.y) / 3.0;
+            ((y / 0.05).round() as i32 == bin).then_some(y)
+        });
     ys.reduce(f32::max)
 }
 
@@ -92,7 +97,11 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
     let (mesh, default_pose) = match (&a.file, a.procedural) {
         (_, Some(seed)) => {
             let house = generate_house(seed, &HouseConfig::default());
-            let c = house.rooms.first().map(|r| r.center()).unwrap_or(Vec3::ZERO);
+            let c = house
+                .rooms
+                .first()
+                .map(|r| r.center())
+                .unwrap_or(Vec3::ZERO);
             (house.mesh, Pose::new(c, 0.0))
         }
         (Some(path), None) => {
@@ -107,7 +116,12 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
         }
         (None, None) => bail!("give a scene file or --procedural SEED"),
     };
-    let agent = a.pose.as_deref().map(parse_pose).transpose()?.unwrap_or(default_pose);
+    let agent = a
+        .pose
+        .as_deref()
+        .map(parse_pose)
+        .transpose()?
+        .unwrap_or(default_pose);
     let people = a
         .people
         .iter()

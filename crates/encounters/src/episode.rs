@@ -33,7 +33,7 @@ pub struct EpisodeMetrics {
     pub spl: Option<f64>,
     /// Ended by hitting a person.
     pub human_collision: bool,
-    /// Personal-space compliance: share of steps with every person ≥ the threshold
+    /// Personal-space compliance: share of moves (records t >= 1) with every person ≥ the threshold
     /// (Euclidean, xz); 1 with no people; `None` with no steps.
     pub psc: Option<f64>,
     /// Smallest agent–person Euclidean distance over the episode; `None` with no people.
@@ -53,14 +53,18 @@ pub fn episode_metrics(log: &EpisodeLog, cfg: &EpisodeMetricsConfig) -> EpisodeM
     }
     let mut compliant = 0usize;
     let mut min_d = f32::INFINITY;
-    for s in &log.steps {
+    for (t, s) in log.steps.iter().enumerate() {
         let nearest = s
             .people
             .iter()
             .map(|p| p.euclidean_m)
             .fold(f32::INFINITY, f32::min);
         min_d = min_d.min(nearest);
-        compliant += usize::from(nearest >= cfg.psc_threshold_m);
+        // PSC is the share of moves (records t >= 1) ending with everyone far enough; the
+        // reset record t = 0 is not a step the agent took, as in `task`.
+        if t > 0 {
+            compliant += usize::from(nearest >= cfg.psc_threshold_m);
+        }
     }
     let spl = log.start_goal_geodesic_m.map(|l| {
         let l = f64::from(l);
@@ -75,7 +79,7 @@ pub fn episode_metrics(log: &EpisodeLog, cfg: &EpisodeMetricsConfig) -> EpisodeM
         success: log.success,
         spl,
         human_collision: log.human_collision,
-        psc: (!log.steps.is_empty()).then(|| compliant as f64 / log.steps.len() as f64),
+        psc: (log.steps.len() > 1).then(|| compliant as f64 / (log.steps.len() - 1) as f64),
         min_person_distance_m: min_d.is_finite().then_some(f64::from(min_d)),
         path_length_m: path,
         steps: log.steps.len().saturating_sub(1),

@@ -313,21 +313,21 @@ pub fn make_plots(
         )?,
     });
     for class in MAIN_CLASSES {
-        let curves: Vec<(usize, String, usize, &[Option<f64>], &[Option<f64>])> = report
+        let curves: Vec<plot::CurveSeries<'_>> = report
             .agents
             .iter()
             .enumerate()
             .map(|(i, a)| {
                 let c = a.encounters.pooled.class(class);
-                (
-                    i,
-                    a.name.clone(),
-                    c.count,
-                    c.ad_curve.as_slice(),
-                    c.alv_curve.as_slice(),
-                )
+                plot::CurveSeries {
+                    colour: i,
+                    label: a.name.clone(),
+                    count: c.count,
+                    ad: &c.ad_curve,
+                    alv: &c.alv_curve,
+                }
             })
-            .filter(|c| c.2 > 0)
+            .filter(|c| c.count > 0)
             .collect();
         if curves.is_empty() && class != EncounterClass::BlindCorner {
             continue;

@@ -201,13 +201,28 @@ pub fn grouped_bars(
     })
 }
 
+/// One agent's curves of one class.
+#[derive(Debug, Clone)]
+pub struct CurveSeries<'a> {
+    /// Index into [`PALETTE`] (the agent's position in the report, so colours match the bars).
+    pub colour: usize,
+    /// Agent name.
+    pub label: String,
+    /// Encounters behind the curves.
+    pub count: usize,
+    /// AD per bin, metres.
+    pub ad: &'a [Option<f64>],
+    /// ALV per bin.
+    pub alv: &'a [Option<f64>],
+}
+
 /// AD (left) and ALV (right) against the percentage of encounter completion, one line per
 /// agent (`(colour index, name, encounters, AD curve, ALV curve)`); each curve has one value
 /// per bin (`None` = no step in that bin).
 pub fn completion_curves(
     name: &str,
     class: EncounterClass,
-    agents: &[(usize, String, usize, &[Option<f64>], &[Option<f64>])],
+    agents: &[CurveSeries<'_>],
 ) -> Result<Vec<u8>> {
     render_png(name, (980, 430), |canvas| {
         let title = format!("{}: AD and ALV vs encounter completion", class.label());
@@ -215,8 +230,9 @@ pub fn completion_curves(
         let (_, ch) = canvas.dim_in_pixel();
         let (root, foot) = canvas.split_vertically(ch - 28);
         let mut x = 60i32;
-        for (ci, label, count, _, _) in agents {
-            let c = agent_colour(*ci);
+        for a in agents {
+            let c = agent_colour(a.colour);
+            let (label, count) = (&a.label, a.count);
             foot.draw(&PathElement::new(
                 vec![(x, 12), (x + 22, 12)],
                 c.stroke_width(3),
@@ -242,7 +258,7 @@ pub fn completion_curves(
         let (left, right) = root.split_horizontally(490);
         let ad_max = agents
             .iter()
-            .flat_map(|a| a.3.iter().flatten().copied())
+            .flat_map(|a| a.ad.iter().flatten().copied())
             .fold(0.0f64, f64::max)
             .max(0.5)
             * 1.1;
@@ -265,15 +281,15 @@ pub fn completion_curves(
                 .label_style((FAMILY, 12))
                 .draw()
                 .map_err(s)?;
-            for (ci, _, _, ad, alv) in agents {
-                let curve = if is_ad { ad } else { alv };
+            for a in agents {
+                let curve = if is_ad { a.ad } else { a.alv };
                 let bins = curve.len().max(1) as f64;
                 let pts: Vec<(f64, f64)> = curve
                     .iter()
                     .enumerate()
                     .filter_map(|(b, v)| v.map(|v| ((b as f64 + 0.5) * 100.0 / bins, v)))
                     .collect();
-                let c = agent_colour(*ci);
+                let c = agent_colour(a.colour);
                 chart
                     .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
                     .map_err(s)?;

@@ -49,7 +49,7 @@ pub struct StorageSpec {
     pub num_steps: usize,
     /// Observations, in the order [`Step::obs`] passes them.
     pub obs: Vec<BufferSpec>,
-    /// Auxiliary-task targets (e.g. `risk` [1], `compass` [8]), in [`Step::aux`] order.
+    /// Auxiliary-task targets (e.g. `risk` `[1]`, `compass` `[8]`), in [`Step::aux`] order.
     pub aux: Vec<BufferSpec>,
     /// Action dimension (2 for `(lin_vel, ang_vel)`).
     pub action_dim: usize,
@@ -480,8 +480,8 @@ impl RolloutStorage {
     }
 
     /// The state that carries over between rollouts (row 0 and the recurrent state), as
-    /// tensors for a checkpoint: `rollout.obs.NAME` [N, shape], `rollout.aux.NAME`,
-    /// `rollout.masks` [N], `rollout.hidden` [beliefs, N, H]. Only between rollouts (step 0).
+    /// tensors for a checkpoint: `rollout.obs.NAME` `[N, shape]`, `rollout.aux.NAME`,
+    /// `rollout.masks` `[N]`, `rollout.hidden` `[beliefs, N, H]`. Only between rollouts (step 0).
     pub fn carry_tensors(&self, device: &Device) -> Result<Vec<(String, Tensor)>> {
         if self.step != 0 {
             return Err(Error::Storage(format!(
@@ -620,11 +620,11 @@ pub fn discounted_returns(
 /// Whole sequences of a group of environments, the unit of a PPO update.
 ///
 /// Shapes (T = steps collected, k = environments in the batch, time-major):
-/// `obs` [T, k, shape…]; `aux` [T + 1, k, shape…] (row t is the target of observation t, row T
+/// `obs` `[T, k, shape…]`; `aux` `[T + 1, k, shape…]` (row t is the target of observation t, row T
 /// the one after the last step, so a head predicting t+1…t+k has its targets);
-/// `actions` [T, k, A]; `masks` [T, k, 1] (0 = observation t starts an episode: reset the
-/// recurrent state before it); `hidden` [beliefs, k, H] at t = 0; `old_log_probs`,
-/// `old_values`, `returns`, `advantages` [T, k, 1].
+/// `actions` `[T, k, A]`; `masks` `[T, k, 1]` (0 = observation t starts an episode: reset the
+/// recurrent state before it); `hidden` `[beliefs, k, H]` at t = 0; `old_log_probs`,
+/// `old_values`, `returns`, `advantages` `[T, k, 1]`.
 #[derive(Debug, Clone)]
 pub struct MiniBatch {
     /// Which environments of the rollout, in batch order.

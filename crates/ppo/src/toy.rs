@@ -3,7 +3,7 @@
 //! [`RolloutStorage`], [`ppo_update`](crate::ppo_update) and [`should_preempt`] — what the
 //! trainer does with the real task and policy.
 //!
-//! Environment: position and goal in `[-1, 1]²` (at least 0.5 apart), action `a ∈ [-1, 1]²`
+//! Environment: position and goal in `[-1, 1]²` (at least 0.5 apart), action `a ∈ `[-1, 1]`²`
 //! (clipped) moves the mass by `step_size · a`; reward `d_{t−1} − d_t − slack`, plus
 //! `success_reward` when within `goal_radius` (episode ends); timeout after `max_steps`.
 //! Observation: the goal relative to the mass (2). Auxiliary target: the distance to the goal.
@@ -232,7 +232,7 @@ impl MlpActorCritic {
         })
     }
 
-    /// (μ, first actor layer features, value) for observations [.., obs_dim].
+    /// (μ, first actor layer features, value) for observations `[.., obs_dim]`.
     fn forward(&self, obs: &Tensor) -> Result<(Tensor, Tensor, Tensor)> {
         let h1 = self.actor[0].forward(obs)?.tanh()?;
         let h2 = self.actor[1].forward(&h1)?.tanh()?;
@@ -328,7 +328,7 @@ impl ActorCritic for MlpActorCritic {
     }
 }
 
-/// Storage layout for the point mass: observation `goal` [2], target `dist` [1], no recurrence.
+/// Storage layout for the point mass: observation `goal` `[2]`, target `dist` `[1]`, no recurrence.
 pub fn point_mass_spec(num_envs: usize, num_steps: usize) -> StorageSpec {
     StorageSpec {
         num_envs,

@@ -12,7 +12,7 @@ use crate::{Adam, Communicator, Error, MiniBatch, PpoConfig, Result, RolloutStor
 #[derive(Debug, Clone)]
 pub struct Evaluated {
     /// Log-probability of `batch.actions` under the current policy: T × k elements, any shape
-    /// ([T, k, 1], [T, k] or [T·k]), time-major like the batch.
+    /// (`[T, k, 1]`, `[T, k]` or `[T·k]`), time-major like the batch.
     pub log_prob: Tensor,
     /// Entropy of the action distribution: T × k elements, or one scalar (already a mean).
     pub entropy: Tensor,
@@ -49,7 +49,7 @@ pub struct UpdateStats {
     pub total_loss: f32,
     /// Global gradient norm before clipping (after averaging over ranks).
     pub grad_norm: f32,
-    /// Share of samples whose ratio left [1 − ε, 1 + ε].
+    /// Share of samples whose ratio left `[1 − ε, 1 + ε]`.
     pub clip_frac: f32,
     /// Mean of old − new log-probability (a KL estimate).
     pub approx_kl: f32,

@@ -175,7 +175,14 @@ fn side_by_side(c: &mut Criterion) {
             let hg = gpu.as_mut().map(|r| r.add_scene(&setup.mesh).unwrap());
             for batch in [1, 16] {
                 let label = format!("{size}x{size}/batch{batch}");
-                bench_batch(&mut g, BenchmarkId::new("raycast", &label), &mut rc, setup, hc, batch);
+                bench_batch(
+                    &mut g,
+                    BenchmarkId::new("raycast", &label),
+                    &mut rc,
+                    setup,
+                    hc,
+                    batch,
+                );
                 if let (Some(r), Some(h)) = (gpu.as_mut(), hg) {
                     bench_batch(&mut g, BenchmarkId::new("wgpu", &label), r, setup, h, batch);
                 }

@@ -65,7 +65,11 @@ impl CameraRig {
     pub fn projection(&self) -> Mat4 {
         let vfov = 2.0 * self.tan_half_v.atan();
         glam::camera::rh::proj::directx::perspective(
-            vfov, self.tan_half_h / self.tan_half_v, NEAR_M, self.far_m)
+            vfov,
+            self.tan_half_h / self.tan_half_v,
+            NEAR_M,
+            self.far_m,
+        )
     }
 
     /// World → clip matrix.
@@ -109,7 +113,10 @@ mod tests {
     use super::*;
 
     fn rig(yaw: f32) -> CameraRig {
-        CameraRig::new(&CameraConfig::default(), &Pose::new(Vec3::new(1.0, 0.0, 2.0), yaw))
+        CameraRig::new(
+            &CameraConfig::default(),
+            &Pose::new(Vec3::new(1.0, 0.0, 2.0), yaw),
+        )
     }
 
     #[test]

@@ -133,7 +133,12 @@ mod tests {
             .map(|p| Vec2::new(p.x, p.z).length())
             .fold(0.0, f32::max);
         assert!(r <= RADIUS_M + 1e-4 && r > 0.25, "radius {r}");
-        assert!(m.indices.iter().flatten().all(|&i| (i as usize) < m.positions.len()));
+        assert!(
+            m.indices
+                .iter()
+                .flatten()
+                .all(|&i| (i as usize) < m.positions.len())
+        );
         assert!(m.triangle_count() > 100 && m.triangle_count() < 1000);
     }
 

@@ -348,7 +348,10 @@ mod tests {
         }
         for k in 0..=1000 {
             let x = k as f32 / 1000.0;
-            assert!(linear_to_srgb8(x).abs_diff(linear_to_srgb8_exact(x)) <= 1, "{x}");
+            assert!(
+                linear_to_srgb8(x).abs_diff(linear_to_srgb8_exact(x)) <= 1,
+                "{x}"
+            );
         }
     }
 
@@ -360,10 +363,20 @@ mod tests {
         assert!(e.contains("triangle 1 names vertex 9"), "{e}");
         let mut m = quad();
         m.materials[0].texture = Some(3);
-        assert!(prepare(&m, 2.0).unwrap_err().to_string().contains("texture 3"));
+        assert!(
+            prepare(&m, 2.0)
+                .unwrap_err()
+                .to_string()
+                .contains("texture 3")
+        );
         let mut m = quad();
         m.positions[2].x = f32::NAN;
-        assert!(prepare(&m, 2.0).unwrap_err().to_string().contains("not finite"));
+        assert!(
+            prepare(&m, 2.0)
+                .unwrap_err()
+                .to_string()
+                .contains("not finite")
+        );
         let mut m = quad();
         m.textures.push(Texture {
             width: 2,

@@ -126,7 +126,7 @@ struct PersonXf {
 impl PersonXf {
     /// World → person-local (inverse of rotation about +Y by yaw, then translation).
     #[inline]
-    fn to_local(&self, p: Vec3A) -> Vec3A {
+    fn world_to_local(&self, p: Vec3A) -> Vec3A {
         Vec3A::new(
             self.cos * p.x - self.sin * p.z,
             p.y,
@@ -245,8 +245,8 @@ fn render_view(
                     color = [c[0] * tex[0], c[1] * tex[1], c[2] * tex[2]];
                 }
                 for p in people {
-                    let o = p.to_local(eye - p.pos);
-                    let d = p.to_local(dir);
+                    let o = p.world_to_local(eye - p.pos);
+                    let d = p.world_to_local(dir);
                     let tmax = best_t.min(rig.far_m);
                     let local = Ray::new(o, d, NEAR_M, tmax);
                     if !slab_hit(&local, human.min, human.max) {

@@ -566,7 +566,10 @@ impl WgpuRenderer {
             height: used_rows * h,
             depth_or_array_layers: 1,
         };
-        for (k, texture) in [&atlas.color, &atlas.depth, &atlas.mask].into_iter().enumerate() {
+        for (k, texture) in [&atlas.color, &atlas.depth, &atlas.mask]
+            .into_iter()
+            .enumerate()
+        {
             enc.copy_texture_to_buffer(
                 texture.as_image_copy(),
                 wgpu::TexelCopyBufferInfo {
@@ -673,7 +676,10 @@ impl Sensor for WgpuRenderer {
         &self.camera
     }
 
-    fn add_scene(&mut self, mesh: &scene::SceneMesh) -> std::result::Result<SceneHandle, SensorError> {
+    fn add_scene(
+        &mut self,
+        mesh: &scene::SceneMesh,
+    ) -> std::result::Result<SceneHandle, SensorError> {
         let prepared = prep::prepare(mesh, prep::default_chunk_size(mesh))?;
         Ok(self.add_prepared(&prepared)?)
     }

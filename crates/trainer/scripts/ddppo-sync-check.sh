@@ -4,10 +4,11 @@
 # and the run fails if any differ. Needs: apt-get install -y libopenmpi-dev openmpi-bin clang libclang-dev
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
-cargo build --release -p trainer --features distributed
+# dev profile: its dependencies are the optimised ones the test build already made (CI time)
+cargo build -p trainer --features distributed
 runs="target/tmp/ddppo-sync-check"
 rm -rf "$runs"
-mpirun --allow-run-as-root --oversubscribe -np 2 target/release/trainer \
+mpirun --allow-run-as-root --oversubscribe -np 2 target/debug/trainer \
   --no-progress --check-ddppo-sync --updates 3 --backend raycast \
   --set runs_dir=\"$runs\" --set run_name=sync \
   --set num_envs=2 --set ppo.num_steps=8 --set ppo.ppo_epoch=2 \

@@ -175,18 +175,9 @@ fn task_logs_read_back_through_encounters_with_the_same_steps_and_metrics() {
             "{id}: psc {psc_moves} vs {}",
             m.psc
         );
-        // KNOWN DISCREPANCY (reported to the lead): `encounters::episode_metrics` also counts
-        // the reset record t = 0 and divides by `steps + 1` records, while task (and
-        // encounters' own `steps`) count moves only. Pinned exactly here so that either fix
-        // (or a further drift) shows up; when encounters is aligned with task, replace this
-        // by `psc == m.psc`.
-        let psc = e.psc.expect("the log has steps");
-        let psc_records =
-            (moves_ok + usize::from(complies(&theirs.steps[0]))) as f64 / theirs.steps.len() as f64;
-        assert!(
-            (psc - psc_records).abs() < 1e-12,
-            "{id}: encounters psc {psc}"
-        );
+        // encounters scores PSC from the log alone; it must agree with task exactly.
+        let psc = e.psc.expect("the log has moves");
+        assert!((psc - psc_moves).abs() < 1e-12, "{id}: encounters psc {psc} vs {psc_moves}");
         // task's minimum is continuous over each step, the log's only at the step ends.
         let (lo, hi) = (
             m.min_person_distance_m.unwrap(),

@@ -150,7 +150,8 @@ fn episode_metrics_from_the_log() {
     assert_eq!(m.steps, 30);
     assert!(approx(m.path_length_m, 3.0));
     assert!(approx(m.spl.unwrap(), 2.4 / 3.0));
-    assert!(approx(m.psc.unwrap(), 26.0 / 31.0));
+    // 30 moves (records t >= 1), 5 of them too close
+    assert!(approx(m.psc.unwrap(), 25.0 / 30.0));
     assert!(approx(m.min_person_distance_m.unwrap(), 0.4));
     log.success = false;
     assert_eq!(

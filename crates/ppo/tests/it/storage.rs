@@ -110,7 +110,7 @@ fn minibatch_holds_whole_sequences_of_the_chosen_envs() {
             .unwrap(),
         vec![code(2, 1, 0, 4), code(2, 1, 1, 4)]
     );
-    // hidden at row 0, [beliefs, k, H], env order of the batch
+    // hidden at row 0, `[beliefs, k, H]`, env order of the batch
     let h = mb.hidden.to_vec3::<f32>().unwrap();
     assert_eq!(
         h,

@@ -9,7 +9,13 @@ use scene::{HouseConfig, Pose, SceneMesh, generate_house};
 
 use crate::common::{agreement, simple_room_path, wgpu_or_skip};
 
-fn check_agreement(test: &str, mesh: &SceneMesh, cams: &[Pose], people: &[Pose], cam: CameraConfig) {
+fn check_agreement(
+    test: &str,
+    mesh: &SceneMesh,
+    cams: &[Pose],
+    people: &[Pose],
+    cam: CameraConfig,
+) {
     let Some(mut gpu) = wgpu_or_skip(cam, test) else {
         return;
     };
@@ -45,12 +51,21 @@ fn check_agreement(test: &str, mesh: &SceneMesh, cams: &[Pose], people: &[Pose],
     let n = cams.len() as f64;
     let (depth, mask, rgb) = (depth / n, mask / n, rgb / n);
     eprintln!("{test}: depth within 1 cm {depth:.4}, mask {mask:.4}, rgb mean |err| {rgb:.3}");
-    assert!(depth >= 0.99, "{test}: depth within 1 cm on {depth:.4} of pixels");
+    assert!(
+        depth >= 0.99,
+        "{test}: depth within 1 cm on {depth:.4} of pixels"
+    );
     assert!(mask >= 0.99, "{test}: masks agree on {mask:.4} of pixels");
     assert!(rgb <= 2.0, "{test}: rgb mean abs error {rgb:.3} of 255");
-    assert!(masked > 0, "{test}: some person is visible, so the mask check means something");
+    assert!(
+        masked > 0,
+        "{test}: some person is visible, so the mask check means something"
+    );
     // the frames are not trivially empty
-    assert!(b.iter().any(|f| f.depth_m.iter().any(|&d| d < 3.0)), "{test}: empty views");
+    assert!(
+        b.iter().any(|f| f.depth_m.iter().any(|&d| d < 3.0)),
+        "{test}: empty views"
+    );
 }
 
 #[test]
@@ -67,8 +82,16 @@ fn backends_agree_on_a_procedural_house() {
         }
     }
     // people a little ahead of some cameras, and in the rooms' centres
-    let mut people: Vec<Pose> = house.rooms.iter().map(|r| Pose::new(r.center(), 0.7)).collect();
-    people.extend(cams.iter().take(3).map(|c| Pose::new(c.position + c.forward() * 1.2, 2.0)));
+    let mut people: Vec<Pose> = house
+        .rooms
+        .iter()
+        .map(|r| Pose::new(r.center(), 0.7))
+        .collect();
+    people.extend(
+        cams.iter()
+            .take(3)
+            .map(|c| Pose::new(c.position + c.forward() * 1.2, 2.0)),
+    );
     let cam = CameraConfig::default();
     check_agreement("house", &house.mesh, &cams, &people, cam);
     let cam = CameraConfig {
@@ -104,7 +127,13 @@ fn backends_agree_on_simple_room() {
             Pose::new(Vec3::new(1.7 * a.cos(), floor, 1.7 * a.sin()), a)
         })
         .collect();
-    check_agreement("simple_room", &mesh, &cams, &people, CameraConfig::default());
+    check_agreement(
+        "simple_room",
+        &mesh,
+        &cams,
+        &people,
+        CameraConfig::default(),
+    );
 }
 
 #[test]
@@ -113,7 +142,14 @@ fn backends_agree_on_a_textured_wall() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let (tw, th) = (16u32, 12u32);
     let rgba8: Vec<u8> = (0..tw * th)
-        .flat_map(|_| [rng.random::<u8>(), rng.random::<u8>(), rng.random::<u8>(), 255])
+        .flat_map(|_| {
+            [
+                rng.random::<u8>(),
+                rng.random::<u8>(),
+                rng.random::<u8>(),
+                255,
+            ]
+        })
         .collect();
     mesh.textures.push(scene::Texture {
         width: tw,
@@ -125,7 +161,12 @@ fn backends_agree_on_a_textured_wall() {
         texture: Some(0),
     });
     let v0 = mesh.positions.len() as u32;
-    for (x, y, u, v) in [(-3.0, 0.0, 0.0, 3.0), (3.0, 0.0, 4.0, 3.0), (3.0, 2.5, 4.0, 0.0), (-3.0, 2.5, 0.0, 0.0)] {
+    for (x, y, u, v) in [
+        (-3.0, 0.0, 0.0, 3.0),
+        (3.0, 0.0, 4.0, 3.0),
+        (3.0, 2.5, 4.0, 0.0),
+        (-3.0, 2.5, 0.0, 0.0),
+    ] {
         mesh.positions.push(Vec3::new(x, y, -2.9));
         mesh.colors.push([1.0, 0.9, 0.8, 1.0]);
         mesh.uvs.push(glam::Vec2::new(u, v));
@@ -135,7 +176,12 @@ fn backends_agree_on_a_textured_wall() {
         mesh.tri_material.push(1);
     }
     let cams: Vec<Pose> = (0..6)
-        .map(|i| Pose::new(Vec3::new(-1.5 + 0.4 * i as f32, 0.0, 1.5), -0.4 + 0.15 * i as f32))
+        .map(|i| {
+            Pose::new(
+                Vec3::new(-1.5 + 0.4 * i as f32, 0.0, 1.5),
+                -0.4 + 0.15 * i as f32,
+            )
+        })
         .collect();
     let people = [Pose::new(Vec3::new(-0.5, 0.0, -0.5), 0.0)];
     let cam = CameraConfig {

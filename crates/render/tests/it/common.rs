@@ -81,19 +81,64 @@ pub fn wall_at_minus_2() -> SceneMesh {
 pub fn box_room() -> SceneMesh {
     let mut m = empty_mesh();
     let c = |r, g, b| [r, g, b, 1.0];
-    add_box(&mut m, Vec3::new(-4.0, -0.1, -3.0), Vec3::new(4.0, 0.0, 3.0), c(0.5, 0.4, 0.3));
-    add_box(&mut m, Vec3::new(-4.0, 2.6, -3.0), Vec3::new(4.0, 2.7, 3.0), c(0.9, 0.9, 0.9));
-    add_box(&mut m, Vec3::new(-4.1, 0.0, -3.0), Vec3::new(-4.0, 2.6, 3.0), c(0.8, 0.3, 0.3));
-    add_box(&mut m, Vec3::new(4.0, 0.0, -3.0), Vec3::new(4.1, 2.6, 3.0), c(0.3, 0.8, 0.3));
-    add_box(&mut m, Vec3::new(-4.0, 0.0, -3.1), Vec3::new(4.0, 2.6, -3.0), c(0.3, 0.3, 0.8));
-    add_box(&mut m, Vec3::new(-4.0, 0.0, 3.0), Vec3::new(4.0, 2.6, 3.1), c(0.8, 0.8, 0.3));
-    add_box(&mut m, Vec3::new(0.5, 0.0, -1.0), Vec3::new(0.6, 2.6, 3.0), c(0.6, 0.6, 0.6));
-    add_box(&mut m, Vec3::new(-2.0, 0.0, 1.0), Vec3::new(-1.2, 0.8, 1.6), c(0.2, 0.5, 0.6));
+    add_box(
+        &mut m,
+        Vec3::new(-4.0, -0.1, -3.0),
+        Vec3::new(4.0, 0.0, 3.0),
+        c(0.5, 0.4, 0.3),
+    );
+    add_box(
+        &mut m,
+        Vec3::new(-4.0, 2.6, -3.0),
+        Vec3::new(4.0, 2.7, 3.0),
+        c(0.9, 0.9, 0.9),
+    );
+    add_box(
+        &mut m,
+        Vec3::new(-4.1, 0.0, -3.0),
+        Vec3::new(-4.0, 2.6, 3.0),
+        c(0.8, 0.3, 0.3),
+    );
+    add_box(
+        &mut m,
+        Vec3::new(4.0, 0.0, -3.0),
+        Vec3::new(4.1, 2.6, 3.0),
+        c(0.3, 0.8, 0.3),
+    );
+    add_box(
+        &mut m,
+        Vec3::new(-4.0, 0.0, -3.1),
+        Vec3::new(4.0, 2.6, -3.0),
+        c(0.3, 0.3, 0.8),
+    );
+    add_box(
+        &mut m,
+        Vec3::new(-4.0, 0.0, 3.0),
+        Vec3::new(4.0, 2.6, 3.1),
+        c(0.8, 0.8, 0.3),
+    );
+    add_box(
+        &mut m,
+        Vec3::new(0.5, 0.0, -1.0),
+        Vec3::new(0.6, 2.6, 3.0),
+        c(0.6, 0.6, 0.6),
+    );
+    add_box(
+        &mut m,
+        Vec3::new(-2.0, 0.0, 1.0),
+        Vec3::new(-1.2, 0.8, 1.6),
+        c(0.2, 0.5, 0.6),
+    );
     m
 }
 
 /// Renders one view with a sensor.
-pub fn render_one(s: &mut dyn Sensor, scene: render::SceneHandle, agent: Pose, people: &[Pose]) -> Frame {
+pub fn render_one(
+    s: &mut dyn Sensor,
+    scene: render::SceneHandle,
+    agent: Pose,
+    people: &[Pose],
+) -> Frame {
     let mut out = vec![Frame::new(s.camera())];
     s.render(
         &[View {

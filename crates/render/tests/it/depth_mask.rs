@@ -29,10 +29,16 @@ fn wall_two_metres_ahead_reads_two_metres_at_centre_and_off_centre() {
         // constant z only when facing it, so check the centre only
         let f = render_one(s.as_mut(), h, at(0.0, 1.2, 0.0), &[]);
         let centre = f.depth_m[32 * w + 32];
-        assert!((centre - 3.2).abs() <= 0.01, "{name}: centre at 3.2 m: {centre}");
+        assert!(
+            (centre - 3.2).abs() <= 0.01,
+            "{name}: centre at 3.2 m: {centre}"
+        );
         // facing away: nothing within 10 m, everything reads max depth and black
         let f = render_one(s.as_mut(), h, at(0.0, 0.0, std::f32::consts::PI), &[]);
-        assert!(f.depth_m.iter().all(|&d| d == cam.max_depth_m), "{name}: empty view");
+        assert!(
+            f.depth_m.iter().all(|&d| d == cam.max_depth_m),
+            "{name}: empty view"
+        );
         assert!(f.rgb.iter().all(|&c| c == 0), "{name}: empty view is black");
     }
 }
@@ -62,9 +68,18 @@ fn person_ahead_is_masked_behind_wall_and_behind_camera_are_not() {
         let ahead = at(0.3, -1.0, 0.4);
         let behind_wall = at(0.0, -3.5, 0.0);
         let behind_camera = at(0.0, 1.5, 0.0);
-        let f = render_one(s.as_mut(), h, at(0.0, 0.0, 0.0), &[ahead, behind_wall, behind_camera]);
+        let f = render_one(
+            s.as_mut(),
+            h,
+            at(0.0, 0.0, 0.0),
+            &[ahead, behind_wall, behind_camera],
+        );
         let count = |v: u8| f.mask.iter().filter(|&&m| m == v).count();
-        assert!(count(1) > 50, "{name}: person ahead covers {} pixels", count(1));
+        assert!(
+            count(1) > 50,
+            "{name}: person ahead covers {} pixels",
+            count(1)
+        );
         assert_eq!(count(2), 0, "{name}: person behind the wall is hidden");
         assert_eq!(count(3), 0, "{name}: person behind the camera is not seen");
         // masked pixels are in front of the wall, at the person's distance
@@ -75,8 +90,16 @@ fn person_ahead_is_masked_behind_wall_and_behind_camera_are_not() {
             }
         }
         // alone, the hidden people leave an empty mask
-        let f = render_one(s.as_mut(), h, at(0.0, 0.0, 0.0), &[behind_wall, behind_camera]);
-        assert!(f.mask.iter().all(|&m| m == 0), "{name}: hidden people not masked");
+        let f = render_one(
+            s.as_mut(),
+            h,
+            at(0.0, 0.0, 0.0),
+            &[behind_wall, behind_camera],
+        );
+        assert!(
+            f.mask.iter().all(|&m| m == 0),
+            "{name}: hidden people not masked"
+        );
     }
 }
 
@@ -101,7 +124,12 @@ fn people_get_their_own_index_and_colour() {
                 other => panic!("{name}: unexpected mask value {other}"),
             }
         }
-        assert!(c1.len() > 30 && c2.len() > 30, "{name}: {} {}", c1.len(), c2.len());
+        assert!(
+            c1.len() > 30 && c2.len() > 30,
+            "{name}: {} {}",
+            c1.len(),
+            c2.len()
+        );
         // person 0 is red-dominant, person 1 blue-dominant
         assert!(c1.iter().all(|p| p[0] > p[2]), "{name}: person 0 colour");
         assert!(c2.iter().all(|p| p[2] > p[0]), "{name}: person 1 colour");

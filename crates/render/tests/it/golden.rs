@@ -8,7 +8,10 @@ use scene::{Pose, SceneMesh};
 
 use crate::common::{render_one, simple_room_path, wgpu_or_skip};
 
-const GOLDEN: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/it/golden/simple_room.png");
+const GOLDEN: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/tests/it/golden/simple_room.png"
+);
 /// Mean absolute error per channel (of 255) a render may differ from the golden image by.
 const TOLERANCE: f64 = 3.0;
 
@@ -31,7 +34,7 @@ fn shot(s: &mut dyn Sensor, mesh: &SceneMesh) -> image::RgbImage {
     let agent = Pose::new(Vec3::new(-1.0, FLOOR_Y, -1.0), 225f32.to_radians());
     let person = Pose::new(Vec3::new(0.6, FLOOR_Y, 0.9), 90f32.to_radians());
     let f = render_one(s, h, agent, &[person]);
-    assert!(f.mask.iter().any(|&m| m == 1), "the person is in view");
+    assert!(f.mask.contains(&1), "the person is in view");
     viz::frame_panel(&f, s.camera().max_depth_m)
 }
 
@@ -64,7 +67,9 @@ fn simple_room_matches_the_golden_image() {
     let mut r = RaycastRenderer::new(cam).unwrap();
     rendered.push(("raycast", shot(&mut r, &mesh)));
     let golden = image::open(GOLDEN)
-        .unwrap_or_else(|e| panic!("{GOLDEN}: {e} (UPDATE_GOLDEN=1 with a vulkan adapter writes it)"))
+        .unwrap_or_else(|e| {
+            panic!("{GOLDEN}: {e} (UPDATE_GOLDEN=1 with a vulkan adapter writes it)")
+        })
         .to_rgb8();
     for (name, img) in &rendered {
         let err = mean_abs(img, &golden);
@@ -72,7 +77,10 @@ fn simple_room_matches_the_golden_image() {
         if err > TOLERANCE {
             let path = std::env::temp_dir().join(format!("simple_room_{name}.png"));
             img.save(&path).unwrap();
-            panic!("{name}: mean abs error {err:.3} > {TOLERANCE}; got {}", path.display());
+            panic!(
+                "{name}: mean abs error {err:.3} > {TOLERANCE}; got {}",
+                path.display()
+            );
         }
     }
     // the golden image is not blank: the test could fail
