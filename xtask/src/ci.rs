@@ -40,6 +40,7 @@ const LAYERING: &[(&str, &[&str])] = &[
     ),
     ("render", &["candle-core"]),
     ("policy", &["wgpu", "scene", "task"]),
+    ("ppo", &["wgpu", "scene", "task", "policy"]),
 ];
 
 fn workspace_root() -> PathBuf {
@@ -125,6 +126,8 @@ pub fn ci(_args: &[String]) -> anyhow::Result<()> {
     ]))?;
     layering()?;
     test(&["test".to_string()])?;
+    // DD-PPO: 2 MPI ranks hold bit-identical parameters after 3 updates
+    run(Command::new("bash").arg("crates/trainer/scripts/ddppo-sync-check.sh"))?;
     run(cargo()
         .args(["doc", "--workspace", "--no-deps"])
         .env("RUSTDOCFLAGS", "-D warnings"))?;
