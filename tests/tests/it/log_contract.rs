@@ -177,7 +177,10 @@ fn task_logs_read_back_through_encounters_with_the_same_steps_and_metrics() {
         );
         // encounters scores PSC from the log alone; it must agree with task exactly.
         let psc = e.psc.expect("the log has moves");
-        assert!((psc - psc_moves).abs() < 1e-12, "{id}: encounters psc {psc} vs {psc_moves}");
+        assert!(
+            (psc - psc_moves).abs() < 1e-12,
+            "{id}: encounters psc {psc} vs {psc_moves}"
+        );
         // task's minimum is continuous over each step, the log's only at the step ends.
         let (lo, hi) = (
             m.min_person_distance_m.unwrap(),
