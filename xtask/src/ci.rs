@@ -110,6 +110,10 @@ pub fn test(args: &[String]) -> anyhow::Result<()> {
         // lavapipe is installed: the renderer's tests must really render, never skip
         cmd.env("SOCNAV_REQUIRE_GPU_ADAPTER", "1");
     }
+    if Path::new("/usr/bin/chromium").exists() {
+        // the evaluator's report is loaded in headless Chromium and must show no console errors
+        cmd.env("SOCNAV_CHROMIUM_TESTS", "1");
+    }
     run(&mut cmd)
 }
 
@@ -128,6 +132,22 @@ pub fn ci(_args: &[String]) -> anyhow::Result<()> {
     test(&["test".to_string()])?;
     // DD-PPO: 2 MPI ranks hold bit-identical parameters after 3 updates
     run(Command::new("bash").arg("crates/trainer/scripts/ddppo-sync-check.sh"))?;
+    // the evaluator end to end, then its index.html in headless Chromium without console errors
+    run(cargo()
+        .args([
+            "run",
+            "-p",
+            "evaluator",
+            "--",
+            "--agent",
+            "oracle",
+            "--episodes",
+            "6",
+        ])
+        .args(["--seeds", "1", "--out", "target/ci-report", "--quiet"]))?;
+    run(cargo()
+        .args(["run", "-p", "evaluator", "--bin", "check-report", "--"])
+        .arg("target/ci-report/index.html"))?;
     run(cargo()
         .args(["doc", "--workspace", "--no-deps"])
         .env("RUSTDOCFLAGS", "-D warnings"))?;
