@@ -22,4 +22,4 @@ trap 'for d in /dev /proc /root/.cargo /root/.rustup "$work"; do umount "$root$d
 echo "fresh-machine-check: vulkan loader in rootfs: $(ls "$root"/usr/lib/x86_64-linux-gnu/libvulkan* 2>/dev/null || echo none)"
 echo "fresh-machine-check: mpirun in rootfs: $(ls "$root"/usr/bin/mpirun 2>/dev/null || echo none)"
 chroot "$root" /usr/bin/env -i HOME=/root PATH=/root/.cargo/bin:/usr/bin:/bin TERM=dumb \
-    bash -c "cd '$repo' && cargo run --release -p trainer -- $*"
+    bash -c "cd '$repo' && cargo run ${PROFILE_FLAG:---release} -p trainer -- $*"
