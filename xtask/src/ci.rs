@@ -130,27 +130,26 @@ pub fn ci(_args: &[String]) -> anyhow::Result<()> {
     ]))?;
     layering()?;
     test(&["test".to_string()])?;
+    // the evaluator end to end, then its index.html in headless Chromium without console errors
+    // (`--workspace` keeps the test build's feature set, so nothing is recompiled)
+    run(cargo().args(["build", "--workspace", "--bins"]))?;
+    run(
+        Command::new(workspace_root().join("target/debug/evaluator"))
+            .args(["--agent", "oracle", "--episodes", "6", "--seeds", "1"])
+            .args(["--out", "target/ci-report", "--quiet"]),
+    )?;
+    run(
+        Command::new(workspace_root().join("target/debug/check-report"))
+            .arg("target/ci-report/index.html"),
+    )?;
     // DD-PPO: 2 MPI ranks hold bit-identical parameters after 3 updates
     run(Command::new("bash").arg("crates/trainer/scripts/ddppo-sync-check.sh"))?;
-    // the evaluator end to end, then its index.html in headless Chromium without console errors
-    run(cargo()
-        .args([
-            "run",
-            "-p",
-            "evaluator",
-            "--",
-            "--agent",
-            "oracle",
-            "--episodes",
-            "6",
-        ])
-        .args(["--seeds", "1", "--out", "target/ci-report", "--quiet"]))?;
-    run(cargo()
-        .args(["run", "-p", "evaluator", "--bin", "check-report", "--"])
-        .arg("target/ci-report/index.html"))?;
-    run(cargo()
-        .args(["doc", "--workspace", "--no-deps"])
-        .env("RUSTDOCFLAGS", "-D warnings"))?;
+    if std::env::var_os("SOCNAV_CI_DOCS").is_some() {
+        // off by default: rustdoc needs its own check build of every dependency (minutes)
+        run(cargo()
+            .args(["doc", "--workspace", "--no-deps"])
+            .env("RUSTDOCFLAGS", "-D warnings"))?;
+    }
     eprintln!("xtask: ci passed");
     Ok(())
 }
