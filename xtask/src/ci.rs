@@ -132,7 +132,7 @@ pub fn ci(_args: &[String]) -> anyhow::Result<()> {
     test(&["test".to_string()])?;
     // the evaluator end to end, then its index.html in headless Chromium without console errors
     // (`--workspace` keeps the test build's feature set, so nothing is recompiled)
-    run(cargo().args(["build", "--workspace", "--bins"]))?;
+    run(cargo().args(["build", "--workspace", "--bins", "--tests", "--examples"]))?;
     run(
         Command::new(workspace_root().join("target/debug/evaluator"))
             .args(["--agent", "oracle", "--episodes", "6", "--seeds", "1"])

@@ -63,14 +63,7 @@ struct Args {
 }
 
 pub fn run(args: &[String]) -> anyhow::Result<()> {
-    let a = match Args::try_parse_from(args) {
-        Ok(a) => a,
-        Err(e) if matches!(e.kind(), clap::error::ErrorKind::DisplayHelp) => {
-            print!("{e}");
-            return Ok(());
-        }
-        Err(e) => return Err(e.into()),
-    };
+    let a = Args::parse_from(args);
     let counts = EpisodeCounts {
         train: a.train_per_scene,
         val: a.val_per_scene,

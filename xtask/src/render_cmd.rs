@@ -88,7 +88,7 @@ fn floor_height(mesh: &scene::SceneMesh) -> Option<f32> {
 }
 
 pub fn run(args: &[String]) -> anyhow::Result<()> {
-    let a = Args::try_parse_from(args)?;
+    let a = Args::parse_from(args);
     let up_axis = match a.up.as_str() {
         "y" | "Y" => UpAxis::Y,
         "z" | "Z" => UpAxis::Z,

@@ -67,7 +67,7 @@ struct InfoArgs {
 }
 
 pub fn scene_info(args: &[String]) -> anyhow::Result<()> {
-    let a = InfoArgs::try_parse_from(args)?;
+    let a = InfoArgs::parse_from(args);
     let (scene, secs) = a.src.load(a.file.as_ref())?;
     let m = &scene.mesh;
     let nav = &scene.navmesh;
@@ -131,7 +131,7 @@ fn parse_coords(s: &[String]) -> anyhow::Result<(Vec3, Vec3)> {
 }
 
 pub fn geodesic(args: &[String]) -> anyhow::Result<()> {
-    let a = GeoArgs::try_parse_from(args)?;
+    let a = GeoArgs::parse_from(args);
     let (file, coords) = match (a.src.procedural, a.rest.len()) {
         (Some(_), 6) => (None, &a.rest[..]),
         (None, 7) => (Some(PathBuf::from(&a.rest[0])), &a.rest[1..]),
@@ -189,7 +189,7 @@ struct TopArgs {
 }
 
 pub fn topdown(args: &[String]) -> anyhow::Result<()> {
-    let a = TopArgs::try_parse_from(args)?;
+    let a = TopArgs::parse_from(args);
     let (scene, _) = a.src.load(a.file.as_ref())?;
     let nav = &scene.navmesh;
     let (nlo, _) = nav.bounds();

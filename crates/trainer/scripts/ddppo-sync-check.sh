@@ -4,9 +4,9 @@
 # and the run fails if any differ. Needs: apt-get install -y libopenmpi-dev openmpi-bin clang libclang-dev
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
-# dev profile and the workspace's feature set: only mpi, ppo and trainer are rebuilt after the
-# test build (CI time)
-cargo build --workspace --bin trainer --features trainer/distributed
+# dev profile and the test build's feature set (`--tests --examples` pulls in the dev-dependency
+# features too), so only mpi, ppo and their dependents are rebuilt after the test build (CI time)
+cargo build --workspace --bins --tests --examples --features trainer/distributed
 runs="target/tmp/ddppo-sync-check"
 rm -rf "$runs"
 mpirun --allow-run-as-root --oversubscribe -np 2 target/debug/trainer \
