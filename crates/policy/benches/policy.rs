@@ -1,25 +1,43 @@
-//! Acting (batch 16) and training (16 envs × 32 steps, forward + backward) of the policy.
+//! Acting (batch 16) and training (16 envs × 32 steps, forward + backward) of the policy, and the
+//! PPO-update pass of the trainer's quickstart config (`quickstart/train64x4`).
 //!
 //! Run with `RAYON_NUM_THREADS=1` and `=2`; PyTorch's numbers come from `benches/torch_ref.py`
 //! (same networks). `POLICY_BENCH_FULL=1` adds candle's own conv2d on the ResNet training step
 //! (slow: tens of seconds an iteration) and the 224×224 ResNet.
+//!
+//! Besides criterion's wall time every case prints the process CPU time of the measured
+//! iterations only (`cpu <name> … ms/iter`), summed over all threads from
+//! `/proc/self/task/*/schedstat` (nanoseconds), so criterion's own analysis is not counted.
 
 use std::hint::black_box;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use criterion::{Criterion, criterion_group, criterion_main};
-use policy::{ConvImpl, Policy, PolicyConfig, PolicyInput};
+use policy::{AuxTargets, ConvImpl, Policy, PolicyConfig, PolicyInput};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-fn input(cfg: &PolicyConfig, lead: &[usize], rng: &mut ChaCha8Rng) -> PolicyInput {
+/// Random observations with leading dims `lead`; `nhwc_f32` gives the trainer's layout
+/// (channels-last f32 RGB in [0, 1]) instead of channels-first `u8`.
+fn input(cfg: &PolicyConfig, lead: &[usize], nhwc_f32: bool, rng: &mut ChaCha8Rng) -> PolicyInput {
     let l: usize = lead.iter().product();
     let (h, w) = cfg.image_size;
     let dev = Device::Cpu;
     let sh = |last: &[usize]| [lead, last].concat();
-    let rgb: Vec<u8> = (0..l * 3 * h * w).map(|_| rng.random()).collect();
+    let (rgb_shape, depth_shape) = if nhwc_f32 {
+        (sh(&[h, w, 3]), sh(&[h, w, 1]))
+    } else {
+        (sh(&[3, h, w]), sh(&[1, h, w]))
+    };
+    let rgb = if nhwc_f32 {
+        let v: Vec<f32> = (0..l * 3 * h * w).map(|_| rng.random()).collect();
+        Tensor::from_vec(v, rgb_shape, &dev).unwrap()
+    } else {
+        let v: Vec<u8> = (0..l * 3 * h * w).map(|_| rng.random()).collect();
+        Tensor::from_vec(v, rgb_shape, &dev).unwrap()
+    };
     let depth: Vec<f32> = (0..l * h * w).map(|_| rng.random()).collect();
     let goal: Vec<f32> = (0..l * 3).map(|_| rng.random()).collect();
     let prev: Vec<f32> = (0..l * 2).map(|_| rng.random_range(-1.0..1.0)).collect();
@@ -27,17 +45,32 @@ fn input(cfg: &PolicyConfig, lead: &[usize], rng: &mut ChaCha8Rng) -> PolicyInpu
         .map(|i| if i % 50 == 0 { 0.0 } else { 1.0 })
         .collect();
     PolicyInput {
-        rgb: Some(Tensor::from_vec(rgb, sh(&[3, h, w]), &dev).unwrap()),
-        depth: Some(Tensor::from_vec(depth, sh(&[1, h, w]), &dev).unwrap()),
+        rgb: cfg.rgb.then_some(rgb),
+        depth: Some(Tensor::from_vec(depth, depth_shape, &dev).unwrap()),
         goal: Tensor::from_vec(goal, sh(&[3]), &dev).unwrap(),
         prev_action: Tensor::from_vec(prev, sh(&[2]), &dev).unwrap(),
         masks: Tensor::from_vec(masks, sh(&[1]), &dev).unwrap(),
     }
 }
 
-/// Process CPU time (user + system) from `/proc/self/stat`, in seconds; 0 where unavailable.
-/// Printed beside criterion's wall time: on a loaded machine CPU time is the steadier measure.
+/// Process CPU time in seconds: the sum over live threads of `/proc/self/task/*/schedstat`
+/// (ns; rayon's pool threads live for the whole process), else `/proc/self/stat` ticks.
 fn cpu_s() -> f64 {
+    if let Ok(dir) = std::fs::read_dir("/proc/self/task") {
+        let mut ns = 0u64;
+        for e in dir.flatten() {
+            if let Ok(s) = std::fs::read_to_string(e.path().join("schedstat")) {
+                ns += s
+                    .split_whitespace()
+                    .next()
+                    .and_then(|v| v.parse::<u64>().ok())
+                    .unwrap_or(0);
+            }
+        }
+        if ns > 0 {
+            return ns as f64 * 1e-9;
+        }
+    }
     let Ok(s) = std::fs::read_to_string("/proc/self/stat") else {
         return 0.0;
     };
@@ -52,16 +85,53 @@ fn timed(
     name: String,
     mut f: impl FnMut(),
 ) {
-    let mut iters = 0u64;
-    let c0 = cpu_s();
+    let (mut iters, mut cpu) = (0u64, 0f64);
     g.bench_function(&name, |b| {
-        b.iter(|| {
-            iters += 1;
-            f()
+        b.iter_custom(|n| {
+            let c0 = cpu_s();
+            let t0 = Instant::now();
+            for _ in 0..n {
+                f();
+            }
+            let wall = t0.elapsed();
+            cpu += cpu_s() - c0;
+            iters += n;
+            wall
         })
     });
-    let cpu = (cpu_s() - c0) / iters.max(1) as f64;
-    eprintln!("cpu {name} {:.2} ms/iter over {iters} iters", cpu * 1e3);
+    if iters > 0 {
+        eprintln!(
+            "cpu {name} {:.2} ms/iter over {iters} iters",
+            cpu * 1e3 / iters as f64
+        );
+    }
+}
+
+/// A few timed iterations outside criterion (after one warm-up call), for cases of seconds an
+/// iteration; prints `manual <name> wall_ms <median> cpu_ms <mean> over <n> iters`. Runs only
+/// when `name` contains the command line's filter (criterion's first free argument), if any.
+fn manual(name: String, iters: usize, mut f: impl FnMut()) {
+    let filter = std::env::args()
+        .skip(1)
+        .find(|a| !a.starts_with('-') && a != "--bench");
+    if filter.is_some_and(|flt| !name.contains(flt.as_str())) {
+        return;
+    }
+    f();
+    let mut walls = Vec::with_capacity(iters);
+    let c0 = cpu_s();
+    for _ in 0..iters {
+        let t0 = Instant::now();
+        f();
+        walls.push(t0.elapsed().as_secs_f64());
+    }
+    let cpu = (cpu_s() - c0) / iters as f64;
+    walls.sort_by(f64::total_cmp);
+    eprintln!(
+        "manual {name} wall_ms {:.1} cpu_ms {:.1} over {iters} iters",
+        walls[iters / 2] * 1e3,
+        cpu * 1e3
+    );
 }
 
 fn case(c: &mut Criterion, label: &str, cfg: &PolicyConfig, train: bool) {
@@ -72,23 +142,87 @@ fn case(c: &mut Criterion, label: &str, cfg: &PolicyConfig, train: bool) {
     let (n, t) = (16, 32);
     let mut g = c.benchmark_group(format!("policy/{threads}t"));
     g.sample_size(10);
-    let obs = input(cfg, &[n], &mut rng);
+    let obs = input(cfg, &[n], false, &mut rng);
     let h0 = p.initial_hidden(n).unwrap();
     timed(&mut g, format!("{threads}t/{label}/act16"), || {
         black_box(p.act(&obs, &h0, false, &mut rng).unwrap());
     });
     if train {
-        let seq = input(cfg, &[t, n], &mut rng);
+        let seq = input(cfg, &[t, n], false, &mut rng);
         let actions = Tensor::randn(0f32, 0.5, (t, n, 2), &Device::Cpu).unwrap();
-        g.measurement_time(Duration::from_secs(3));
-        timed(&mut g, format!("{threads}t/{label}/train16x32"), || {
+        let step = || {
             let ev = p.evaluate_actions(&seq, &h0, &actions).unwrap();
             let loss = (ev.log_prob.mean_all().unwrap().neg().unwrap()
                 + ev.value.sqr().unwrap().mean_all().unwrap())
             .unwrap();
             black_box(loss.backward().unwrap());
-        });
+        };
+        let name = format!("{threads}t/{label}/train16x32");
+        if label.starts_with("resnet") {
+            // seconds an iteration: a few manual iterations instead of criterion's ≥ 10 samples
+            let iters = std::env::var("POLICY_BENCH_ITERS")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(3);
+            manual(name, iters, step);
+        } else {
+            g.measurement_time(Duration::from_secs(3));
+            timed(&mut g, name, step);
+        }
     }
+    g.finish();
+}
+
+/// The trainer's quickstart (`crates/trainer/src/config.rs`): `proximity_aux` on the CPU preset
+/// (small CNN, 64×64 RGB-D) with hidden = visual features = 64; rollouts of 64 steps × 8 envs,
+/// 2 minibatches, so one PPO minibatch pass is `evaluate_actions` over 64 × 4 + the five aux
+/// losses + PPO-like loss + backward. `act8` is one acting step of the 8 envs.
+fn quickstart(c: &mut Criterion, conv: ConvImpl) {
+    let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
+    let mut cfg = PolicyConfig::named_cpu("proximity_aux").unwrap();
+    cfg.hidden = 64;
+    cfg.visual_features = 64;
+    cfg.conv = conv;
+    let tag = match conv {
+        ConvImpl::Im2col => "im2col",
+        ConvImpl::Candle => "candle_conv",
+    };
+    let vm = VarMap::new();
+    let p = Policy::new(&cfg, VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu)).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let (envs, t, n) = (8, 64, 4);
+    let mut g = c.benchmark_group(format!("policy/{threads}t"));
+    g.sample_size(10);
+    let obs = input(&cfg, &[envs], true, &mut rng);
+    let h_act = p.initial_hidden(envs).unwrap();
+    timed(&mut g, format!("{threads}t/quickstart/{tag}/act8"), || {
+        black_box(p.act(&obs, &h_act, false, &mut rng).unwrap());
+    });
+    let seq = input(&cfg, &[t, n], true, &mut rng);
+    let h0 = p.initial_hidden(n).unwrap();
+    let actions = Tensor::randn(0f32, 0.5, (t, n, 2), &Device::Cpu).unwrap();
+    let risk = Tensor::rand(0f32, 1.0, (t, n, 1), &Device::Cpu).unwrap();
+    let sectors = cfg.aux_params.compass_sectors;
+    let compass = Tensor::rand(0f32, 1.0, (t, n, sectors), &Device::Cpu).unwrap();
+    let targets = AuxTargets {
+        risk: Some(risk),
+        compass: Some(compass),
+    };
+    g.measurement_time(Duration::from_secs(3));
+    timed(&mut g, format!("{threads}t/quickstart/{tag}/train64x4"), || {
+        let ev = p.evaluate_actions(&seq, &h0, &actions).unwrap();
+        let mut loss = (ev.log_prob.mean_all().unwrap().neg().unwrap()
+            + ev.value.sqr().unwrap().mean_all().unwrap()
+            - ev.entropy.mean_all().unwrap().affine(0.01, 0.0).unwrap())
+        .unwrap();
+        for (_, l, coef) in p
+            .aux_losses(&ev, &actions, &seq.masks, &targets, &mut rng)
+            .unwrap()
+        {
+            loss = (loss + l.affine(coef, 0.0).unwrap()).unwrap();
+        }
+        black_box(loss.backward().unwrap());
+    });
     g.finish();
 }
 
@@ -104,6 +238,7 @@ fn benches(c: &mut Criterion) {
             ConvImpl::Candle => "candle_conv",
         };
         let with = |c: &PolicyConfig| PolicyConfig { conv, ..c.clone() };
+        quickstart(c, conv);
         case(c, &format!("small64/{tag}"), &with(&small), true);
         case(
             c,

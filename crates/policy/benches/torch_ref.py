@@ -8,7 +8,12 @@ either the small Nature-DQN CNN at 64x64 or habitat's ResNet-18 (32 base planes,
   act16       one acting step, batch 16 (no grad)
   train16x32  evaluate 32 steps x 16 envs (GRU loop with mask resets), loss, backward
 
-Usage: python torch_ref.py THREADS [--full]    (pip install torch numpy)
+  quickstart  the trainer's quickstart policy (`proximity_aux`, hidden 64, five beliefs and aux
+              heads): act8 = one step of 8 envs, train64x4 = one PPO minibatch pass (64 steps x
+              4 envs, aux losses, backward)
+
+Usage: python torch_ref.py THREADS [--full] [CASE...]    (pip install torch numpy)
+CASE: quickstart, small64, resnet18_32_128, resnet18_32_224 (default: all; 224 needs --full).
 Prints one line per case: `torch/<threads>t/<case> wall_ms <median> cpu_ms <mean process CPU>`.
 """
 import math
@@ -125,15 +130,148 @@ class Policy(nn.Module):
         return lp, value
 
 
+class QuickstartPolicy(nn.Module):
+    """`proximity_aux` at the trainer's quickstart sizes (hidden = visual = 64): five GRU beliefs
+    (CPC|A-4, GID-4, CPC|A-2, Risk, Compass) fused by state attention, and the five aux heads
+    with the Rust crate's losses (aux.rs): 20 % of the start steps, k future steps each."""
+
+    def __init__(self, size=64, hidden=64, vis=64, sectors=8):
+        super().__init__()
+        self.h, self.b = hidden, 5
+        self.visual = SmallCnn(4, size, vis)
+        self.goal = nn.Linear(3, 32)
+        self.prev = nn.Linear(2, 32)
+        gin = vis + 64
+        self.w_ih = nn.Parameter(torch.randn(self.b * 3 * hidden, gin) * 0.05)
+        self.b_ih = nn.Parameter(torch.zeros(self.b * 3 * hidden))
+        self.w_hh = nn.Parameter(torch.randn(self.b, hidden, 3 * hidden) * 0.05)
+        self.b_hh = nn.Parameter(torch.zeros(self.b, 1, 3 * hidden))
+        self.fc_k = nn.Linear(vis + 32, hidden)
+        self.fc_a = nn.Linear(hidden, hidden)
+        self.mu = nn.Linear(hidden, 2)
+        self.std = nn.Linear(hidden, 2)
+        self.critic = nn.Linear(hidden, 1)
+        # aux heads: (kind, k, out)
+        self.specs = [("cpca", 4, 1), ("gid", 4, 2), ("cpca", 2, 1), ("reg", 4, 1), ("reg", 4, sectors)]
+        self.aux = nn.ModuleList()
+        for kind, k, out in self.specs:
+            m = nn.Module()
+            if kind == "gid":
+                m.traj = nn.GRUCell(vis, 32)
+                m.fc1, m.fc2 = nn.Linear(hidden + 32, 32), nn.Linear(32, 2)
+            else:
+                m.emb = nn.Linear(2, 4)
+                m.gru = nn.GRUCell(4, hidden)
+                if kind == "cpca":
+                    m.fc1, m.fc2 = nn.Linear(hidden + vis, 32), nn.Linear(32, 1)
+                else:
+                    m.head = nn.Linear(hidden, out)
+            self.aux.append(m)
+
+    def evaluate(self, rgb, depth, goal, prev, masks, h, actions, t, n):
+        # rgb, depth: (T*N, H, W, C) f32 channels-last as the trainer stores them
+        x = torch.cat([rgb, depth], 3).permute(0, 3, 1, 2)
+        vis = self.visual(x)
+        feat = torch.cat([vis, self.goal(goal)], 1)
+        gin = torch.cat([feat, self.prev(prev * masks)], 1)
+        gi = (gin @ self.w_ih.t() + self.b_ih).view(t, n, self.b, 3 * self.h).transpose(1, 2)
+        m = masks.view(t, 1, n, 1)
+        outs = []
+        H = self.h
+        for s in range(t):
+            h = h * m[s]
+            gh = torch.baddbmm(self.b_hh, h, self.w_hh)
+            g = gi[s]
+            r = torch.sigmoid(g[..., :H] + gh[..., :H])
+            z = torch.sigmoid(g[..., H:2 * H] + gh[..., H:2 * H])
+            nn_ = torch.tanh(g[..., 2 * H:] + r * gh[..., 2 * H:])
+            h = nn_ + z * (h - nn_)
+            outs.append(h)
+        beliefs = torch.stack(outs).transpose(1, 2).reshape(t * n, self.b, H)
+        key = self.fc_k(feat)
+        w = torch.softmax((beliefs * key[:, None]).sum(-1) / math.sqrt(H), -1)
+        fused = self.fc_a((w[..., None] * beliefs).sum(1))
+        mean, std = torch.tanh(self.mu(fused)), self.std(fused).clamp(1e-6, 1)
+        d = torch.distributions.Normal(mean, std)
+        lp, ent = d.log_prob(actions).sum(-1), d.entropy().sum(-1)
+        return lp, ent, self.critic(fused), beliefs, vis
+
+    def aux_loss(self, beliefs, vis, actions, risk, compass, t, n, gen):
+        total = 0.0
+        tn = t * n
+        for bi, ((kind, k, out), m) in enumerate(zip(self.specs, self.aux)):
+            # start steps with room for k + 1 future steps (the Rust code masks the rest)
+            ts = torch.arange(tn - n * (k + 1))
+            ts = ts[torch.rand(len(ts), generator=gen) < 0.2]
+            M = len(ts)
+            seq = lambda d0: torch.cat([ts + n * (j + d0) for j in range(k)])
+            h0 = beliefs[ts, bi]
+            if kind == "gid":
+                v = vis[seq(1)].view(k, M, -1)
+                tr, trs = torch.zeros(M, 32), []
+                for j in range(k):
+                    tr = m.traj(v[j], tr)
+                    trs.append(tr)
+                xx = torch.cat([h0.repeat(k, 1), torch.cat(trs)], 1)
+                pred = torch.tanh(m.fc2(F.relu(m.fc1(xx))))
+                total = total + 0.1 * (pred - actions[seq(0)].clamp(-1, 1)).pow(2).mean()
+                continue
+            gi = m.emb(actions[seq(0)]).view(k, M, -1)
+            h, hs = h0, []
+            for j in range(k):
+                h = m.gru(gi[j], h)
+                hs.append(h)
+            q = torch.cat(hs)
+            if kind == "cpca":
+                score = lambda v: m.fc2(F.relu(m.fc1(torch.cat([q, v], 1))))
+                neg = vis[torch.randint(0, tn, (k * M,), generator=gen)]
+                l = F.softplus(-score(vis[seq(1)])) + F.softplus(score(neg))
+                total = total + 0.05 * 0.5 * l.mean()
+            else:
+                tgt = (risk if out == 1 else compass)[seq(1)]
+                pred = torch.sigmoid(m.head(q))
+                total = total + 0.05 * (pred - tgt).pow(2).mean()
+        return total
+
+
+def quickstart_inputs(l, size=64):
+    return (torch.rand(l, size, size, 3), torch.rand(l, size, size, 1), torch.rand(l, 3),
+            torch.rand(l, 2) * 2 - 1, (torch.arange(l) % 50 != 0).float()[:, None])
+
+
+def quickstart(threads):
+    p = QuickstartPolicy()
+    gen = torch.Generator().manual_seed(0)
+    envs, t, n = 8, 64, 4
+    obs = quickstart_inputs(envs)
+    with torch.no_grad():
+        ms, cpu = timeit(lambda: p.evaluate(*obs, torch.zeros(5, envs, 64), torch.zeros(envs, 2), 1, envs))
+    print(f"torch/{threads}t/quickstart/act8 wall_ms {ms:.2f} cpu_ms {cpu:.2f}", flush=True)
+    seq = quickstart_inputs(t * n)
+    actions = torch.randn(t * n, 2) * 0.5
+    risk, compass = torch.rand(t * n, 1), torch.rand(t * n, 8)
+    h0 = torch.zeros(5, n, 64)
+
+    def step():
+        p.zero_grad(set_to_none=True)
+        lp, ent, v, beliefs, vis = p.evaluate(*seq, h0, actions, t, n)
+        loss = -lp.mean() + v.pow(2).mean() - 0.01 * ent.mean()
+        loss = loss + p.aux_loss(beliefs, vis, actions, risk, compass, t, n, gen)
+        loss.backward()
+
+    ms, cpu = timeit(step)
+    print(f"torch/{threads}t/quickstart/train64x4 wall_ms {ms:.2f} cpu_ms {cpu:.2f}", flush=True)
+
+
 def inputs(l, size):
     return (torch.randint(0, 256, (l, 3, size, size), dtype=torch.uint8), torch.rand(l, 1, size, size),
             torch.rand(l, 3), torch.rand(l, 2) * 2 - 1, (torch.arange(l) % 50 != 0).float()[:, None])
 
 
-def timeit(f, budget_s=3.0, min_iters=5):
-    """(median wall ms, mean process CPU ms) per call, after two warm-up calls."""
-    f()
-    f()
+def timeit(f, budget_s=3.0, min_iters=5, warmup=2):
+    """(median wall ms, mean process CPU ms) per call, after `warmup` warm-up calls."""
+    for _ in range(warmup):
+        f()
     times, start, cpu0 = [], time.perf_counter(), time.process_time()
     while len(times) < min_iters or time.perf_counter() - start < budget_s:
         t0 = time.perf_counter()
@@ -150,9 +288,14 @@ def main():
     full = "--full" in sys.argv
     torch.set_num_threads(threads)
     torch.manual_seed(0)
+    only = [a for a in sys.argv[2:] if not a.startswith("--")]
+    if not only or "quickstart" in only:
+        quickstart(threads)
     cases = [("small64", "small", 64, True), ("resnet18_32_128", "resnet", 128, True)]
     if full:
         cases.append(("resnet18_32_224", "resnet", 224, True))
+    if only:
+        cases = [c for c in cases if c[0] in only]
     for label, bb, size, train in cases:
         p = Policy(bb, size)
         n, t = 16, 32
@@ -170,7 +313,9 @@ def main():
                 lp, v = p.evaluate(seq, h0, actions, t, n)
                 (-lp.mean() + v.pow(2).mean()).backward()
 
-            ms, cpu = timeit(step)
+            # ResNet steps take seconds: 1 warm-up + 3 iterations, as the Rust bench's `manual`
+            heavy = bb == "resnet"
+            ms, cpu = timeit(step, 0.0 if heavy else 3.0, 3 if heavy else 5, 1 if heavy else 2)
             print(f"torch/{threads}t/{label}/train16x32 wall_ms {ms:.2f} cpu_ms {cpu:.2f}", flush=True)
 
 

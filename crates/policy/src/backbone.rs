@@ -4,7 +4,7 @@ use candle_core::{Module, Tensor};
 use candle_nn::{Linear, VarBuilder};
 
 use crate::config::{Backbone, ConvImpl, PolicyConfig};
-use crate::conv::{Conv2d, ConvSpec, GroupNormNhwc, avg_pool_nhwc, max_pool_nhwc};
+use crate::conv::{Conv2d, ConvSpec, GroupNormNhwc, avg_pool_nhwc, max_pool_nhwc, relu};
 
 fn spec(
     cfg: &PolicyConfig,
@@ -59,10 +59,10 @@ impl SmallCnn {
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let mut x = x.clone();
         for c in &self.convs {
-            x = c.forward(&x)?.relu()?;
+            x = relu(&c.forward(&x)?)?;
         }
         let x = x.flatten_from(1)?;
-        self.fc.forward(&x)?.relu()
+        relu(&self.fc.forward(&x)?)
     }
 }
 
@@ -103,13 +103,13 @@ impl BasicBlock {
     }
 
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let y = self.gn1.forward(&self.conv1.forward(x)?)?.relu()?;
+        let y = relu(&self.gn1.forward(&self.conv1.forward(x)?)?)?;
         let y = self.gn2.forward(&self.conv2.forward(&y)?)?;
         let skip = match &self.down {
             Some((c, g)) => g.forward(&c.forward(x)?)?,
             None => x.clone(),
         };
-        (y + skip)?.relu()
+        relu(&(y + skip)?)
     }
 }
 
@@ -183,16 +183,13 @@ impl ResNet {
 
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let x = avg_pool_nhwc(x, 2)?;
-        let x = self.stem_gn.forward(&self.stem.forward(&x)?)?.relu()?;
+        let x = relu(&self.stem_gn.forward(&self.stem.forward(&x)?)?)?;
         let mut x = max_pool_nhwc(&x, 2)?;
         for b in &self.blocks {
             x = b.forward(&x)?;
         }
-        let x = self
-            .compress_gn
-            .forward(&self.compress.forward(&x)?)?
-            .relu()?;
-        self.fc.forward(&x.flatten_from(1)?)?.relu()
+        let x = relu(&self.compress_gn.forward(&self.compress.forward(&x)?)?)?;
+        relu(&self.fc.forward(&x.flatten_from(1)?)?)
     }
 }
 

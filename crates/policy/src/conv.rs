@@ -15,8 +15,11 @@ use candle_core::{CpuStorage, CustomOp2, DType, Device, Layout, Module, Shape, T
 use candle_nn::VarBuilder;
 use rayon::prelude::*;
 
-/// Largest column buffer (f32 elements) built at once: 16 Mi floats = 64 MiB.
-const MAX_COLS_ELEMS: usize = 16 << 20;
+/// Largest column buffer (f32 elements) built at once: 4 Mi floats = 16 MiB. Below glibc's
+/// largest dynamic mmap threshold (32 MiB), so after the first iterations the buffers come
+/// from the heap: 64 MiB buffers were mmapped afresh every call, and their page faults were
+/// most of the im2col time (profile in docs/bench/policy.md).
+const MAX_COLS_ELEMS: usize = 4 << 20;
 
 /// Geometry of one 2-D convolution on an `N, H, W, C` input.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -76,8 +79,15 @@ fn im2col(g: &ConvGeom, x: &[f32], cols: &mut [f32]) {
                             continue;
                         }
                         let iy = iy as usize;
+                        let ix0 = (ox * g.stride) as isize - g.pad as isize;
+                        if ix0 >= 0 && ix0 as usize + g.kw <= g.w {
+                            // the whole kernel row is inside the image: one contiguous copy
+                            let s = (iy * g.w + ix0 as usize) * g.c;
+                            seg.copy_from_slice(&src[s..s + g.kw * g.c]);
+                            continue;
+                        }
                         for kx in 0..g.kw {
-                            let ix = (ox * g.stride + kx) as isize - g.pad as isize;
+                            let ix = ix0 + kx as isize;
                             let d = &mut seg[kx * g.c..(kx + 1) * g.c];
                             if ix < 0 || ix >= g.w as isize {
                                 d.fill(0.0);
@@ -111,16 +121,18 @@ fn col2im(g: &ConvGeom, cols: &[f32], x: &mut [f32]) {
                             continue;
                         }
                         let iy = iy as usize;
-                        for kx in 0..g.kw {
-                            let ix = (ox * g.stride + kx) as isize - g.pad as isize;
-                            if ix < 0 || ix >= g.w as isize {
-                                continue;
-                            }
-                            let s = (iy * g.w + ix as usize) * g.c;
-                            let r = &row[(ky * g.kw + kx) * g.c..(ky * g.kw + kx + 1) * g.c];
-                            for (d, v) in dst[s..s + g.c].iter_mut().zip(r) {
-                                *d += *v;
-                            }
+                        let ix0 = (ox * g.stride) as isize - g.pad as isize;
+                        // kernel columns inside the image: one contiguous run of the row
+                        let kx_lo = (-ix0).max(0) as usize;
+                        let kx_hi = ((g.w as isize - ix0).min(g.kw as isize)).max(0) as usize;
+                        if kx_lo >= kx_hi {
+                            continue;
+                        }
+                        let s = (iy * g.w + (ix0 + kx_lo as isize) as usize) * g.c;
+                        let len = (kx_hi - kx_lo) * g.c;
+                        let r0 = (ky * g.kw + kx_lo) * g.c;
+                        for (d, v) in dst[s..s + len].iter_mut().zip(&row[r0..r0 + len]) {
+                            *d += *v;
                         }
                     }
                 }
@@ -175,7 +187,14 @@ struct ConvOp {
     geom: ConvGeom,
     /// False for a network's first layer: its input is data, so `col2im` is skipped.
     input_grad: bool,
+    /// The forward pass's column chunks, kept for the backward pass (which otherwise rebuilds
+    /// them); `None` when nothing needs a gradient or the columns are too large to keep.
+    cache: Option<std::sync::Mutex<Vec<Tensor>>>,
 }
+
+/// Most column elements one convolution keeps from its forward pass for the backward pass
+/// (32 Mi floats = 128 MiB); above it the backward pass rebuilds them chunk by chunk.
+const MAX_CACHED_COLS: usize = 32 << 20;
 
 impl ConvOp {
     fn cols(&self, x: &Tensor) -> candle_core::Result<Tensor> {
@@ -209,22 +228,32 @@ impl CustomOp2 for ConvOp {
         let (oh, ow) = g.out_hw();
         let rpi = g.rows_per_image();
         let wt = Tensor::from_slice(w, (g.k(), cout), &Device::Cpu)?;
-        let mut out = Vec::with_capacity(n * rpi * cout);
+        let mut out: Vec<f32> = Vec::new();
         let chunk = g.chunk(n);
         let img_in = g.h * g.w * g.c;
-        let mut cols = Vec::new();
         for start in (0..n).step_by(chunk) {
             let len = chunk.min(n - start);
             let xs = &x[start * img_in..(start + len) * img_in];
             let lhs = if g.is_pointwise() {
                 Tensor::from_slice(xs, (len * rpi, g.k()), &Device::Cpu)?
             } else {
-                cols.resize(len * rpi * g.k(), 0.0);
+                // built in place and moved into the tensor: no copy of the column buffer
+                let mut cols = vec![0f32; len * rpi * g.k()];
                 im2col(&g, xs, &mut cols);
-                Tensor::from_slice(&cols, (len * rpi, g.k()), &Device::Cpu)?
+                let t = Tensor::from_vec(cols, (len * rpi, g.k()), &Device::Cpu)?;
+                if let Some(cache) = &self.cache
+                    && let Ok(mut c) = cache.lock()
+                {
+                    c.push(t.clone());
+                }
+                t
             };
-            let y = lhs.matmul(&wt)?;
-            out.extend_from_slice(&y.flatten_all()?.to_vec1::<f32>()?);
+            let y = lhs.matmul(&wt)?.flatten_all()?.to_vec1::<f32>()?;
+            if out.is_empty() {
+                out = y;
+            } else {
+                out.extend_from_slice(&y);
+            }
         }
         Ok((CpuStorage::F32(out), Shape::from((n, oh, ow, cout))))
     }
@@ -246,10 +275,21 @@ impl CustomOp2 for ConvOp {
         let mut gw: Option<Tensor> = None;
         let mut gx = Vec::new();
         let wt = wmat.t()?;
+        let mut cached: Vec<Tensor> = match &self.cache {
+            Some(c) => c.lock().map(|mut v| std::mem::take(&mut *v)).unwrap_or_default(),
+            None => Vec::new(),
+        };
+        if cached.len() != n.div_ceil(chunk) {
+            cached.clear();
+        }
+        let mut cached = cached.into_iter();
         for start in (0..n).step_by(chunk) {
             let len = chunk.min(n - start);
             let gy = grad.narrow(0, start, len)?.reshape((len * rpi, cout))?;
-            let cols = self.cols(&x.narrow(0, start, len)?)?;
+            let cols = match cached.next() {
+                Some(c) => c,
+                None => self.cols(&x.narrow(0, start, len)?)?,
+            };
             let gwc = cols.t()?.matmul(&gy)?;
             gw = Some(match gw {
                 None => gwc,
@@ -369,6 +409,10 @@ impl Module for Conv2d {
                 ConvOp {
                     geom,
                     input_grad: self.input_grad,
+                    cache: ((x.track_op() || self.weight.track_op())
+                        && !geom.is_pointwise()
+                        && x.dim(0)? * geom.rows_per_image() * geom.k() <= MAX_CACHED_COLS)
+                        .then(|| std::sync::Mutex::new(Vec::new())),
                 },
             )?
         } else {
@@ -377,9 +421,145 @@ impl Module for Conv2d {
                 .permute((0, 2, 3, 1))?
         };
         match &self.bias {
-            Some(b) => y.broadcast_add(b),
+            Some(b) => bias_add(&y, b),
             None => Ok(y),
         }
+    }
+}
+
+fn is_cpu_f32(x: &Tensor) -> bool {
+    x.device().is_cpu() && x.dtype() == DType::F32
+}
+
+/// `x (…, C) + b (C)`. On the CPU one pass with a backward whose bias gradient is a contiguous
+/// column sum: candle's `broadcast_add` backward reduces over the leading dims with a strided
+/// `sum_keepdim`, which was 19 % of the quickstart training pass (docs/bench/policy.md).
+pub(crate) fn bias_add(x: &Tensor, b: &Tensor) -> candle_core::Result<Tensor> {
+    if is_cpu_f32(x) && is_cpu_f32(b) {
+        x.contiguous()?.apply_op2(&b.contiguous()?, BiasAddOp)
+    } else {
+        x.broadcast_add(b)
+    }
+}
+
+/// `max(x, 0)`; on the CPU one pass forward, one pass backward (candle's `relu` backward builds
+/// a zero tensor, a comparison, a dtype cast and a product).
+pub(crate) fn relu(x: &Tensor) -> candle_core::Result<Tensor> {
+    if is_cpu_f32(x) {
+        x.contiguous()?.apply_op1(ReluOp)
+    } else {
+        x.relu()
+    }
+}
+
+struct BiasAddOp;
+
+impl CustomOp2 for BiasAddOp {
+    fn name(&self) -> &'static str {
+        "bias-add"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let x = f32_slice(s1, l1)?;
+        let b = f32_slice(s2, l2)?;
+        let c = b.len();
+        if c == 0 || *l1.dims().last().unwrap_or(&0) != c {
+            candle_core::bail!("bias add: bias {:?} does not match {:?}", l2.dims(), l1.dims());
+        }
+        let mut y = x.to_vec();
+        for row in y.chunks_exact_mut(c) {
+            for (v, bb) in row.iter_mut().zip(b) {
+                *v += *bb;
+            }
+        }
+        Ok((CpuStorage::F32(y), l1.shape().clone()))
+    }
+
+    fn bwd(
+        &self,
+        _x: &Tensor,
+        b: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
+        let gb = grad
+            .contiguous()?
+            .apply_op1_no_bwd(&ColSumOp(b.elem_count()))?;
+        Ok((Some(grad.clone()), Some(gb)))
+    }
+}
+
+/// Sums of the `C` columns of a contiguous `(…, C)` tensor → `(C)`.
+struct ColSumOp(usize);
+
+impl candle_core::CustomOp1 for ColSumOp {
+    fn name(&self) -> &'static str {
+        "col-sum"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+        let x = f32_slice(s, l)?;
+        let c = self.0;
+        let mut acc = vec![0f64; c];
+        for row in x.chunks_exact(c.max(1)) {
+            for (a, v) in acc.iter_mut().zip(row) {
+                *a += f64::from(*v);
+            }
+        }
+        let out: Vec<f32> = acc.into_iter().map(|v| v as f32).collect();
+        Ok((CpuStorage::F32(out), Shape::from(c)))
+    }
+}
+
+struct ReluOp;
+
+impl candle_core::CustomOp1 for ReluOp {
+    fn name(&self) -> &'static str {
+        "relu-fused"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+        let x = f32_slice(s, l)?;
+        let y: Vec<f32> = x.iter().map(|v| v.max(0.0)).collect();
+        Ok((CpuStorage::F32(y), l.shape().clone()))
+    }
+
+    fn bwd(&self, _x: &Tensor, res: &Tensor, grad: &Tensor) -> candle_core::Result<Option<Tensor>> {
+        Ok(Some(
+            res.apply_op2_no_bwd(&grad.contiguous()?, &ReluBwdOp)?,
+        ))
+    }
+}
+
+/// `(relu output, dy)` → `dy · [output > 0]` (PyTorch's convention: gradient 0 at 0).
+struct ReluBwdOp;
+
+impl CustomOp2 for ReluBwdOp {
+    fn name(&self) -> &'static str {
+        "relu-fused-bwd"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let y = f32_slice(s1, l1)?;
+        let g = f32_slice(s2, l2)?;
+        let out: Vec<f32> = y
+            .iter()
+            .zip(g)
+            .map(|(y, g)| if *y > 0.0 { *g } else { 0.0 })
+            .collect();
+        Ok((CpuStorage::F32(out), l1.shape().clone()))
     }
 }
 
@@ -408,6 +588,192 @@ pub(crate) fn avg_pool_nhwc(x: &Tensor, k: usize) -> candle_core::Result<Tensor>
         .affine(1.0 / (k * k) as f64, 0.0)
 }
 
+/// Per-image statistics of group normalisation: `(mean, 1 / sqrt(var + eps))` of each group of
+/// one `H·W × C` image (two passes, f64 accumulators).
+fn group_stats(x: &[f32], c: usize, groups: usize, eps: f64, mean: &mut [f64], rstd: &mut [f64]) {
+    let cg = c / groups;
+    let count = (x.len() / c * cg) as f64;
+    let mut acc = vec![0f64; c];
+    for px in x.chunks_exact(c) {
+        for (a, v) in acc.iter_mut().zip(px) {
+            *a += f64::from(*v);
+        }
+    }
+    for (g, m) in mean.iter_mut().enumerate() {
+        *m = acc[g * cg..(g + 1) * cg].iter().sum::<f64>() / count;
+    }
+    acc.fill(0.0);
+    for px in x.chunks_exact(c) {
+        for (ci, (a, v)) in acc.iter_mut().zip(px).enumerate() {
+            let d = f64::from(*v) - mean[ci / cg];
+            *a += d * d;
+        }
+    }
+    for (g, r) in rstd.iter_mut().enumerate() {
+        let var = acc[g * cg..(g + 1) * cg].iter().sum::<f64>() / count;
+        *r = 1.0 / (var + eps).sqrt();
+    }
+}
+
+/// Fused group normalisation `(x (N, H, W, C), weight (C), bias (C))` → `y`, with its own
+/// backward ([`GroupNormBwdOp`]); candle's composition of it took ~10 strided reductions and
+/// broadcasts, each with its own backward.
+struct GroupNormOp {
+    groups: usize,
+    eps: f64,
+}
+
+impl candle_core::CustomOp3 for GroupNormOp {
+    fn name(&self) -> &'static str {
+        "group-norm-nhwc"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let x = f32_slice(s1, l1)?;
+        let w = f32_slice(s2, l2)?;
+        let b = f32_slice(s3, l3)?;
+        let dims = l1.dims();
+        let c = dims[3];
+        let img = dims[1] * dims[2] * c;
+        let (groups, eps) = (self.groups, self.eps);
+        let cg = c / groups;
+        let mut y = vec![0f32; x.len()];
+        y.par_chunks_mut(img.max(1))
+            .zip(x.par_chunks(img.max(1)))
+            .for_each(|(dst, src)| {
+                let (mut mean, mut rstd) = (vec![0f64; groups], vec![0f64; groups]);
+                group_stats(src, c, groups, eps, &mut mean, &mut rstd);
+                // y = x * a[c] + d[c] with a = rstd w, d = b - mean rstd w
+                let a: Vec<f32> = (0..c).map(|ci| (rstd[ci / cg] * f64::from(w[ci])) as f32).collect();
+                let d: Vec<f32> = (0..c)
+                    .map(|ci| (f64::from(b[ci]) - mean[ci / cg] * rstd[ci / cg] * f64::from(w[ci])) as f32)
+                    .collect();
+                for (yo, xi) in dst.chunks_exact_mut(c).zip(src.chunks_exact(c)) {
+                    for ci in 0..c {
+                        yo[ci] = xi[ci] * a[ci] + d[ci];
+                    }
+                }
+            });
+        Ok((CpuStorage::F32(y), l1.shape().clone()))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        weight: &Tensor,
+        _bias: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let c = weight.dim(0)?;
+        let n = x.elem_count();
+        let packed = x.contiguous()?.apply_op3_no_bwd(
+            &weight.contiguous()?,
+            &grad.contiguous()?,
+            &GroupNormBwdOp {
+                groups: self.groups,
+                eps: self.eps,
+            },
+        )?;
+        let gx = packed.narrow(0, 0, n)?.reshape(x.shape())?;
+        let gw = packed.narrow(0, n, c)?;
+        let gb = packed.narrow(0, n + c, c)?;
+        Ok((Some(gx), Some(gw), Some(gb)))
+    }
+}
+
+/// Backward of [`GroupNormOp`]: `(x, weight, dy)` → `[dx (N·H·W·C), dweight (C), dbias (C)]`
+/// packed in one vector. With `x̂ = (x − μ) ρ`: `dx = ρ (w dy − mean_g(w dy) − x̂ mean_g(w dy x̂))`,
+/// `dweight = Σ dy x̂`, `dbias = Σ dy`.
+struct GroupNormBwdOp {
+    groups: usize,
+    eps: f64,
+}
+
+impl candle_core::CustomOp3 for GroupNormBwdOp {
+    fn name(&self) -> &'static str {
+        "group-norm-nhwc-bwd"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let x = f32_slice(s1, l1)?;
+        let w = f32_slice(s2, l2)?;
+        let dy = f32_slice(s3, l3)?;
+        let dims = l1.dims();
+        let c = dims[3];
+        let img = (dims[1] * dims[2] * c).max(1);
+        let (groups, eps) = (self.groups, self.eps);
+        let cg = c / groups;
+        let count = (img / c * cg) as f64;
+        let mut out = vec![0f32; x.len() + 2 * c];
+        let (dx, _) = out.split_at_mut(x.len());
+        // Per image: dx, and its per-channel (Σ dy x̂, Σ dy) for the parameter gradients.
+        let partial: Vec<(Vec<f64>, Vec<f64>)> = dx
+            .par_chunks_mut(img)
+            .zip(x.par_chunks(img).zip(dy.par_chunks(img)))
+            .map(|(gx, (xi, gi))| {
+                let (mut mean, mut rstd) = (vec![0f64; groups], vec![0f64; groups]);
+                group_stats(xi, c, groups, eps, &mut mean, &mut rstd);
+                let (mut sdyx, mut sdy) = (vec![0f64; c], vec![0f64; c]);
+                let mu: Vec<f32> = (0..c).map(|ci| mean[ci / cg] as f32).collect();
+                let rs: Vec<f32> = (0..c).map(|ci| rstd[ci / cg] as f32).collect();
+                for (px, gp) in xi.chunks_exact(c).zip(gi.chunks_exact(c)) {
+                    for ci in 0..c {
+                        let xh = (px[ci] - mu[ci]) * rs[ci];
+                        sdyx[ci] += f64::from(gp[ci] * xh);
+                        sdy[ci] += f64::from(gp[ci]);
+                    }
+                }
+                // group means of w dy and of w dy x̂
+                let mut m1 = vec![0f64; groups];
+                let mut m2 = vec![0f64; groups];
+                for ci in 0..c {
+                    m1[ci / cg] += f64::from(w[ci]) * sdy[ci] / count;
+                    m2[ci / cg] += f64::from(w[ci]) * sdyx[ci] / count;
+                }
+                let m1c: Vec<f32> = (0..c).map(|ci| m1[ci / cg] as f32).collect();
+                let m2c: Vec<f32> = (0..c).map(|ci| m2[ci / cg] as f32).collect();
+                for ((o, px), gp) in gx
+                    .chunks_exact_mut(c)
+                    .zip(xi.chunks_exact(c))
+                    .zip(gi.chunks_exact(c))
+                {
+                    for ci in 0..c {
+                        let xh = (px[ci] - mu[ci]) * rs[ci];
+                        o[ci] = rs[ci] * (w[ci] * gp[ci] - m1c[ci] - xh * m2c[ci]);
+                    }
+                }
+                (sdyx, sdy)
+            })
+            .collect();
+        let tail = &mut out[x.len()..];
+        for (sdyx, sdy) in &partial {
+            for ci in 0..c {
+                tail[ci] += sdyx[ci] as f32;
+                tail[c + ci] += sdy[ci] as f32;
+            }
+        }
+        let len = out.len();
+        Ok((CpuStorage::F32(out), Shape::from(len)))
+    }
+}
+
 /// Group normalisation over `N, H, W, C` (PyTorch `GroupNorm` semantics, eps 1e-5).
 #[derive(Debug, Clone)]
 pub(crate) struct GroupNormNhwc {
@@ -429,10 +795,9 @@ impl GroupNormNhwc {
             eps: 1e-5,
         })
     }
-}
 
-impl Module for GroupNormNhwc {
-    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+    /// The same normalisation composed of candle ops (any device; the reference of the tests).
+    fn forward_composed(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let (n, h, w, c) = x.dims4()?;
         let cg = c / self.groups;
         let count = (h * w * cg) as f64;
@@ -447,6 +812,24 @@ impl Module for GroupNormNhwc {
     }
 }
 
+impl Module for GroupNormNhwc {
+    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        x.dims4()?;
+        if x.device().is_cpu() && x.dtype() == DType::F32 {
+            x.contiguous()?.apply_op3(
+                &self.weight,
+                &self.bias,
+                GroupNormOp {
+                    groups: self.groups,
+                    eps: self.eps,
+                },
+            )
+        } else {
+            self.forward_composed(x)
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -456,12 +839,15 @@ mod tests {
     #[test]
     fn im2col_conv_matches_candle_conv2d_and_gradients() -> candle_core::Result<()> {
         let dev = Device::Cpu;
-        for &(k, s, p, cin, cout) in &[
-            (3, 1, 1, 3, 4),
-            (3, 2, 1, 2, 5),
-            (1, 2, 0, 3, 2),
-            (4, 2, 0, 2, 3),
-            (1, 1, 0, 3, 2),
+        // the last case has 2.4 Mi column elements an image: two chunks of one image each
+        for &(k, s, p, cin, cout, hw) in &[
+            (3, 1, 1, 3, 4, 7),
+            (3, 2, 1, 2, 5, 7),
+            (1, 2, 0, 3, 2, 7),
+            (4, 2, 0, 2, 3, 7),
+            (1, 1, 0, 3, 2, 7),
+            (7, 2, 3, 4, 3, 9),
+            (3, 1, 1, 64, 2, 64),
         ] {
             let vm = VarMap::new();
             let vb = VarBuilder::from_varmap(&vm, DType::F32, &dev);
@@ -479,7 +865,7 @@ mod tests {
                 vb.pp("c"),
             )?;
             let xn =
-                candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (2, cin, 7, 7), &dev)?)?;
+                candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (2, cin, hw, hw), &dev)?)?;
             let x_nhwc = xn.permute((0, 2, 3, 1))?;
             let y = conv.forward(&x_nhwc)?;
             let y_ref = xn
@@ -489,15 +875,81 @@ mod tests {
             let diff = (&y - &y_ref)?.abs()?.max_all()?.to_scalar::<f32>()?;
             assert!(diff < 1e-4, "forward k{k} s{s} p{p}: {diff}");
             let wproj = Tensor::randn(0f32, 1.0, y.shape(), &dev)?;
-            let g1 = (y * &wproj)?.sum_all()?.backward()?;
+            let loss = (y * &wproj)?.sum_all()?;
+            // first backward: columns cached by the forward pass; second: rebuilt
+            let g1 = loss.backward()?;
+            let g1_rebuilt = loss.backward()?;
             let g2 = (y_ref * &wproj)?.sum_all()?.backward()?;
-            for t in [xn.as_tensor(), &conv.weight] {
-                let a = g1.get(t).unwrap();
+            for t in [xn.as_tensor(), &conv.weight, conv.bias.as_ref().unwrap()] {
                 let b = g2.get(t).unwrap();
-                let d = (a - b)?.abs()?.max_all()?.to_scalar::<f32>()?;
-                assert!(d < 1e-3, "gradient k{k} s{s} p{p}: {d}");
+                let scale = b.abs()?.max_all()?.to_scalar::<f32>()?.max(1.0);
+                for g in [&g1, &g1_rebuilt] {
+                    let a = g.get(t).unwrap();
+                    let d = (a - b)?.abs()?.max_all()?.to_scalar::<f32>()? / scale;
+                    assert!(d < 1e-4, "gradient k{k} s{s} p{p} c{cin}: {d}");
+                }
             }
         }
+        Ok(())
+    }
+
+    /// The fused GroupNorm and its gradients (input, weight, bias) equal the candle composition.
+    #[test]
+    fn fused_group_norm_matches_composition_and_gradients() -> candle_core::Result<()> {
+        let dev = Device::Cpu;
+        for &(groups, c, hw) in &[(2, 4, 3), (4, 8, 5), (1, 6, 2), (16, 32, 4)] {
+            let vm = VarMap::new();
+            let vb = VarBuilder::from_varmap(&vm, DType::F32, &dev);
+            let gn = GroupNormNhwc::new(groups, c, vb.pp("gn"))?;
+            // non-trivial affine parameters
+            let w = candle_core::Var::from_tensor(&Tensor::randn(1f32, 0.5, c, &dev)?)?;
+            let b = candle_core::Var::from_tensor(&Tensor::randn(0f32, 0.5, c, &dev)?)?;
+            let gn = GroupNormNhwc {
+                weight: w.as_tensor().clone(),
+                bias: b.as_tensor().clone(),
+                ..gn
+            };
+            let x = candle_core::Var::from_tensor(
+                &(Tensor::randn(0f32, 2.0, (3, hw, hw + 1, c), &dev)? + 0.7)?,
+            )?;
+            let y = gn.forward(&x)?;
+            let y_ref = gn.forward_composed(&x)?;
+            let diff = (&y - &y_ref)?.abs()?.max_all()?.to_scalar::<f32>()?;
+            assert!(diff < 1e-4, "forward g{groups} c{c}: {diff}");
+            let proj = Tensor::randn(0f32, 1.0, y.shape(), &dev)?;
+            let g1 = (y * &proj)?.sum_all()?.backward()?;
+            let g2 = (y_ref * &proj)?.sum_all()?.backward()?;
+            for (name, t) in [("x", x.as_tensor()), ("w", w.as_tensor()), ("b", b.as_tensor())] {
+                let a = g1.get(t).unwrap();
+                let r = g2.get(t).unwrap();
+                let scale = r.abs()?.max_all()?.to_scalar::<f32>()?.max(1.0);
+                let d = (a - r)?.abs()?.max_all()?.to_scalar::<f32>()? / scale;
+                assert!(d < 1e-4, "gradient {name} g{groups} c{c}: {d}");
+            }
+        }
+        Ok(())
+    }
+
+    /// The fused ReLU and bias add give candle's values and PyTorch's gradients (0 at 0).
+    #[test]
+    fn fused_relu_and_bias_add_match_candle() -> candle_core::Result<()> {
+        let dev = Device::Cpu;
+        let x = candle_core::Var::from_tensor(&Tensor::new(
+            &[[-1.5f32, 0.0, 2.0], [0.5, -0.25, 3.0]],
+            &dev,
+        )?)?;
+        let b = candle_core::Var::from_tensor(&Tensor::new(&[0.5f32, 0.0, -1.0], &dev)?)?;
+        let y = relu(&bias_add(&x, &b)?)?;
+        let y_ref = x.broadcast_add(&b)?.relu()?;
+        let d = (&y - &y_ref)?.abs()?.max_all()?.to_scalar::<f32>()?;
+        assert!(d == 0.0, "forward: {d}");
+        let proj = Tensor::new(&[[1f32, 2.0, 3.0], [4.0, 5.0, 6.0]], &dev)?;
+        let g = (y * &proj)?.sum_all()?.backward()?;
+        // pre-activation [[-1, 0, 1], [1, -0.25, 2]]: gradient passes where it is > 0
+        let gx = g.get(&x).unwrap().to_vec2::<f32>()?;
+        assert_eq!(gx, vec![vec![0.0, 0.0, 3.0], vec![4.0, 0.0, 6.0]]);
+        let gb = g.get(&b).unwrap().to_vec1::<f32>()?;
+        assert_eq!(gb, vec![4.0, 0.0, 9.0]);
         Ok(())
     }
 }

@@ -4,6 +4,12 @@
 //! this one follows PyTorch's `torch.optim.Adam` update (no weight decay):
 //! `m ← β₁m + (1−β₁)g`, `v ← β₂v + (1−β₂)g²`,
 //! `p ← p − (lr / (1−β₁ᵗ)) · m / (√v / √(1−β₂ᵗ) + ε)`.
+//!
+//! The moments live in host `f32` buffers and one step is one fused loop per variable over
+//! host slices (gradient scaled by the clipping coefficient, both moments, the parameter),
+//! instead of about ten candle ops (each allocating a tensor) per variable: the policies have
+//! many small tensors (the quickstart's 70 tensors hold 365 k values), so per-op overhead, not
+//! arithmetic, was the cost.
 
 use candle_core::{DType, Tensor, Var};
 use serde::{Deserialize, Serialize};
@@ -43,8 +49,8 @@ pub struct AdamState {
 #[derive(Debug)]
 pub struct Adam {
     vars: Vec<(String, Var)>,
-    exp_avg: Vec<Tensor>,
-    exp_avg_sq: Vec<Tensor>,
+    exp_avg: Vec<Vec<f32>>,
+    exp_avg_sq: Vec<Vec<f32>>,
     step: u64,
     cfg: AdamConfig,
 }
@@ -73,10 +79,7 @@ impl Adam {
                 ));
             }
         }
-        let zeros = vars
-            .iter()
-            .map(|(_, v)| v.as_tensor().zeros_like())
-            .collect::<candle_core::Result<Vec<_>>>()?;
+        let zeros: Vec<Vec<f32>> = vars.iter().map(|(_, v)| vec![0.0; v.elem_count()]).collect();
         Ok(Self {
             exp_avg: zeros.clone(),
             exp_avg_sq: zeros,
@@ -123,6 +126,34 @@ impl Adam {
                 ));
             }
         }
+        let host = grads
+            .iter()
+            .map(|g| g.flatten_all()?.to_dtype(DType::F32)?.to_vec1::<f32>())
+            .collect::<candle_core::Result<Vec<_>>>()?;
+        let slices: Vec<&[f32]> = host.iter().map(Vec::as_slice).collect();
+        self.step_host(&slices, 1.0)
+    }
+
+    /// One Adam step from host gradients: `grads[i]` holds the gradient of `vars()[i]`
+    /// flattened (row-major), multiplied by `scale` before use (the grad-norm clipping
+    /// coefficient, 1 for none).
+    pub fn step_host(&mut self, grads: &[&[f32]], scale: f32) -> Result<()> {
+        if grads.len() != self.vars.len() {
+            return Err(Error::shape(
+                "gradients",
+                format!("{} tensors", self.vars.len()),
+                grads.len(),
+            ));
+        }
+        for ((name, var), g) in self.vars.iter().zip(grads) {
+            if g.len() != var.elem_count() {
+                return Err(Error::shape(
+                    format!("gradient of {name:?}"),
+                    format!("{} values ({:?})", var.elem_count(), var.dims()),
+                    g.len(),
+                ));
+            }
+        }
         let t = self.step + 1;
         let AdamConfig {
             lr,
@@ -132,20 +163,28 @@ impl Adam {
         } = self.cfg;
         let bc1 = 1.0 - beta1.powf(t as f64);
         let bc2 = 1.0 - beta2.powf(t as f64);
-        let step_size = lr / bc1;
-        let inv_sqrt_bc2 = 1.0 / bc2.sqrt();
+        let step_size = (lr / bc1) as f32;
+        let inv_sqrt_bc2 = (1.0 / bc2.sqrt()) as f32;
+        let (b1, b2) = (beta1 as f32, beta2 as f32);
+        let (c1, c2) = ((1.0 - beta1) as f32, (1.0 - beta2) as f32);
+        let eps = eps as f32;
         let mut new_m = Vec::with_capacity(grads.len());
         let mut new_v = Vec::with_capacity(grads.len());
         let mut new_p = Vec::with_capacity(grads.len());
         for (i, ((_, var), g)) in self.vars.iter().zip(grads).enumerate() {
-            let m = (self.exp_avg[i].affine(beta1, 0.0)? + g.affine(1.0 - beta1, 0.0)?)?;
-            let v =
-                (self.exp_avg_sq[i].affine(beta2, 0.0)? + g.sqr()?.affine(1.0 - beta2, 0.0)?)?;
-            let denom = v.sqrt()?.affine(inv_sqrt_bc2, eps)?;
-            let p = (var.as_tensor() - (m.div(&denom)?.affine(step_size, 0.0))?)?;
+            let mut p = var.as_tensor().flatten_all()?.to_vec1::<f32>()?;
+            let mut m = self.exp_avg[i].clone();
+            let mut v = self.exp_avg_sq[i].clone();
+            for (((p, m), v), &g) in p.iter_mut().zip(&mut m).zip(&mut v).zip(g.iter()) {
+                let g = g * scale;
+                *m = b1 * *m + c1 * g;
+                *v = b2 * *v + c2 * (g * g);
+                let denom = v.sqrt() * inv_sqrt_bc2 + eps;
+                *p -= step_size * (*m / denom);
+            }
+            new_p.push(Tensor::from_vec(p, var.dims(), var.device())?);
             new_m.push(m);
             new_v.push(v);
-            new_p.push(p);
         }
         // every tensor computed before anything is written: a failure leaves the state as it was
         for ((_, var), p) in self.vars.iter().zip(&new_p) {
@@ -159,11 +198,16 @@ impl Adam {
 
     /// A copy of the state (step count and moments).
     pub fn state(&self) -> AdamState {
-        let named = |ts: &[Tensor]| {
+        let named = |ts: &[Vec<f32>]| -> Vec<(String, Tensor)> {
             self.vars
                 .iter()
                 .zip(ts)
-                .map(|((n, _), t)| (n.clone(), t.clone()))
+                .map(|((n, var), t)| {
+                    // same element count and f32 by construction: from_slice cannot fail
+                    let t = Tensor::from_slice(t, var.dims(), &candle_core::Device::Cpu)
+                        .expect("moment buffer matches its variable");
+                    (n.clone(), t)
+                })
                 .collect()
         };
         AdamState {
@@ -175,7 +219,7 @@ impl Adam {
 
     /// Restores a saved state; every variable must have its moments, with matching shapes.
     pub fn load_state(&mut self, state: &AdamState) -> Result<()> {
-        let pick = |which: &str, saved: &[(String, Tensor)]| -> Result<Vec<Tensor>> {
+        let pick = |which: &str, saved: &[(String, Tensor)]| -> Result<Vec<Vec<f32>>> {
             if saved.len() != self.vars.len() {
                 return Err(Error::shape(
                     format!("optimizer {which}"),
@@ -203,7 +247,7 @@ impl Adam {
                             format!("{:?}", t.dims()),
                         ));
                     }
-                    Ok(t.to_dtype(DType::F32)?.to_device(var.device())?)
+                    Ok(t.flatten_all()?.to_dtype(DType::F32)?.to_vec1::<f32>()?)
                 })
                 .collect()
         };

@@ -292,19 +292,22 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
     }
     let local_bad = !bad.is_empty();
 
+    // gradients as host buffers in the optimizer's (sorted) order: the norm, the clipping and
+    // the fused Adam step (adam.rs) all run over them, with no per-variable candle ops
     let vars = opt.vars();
-    let mut grads: Vec<Tensor> = Vec::with_capacity(vars.len());
+    let mut grads: Vec<Vec<f32>> = Vec::with_capacity(vars.len());
     if !local_bad {
         let store = total.backward()?;
         for (_, v) in vars {
             grads.push(match store.get(v.as_tensor()) {
-                Some(g) => g.clone(),
-                None => v.as_tensor().zeros_like()?,
+                Some(g) => g.flatten_all()?.to_dtype(DType::F32)?.to_vec1::<f32>()?,
+                None => vec![0.0; v.elem_count()],
             });
         }
     }
+    let sq = |g: &[f32]| g.iter().map(|&x| f64::from(x) * f64::from(x)).sum::<f64>();
 
-    let (grads, norm_sq) = if comm.world_size() > 1 {
+    let (grads, norm_sq): (Vec<Vec<f32>>, f64) = if comm.world_size() > 1 {
         // flat buffer: every gradient in the optimizer's (sorted) order, then a flag that is
         // non-zero when some rank had a non-finite loss, so that every rank fails together
         let total_len: usize = vars.iter().map(|(_, v)| v.elem_count()).sum();
@@ -313,7 +316,7 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
             buf.resize(total_len, 0.0);
         } else {
             for g in &grads {
-                buf.extend(g.flatten_all()?.to_vec1::<f32>()?);
+                buf.extend_from_slice(g);
             }
         }
         buf.push(if local_bad { 1.0 } else { 0.0 });
@@ -333,8 +336,8 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
         for (_, v) in vars {
             let n = v.elem_count();
             let sl = &buf[off..off + n];
-            norm_sq += sl.iter().map(|&x| f64::from(x) * f64::from(x)).sum::<f64>();
-            out.push(Tensor::from_slice(sl, v.dims(), device)?);
+            norm_sq += sq(sl);
+            out.push(sl.to_vec());
             off += n;
         }
         (out, norm_sq)
@@ -344,26 +347,17 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
                 what: bad.join(", "),
             });
         }
-        let mut norm_sq = 0.0f64;
-        for g in &grads {
-            norm_sq += f64::from(
-                g.sqr()?
-                    .sum_all()?
-                    .to_dtype(DType::F32)?
-                    .to_scalar::<f32>()?,
-            );
-        }
+        let norm_sq = grads.iter().map(|g| sq(g)).sum();
         (grads, norm_sq)
     };
     let norm = norm_sq.sqrt();
     if !norm.is_finite() {
-        let mut which = Vec::new();
-        for ((name, _), g) in vars.iter().zip(&grads) {
-            let s = g.sqr()?.sum_all()?.to_scalar::<f32>()?;
-            if !s.is_finite() {
-                which.push(name.clone());
-            }
-        }
+        let which: Vec<String> = vars
+            .iter()
+            .zip(&grads)
+            .filter(|(_, g)| !sq(g).is_finite())
+            .map(|((name, _), _)| name.clone())
+            .collect();
         return Err(Error::NonFinite {
             what: format!(
                 "gradient of {}",
@@ -377,15 +371,9 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
     }
     // torch.nn.utils.clip_grad_norm_: scale by max_norm / (norm + 1e-6) when that is < 1
     let coef = f64::from(cfg.max_grad_norm) / (norm + 1e-6);
-    let grads = if coef < 1.0 {
-        grads
-            .iter()
-            .map(|g| g.affine(coef, 0.0))
-            .collect::<candle_core::Result<Vec<_>>>()?
-    } else {
-        grads
-    };
-    opt.step(&grads)?;
+    let scale = if coef < 1.0 { coef as f32 } else { 1.0 };
+    let slices: Vec<&[f32]> = grads.iter().map(Vec::as_slice).collect();
+    opt.step_host(&slices, scale)?;
     let mut values = [0.0f32; 8];
     values[..7].copy_from_slice(&scalars);
     values[7] = norm as f32;

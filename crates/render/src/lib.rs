@@ -3,8 +3,9 @@
 //!
 //! - [`WgpuRenderer`]: wgpu rasteriser on Vulkan (a GPU, or Mesa's lavapipe on a CPU), every
 //!   camera of a batch a tile of one atlas, one submission, one readback, per-camera chunk culling;
-//! - [`RaycastRenderer`]: CPU ray caster over an `obvhs` BVH, rayon over cameras and rows; needs
-//!   no system package and scales with log(triangles).
+//! - [`RaycastRenderer`]: CPU ray caster over an `obvhs` BVH2, 8×8-pixel ray packets traced
+//!   nearest-first with occlusion culling, rayon over cameras and rows of tiles; needs no system
+//!   package and scales with pixels and log(triangles).
 //!
 //! [`create_sensor`] picks one ([`Backend::Auto`]: wgpu when an adapter exists, else the ray
 //! caster). Conventions: the camera sits `height_m` above the agent's floor pose looking along
@@ -14,6 +15,36 @@
 //!
 //! Must not know: candle, the task's episodes or rewards (only its sensor boundary), people's
 //! motion (only their poses).
+
+/// `Sensor` for a backend with a `camera` field and inherent `add_prepared` / `render_batch`
+/// (the crate's error type): scenes are prepared with the default chunk size, errors converted.
+macro_rules! forward_sensor {
+    ($backend:ty) => {
+        impl $crate::Sensor for $backend {
+            fn camera(&self) -> &$crate::CameraConfig {
+                &self.camera
+            }
+
+            fn add_scene(
+                &mut self,
+                mesh: &scene::SceneMesh,
+            ) -> std::result::Result<$crate::SceneHandle, $crate::SensorError> {
+                let prepared =
+                    $crate::prep::prepare(mesh, $crate::prep::default_chunk_size(mesh))?;
+                Ok(self.add_prepared(&prepared)?)
+            }
+
+            fn render(
+                &mut self,
+                views: &[$crate::View<'_>],
+                out: &mut [$crate::Frame],
+            ) -> std::result::Result<(), $crate::SensorError> {
+                Ok(self.render_batch(views, out)?)
+            }
+        }
+    };
+}
+pub(crate) use forward_sensor;
 
 pub mod camera;
 pub mod humanoid;
@@ -129,7 +160,8 @@ pub struct BackendChoice {
     pub reason: String,
 }
 
-/// Creates the sensor a [`Backend`] asks for. `Auto` logs its choice on stderr (one line).
+/// Creates the sensor a [`Backend`] asks for. `Auto` logs its choice on stderr, one line per
+/// process (a trainer creates several sensors; later identical choices are not repeated).
 pub fn create_sensor(
     backend: Backend,
     camera: CameraConfig,
@@ -169,13 +201,28 @@ pub fn create_sensor(
                 }
                 Err(e) => return Err(e),
             };
-            eprintln!(
+            let line = format!(
                 "render: backend auto -> {:?}: {}",
                 picked.1.backend, picked.1.reason
             );
+            if first_time(&line) {
+                eprintln!("{line}");
+            }
             Ok(picked)
         }
     }
+}
+
+/// Whether this process sees `line` for the first time (remembers it). A different line, e.g. a
+/// later sensor that fell back to the ray caster, is still new.
+fn first_time(line: &str) -> bool {
+    static SEEN: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
+    let mut seen = SEEN.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    if seen.iter().any(|s| s == line) {
+        return false;
+    }
+    seen.push(line.to_owned());
+    true
 }
 
 pub(crate) fn check_camera(c: &CameraConfig) -> Result<()> {
@@ -226,5 +273,18 @@ pub(crate) fn ensure_frame(f: &mut Frame, c: &CameraConfig) {
     } else {
         f.depth_m.resize(n, 0.0);
         f.mask.resize(n, 0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn auto_choice_is_logged_once_per_distinct_line() {
+        let a = "render: backend auto -> Wgpu: test adapter a";
+        let b = "render: backend auto -> Raycast: test, no adapter";
+        assert!(super::first_time(a));
+        assert!(!super::first_time(a));
+        assert!(super::first_time(b));
+        assert!(!super::first_time(a) && !super::first_time(b));
     }
 }

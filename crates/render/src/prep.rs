@@ -288,7 +288,8 @@ pub static SRGB_TO_LINEAR: std::sync::LazyLock<[f32; 256]> = std::sync::LazyLock
     })
 });
 
-/// Linear value in `[0, 1]` → sRGB-encoded byte (the formula the shader uses).
+/// Linear value in `[0, 1]` → sRGB-encoded byte (the sRGB standard's formula, which the
+/// rasteriser's `Rgba8UnormSrgb` target applies).
 #[inline]
 pub fn linear_to_srgb8_exact(x: f32) -> u8 {
     let x = x.clamp(0.0, 1.0);

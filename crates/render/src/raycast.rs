@@ -1,37 +1,89 @@
-//! The CPU ray caster: one ray per pixel through an `obvhs` compressed wide BVH of the scene,
-//! people tested against one humanoid BVH in each person's local frame, rayon over cameras and
-//! rows. Same camera, colour model, z-depth and mask as the rasteriser.
+//! The CPU ray caster: one ray per pixel, traced in 8×8-pixel tiles through an `obvhs` BVH2 of
+//! the scene and, for each person, the humanoid's BVH2 in that person's local frame; rayon over
+//! cameras and rows of tiles. Same camera, colour model, z-depth and mask as the rasteriser.
 //!
 //! Each pixel's ray direction has a unit component along the optical axis, so the ray
 //! parameter of a hit *is* its z-depth; rays run from the near plane to `max_depth_m`, the
 //! rasteriser's clip range.
+//!
+//! Primary rays share the eye and their directions are affine in the pixel coordinates, so a
+//! tile is traced as one packet: the BVH is walked once per tile with the tile's frustum (its four
+//! side planes, the near plane and the farthest hit so far), nearest child first, and each
+//! triangle that may touch the tile is intersected with all 64 rays at once. Möller–Trumbore's
+//! determinant and numerators are dot products of the ray direction with per-triangle vectors,
+//! hence affine in the pixel's image-plane coordinates: three multiply-adds and a reciprocal per
+//! ray and triangle, a loop the compiler vectorises. Once every ray of a tile has hit something
+//! nearer than a subtree's nearest corner, the subtree is skipped (occlusion by packet).
 
+use std::cell::RefCell;
 use std::time::Duration;
 
 use glam::{Vec3, Vec3A};
 use obvhs::{
     BvhBuildParams,
-    cwbvh::{CwBvh, builder::build_cwbvh_from_tris},
-    ray::{Ray, RayHit},
-    rt_triangle::RtTriangle,
+    bvh2::{Bvh2, builder::build_bvh2_from_tris},
     triangle::Triangle,
 };
 use rayon::prelude::*;
-use task::sensor::{CameraConfig, Frame, SceneHandle, Sensor, SensorError, View};
+use task::sensor::{CameraConfig, Frame, SceneHandle, View};
 
 use crate::camera::{CameraRig, NEAR_M, aabb_in_frustum};
 use crate::humanoid::{self, person_color, person_mask};
-use crate::prep::{self, PreparedMesh, TextureSet, Vertex, linear_to_srgb8};
+use crate::prep::{self, PreparedMesh, TextureSet, linear_to_srgb8};
 use crate::{Result, check_camera, check_views};
 
 /// Meshes above this many triangles get obvhs's faster build preset.
 const FAST_BUILD_TRIANGLES: usize = 200_000;
+/// Side of a tile of rays traced together, pixels.
+const TILE: usize = 8;
+/// Rays in a tile.
+const LANES: usize = TILE * TILE;
+/// `TileHits::inst` of a ray that hit nothing.
+const NO_HIT: u32 = u32::MAX;
+/// `TileHits::inst` of a scene hit; person `k` of the view is `k + 1`.
+const SCENE: u32 = 0;
 
-/// Triangles in BVH order, with their corners' attributes.
+/// One triangle for intersection, in BVH order: a corner and the two edges from it.
+#[derive(Debug, Clone, Copy)]
+struct Tri {
+    v0: Vec3A,
+    e1: Vec3A,
+    e2: Vec3A,
+}
+
+/// Shading data of one triangle, in BVH order: each attribute at corner 0 and its change towards
+/// corners 1 and 2, so the value at barycentrics `(u, v)` is `a0 + u·d1 + v·d2`.
+#[derive(Debug, Clone, Copy)]
+struct TriShade {
+    c0: Vec3,
+    dc1: Vec3,
+    dc2: Vec3,
+    uv0: [f32; 2],
+    duv1: [f32; 2],
+    duv2: [f32; 2],
+    layer: i32,
+}
+
+impl TriShade {
+    #[inline]
+    fn color(&self, u: f32, v: f32) -> Vec3 {
+        self.c0 + self.dc1 * u + self.dc2 * v
+    }
+
+    #[inline]
+    fn uv(&self, u: f32, v: f32) -> [f32; 2] {
+        [
+            self.uv0[0] + self.duv1[0] * u + self.duv2[0] * v,
+            self.uv0[1] + self.duv1[1] * u + self.duv2[1] * v,
+        ]
+    }
+}
+
+/// A mesh as the rays see it: BVH2 and per-triangle data in the BVH's primitive order.
 struct RtMesh {
-    bvh: CwBvh,
-    tris: Vec<RtTriangle>,
-    corners: Vec<[Vertex; 3]>,
+    bvh: Bvh2,
+    tris: Vec<Tri>,
+    shade: Vec<TriShade>,
     min: Vec3A,
     max: Vec3A,
 }
@@ -55,17 +107,34 @@ impl RtMesh {
         } else {
             BvhBuildParams::medium_build()
         };
-        let bvh = build_cwbvh_from_tris(&tris, params, &mut Duration::default());
+        let bvh = build_bvh2_from_tris(&tris, params, &mut Duration::default());
         let order = &bvh.primitive_indices;
         let rt = order
             .iter()
-            .map(|&i| RtTriangle::from(&tris[i as usize]))
+            .map(|&i| {
+                let t = &tris[i as usize];
+                Tri {
+                    v0: t.v0,
+                    e1: t.v1 - t.v0,
+                    e2: t.v2 - t.v0,
+                }
+            })
             .collect();
-        let corners = order
+        let shade = order
             .iter()
             .map(|&i| {
-                let i = i as usize * 3;
-                [mesh.vertices[i], mesh.vertices[i + 1], mesh.vertices[i + 2]]
+                let c = &mesh.vertices[i as usize * 3..i as usize * 3 + 3];
+                let col = |k: usize| Vec3::from(c[k].color);
+                let uv = |k: usize, j: usize| c[k].uv[j];
+                TriShade {
+                    c0: col(0),
+                    dc1: col(1) - col(0),
+                    dc2: col(2) - col(0),
+                    uv0: [uv(0, 0), uv(0, 1)],
+                    duv1: [uv(1, 0) - uv(0, 0), uv(1, 1) - uv(0, 1)],
+                    duv2: [uv(2, 0) - uv(0, 0), uv(2, 1) - uv(0, 1)],
+                    layer: c[0].layer,
+                }
             })
             .collect();
         let (min, max) = mesh.vertices.iter().fold(
@@ -75,36 +144,10 @@ impl RtMesh {
         Some(Self {
             bvh,
             tris: rt,
-            corners,
+            shade,
             min,
             max,
         })
-    }
-
-    /// Closest hit `(t, bvh-order triangle)` within the ray's range.
-    #[inline]
-    fn closest(&self, ray: Ray) -> Option<(f32, usize)> {
-        let mut hit = RayHit::none();
-        if self
-            .bvh
-            .ray_traverse(ray, &mut hit, |r, id| self.tris[id].intersect(r))
-        {
-            Some((hit.t, hit.primitive_id as usize))
-        } else {
-            None
-        }
-    }
-
-    /// Interpolated linear colour, uv and texture layer at a hit.
-    #[inline]
-    fn attributes(&self, prim: usize, ray: &Ray) -> ([f32; 3], [f32; 2], i32) {
-        let b = self.tris[prim].compute_barycentric(ray);
-        let (u, v) = (b.x, b.y);
-        let w = 1.0 - u - v;
-        let c = &self.corners[prim];
-        let mix3 = |k: usize| c[0].color[k] * w + c[1].color[k] * u + c[2].color[k] * v;
-        let mix2 = |k: usize| c[0].uv[k] * w + c[1].uv[k] * u + c[2].uv[k] * v;
-        ([mix3(0), mix3(1), mix3(2)], [mix2(0), mix2(1)], c[0].layer)
     }
 }
 
@@ -113,26 +156,221 @@ struct RtScene {
     textures: TextureSet,
 }
 
+/// A camera expressed in one mesh's frame: eye and the (unnormalised) pixel-direction basis,
+/// direction of pixel `(a, b)` = `f + a·r + b·u`.
+#[derive(Debug, Clone, Copy)]
+struct LocalCam {
+    eye: Vec3A,
+    f: Vec3A,
+    r: Vec3A,
+    u: Vec3A,
+}
+
+/// A plane `n·p + d ≥ 0` inside.
+#[derive(Debug, Clone, Copy)]
+struct Plane {
+    n: Vec3A,
+    d: f32,
+}
+
+impl Plane {
+    #[inline]
+    fn dist(&self, p: Vec3A) -> f32 {
+        self.n.dot(p) + self.d
+    }
+}
+
 /// A person as the rays see it.
 #[derive(Debug, Clone, Copy)]
 struct PersonXf {
     pos: Vec3A,
     cos: f32,
     sin: f32,
-    tint: [f32; 3],
+    /// The view's camera in this person's local frame.
+    cam: LocalCam,
+    tint: Vec3,
     mask: u8,
 }
 
 impl PersonXf {
-    /// World → person-local (inverse of rotation about +Y by yaw, then translation).
+    /// World → person-local rotation (inverse of rotation about +Y by yaw).
     #[inline]
-    fn world_to_local(&self, p: Vec3A) -> Vec3A {
+    fn rotate_to_local(&self, p: Vec3A) -> Vec3A {
         Vec3A::new(
             self.cos * p.x - self.sin * p.z,
             p.y,
             self.sin * p.x + self.cos * p.z,
         )
     }
+
+    /// A world plane in the person's local frame.
+    #[inline]
+    fn plane_to_local(&self, p: &Plane) -> Plane {
+        Plane {
+            n: self.rotate_to_local(p.n),
+            d: p.d + p.n.dot(self.pos),
+        }
+    }
+}
+
+/// Image-plane coordinates of a tile's rays: ray `i` has direction `f + a[i]·r + b[i]·u`.
+struct TileRays {
+    a: [f32; LANES],
+    b: [f32; LANES],
+}
+
+/// Closest hits of a tile's rays so far.
+struct TileHits {
+    t: [f32; LANES],
+    u: [f32; LANES],
+    v: [f32; LANES],
+    prim: [u32; LANES],
+    inst: [u32; LANES],
+    /// Largest `t` over the rays: nothing farther can change the tile.
+    max_t: f32,
+}
+
+impl TileHits {
+    fn update_max(&mut self) {
+        self.max_t = self.t.iter().fold(0.0f32, |m, &t| m.max(t));
+    }
+}
+
+thread_local! {
+    /// Traversal stack of the current thread: (node, nearest depth of its box).
+    static STACK: RefCell<Vec<(u32, f32)>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Nearest z-depth of a box if it may hold something a tile's rays can hit before `max_t`.
+#[inline]
+fn box_in_tile(
+    min: Vec3A,
+    max: Vec3A,
+    cam: &LocalCam,
+    planes: &[Plane; 4],
+    max_t: f32,
+) -> Option<f32> {
+    for p in planes {
+        // the corner furthest along the plane normal
+        if p.dist(Vec3A::select(p.n.cmpge(Vec3A::ZERO), max, min)) < 0.0 {
+            return None;
+        }
+    }
+    let ahead = cam.f.cmpge(Vec3A::ZERO);
+    let ef = cam.f.dot(cam.eye);
+    let z_near = cam.f.dot(Vec3A::select(ahead, min, max)) - ef;
+    let z_far = cam.f.dot(Vec3A::select(ahead, max, min)) - ef;
+    (z_near < max_t && z_far > NEAR_M).then_some(z_near)
+}
+
+/// Intersects one triangle with all rays of a tile, keeping the closer hits.
+#[inline]
+fn intersect_tile(tri: &Tri, cam: &LocalCam, rays: &TileRays, id: u32, inst: u32, h: &mut TileHits) {
+    // Möller–Trumbore with s = eye − v0: det = d·(e2×e1), u·det = d·(e2×s), v·det = d·(s×e1),
+    // t·det = e2·(s×e1); with d = f + a·r + b·u each is affine in (a, b)
+    let s = cam.eye - tri.v0;
+    let kd = tri.e2.cross(tri.e1);
+    let ku = tri.e2.cross(s);
+    let kv = s.cross(tri.e1);
+    let kt = tri.e2.dot(kv);
+    let (d0, d1, d2) = (kd.dot(cam.f), kd.dot(cam.r), kd.dot(cam.u));
+    let (u0, u1, u2) = (ku.dot(cam.f), ku.dot(cam.r), ku.dot(cam.u));
+    let (v0, v1, v2) = (kv.dot(cam.f), kv.dot(cam.r), kv.dot(cam.u));
+    for i in 0..LANES {
+        let (a, b) = (rays.a[i], rays.b[i]);
+        let inv = 1.0 / (d0 + a * d1 + b * d2);
+        let u = (u0 + a * u1 + b * u2) * inv;
+        let v = (v0 + a * v1 + b * v2) * inv;
+        let t = kt * inv;
+        let hit = (u >= 0.0) & (v >= 0.0) & (u + v <= 1.0) & (t > NEAR_M) & (t < h.t[i]);
+        h.t[i] = if hit { t } else { h.t[i] };
+        h.u[i] = if hit { u } else { h.u[i] };
+        h.v[i] = if hit { v } else { h.v[i] };
+        h.prim[i] = if hit { id } else { h.prim[i] };
+        h.inst[i] = if hit { inst } else { h.inst[i] };
+    }
+}
+
+/// Traces a tile's rays through one mesh (nearest subtree first, skipping subtrees behind every
+/// ray's current hit).
+fn trace_tile(
+    mesh: &RtMesh,
+    cam: &LocalCam,
+    planes: &[Plane; 4],
+    rays: &TileRays,
+    inst: u32,
+    h: &mut TileHits,
+    stack: &mut Vec<(u32, f32)>,
+) {
+    let nodes = &mesh.bvh.nodes;
+    let Some(root) = nodes.first() else {
+        return;
+    };
+    let Some(z) = box_in_tile(root.aabb().min, root.aabb().max, cam, planes, h.max_t) else {
+        return;
+    };
+    stack.clear();
+    stack.push((0, z));
+    while let Some((index, z)) = stack.pop() {
+        if z >= h.max_t {
+            continue;
+        }
+        let node = &nodes[index as usize];
+        if node.is_leaf() {
+            let first = node.first_index;
+            for id in first..first + node.prim_count {
+                let tri = &mesh.tris[id as usize];
+                let (p0, p1, p2) = (tri.v0, tri.v0 + tri.e1, tri.v0 + tri.e2);
+                // all three corners outside one side plane: the triangle misses the tile
+                if planes
+                    .iter()
+                    .any(|p| p.dist(p0) < 0.0 && p.dist(p1) < 0.0 && p.dist(p2) < 0.0)
+                {
+                    continue;
+                }
+                intersect_tile(tri, cam, rays, id, inst, h);
+            }
+            h.update_max();
+            continue;
+        }
+        let (l, r) = (node.first_index, node.first_index + 1);
+        let (bl, br) = (nodes[l as usize].aabb(), nodes[r as usize].aabb());
+        let zl = box_in_tile(bl.min, bl.max, cam, planes, h.max_t);
+        let zr = box_in_tile(br.min, br.max, cam, planes, h.max_t);
+        // push the farther child first so the nearer one is popped next
+        match (zl, zr) {
+            (Some(a), Some(b)) if a <= b => stack.extend([(r, b), (l, a)]),
+            (Some(a), Some(b)) => stack.extend([(l, a), (r, b)]),
+            (Some(a), None) => stack.push((l, a)),
+            (None, Some(b)) => stack.push((r, b)),
+            (None, None) => {}
+        }
+    }
+}
+
+/// The four side planes of the tile of pixels `[x0, x1) × [y0, y1)` (through the eye and the
+/// tile's pixel edges, normals inwards), world frame.
+fn tile_planes(rig: &CameraRig, w: usize, h: usize, x: [usize; 2], y: [usize; 2]) -> [Plane; 4] {
+    let ax = |x: usize| (2.0 * x as f32 / w as f32 - 1.0) * rig.tan_half_h;
+    let by = |y: usize| (1.0 - 2.0 * y as f32 / h as f32) * rig.tan_half_v;
+    let (f, r, u) = (
+        Vec3A::from(rig.forward),
+        Vec3A::from(rig.right),
+        Vec3A::from(rig.up),
+    );
+    let eye = Vec3A::from(rig.eye);
+    let (a0, a1, b0, b1) = (ax(x[0]), ax(x[1]), by(y[0]), by(y[1]));
+    let centre = f + r * ((a0 + a1) * 0.5) + u * ((b0 + b1) * 0.5);
+    let plane = |n: Vec3A| {
+        let n = if n.dot(centre) < 0.0 { -n } else { n };
+        Plane { n, d: -n.dot(eye) }
+    };
+    [
+        plane(u.cross(f + r * a0)),
+        plane(u.cross(f + r * a1)),
+        plane(r.cross(f + u * b0)),
+        plane(r.cross(f + u * b1)),
+    ]
 }
 
 /// The CPU ray-cast renderer.
@@ -169,7 +407,8 @@ impl RaycastRenderer {
         Ok(SceneHandle(self.scenes.len() - 1))
     }
 
-    /// Renders a batch (the [`Sensor::render`] contract) with the crate's error type.
+    /// Renders a batch (the [`Sensor::render`](crate::Sensor::render) contract) with the crate's
+    /// error type.
     pub fn render_batch(&mut self, views: &[View<'_>], out: &mut [Frame]) -> Result<()> {
         check_views(views, out, self.scenes.len())?;
         let cam = self.camera;
@@ -184,15 +423,25 @@ impl RaycastRenderer {
             for (i, p) in v.people.iter().enumerate() {
                 let lo = p.position + Vec3::new(-hr, hlo.y, -hr);
                 let hi = p.position + Vec3::new(hr, hhi.y, hr);
-                if aabb_in_frustum(&planes, lo, hi) {
-                    self.people.push(PersonXf {
-                        pos: p.position.into(),
-                        cos: p.yaw_rad.cos(),
-                        sin: p.yaw_rad.sin(),
-                        tint: person_color(i),
-                        mask: person_mask(i),
-                    });
+                if !aabb_in_frustum(&planes, lo, hi) {
+                    continue;
                 }
+                let mut person = PersonXf {
+                    pos: p.position.into(),
+                    cos: p.yaw_rad.cos(),
+                    sin: p.yaw_rad.sin(),
+                    cam: world_cam(&rig),
+                    tint: Vec3::from(person_color(i)),
+                    mask: person_mask(i),
+                };
+                let w = person.cam;
+                person.cam = LocalCam {
+                    eye: person.rotate_to_local(w.eye - person.pos),
+                    f: person.rotate_to_local(w.f),
+                    r: person.rotate_to_local(w.r),
+                    u: person.rotate_to_local(w.u),
+                };
+                self.people.push(person);
             }
             self.ranges.push(first..self.people.len());
         }
@@ -212,6 +461,32 @@ impl RaycastRenderer {
     }
 }
 
+fn world_cam(rig: &CameraRig) -> LocalCam {
+    LocalCam {
+        eye: rig.eye.into(),
+        f: rig.forward.into(),
+        r: rig.right.into(),
+        u: rig.up.into(),
+    }
+}
+
+/// What every tile of one camera needs.
+struct ViewCtx<'a> {
+    cam: &'a CameraConfig,
+    rig: &'a CameraRig,
+    scene: &'a RtScene,
+    human: &'a RtMesh,
+    people: &'a [PersonXf],
+}
+
+/// One row of tiles of a frame (`TILE` pixel rows, fewer at the bottom).
+struct TileRowOut<'a> {
+    rgb: &'a mut [u8],
+    depth: &'a mut [f32],
+    mask: &'a mut [u8],
+}
+
+/// Renders one camera, rayon over rows of tiles.
 fn render_view(
     cam: &CameraConfig,
     rig: &CameraRig,
@@ -220,97 +495,125 @@ fn render_view(
     people: &[PersonXf],
     frame: &mut Frame,
 ) {
-    let (w, h) = (cam.width, cam.height);
-    let wu = w as usize;
-    let eye = Vec3A::from(rig.eye);
+    let ctx = ViewCtx {
+        cam,
+        rig,
+        scene,
+        human,
+        people,
+    };
+    let w = cam.width as usize;
+    let rows = TILE * w;
     frame
         .rgb
-        .par_chunks_mut(wu * 3)
-        .zip(frame.depth_m.par_chunks_mut(wu))
-        .zip(frame.mask.par_chunks_mut(wu))
+        .par_chunks_mut(rows * 3)
+        .zip(frame.depth_m.par_chunks_mut(rows))
+        .zip(frame.mask.par_chunks_mut(rows))
         .enumerate()
-        .for_each(|(py, ((rgb, depth), mask))| {
-            for px in 0..w {
-                let dir = Vec3A::from(rig.pixel_dir(px, py as u32, w, h));
-                let ray = Ray::new(eye, dir, NEAR_M, rig.far_m);
-                let mut best_t = f32::INFINITY;
-                let mut color = [0.0f32; 3];
-                let mut m = 0u8;
-                if let Some(mesh) = &scene.mesh
-                    && let Some((t, prim)) = mesh.closest(ray)
-                {
-                    best_t = t;
-                    let (c, uv, layer) = mesh.attributes(prim, &ray);
-                    let tex = scene.textures.sample_linear(layer, uv);
-                    color = [c[0] * tex[0], c[1] * tex[1], c[2] * tex[2]];
+        .for_each(|(ty, ((rgb, depth), mask))| {
+            STACK.with_borrow_mut(|stack| {
+                let mut out = TileRowOut { rgb, depth, mask };
+                for x0 in (0..w).step_by(TILE) {
+                    render_tile(&ctx, [x0, ty * TILE], stack, &mut out);
                 }
-                for p in people {
-                    let o = p.world_to_local(eye - p.pos);
-                    let d = p.world_to_local(dir);
-                    let tmax = best_t.min(rig.far_m);
-                    let local = Ray::new(o, d, NEAR_M, tmax);
-                    if !slab_hit(&local, human.min, human.max) {
-                        continue;
-                    }
-                    if let Some((t, prim)) = human.closest(local)
-                        && t < best_t
-                    {
-                        best_t = t;
-                        let (c, _, _) = human.attributes(prim, &local);
-                        color = [c[0] * p.tint[0], c[1] * p.tint[1], c[2] * p.tint[2]];
-                        m = p.mask;
-                    }
-                }
-                let i = px as usize;
-                if best_t.is_finite() {
-                    depth[i] = best_t.min(rig.far_m);
-                    rgb[i * 3] = linear_to_srgb8(color[0]);
-                    rgb[i * 3 + 1] = linear_to_srgb8(color[1]);
-                    rgb[i * 3 + 2] = linear_to_srgb8(color[2]);
-                } else {
-                    depth[i] = rig.far_m;
-                    rgb[i * 3..i * 3 + 3].fill(0);
-                }
-                mask[i] = m;
-            }
+            });
         });
 }
 
-/// Whether a ray meets a box within `[tmin, tmax]`.
-#[inline]
-fn slab_hit(ray: &Ray, min: Vec3A, max: Vec3A) -> bool {
-    let t1 = (min - ray.origin) * ray.inv_direction;
-    let t2 = (max - ray.origin) * ray.inv_direction;
-    let near = t1.min(t2).max_element().max(ray.tmin);
-    let far = t1.max(t2).min_element().min(ray.tmax);
-    near <= far
+/// Traces and shades the tile whose top-left pixel is `origin`.
+fn render_tile(
+    ctx: &ViewCtx<'_>,
+    origin: [usize; 2],
+    stack: &mut Vec<(u32, f32)>,
+    out: &mut TileRowOut<'_>,
+) {
+    let (w, h) = (ctx.cam.width as usize, ctx.cam.height as usize);
+    let rig = ctx.rig;
+    let [x0, y0] = origin;
+    let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
+    let mut rays = TileRays {
+        a: [0.0; LANES],
+        b: [0.0; LANES],
+    };
+    // rays outside the image start with t = 0: they never hit and never hold up culling
+    let mut hits = TileHits {
+        t: [0.0; LANES],
+        u: [0.0; LANES],
+        v: [0.0; LANES],
+        prim: [0; LANES],
+        inst: [NO_HIT; LANES],
+        max_t: 0.0,
+    };
+    for ly in 0..TILE {
+        for lx in 0..TILE {
+            let i = ly * TILE + lx;
+            let (px, py) = (x0 + lx, y0 + ly);
+            // the same expressions as `CameraRig::pixel_dir`
+            rays.a[i] = (2.0 * (px as f32 + 0.5) / w as f32 - 1.0) * rig.tan_half_h;
+            rays.b[i] = (1.0 - 2.0 * (py as f32 + 0.5) / h as f32) * rig.tan_half_v;
+            if px < x1 && py < y1 {
+                hits.t[i] = rig.far_m;
+            }
+        }
+    }
+    hits.update_max();
+    let planes = tile_planes(rig, w, h, [x0, x1], [y0, y1]);
+    // people first: they are near, and their hits let the scene skip what they hide
+    for (k, p) in ctx.people.iter().enumerate() {
+        let local = planes.map(|pl| p.plane_to_local(&pl));
+        trace_tile(ctx.human, &p.cam, &local, &rays, k as u32 + 1, &mut hits, stack);
+    }
+    if let Some(mesh) = &ctx.scene.mesh {
+        trace_tile(mesh, &world_cam(rig), &planes, &rays, SCENE, &mut hits, stack);
+    }
+    for ly in 0..y1 - y0 {
+        for lx in 0..x1 - x0 {
+            let i = ly * TILE + lx;
+            let o = ly * w + x0 + lx;
+            let (t, u, v, prim) = (hits.t[i], hits.u[i], hits.v[i], hits.prim[i] as usize);
+            let (color, m) = match (hits.inst[i], &ctx.scene.mesh) {
+                (NO_HIT, _) => {
+                    out.depth[o] = rig.far_m;
+                    out.rgb[o * 3..o * 3 + 3].fill(0);
+                    out.mask[o] = 0;
+                    continue;
+                }
+                (SCENE, Some(mesh)) => {
+                    let s = &mesh.shade[prim];
+                    let tex = ctx.scene.textures.sample_linear(s.layer, s.uv(u, v));
+                    (s.color(u, v) * Vec3::from(tex), 0)
+                }
+                (k, _) => {
+                    let p = &ctx.people[k as usize - 1];
+                    (ctx.human.shade[prim].color(u, v) * p.tint, p.mask)
+                }
+            };
+            out.depth[o] = t.min(rig.far_m);
+            out.rgb[o * 3] = linear_to_srgb8(color.x);
+            out.rgb[o * 3 + 1] = linear_to_srgb8(color.y);
+            out.rgb[o * 3 + 2] = linear_to_srgb8(color.z);
+            out.mask[o] = m;
+        }
+    }
 }
 
-impl Sensor for RaycastRenderer {
-    fn camera(&self) -> &CameraConfig {
-        &self.camera
-    }
-
-    fn add_scene(
-        &mut self,
-        mesh: &scene::SceneMesh,
-    ) -> std::result::Result<SceneHandle, SensorError> {
-        let prepared = prep::prepare(mesh, prep::default_chunk_size(mesh))?;
-        Ok(self.add_prepared(&prepared)?)
-    }
-
-    fn render(
-        &mut self,
-        views: &[View<'_>],
-        out: &mut [Frame],
-    ) -> std::result::Result<(), SensorError> {
-        Ok(self.render_batch(views, out)?)
-    }
-}
+crate::forward_sensor!(RaycastRenderer);
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::prep::Vertex;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use scene::{HouseConfig, Pose, generate_house};
+
+    fn textures() -> TextureSet {
+        TextureSet {
+            size: 1,
+            layers: 1,
+            rgba8: vec![255; 4],
+        }
+    }
 
     #[test]
     fn barycentrics_weight_the_corners_as_assumed() {
@@ -327,19 +630,142 @@ mod tests {
                 v([0.0, 1.0, -2.0], 0.5),
             ],
             chunks: vec![],
-            textures: TextureSet {
-                size: 1,
-                layers: 1,
-                rgba8: vec![255; 4],
-            },
+            textures: textures(),
         };
         let m = RtMesh::build(&mesh).unwrap();
-        // a point at weights (0.2 v0, 0.5 v1, 0.3 v2)
-        let target = Vec3A::new(0.5, 0.3, -2.0);
-        let ray = Ray::new(Vec3A::ZERO, target / 2.0, 0.0, 100.0);
-        let (t, prim) = m.closest(ray).unwrap();
-        assert!((t - 2.0).abs() < 1e-5);
-        let (c, _, _) = m.attributes(prim, &ray);
-        assert!((c[0] - (0.5 + 0.3 * 0.5)).abs() < 1e-5, "{c:?}");
+        let cam = LocalCam {
+            eye: Vec3A::ZERO,
+            f: Vec3A::NEG_Z,
+            r: Vec3A::X,
+            u: Vec3A::Y,
+        };
+        // lane 0 aims at the point with weights (0.2 v0, 0.5 v1, 0.3 v2); the others are off
+        let mut rays = TileRays {
+            a: [0.0; LANES],
+            b: [0.0; LANES],
+        };
+        (rays.a[0], rays.b[0]) = (0.25, 0.15);
+        let mut h = TileHits {
+            t: [0.0; LANES],
+            u: [0.0; LANES],
+            v: [0.0; LANES],
+            prim: [0; LANES],
+            inst: [NO_HIT; LANES],
+            max_t: 0.0,
+        };
+        h.t[0] = 100.0;
+        h.update_max();
+        let everywhere = Plane {
+            n: Vec3A::ZERO,
+            d: 1.0,
+        };
+        let mut stack = Vec::new();
+        trace_tile(&m, &cam, &[everywhere; 4], &rays, SCENE, &mut h, &mut stack);
+        assert_eq!(h.inst[0], SCENE);
+        assert!((h.t[0] - 2.0).abs() < 1e-5, "{}", h.t[0]);
+        assert!((h.u[0] - 0.5).abs() < 1e-5 && (h.v[0] - 0.3).abs() < 1e-5);
+        let c = m.shade[h.prim[0] as usize].color(h.u[0], h.v[0]);
+        assert!((c.x - (0.5 + 0.3 * 0.5)).abs() < 1e-5, "{c:?}");
+        assert!(h.inst[1..].iter().all(|&i| i == NO_HIT));
+    }
+
+    /// Closest `t` in `(NEAR_M, far)` of a ray against every triangle, Möller–Trumbore.
+    fn brute_force(tris: &[[Vec3; 3]], eye: Vec3, d: Vec3, far: f32) -> Option<(f32, usize)> {
+        let mut best: Option<(f32, usize)> = None;
+        for (k, t) in tris.iter().enumerate() {
+            let (e1, e2) = (t[1] - t[0], t[2] - t[0]);
+            let p = d.cross(e2);
+            let det = e1.dot(p);
+            if det.abs() < 1e-12 {
+                continue;
+            }
+            let s = eye - t[0];
+            let u = s.dot(p) / det;
+            let q = s.cross(e1);
+            let v = d.dot(q) / det;
+            let tt = e2.dot(q) / det;
+            if u >= 0.0
+                && v >= 0.0
+                && u + v <= 1.0
+                && tt > NEAR_M
+                && tt < best.map_or(far, |b| b.0)
+            {
+                best = Some((tt, k));
+            }
+        }
+        best
+    }
+
+    /// Regression guard for the packet traversal: every pixel's depth and mask match a
+    /// per-pixel loop over all triangles, on a house with people, at a size that is not a
+    /// multiple of the tile.
+    #[test]
+    fn tiles_match_brute_force_rays() {
+        let house = generate_house(3, &HouseConfig::default());
+        let cam = CameraConfig {
+            width: 37,
+            height: 29,
+            ..CameraConfig::default()
+        };
+        let mut r = RaycastRenderer::new(cam).unwrap();
+        let h = task::sensor::Sensor::add_scene(&mut r, &house.mesh).unwrap();
+        let prepared = prep::prepare(&house.mesh, prep::default_chunk_size(&house.mesh)).unwrap();
+        let scene_tris: Vec<[Vec3; 3]> = prepared
+            .vertices
+            .chunks_exact(3)
+            .map(|c| [0, 1, 2].map(|k| Vec3::from(c[k].pos)))
+            .collect();
+        let human = prep::prepare(&humanoid::humanoid_mesh(), 10.0).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut pixels = 0usize;
+        let (mut depth_ok, mut mask_ok, mut person_px) = (0usize, 0usize, 0usize);
+        for i in 0..6 {
+            let room = &house.rooms[i % house.rooms.len()];
+            let x = rng.random_range(room.min_xz.x + 0.3..room.max_xz.x - 0.3);
+            let z = rng.random_range(room.min_xz.y + 0.3..room.max_xz.y - 0.3);
+            let agent = Pose::new(Vec3::new(x, room.center().y, z), rng.random_range(-3.1..3.1));
+            let people = [
+                Pose::new(agent.position + agent.forward() * 1.5, 1.0),
+                Pose::new(agent.position + agent.forward() * 3.0 + Vec3::X * 0.4, -2.0),
+            ];
+            let mut out = vec![Frame::default()];
+            let view = View {
+                scene: h,
+                agent,
+                people: &people,
+            };
+            r.render_batch(&[view], &mut out).unwrap();
+            let rig = CameraRig::new(&cam, &agent);
+            let mut all = scene_tris.clone();
+            let mut owner = vec![0u8; all.len()];
+            for (k, p) in people.iter().enumerate() {
+                let (c, s) = (p.yaw_rad.cos(), p.yaw_rad.sin());
+                for t in human.vertices.chunks_exact(3) {
+                    all.push([0, 1, 2].map(|j| {
+                        let l = Vec3::from(t[j].pos);
+                        Vec3::new(c * l.x + s * l.z, l.y, -s * l.x + c * l.z) + p.position
+                    }));
+                    owner.push(person_mask(k));
+                }
+            }
+            for py in 0..cam.height {
+                for px in 0..cam.width {
+                    let d = rig.pixel_dir(px, py, cam.width, cam.height);
+                    let (t, m) = brute_force(&all, rig.eye, d, rig.far_m)
+                        .map_or((rig.far_m, 0), |(t, k)| (t, owner[k]));
+                    let o = (py * cam.width + px) as usize;
+                    pixels += 1;
+                    depth_ok += usize::from((out[0].depth_m[o] - t).abs() <= 1e-3);
+                    mask_ok += usize::from(out[0].mask[o] == m);
+                    person_px += usize::from(m > 0);
+                }
+            }
+        }
+        let (d, m) = (
+            depth_ok as f64 / pixels as f64,
+            mask_ok as f64 / pixels as f64,
+        );
+        assert!(person_px > 100, "people cover {person_px} pixels");
+        assert!(d >= 0.999 && m >= 0.999, "depth {d}, mask {m}");
     }
 }

@@ -1,15 +1,21 @@
-//! The wgpu rasteriser: every camera of a batch is a tile of one atlas (RGBA8 colour, R32Float
-//! z-depth, R8Uint mask), drawn in one render pass, one submission and one readback.
+//! The wgpu rasteriser: every camera of a batch is a tile of one atlas, drawn in one render pass,
+//! one submission and one readback of two images: sRGB colour with the person mask in alpha
+//! (`Rgba8UnormSrgb`: the encode and the texture decode are the format's), and the depth buffer
+//! itself (`Depth32Float`), turned into z-depth on the CPU. One colour target and no `pow` in the
+//! fragment shader keep lavapipe's per-fragment cost low.
 //!
 //! Cost follows what each camera sees: the scene's chunks (see `prep`) are tested against every
-//! camera's frustum (far plane = `max_depth_m`) and only the visible vertex runs are drawn.
+//! camera's frustum (far plane = `max_depth_m`) and the visible vertex runs are drawn, runs less
+//! than [`MERGE_GAP_VERTICES`] apart merged into one draw (a few culled triangles cost less than
+//! a draw). People are instances of the humanoid, which sits at the end of every scene's vertex
+//! buffer, so a view is: viewport, scissor, one dynamic offset, its draws.
 
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
-use task::sensor::{CameraConfig, Frame, SceneHandle, Sensor, SensorError, View};
+use task::sensor::{CameraConfig, Frame, SceneHandle, View};
 use wgpu::util::DeviceExt;
 
-use crate::camera::{CameraRig, aabb_in_frustum};
+use crate::camera::{CameraRig, NEAR_M, aabb_in_frustum};
 use crate::humanoid::{self, person_color, person_mask};
 use crate::prep::{self, Chunk, PreparedMesh, Vertex};
 use crate::{Error, Result, check_camera, check_views};
@@ -17,13 +23,16 @@ use crate::{Error, Result, check_camera, check_views};
 /// Uniform stride of one camera (the dynamic-offset alignment wgpu guarantees).
 const CAMERA_STRIDE: u64 = 256;
 const COPY_ALIGN: u32 = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+/// Visible runs of scene vertices closer than this are drawn as one (lavapipe: ~0.5 µs per
+/// triangle against tens of µs per draw).
+pub const MERGE_GAP_VERTICES: u32 = 3 * 64;
+const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 struct CameraUniform {
     view_proj: [[f32; 4]; 4],
-    eye_far: [f32; 4],
-    forward: [f32; 4],
 }
 
 #[repr(C)]
@@ -45,7 +54,9 @@ const IDENTITY: Instance = Instance {
 };
 
 struct GpuScene {
+    /// The scene's vertices, then the humanoid's (from `humanoid_first`).
     vertices: wgpu::Buffer,
+    humanoid_first: u32,
     chunks: Vec<Chunk>,
     textures: wgpu::BindGroup,
 }
@@ -55,14 +66,12 @@ struct Atlas {
     capacity: usize,
     cols: u32,
     color: wgpu::Texture,
-    depth: wgpu::Texture,
-    mask: wgpu::Texture,
-    _zbuf: wgpu::Texture,
-    views: [wgpu::TextureView; 4],
+    zbuf: wgpu::Texture,
+    views: [wgpu::TextureView; 2],
     readback: wgpu::Buffer,
-    /// Padded bytes per row of colour / depth / mask, and their offsets in `readback`.
-    rows_bytes: [u32; 3],
-    offsets: [u64; 3],
+    /// Padded bytes per row of colour / depth, and their offsets in `readback`.
+    rows_bytes: [u32; 2],
+    offsets: [u64; 2],
 }
 
 /// Where a view's draws go: its runs of scene vertices and its people instances.
@@ -87,13 +96,13 @@ pub struct WgpuRenderer {
     camera_capacity: usize,
     instance_buf: wgpu::Buffer,
     instance_capacity: usize,
-    humanoid: wgpu::Buffer,
+    humanoid: Vec<Vertex>,
     humanoid_vertices: u32,
     humanoid_bounds: (Vec3, Vec3),
     scenes: Vec<GpuScene>,
     atlas: Option<Atlas>,
     // per-batch scratch, reused
-    camera_bytes: Vec<CameraUniform>,
+    camera_bytes: Vec<u8>,
     instances: Vec<Instance>,
     runs: Vec<(u32, u32)>,
     draws: Vec<ViewDraws>,
@@ -144,7 +153,7 @@ impl WgpuRenderer {
             label: Some("camera"),
             entries: &[wgpu::BindGroupLayoutEntry {
                 binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                visibility: wgpu::ShaderStages::VERTEX,
                 ty: wgpu::BindingType::Buffer {
                     ty: wgpu::BufferBindingType::Uniform,
                     has_dynamic_offset: true,
@@ -210,7 +219,7 @@ impl WgpuRenderer {
                 ..Default::default()
             },
             depth_stencil: Some(wgpu::DepthStencilState {
-                format: wgpu::TextureFormat::Depth32Float,
+                format: DEPTH_FORMAT,
                 depth_write_enabled: Some(true),
                 depth_compare: Some(wgpu::CompareFunction::Less),
                 stencil: Default::default(),
@@ -221,11 +230,7 @@ impl WgpuRenderer {
                 module: &shader,
                 entry_point: Some("fs_main"),
                 compilation_options: Default::default(),
-                targets: &[
-                    target(wgpu::TextureFormat::Rgba8Unorm),
-                    target(wgpu::TextureFormat::R32Float),
-                    target(wgpu::TextureFormat::R8Uint),
-                ],
+                targets: &[target(COLOR_FORMAT)],
             }),
             multiview_mask: None,
             cache: None,
@@ -233,11 +238,6 @@ impl WgpuRenderer {
 
         let human = prep::prepare(&humanoid::humanoid_mesh(), 10.0)?;
         let humanoid_bounds = bounds_of(&human);
-        let humanoid = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("humanoid"),
-            contents: bytemuck::cast_slice(&human.vertices),
-            usage: wgpu::BufferUsages::VERTEX,
-        });
         let (camera_buf, camera_group) = camera_buffer(&device, &camera_layout, 1);
         let instance_buf = instance_buffer(&device, 64);
         Ok(Self {
@@ -255,7 +255,7 @@ impl WgpuRenderer {
             instance_buf,
             instance_capacity: 64,
             humanoid_vertices: human.vertices.len() as u32,
-            humanoid,
+            humanoid: human.vertices,
             humanoid_bounds,
             scenes: Vec::new(),
             atlas: None,
@@ -279,18 +279,20 @@ impl WgpuRenderer {
 
     /// Uploads a prepared scene.
     pub fn add_prepared(&mut self, mesh: &PreparedMesh) -> Result<SceneHandle> {
-        // a zero-sized vertex buffer is invalid: keep one dummy vertex
-        let dummy = [Vertex::zeroed()];
-        let contents = if mesh.vertices.is_empty() {
-            &dummy[..]
-        } else {
-            &mesh.vertices[..]
-        };
+        let humanoid_first = u32::try_from(mesh.vertices.len())
+            .ok()
+            .filter(|n| n.checked_add(self.humanoid_vertices).is_some())
+            .ok_or_else(|| {
+                Error::InvalidMesh(format!("{} vertices do not fit u32", mesh.vertices.len()))
+            })?;
+        let mut contents = Vec::with_capacity(mesh.vertices.len() + self.humanoid.len());
+        contents.extend_from_slice(&mesh.vertices);
+        contents.extend_from_slice(&self.humanoid);
         let vertices = self
             .device
             .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("scene vertices"),
-                contents: bytemuck::cast_slice(contents),
+                label: Some("scene + humanoid vertices"),
+                contents: bytemuck::cast_slice(&contents),
                 usage: wgpu::BufferUsages::VERTEX,
             });
         let t = &mesh.textures;
@@ -307,7 +309,8 @@ impl WgpuRenderer {
                 mip_level_count: 1,
                 sample_count: 1,
                 dimension: wgpu::TextureDimension::D2,
-                format: wgpu::TextureFormat::Rgba8Unorm,
+                // decoded to linear by the texture load
+                format: wgpu::TextureFormat::Rgba8UnormSrgb,
                 usage: wgpu::TextureUsages::TEXTURE_BINDING,
                 view_formats: &[],
             },
@@ -328,6 +331,7 @@ impl WgpuRenderer {
         });
         self.scenes.push(GpuScene {
             vertices,
+            humanoid_first,
             chunks: mesh.chunks.clone(),
             textures,
         });
@@ -383,18 +387,13 @@ impl WgpuRenderer {
             })
         };
         let out = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
-        let color = tex(wgpu::TextureFormat::Rgba8Unorm, out);
-        let depth = tex(wgpu::TextureFormat::R32Float, out);
-        let mask = tex(wgpu::TextureFormat::R8Uint, out);
-        let zbuf = tex(
-            wgpu::TextureFormat::Depth32Float,
-            wgpu::TextureUsages::RENDER_ATTACHMENT,
-        );
-        let views = [&color, &depth, &mask, &zbuf].map(|t| t.create_view(&Default::default()));
-        let rows_bytes = [4, 4, 1].map(|bpp| (aw * bpp).div_ceil(COPY_ALIGN) * COPY_ALIGN);
-        let mut offsets = [0u64; 3];
+        let color = tex(COLOR_FORMAT, out);
+        let zbuf = tex(DEPTH_FORMAT, out);
+        let views = [&color, &zbuf].map(|t| t.create_view(&Default::default()));
+        let rows_bytes = [4, 4].map(|bpp| (aw * bpp).div_ceil(COPY_ALIGN) * COPY_ALIGN);
+        let mut offsets = [0u64; 2];
         let mut total = 0u64;
-        for k in 0..3 {
+        for k in 0..2 {
             offsets[k] = total;
             total += u64::from(rows_bytes[k]) * u64::from(ah);
         }
@@ -408,9 +407,7 @@ impl WgpuRenderer {
             capacity,
             cols,
             color,
-            depth,
-            mask,
-            _zbuf: zbuf,
+            zbuf,
             views,
             readback,
             rows_bytes,
@@ -418,7 +415,8 @@ impl WgpuRenderer {
         })
     }
 
-    /// Renders a batch (the [`Sensor::render`] contract) with the crate's error type.
+    /// Renders a batch (the [`Sensor::render`](crate::Sensor::render) contract) with the crate's
+    /// error type.
     pub fn render_batch(&mut self, views: &[View<'_>], out: &mut [Frame]) -> Result<()> {
         check_views(views, out, self.scenes.len())?;
         if views.is_empty() {
@@ -440,23 +438,27 @@ impl WgpuRenderer {
         let hr = hlo.x.abs().max(hhi.x).max(hlo.z.abs()).max(hhi.z);
         for v in views {
             let rig = CameraRig::new(&self.camera, &v.agent);
-            let vp = rig.view_proj();
-            self.camera_bytes.push(CameraUniform {
-                view_proj: vp.to_cols_array_2d(),
-                eye_far: rig.eye.extend(rig.far_m).to_array(),
-                forward: rig.forward.extend(0.0).to_array(),
-            });
+            let cu = CameraUniform {
+                view_proj: rig.view_proj().to_cols_array_2d(),
+            };
+            let at = self.camera_bytes.len();
+            self.camera_bytes
+                .resize(at + CAMERA_STRIDE as usize, 0);
+            self.camera_bytes[at..at + size_of::<CameraUniform>()]
+                .copy_from_slice(bytemuck::bytes_of(&cu));
             let planes = rig.frustum_planes();
-            // visible chunks in memory order, adjacent runs merged into one draw: few, large
-            // draws (nearest-first ordering for early-z was tried and not shown to pay off)
+            // visible chunks in memory order, runs less than MERGE_GAP_VERTICES apart merged into
+            // one draw: few, large draws (nearest-first ordering for early-z was tried and not
+            // shown to pay off)
             let first_run = self.runs.len();
             for c in &self.scenes[v.scene.0].chunks {
                 if aabb_in_frustum(&planes, c.min, c.max) {
-                    triangles += u64::from(c.count / 3);
                     let n = self.runs.len();
-                    if n > first_run && self.runs[n - 1].1 == c.first {
-                        self.runs[n - 1].1 += c.count;
+                    if n > first_run && c.first - self.runs[n - 1].1 <= MERGE_GAP_VERTICES {
+                        triangles += u64::from(c.first + c.count - self.runs[n - 1].1) / 3;
+                        self.runs[n - 1].1 = c.first + c.count;
                     } else {
+                        triangles += u64::from(c.count / 3);
                         self.runs.push((c.first, c.first + c.count));
                     }
                 }
@@ -484,13 +486,8 @@ impl WgpuRenderer {
             });
         }
         self.submitted_triangles = triangles;
-        for (i, c) in self.camera_bytes.iter().enumerate() {
-            self.queue.write_buffer(
-                &self.camera_buf,
-                i as u64 * CAMERA_STRIDE,
-                bytemuck::bytes_of(c),
-            );
-        }
+        self.queue
+            .write_buffer(&self.camera_buf, 0, &self.camera_bytes);
         self.queue
             .write_buffer(&self.instance_buf, 0, bytemuck::cast_slice(&self.instances));
 
@@ -510,27 +507,15 @@ impl WgpuRenderer {
                     },
                 })
             };
-            let far = f64::from(self.camera.max_depth_m);
             let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("batch"),
-                color_attachments: &[
-                    att(&atlas.views[0], wgpu::Color::BLACK),
-                    att(
-                        &atlas.views[1],
-                        wgpu::Color {
-                            r: far,
-                            g: 0.0,
-                            b: 0.0,
-                            a: 0.0,
-                        },
-                    ),
-                    att(&atlas.views[2], wgpu::Color::TRANSPARENT),
-                ],
+                // black, mask 0 in alpha
+                color_attachments: &[att(&atlas.views[0], wgpu::Color::TRANSPARENT)],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &atlas.views[3],
+                    view: &atlas.views[1],
                     depth_ops: Some(wgpu::Operations {
                         load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
+                        store: wgpu::StoreOp::Store,
                     }),
                     stencil_ops: None,
                 }),
@@ -540,6 +525,7 @@ impl WgpuRenderer {
             });
             pass.set_pipeline(&self.pipeline);
             pass.set_vertex_buffer(1, self.instance_buf.slice(..));
+            let mut bound = None;
             for (i, (v, d)) in views.iter().zip(&self.draws).enumerate() {
                 let (tx, ty) = (i as u32 % atlas.cols, i as u32 / atlas.cols);
                 let (x, y) = (tx * w, ty * h);
@@ -547,16 +533,17 @@ impl WgpuRenderer {
                 pass.set_scissor_rect(x, y, w, h);
                 pass.set_bind_group(0, &self.camera_group, &[(i as u64 * CAMERA_STRIDE) as u32]);
                 let scene = &self.scenes[v.scene.0];
-                pass.set_bind_group(1, &scene.textures, &[]);
-                if !d.runs.is_empty() {
+                if bound != Some(v.scene.0) {
+                    pass.set_bind_group(1, &scene.textures, &[]);
                     pass.set_vertex_buffer(0, scene.vertices.slice(..));
-                    for &(a, b) in &self.runs[d.runs.clone()] {
-                        pass.draw(a..b, 0..1);
-                    }
+                    bound = Some(v.scene.0);
+                }
+                for &(a, b) in &self.runs[d.runs.clone()] {
+                    pass.draw(a..b, 0..1);
                 }
                 if !d.instances.is_empty() {
-                    pass.set_vertex_buffer(0, self.humanoid.slice(..));
-                    pass.draw(0..self.humanoid_vertices, d.instances.clone());
+                    let first = scene.humanoid_first;
+                    pass.draw(first..first + self.humanoid_vertices, d.instances.clone());
                 }
             }
         }
@@ -566,12 +553,20 @@ impl WgpuRenderer {
             height: used_rows * h,
             depth_or_array_layers: 1,
         };
-        for (k, texture) in [&atlas.color, &atlas.depth, &atlas.mask]
-            .into_iter()
-            .enumerate()
+        for (k, (texture, aspect)) in [
+            (&atlas.color, wgpu::TextureAspect::All),
+            (&atlas.zbuf, wgpu::TextureAspect::DepthOnly),
+        ]
+        .into_iter()
+        .enumerate()
         {
             enc.copy_texture_to_buffer(
-                texture.as_image_copy(),
+                wgpu::TexelCopyTextureInfo {
+                    texture,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d::ZERO,
+                    aspect,
+                },
                 wgpu::TexelCopyBufferInfo {
                     buffer: &atlas.readback,
                     layout: wgpu::TexelCopyBufferLayout {
@@ -600,6 +595,16 @@ impl WgpuRenderer {
                 .get_mapped_range()
                 .map_err(|e| Error::Readback(e.to_string()))?;
             let (wu, hu) = (w as usize, h as usize);
+            let far = self.camera.max_depth_m;
+            // depth-buffer value → z-depth: the inverse of the [0, 1] perspective mapping
+            let (zn, zf) = (NEAR_M, far);
+            let to_depth = |z: f32| {
+                if z >= 1.0 {
+                    far
+                } else {
+                    (zn * zf / (zf - z * (zf - zn))).min(far)
+                }
+            };
             for (i, f) in out.iter_mut().enumerate() {
                 crate::ensure_frame(f, &self.camera);
                 let (tx, ty) = (i % atlas.cols as usize, i / atlas.cols as usize);
@@ -610,17 +615,22 @@ impl WgpuRenderer {
                         + tx * wu * 4;
                     let src = &data[c0..c0 + wu * 4];
                     let dst = &mut f.rgb[y * wu * 3..(y + 1) * wu * 3];
-                    for (d, s) in dst.chunks_exact_mut(3).zip(src.chunks_exact(4)) {
+                    let mask = &mut f.mask[y * wu..(y + 1) * wu];
+                    for ((d, m), s) in dst
+                        .chunks_exact_mut(3)
+                        .zip(mask.iter_mut())
+                        .zip(src.chunks_exact(4))
+                    {
                         d.copy_from_slice(&s[..3]);
+                        *m = s[3];
                     }
                     let d0 = atlas.offsets[1] as usize
                         + row * atlas.rows_bytes[1] as usize
                         + tx * wu * 4;
                     let src: &[f32] = bytemuck::cast_slice(&data[d0..d0 + wu * 4]);
-                    f.depth_m[y * wu..(y + 1) * wu].copy_from_slice(src);
-                    let m0 =
-                        atlas.offsets[2] as usize + row * atlas.rows_bytes[2] as usize + tx * wu;
-                    f.mask[y * wu..(y + 1) * wu].copy_from_slice(&data[m0..m0 + wu]);
+                    for (d, &z) in f.depth_m[y * wu..(y + 1) * wu].iter_mut().zip(src) {
+                        *d = to_depth(z);
+                    }
                 }
             }
         }
@@ -671,24 +681,4 @@ fn instance_buffer(device: &wgpu::Device, capacity: usize) -> wgpu::Buffer {
     })
 }
 
-impl Sensor for WgpuRenderer {
-    fn camera(&self) -> &CameraConfig {
-        &self.camera
-    }
-
-    fn add_scene(
-        &mut self,
-        mesh: &scene::SceneMesh,
-    ) -> std::result::Result<SceneHandle, SensorError> {
-        let prepared = prep::prepare(mesh, prep::default_chunk_size(mesh))?;
-        Ok(self.add_prepared(&prepared)?)
-    }
-
-    fn render(
-        &mut self,
-        views: &[View<'_>],
-        out: &mut [Frame],
-    ) -> std::result::Result<(), SensorError> {
-        Ok(self.render_batch(views, out)?)
-    }
-}
+crate::forward_sensor!(WgpuRenderer);

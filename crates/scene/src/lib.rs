@@ -23,7 +23,7 @@ pub use error::{Error, Result};
 pub use gltf_write::{glb_bytes, mesh_hash, write_glb};
 pub use load::{LoadConfig, UpAxis, load_mesh};
 pub use mesh::{Material, SceneMesh, Texture};
-pub use navmesh::{NavMesh, NavMeshConfig, StepResult};
+pub use navmesh::{GoalField, NavMesh, NavMeshConfig, StepResult};
 pub use pose::{Pose, forward_from_yaw, wrap_angle, yaw_from_direction};
 pub use procedural::{Doorway, House, HouseConfig, Room, generate_house};
 pub use scene::{Scene, SceneConfig};

@@ -25,6 +25,9 @@ use glam::{Vec2, Vec3, Vec3A, Vec3Swizzles};
 use crate::error::{Error, Result};
 use crate::mesh::SceneMesh;
 
+mod field;
+pub use field::GoalField;
+
 const NONE: u32 = u32::MAX;
 const MAX_STEP_POLYS: usize = 96;
 
@@ -178,6 +181,10 @@ pub struct NavMesh {
     verts: Vec<Vec3>,
     poly_verts: Vec<u32>,
     poly_nei: Vec<u32>,
+    /// Per polygon edge with a neighbour: the index of the same edge within the neighbour.
+    poly_nei_edge: Vec<u32>,
+    /// Per vertex: it lies on the navmesh boundary (a corner a shortest path may bend at).
+    vert_boundary: Vec<bool>,
     polys: Vec<Poly>,
     islands: Vec<Island>,
     largest: usize,
@@ -392,11 +399,32 @@ impl NavMesh {
         }
         let grid = build_grid(&polys);
         let pathfinder = build_polyanya(&verts, &polys_in)?;
+        let mut poly_nei_edge = vec![NONE; poly_nei.len()];
+        let mut vert_boundary = vec![false; verts.len()];
+        for (pi, p) in polys_in.iter().enumerate() {
+            let n = p.len();
+            for k in 0..n {
+                let slot = polys[pi].first as usize + k;
+                let q = poly_nei[slot];
+                if q == NONE {
+                    vert_boundary[p[k] as usize] = true;
+                    vert_boundary[p[(k + 1) % n] as usize] = true;
+                    continue;
+                }
+                let other = &polys_in[q as usize];
+                let m = other.len();
+                poly_nei_edge[slot] = (0..m)
+                    .find(|&e| other[e] == p[(k + 1) % n] && other[(e + 1) % m] == p[k])
+                    .map_or(NONE, |e| e as u32);
+            }
+        }
         Ok(NavMesh {
             cfg,
             verts,
             poly_verts,
             poly_nei,
+            poly_nei_edge,
+            vert_boundary,
             polys,
             islands,
             largest,
@@ -739,10 +767,12 @@ impl NavMesh {
 
     /// Moves from `from` towards `to`, sliding along the navmesh boundary like habitat's
     /// `allow_sliding` (Detour's `moveAlongSurface`): the result is the point nearest to `to`
-    /// among the polygons reachable from `from` within the circle spanned by the move.
-    /// `hit_navmesh` is habitat's test (moved less than asked − 1e-5 m, xz distances). As in
-    /// habitat, near a concave corner the projection can end slightly farther from `from` than
-    /// asked (never more than twice). `from` off the navmesh is snapped first. Allocation-free.
+    /// among the polygons reachable from `from` within the circle spanned by the move, and
+    /// within `|to − from|` of `from` (xz). Detour's projection alone can end up to twice as far
+    /// as asked near a concave corner; here such a point is replaced by the polygon's point
+    /// nearest `to` on the circle of radius `|to − from|` about `from`, so a step never moves
+    /// farther than asked. `hit_navmesh` is habitat's test (moved less than asked − 1e-5 m, xz
+    /// distances). `from` off the navmesh is snapped first. Allocation-free.
     pub fn try_step(&self, from: Vec3, to: Vec3) -> StepResult {
         let (start, start_poly) = match self.locate(from) {
             Some(pi) => (
@@ -773,6 +803,7 @@ impl NavMesh {
         let mut best = s;
         let mut best_poly = start_poly;
         let mut best_d2 = f32::INFINITY;
+        let reach = s.distance(t);
         while nstack > 0 {
             nstack -= 1;
             let pi = stack[nstack] as usize;
@@ -782,16 +813,18 @@ impl NavMesh {
                 best_poly = pi;
                 break;
             }
-            let mut a = self.pv(p, p.count - 1).xz();
-            for k in 0..p.count {
-                let b = self.pv(p, k).xz();
-                let c = closest_on_segment(a, b, t);
+            // the polygon's point nearest `t`, kept within `reach` of the start
+            if let Some(c) = self.closest_within(p, t, s, reach) {
                 let d2 = c.distance_squared(t);
                 if d2 < best_d2 {
                     best_d2 = d2;
                     best = c;
                     best_poly = pi;
                 }
+            }
+            let mut a = self.pv(p, p.count - 1).xz();
+            for k in 0..p.count {
+                let b = self.pv(p, k).xz();
                 // edge k-1 → k is stored at index (k + count - 1) % count
                 let n = self.poly_nei[(p.first + (k + p.count - 1) % p.count) as usize];
                 if n != NONE
@@ -815,6 +848,57 @@ impl NavMesh {
             position,
             hit_navmesh: moved < asked - 1e-5,
         }
+    }
+
+    /// The point of convex polygon `p` nearest `t` (outside it) among those within `reach`
+    /// of `s` (xz), `None` when no point of `p` is that close. If the unconstrained nearest
+    /// point is too far, the constrained one lies on the circle (the distance is convex): the
+    /// nearest to `t` of the circle's crossings with the polygon's edges.
+    fn closest_within(&self, p: &Poly, t: Vec2, s: Vec2, reach: f32) -> Option<Vec2> {
+        let mut best = t;
+        let mut best_d2 = f32::INFINITY;
+        let mut a = self.pv(p, p.count - 1).xz();
+        for k in 0..p.count {
+            let b = self.pv(p, k).xz();
+            let c = closest_on_segment(a, b, t);
+            let d2 = c.distance_squared(t);
+            if d2 < best_d2 {
+                best_d2 = d2;
+                best = c;
+            }
+            a = b;
+        }
+        let r2 = reach * reach;
+        if best.distance_squared(s) <= r2 * (1.0 + 1e-6) {
+            return Some(best);
+        }
+        let mut out = None;
+        let mut out_d2 = f32::INFINITY;
+        let mut a = self.pv(p, p.count - 1).xz();
+        for k in 0..p.count {
+            let b = self.pv(p, k).xz();
+            // |a + u (b − a) − s|² = r²
+            let d = b - a;
+            let f = a - s;
+            let (qa, qb, qc) = (d.dot(d), 2.0 * f.dot(d), f.dot(f) - r2);
+            let disc = qb * qb - 4.0 * qa * qc;
+            if qa > 0.0 && disc >= 0.0 {
+                let sq = disc.sqrt();
+                for u in [(-qb - sq) / (2.0 * qa), (-qb + sq) / (2.0 * qa)] {
+                    if (0.0..=1.0).contains(&u) {
+                        // pulled onto the disc against rounding
+                        let c = s + (a + d * u - s).clamp_length_max(reach);
+                        let d2 = c.distance_squared(t);
+                        if d2 < out_d2 {
+                            out_d2 = d2;
+                            out = Some(c);
+                        }
+                    }
+                }
+            }
+            a = b;
+        }
+        out
     }
 
     /// Boundary edges (edges with no neighbouring polygon), for top-down maps.
@@ -1194,6 +1278,47 @@ mod tests {
                 < 1e-5
         );
         assert_eq!(nav.boundary_edges().len(), 8);
+    }
+
+    /// Regression: Detour's projection slid past a concave corner to 0.403 m for a 0.381 m
+    /// step; the step now ends on the circle of the asked length.
+    #[test]
+    fn try_step_into_a_concave_corner_never_moves_farther_than_asked() {
+        // L: A = [0,2]×[0,1], B = [1,2]×[1,3]; the reflex corner is (1, 1)
+        let v = |x: f32, z: f32| Vec3::new(x, 0.0, z);
+        let verts = vec![
+            v(0.0, 0.0),
+            v(1.0, 0.0),
+            v(2.0, 0.0),
+            v(2.0, 1.0),
+            v(1.0, 1.0),
+            v(0.0, 1.0),
+            v(2.0, 3.0),
+            v(1.0, 3.0),
+        ];
+        let polys = vec![vec![0, 1, 4, 5], vec![1, 2, 3, 4], vec![4, 3, 6, 7]];
+        let nav = NavMesh::from_polygons(verts, polys, &NavMeshConfig::default()).unwrap();
+        let (from, to) = (v(0.8, 0.9), v(0.95, 1.25));
+        let asked = from.distance(to);
+        let r = nav.try_step(from, to);
+        let moved = from.distance(r.position);
+        assert!(moved <= asked + 1e-6, "moved {moved} > asked {asked}");
+        // Detour's answer (1.0, 1.25) is 0.403 m away; the clamped one is on B's left wall
+        let want = v(1.0, 0.9 + (asked * asked - 0.04).sqrt());
+        assert!(r.position.distance(want) < 1e-5, "{} vs {want}", r.position);
+        assert!(nav.is_navigable(r.position));
+        // many random steps around the corner: never farther than asked
+        for i in 0..2000 {
+            let a = i as f32 * 0.618_034;
+            let from = v(1.0 + 0.3 * a.cos(), 1.0 + 0.3 * (1.7 * a).sin());
+            let Some(from) = nav.snap(from) else { continue };
+            let ang = i as f32 * 2.399_963;
+            let to = from + Vec3::new(ang.cos(), 0.0, ang.sin()) * 0.4;
+            let r = nav.try_step(from, to);
+            let d = from.distance(r.position);
+            assert!(d <= 0.4 + 1e-5, "step {i}: {from} → {to} moved {d}");
+            assert!(nav.is_navigable(r.position), "step {i}: {} off", r.position);
+        }
     }
 
     #[test]

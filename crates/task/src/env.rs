@@ -6,7 +6,7 @@ use std::sync::Arc;
 use glam::Vec3;
 use pedsim::{AgentDisc, Crowd};
 use proximity::ProximityTargets;
-use scene::{Pose, Scene, forward_from_yaw, wrap_angle, yaw_from_direction};
+use scene::{GoalField, Pose, Scene, forward_from_yaw, wrap_angle, yaw_from_direction};
 
 use crate::episode::{CheckedEpisode, EpisodeSpec, validate_episode};
 use crate::log::{EpisodeLog, TrajectoryHash, TrajectoryStep};
@@ -70,6 +70,8 @@ pub struct Env {
     scene: Arc<Scene>,
     spec: EpisodeSpec,
     checked: CheckedEpisode,
+    /// Exact geodesic distance to the goal from anywhere (built once per episode).
+    goal_field: GoalField,
     crowd: Crowd,
     pose: Pose,
     velocity: Vec3,
@@ -92,13 +94,14 @@ impl Env {
     /// Validates `spec` against `scene` and resets to its start.
     pub fn new(cfg: TaskConfig, scene: Arc<Scene>, spec: EpisodeSpec) -> Result<Self> {
         cfg.validate()?;
-        let (checked, crowd, t_opt_s) = prepare(&cfg, &scene, &spec)?;
+        let (checked, goal_field, crowd, t_opt_s) = prepare(&cfg, &scene, &spec)?;
         let n = spec.people.len();
         let mut env = Self {
             cfg,
             scene,
             spec,
             checked,
+            goal_field,
             crowd,
             pose: Pose::default(),
             velocity: Vec3::ZERO,
@@ -121,10 +124,11 @@ impl Env {
 
     /// Switches to another episode (validated) and resets to its start.
     pub fn reset_to(&mut self, scene: Arc<Scene>, spec: EpisodeSpec) -> Result<&Observation> {
-        let (checked, crowd, t_opt_s) = prepare(&self.cfg, &scene, &spec)?;
+        let (checked, goal_field, crowd, t_opt_s) = prepare(&self.cfg, &scene, &spec)?;
         self.scene = scene;
         self.spec = spec;
         self.checked = checked;
+        self.goal_field = goal_field;
         self.crowd = crowd;
         self.t_opt_s = t_opt_s;
         self.restart();
@@ -230,7 +234,7 @@ impl Env {
         // Goal distance (a pure turn cannot change it).
         let d_prev = self.d_goal;
         if moved > 0.0 {
-            let d = navmesh.geodesic_distance(to, self.checked.goal);
+            let d = self.goal_field.distance(navmesh, to);
             if d.is_finite() {
                 self.d_goal = d;
             }
@@ -456,13 +460,20 @@ impl Env {
     }
 }
 
-/// Validates and builds what an episode needs: checked positions, people and STL's t_opt.
+/// Validates and builds what an episode needs: checked positions, the goal's distance field,
+/// people and STL's t_opt. The start's geodesic is re-read from the field so that every goal
+/// distance of the episode (the first reward included) comes from the same exact source.
 fn prepare(
     cfg: &TaskConfig,
     scene: &Scene,
     spec: &EpisodeSpec,
-) -> Result<(CheckedEpisode, Crowd, f32)> {
-    let checked = validate_episode(&scene.navmesh, spec, cfg)?;
+) -> Result<(CheckedEpisode, GoalField, Crowd, f32)> {
+    let mut checked = validate_episode(&scene.navmesh, spec, cfg)?;
+    let goal_field = scene.navmesh.goal_field(checked.goal);
+    let d = goal_field.distance(&scene.navmesh, checked.start);
+    if d.is_finite() {
+        checked.geodesic_m = d;
+    }
     let crowd = Crowd::new(&spec.people, &scene.navmesh, &cfg.pedsim()).map_err(|source| {
         TaskError::People {
             episode_id: spec.episode_id.clone(),
@@ -470,7 +481,7 @@ fn prepare(
         }
     })?;
     let t_opt = optimal_time_s(&scene.navmesh, &checked, spec.start.yaw_rad, cfg);
-    Ok((checked, crowd, t_opt))
+    Ok((checked, goal_field, crowd, t_opt))
 }
 
 /// Clips both components to `[-1, 1]` (NaN becomes 0); reports whether anything changed.

@@ -108,6 +108,11 @@ pub struct TrainConfig {
     pub threads: usize,
     /// Render backend: `auto`, `wgpu` or `raycast`.
     pub backend: render::Backend,
+    /// Overlap stepping and rendering half of the environments with inference on the other
+    /// half during the rollout (two environment groups, each with its own sensor); needs at
+    /// least 2 environments. Same results as the sequential rollout.
+    #[serde(default = "yes")]
+    pub overlap_rollout: bool,
     /// Table-1 model row the policy was built from (`baseline`, …, `proximity_aux`).
     pub model: String,
     pub policy: PolicyConfig,
@@ -116,6 +121,10 @@ pub struct TrainConfig {
     pub ppo: PpoConfig,
     pub dataset: DatasetConfig,
     pub eval: EvalConfig,
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// The preset configuration of `model`.
@@ -157,6 +166,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                 metrics_window: 100,
                 threads: 0,
                 backend: render::Backend::Auto,
+                overlap_rollout: true,
                 model: model.to_string(),
                 camera: CameraConfig {
                     width: policy.image_size.1 as u32,
@@ -193,6 +203,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
             metrics_window: 200,
             threads: 0,
             backend: render::Backend::Auto,
+            overlap_rollout: true,
             model: model.to_string(),
             camera: CameraConfig {
                 width: named.image_size.1 as u32,

@@ -20,6 +20,7 @@ mod config;
 mod envs;
 mod metrics;
 mod model;
+mod rollout;
 mod run;
 
 pub use cli::{Cli, run_cli};
@@ -32,6 +33,7 @@ pub use envs::{
 };
 pub use metrics::{EpisodeStats, MetricsLog, Window, plot_curve};
 pub use model::{PolicyAdapter, build_policy, named_vars, params_hash};
+pub use rollout::{RolloutTiming, group_ranges};
 pub use run::{RunSummary, TrainOptions, evaluate, latest_checkpoint, train};
 
 use std::path::PathBuf;

@@ -5,11 +5,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use candle_core::{Device, Tensor};
+use candle_core::Device;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use policy::Policy;
 use ppo::{
-    Adam, AdamConfig, Communicator, RngState, RolloutStorage, SingleProcess, Step, StorageSpec,
+    Adam, AdamConfig, Communicator, RngState, RolloutStorage, SingleProcess, StorageSpec,
     UpdateStats,
 };
 use rand::SeedableRng;
@@ -22,6 +22,7 @@ use crate::envs::{
 };
 use crate::metrics::{EpisodeStats, MetricsLog, Row, Window, plot_curve};
 use crate::model::{PolicyAdapter, aux_specs, build_policy, obs_specs, params_hash, step_input};
+use crate::rollout::{Collector, group_ranges};
 use crate::{Error, Result};
 
 const FORMAT: &str = "socnav-trainer-checkpoint-1";
@@ -304,13 +305,6 @@ fn check_in_sync(comm: &mut impl Communicator, adapter: &PolicyAdapter) -> Resul
     Ok(params_hash(&vars)?)
 }
 
-struct Timing {
-    render: f64,
-    env: f64,
-    inference: f64,
-    update: f64,
-}
-
 #[allow(clippy::too_many_lines)]
 fn train_with<C: Communicator>(
     cfg: &TrainConfig,
@@ -414,20 +408,38 @@ fn train_with<C: Communicator>(
         num_beliefs: nb,
         hidden_size: hs,
     })?;
-    let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
-    let anames: Vec<&str> = aspecs.iter().map(|s| s.name.as_str()).collect();
-    let mut obs_bufs: Vec<Vec<f32>> = specs.iter().map(|s| vec![0.0; n * s.len()]).collect();
-    let mut aux_bufs: Vec<Vec<f32>> = aspecs.iter().map(|s| vec![0.0; n * s.len()]).collect();
     let source = Arc::new(SampledEpisodes(data.clone()));
-    let (sensor, choice) =
-        render::create_sensor(cfg.backend, cfg.camera).map_err(|e| Error::Render(e.to_string()))?;
-    say(format!("render: {:?} ({})", choice.backend, choice.reason));
+    // one environment pool (and sensor) per rollout group (rollout.rs: two groups overlap
+    // stepping and rendering with inference)
+    let ranges = group_ranges(n, cfg.overlap_rollout);
+    let mut sensors = Vec::with_capacity(ranges.len());
+    for _ in &ranges {
+        let (sensor, choice) = render::create_sensor(cfg.backend, cfg.camera)
+            .map_err(|e| Error::Render(e.to_string()))?;
+        if sensors.is_empty() {
+            say(format!(
+                "render: {:?} ({}){}",
+                choice.backend,
+                choice.reason,
+                if ranges.len() > 1 {
+                    format!(
+                        "; rollout overlapped in {} groups of {:?} environments",
+                        ranges.len(),
+                        ranges.iter().map(|r| r.1).collect::<Vec<_>>()
+                    )
+                } else {
+                    String::new()
+                }
+            ));
+        }
+        sensors.push(sensor);
+    }
 
     let mut update: u64 = 0;
     let mut env_steps: u64 = 0;
     let mut wall_before = 0.0f64;
     let mut window = Window::new(cfg.metrics_window);
-    let mut pool = match &resume_from {
+    let mut collector = match &resume_from {
         Some(main_path) => {
             let main: ppo::Checkpoint<MainMeta> = ppo::load_checkpoint(main_path, &dev)?;
             if main.meta.format != FORMAT {
@@ -479,28 +491,43 @@ fn train_with<C: Communicator>(
                 "resume: {} (update {update}, {env_steps} steps)",
                 main_path.display()
             ));
-            EnvPool::restore(
-                &cfg.task,
-                &rk.meta.envs,
-                source,
-                cfg.seed,
-                rank * n,
-                world * n,
-                sensor,
-            )?
+            let pools = ranges
+                .iter()
+                .zip(sensors)
+                .map(|(&(off, len), sensor)| {
+                    EnvPool::restore(
+                        &cfg.task,
+                        &rk.meta.envs[off..off + len],
+                        source.clone(),
+                        cfg.seed,
+                        rank * n + off,
+                        world * n,
+                        sensor,
+                    )
+                })
+                .collect::<Result<Vec<_>>>()?;
+            Collector::new(pools, cfg.overlap_rollout, &specs, &aspecs, nb, hs)?
         }
         None => {
-            let pool = EnvPool::new(&cfg.task, n, source, cfg.seed, rank * n, world * n, sensor)?;
-            {
-                let mut o: Vec<&mut [f32]> = obs_bufs.iter_mut().map(Vec::as_mut_slice).collect();
-                pool.write_obs(&names, &mut o);
-                let mut a: Vec<&mut [f32]> = aux_bufs.iter_mut().map(Vec::as_mut_slice).collect();
-                pool.write_obs(&anames, &mut a);
-            }
-            let o: Vec<&[f32]> = obs_bufs.iter().map(Vec::as_slice).collect();
-            let a: Vec<&[f32]> = aux_bufs.iter().map(Vec::as_slice).collect();
+            let pools = ranges
+                .iter()
+                .zip(sensors)
+                .map(|(&(off, len), sensor)| {
+                    EnvPool::new(
+                        &cfg.task,
+                        len,
+                        source.clone(),
+                        cfg.seed,
+                        rank * n + off,
+                        world * n,
+                        sensor,
+                    )
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let mut collector = Collector::new(pools, cfg.overlap_rollout, &specs, &aspecs, nb, hs)?;
+            let (o, a) = collector.first_rows();
             storage.set_first(&o, &a, &vec![0.0; nb * n * hs])?;
-            pool
+            collector
         }
     };
     let mut log = if root {
@@ -550,15 +577,11 @@ fn train_with<C: Communicator>(
     } else {
         None
     };
-    let mut actions = vec![[0.0f32; 2]; n];
-    let mut flat_actions = vec![0.0f32; 2 * n];
-    let mut rewards = vec![0.0f32; n];
-    let mut masks = vec![0.0f32; n];
     let save = |update: u64,
                 env_steps: u64,
                 wall: f64,
                 storage: &RolloutStorage,
-                pool: &EnvPool,
+                collector: &Collector,
                 rngs: (&ChaCha8Rng, &ChaCha8Rng),
                 window: &Window,
                 opt: &Adam,
@@ -573,7 +596,7 @@ fn train_with<C: Communicator>(
             rng_act: RngState::capture(rngs.0),
             rng_update: RngState::capture(rngs.1),
             rng_aux: adapter.rng_state(),
-            envs: pool.states(),
+            envs: collector.states(),
             window: window.clone(),
         };
         std::fs::create_dir_all(&ckpt_dir).map_err(io_err(&ckpt_dir))?;
@@ -607,67 +630,17 @@ fn train_with<C: Communicator>(
 
     while env_steps < cfg.total_steps && opts.max_updates.is_none_or(|m| updates_here < m) {
         let t_upd = Instant::now();
-        let mut tm = Timing {
-            render: 0.0,
-            env: 0.0,
-            inference: 0.0,
-            update: 0.0,
-        };
-        // rollout
-        while !storage.is_full() {
-            let t0 = Instant::now();
-            let rows: Vec<&[f32]> = (0..specs.len()).map(|i| storage.current_obs(i)).collect();
-            let input = step_input(&specs, &rows, storage.current_masks(), &dev)?;
-            let hidden = Tensor::from_slice(storage.current_hidden(), (nb, n, hs), &dev)?;
-            let out = adapter.policy.act(&input, &hidden, false, &mut rng_act)?;
-            flat_actions.copy_from_slice(&out.action.flatten_all()?.to_vec1::<f32>()?);
-            let log_probs = out.log_prob.flatten_all()?.to_vec1::<f32>()?;
-            let values = out.value.flatten_all()?.to_vec1::<f32>()?;
-            let new_hidden = out.hidden.flatten_all()?.to_vec1::<f32>()?;
-            for (a, f) in actions.iter_mut().zip(flat_actions.chunks_exact(2)) {
-                *a = [f[0], f[1]];
-            }
-            let t1 = Instant::now();
-            tm.inference += (t1 - t0).as_secs_f64();
-            let st = pool.step(&actions, &mut rewards, &mut masks)?;
-            let t2 = Instant::now();
-            {
-                let mut o: Vec<&mut [f32]> = obs_bufs.iter_mut().map(Vec::as_mut_slice).collect();
-                pool.write_obs(&names, &mut o);
-                let mut a: Vec<&mut [f32]> = aux_bufs.iter_mut().map(Vec::as_mut_slice).collect();
-                pool.write_obs(&anames, &mut a);
-            }
-            let o: Vec<&[f32]> = obs_bufs.iter().map(Vec::as_slice).collect();
-            let a: Vec<&[f32]> = aux_bufs.iter().map(Vec::as_slice).collect();
-            storage.insert(&Step {
-                obs: &o,
-                aux: &a,
-                hidden: &new_hidden,
-                actions: &flat_actions,
-                log_probs: &log_probs,
-                values: &values,
-                rewards: &rewards,
-                masks: &masks,
-            })?;
-            for (_, f) in pool.finished() {
-                window.push(f.clone());
-            }
-            tm.render += st.render_s;
-            tm.env += st.env_s + t2.elapsed().as_secs_f64();
-            if ppo::should_preempt(comm, &cfg.ppo, storage.step())? {
-                break;
-            }
-        }
+        // rollout (rollout.rs), then the bootstrap values
+        let (next_value, tm) = collector.collect(
+            &adapter.policy,
+            &mut storage,
+            &mut rng_act,
+            comm,
+            &cfg.ppo,
+            &mut window,
+            &dev,
+        )?;
         comm.finish_rollout()?;
-        let t0 = Instant::now();
-        let rows: Vec<&[f32]> = (0..specs.len()).map(|i| storage.current_obs(i)).collect();
-        let input = step_input(&specs, &rows, storage.current_masks(), &dev)?;
-        let hidden = Tensor::from_slice(storage.current_hidden(), (nb, n, hs), &dev)?;
-        let boot = adapter
-            .policy
-            .act(&input, &hidden, true, &mut ChaCha8Rng::seed_from_u64(0))?;
-        let next_value = boot.value.flatten_all()?.to_vec1::<f32>()?;
-        tm.inference += t0.elapsed().as_secs_f64();
 
         // update
         let t0 = Instant::now();
@@ -716,7 +689,7 @@ fn train_with<C: Communicator>(
         }
         let samples_local = storage.step() * n;
         storage.after_update();
-        tm.update = t0.elapsed().as_secs_f64();
+        let time_update = t0.elapsed().as_secs_f64();
         let mut sums = [
             samples_local as f64,
             f64::from(u8::from(opts.stop.load(Ordering::SeqCst))),
@@ -766,7 +739,8 @@ fn train_with<C: Communicator>(
                 ("time_render_s".into(), tm.render),
                 ("time_env_s".into(), tm.env),
                 ("time_inference_s".into(), tm.inference),
-                ("time_update_s".into(), tm.update),
+                ("time_update_s".into(), time_update),
+                ("time_rollout_s".into(), tm.wall),
                 ("time_total_s".into(), dt),
             ]);
             log.write(&row)?;
@@ -777,10 +751,10 @@ fn train_with<C: Communicator>(
             ws.success, ws.human_collision, ws.episodes
         ));
         if update.is_multiple_of(cfg.log_interval) || opts.check_sync {
-            let tot = tm.render + tm.env + tm.inference + tm.update;
+            let tot = tm.wall + time_update;
             let pc = |x: f64| 100.0 * x / tot.max(1e-9);
             say(format!(
-                "update {update} | {env_steps}/{} steps | {:.0} steps/s | success {:.3} spl {:.3} coll {:.3} ret {:.2} ({} eps) | v {:.3} pi {:.4} ent {:.3} aux {:.4} | render {:.0}% env {:.0}% inf {:.0}% upd {:.0}%{}",
+                "update {update} | {env_steps}/{} steps | {:.0} steps/s | success {:.3} spl {:.3} coll {:.3} ret {:.2} ({} eps) | v {:.3} pi {:.4} ent {:.3} aux {:.4} | rollout {:.0}% (render {:.0}% env {:.0}% inf {:.0}%) upd {:.0}%{}",
                 cfg.total_steps,
                 sums[0] / dt,
                 ws.success,
@@ -792,10 +766,11 @@ fn train_with<C: Communicator>(
                 stats.action_loss,
                 stats.entropy,
                 stats.aux_loss,
+                pc(tm.wall),
                 pc(tm.render),
                 pc(tm.env),
                 pc(tm.inference),
-                pc(tm.update),
+                pc(time_update),
                 sync_hash.map_or(String::new(), |h| format!(
                     " | params in sync on {world} ranks, hash {h:016x}"
                 )),
@@ -810,7 +785,7 @@ fn train_with<C: Communicator>(
                 env_steps,
                 wall,
                 &storage,
-                &pool,
+                &collector,
                 (&rng_act, &rng_update),
                 &window,
                 &opt,
@@ -832,7 +807,7 @@ fn train_with<C: Communicator>(
             env_steps,
             wall,
             &storage,
-            &pool,
+            &collector,
             (&rng_act, &rng_update),
             &window,
             &opt,

@@ -6,3 +6,4 @@ mod gltf;
 mod procedural;
 mod simple_room;
 mod support;
+mod goal_field;

@@ -3,3 +3,4 @@
 mod common;
 mod config;
 mod resume;
+mod rollout;

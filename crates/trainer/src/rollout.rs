@@ -1,0 +1,451 @@
+//! Rollout collection with environment stepping and rendering overlapped with inference.
+//!
+//! The rank's `N` environments are split into two groups A (the first ⌈N/2⌉) and B, each with
+//! its own [`EnvPool`] and sensor. One step of the rollout is two phases:
+//!
+//! 1. a worker thread steps and renders A with the actions A was given, while the main thread
+//!    runs the policy on B;
+//! 2. the worker steps and renders B, while the main thread runs the policy on A's new
+//!    observations (the next step's actions, or at the rollout's end A's bootstrap value).
+//!
+//! So only the very first act of a rollout (A at step 0) and B's bootstrap value run without an
+//! environment beside them. The result is the same as the sequential loop's: the action noise is
+//! drawn in the same order (A's rows, then B's, step after step — what one `act` over all `N`
+//! rows draws), the environments are the same (global indices, episode streams), and the storage
+//! receives whole steps of all `N` environments in environment order. With one environment, or
+//! `overlap_rollout = false`, it is the sequential loop: act on all, then step all.
+
+use std::time::Instant;
+
+use candle_core::{Device, Tensor};
+use policy::Policy;
+use ppo::{BufferSpec, Communicator, PpoConfig, RolloutStorage, Step};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::envs::{EnvPool, EnvState, StepTiming};
+use crate::metrics::Window;
+use crate::model::step_input;
+use crate::{Error, Result};
+
+/// Seconds spent per part of one rollout. With the overlap, `render + env + inference` exceeds
+/// `wall`: the environment parts run on the worker thread beside the inference.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RolloutTiming {
+    /// The sensors' batched renders (worker thread).
+    pub render: f64,
+    /// Environment steps, auto-reset, packing observations (worker thread).
+    pub env: f64,
+    /// Building inputs, `Policy::act`, bootstrap values (main thread).
+    pub inference: f64,
+    /// Wall time of the whole collection (including the bootstrap values).
+    pub wall: f64,
+}
+
+/// One group of environments and its current step's buffers.
+struct Group {
+    pool: EnvPool,
+    /// First environment of the group within the rank.
+    offset: usize,
+    n: usize,
+    /// Current observations (for acting), one buffer of `n × len` per observation spec.
+    obs: Vec<Vec<f32>>,
+    /// Current auxiliary targets, per aux spec.
+    aux: Vec<Vec<f32>>,
+    /// Masks for acting (1 − done after the last step).
+    masks: Vec<f32>,
+    rewards: Vec<f32>,
+    /// Recurrent state to act from, `beliefs × n × H`.
+    hidden: Vec<f32>,
+}
+
+/// What one `act` on a group returned, as host buffers.
+#[derive(Debug, Default)]
+struct Acted {
+    actions: Vec<f32>,
+    log_probs: Vec<f32>,
+    values: Vec<f32>,
+    hidden: Vec<f32>,
+}
+
+/// The rank's environments as one or two groups, and the full-width step buffers the storage is
+/// fed from.
+pub struct Collector {
+    groups: Vec<Group>,
+    num_envs: usize,
+    num_beliefs: usize,
+    hidden_size: usize,
+    specs: Vec<BufferSpec>,
+    aspecs: Vec<BufferSpec>,
+    // full-width buffers of one step, environment order
+    obs: Vec<Vec<f32>>,
+    aux: Vec<Vec<f32>>,
+    hidden: Vec<f32>,
+    actions: Vec<f32>,
+    log_probs: Vec<f32>,
+    values: Vec<f32>,
+    rewards: Vec<f32>,
+    masks: Vec<f32>,
+}
+
+impl std::fmt::Debug for Collector {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Collector")
+            .field("num_envs", &self.num_envs)
+            .field("groups", &self.groups.len())
+            .finish_non_exhaustive()
+    }
+}
+
+/// How [`Collector::new`] splits `num_envs` environments: `(offset, len)` per group.
+pub fn group_ranges(num_envs: usize, overlap: bool) -> Vec<(usize, usize)> {
+    if overlap && num_envs >= 2 {
+        let a = num_envs.div_ceil(2);
+        vec![(0, a), (a, num_envs - a)]
+    } else {
+        vec![(0, num_envs)]
+    }
+}
+
+impl Collector {
+    /// `pools` are the groups of [`group_ranges`]`(num_envs, overlap)`, in order.
+    pub fn new(
+        pools: Vec<EnvPool>,
+        overlap: bool,
+        specs: &[BufferSpec],
+        aspecs: &[BufferSpec],
+        num_beliefs: usize,
+        hidden_size: usize,
+    ) -> Result<Self> {
+        let num_envs: usize = pools.iter().map(EnvPool::num_envs).sum();
+        let ranges = group_ranges(num_envs, overlap);
+        if ranges.len() != pools.len()
+            || ranges
+                .iter()
+                .zip(&pools)
+                .any(|((_, len), p)| *len != p.num_envs())
+        {
+            return Err(Error::Config(format!(
+                "rollout groups: {} pools of sizes {:?} for {num_envs} environments, expected {:?}",
+                pools.len(),
+                pools.iter().map(EnvPool::num_envs).collect::<Vec<_>>(),
+                ranges
+            )));
+        }
+        let groups = pools
+            .into_iter()
+            .zip(&ranges)
+            .map(|(pool, &(offset, n))| Group {
+                pool,
+                offset,
+                n,
+                obs: specs.iter().map(|s| vec![0.0; n * s.len()]).collect(),
+                aux: aspecs.iter().map(|s| vec![0.0; n * s.len()]).collect(),
+                masks: vec![0.0; n],
+                rewards: vec![0.0; n],
+                hidden: vec![0.0; num_beliefs * n * hidden_size],
+            })
+            .collect();
+        let full = |s: &BufferSpec| vec![0.0; num_envs * s.len()];
+        Ok(Self {
+            groups,
+            num_envs,
+            num_beliefs,
+            hidden_size,
+            specs: specs.to_vec(),
+            aspecs: aspecs.to_vec(),
+            obs: specs.iter().map(full).collect(),
+            aux: aspecs.iter().map(full).collect(),
+            hidden: vec![0.0; num_beliefs * num_envs * hidden_size],
+            actions: vec![0.0; num_envs * policy::ACTION_DIM],
+            log_probs: vec![0.0; num_envs],
+            values: vec![0.0; num_envs],
+            rewards: vec![0.0; num_envs],
+            masks: vec![0.0; num_envs],
+        })
+    }
+
+    /// Whether stepping overlaps with inference (two groups).
+    pub fn overlapped(&self) -> bool {
+        self.groups.len() > 1
+    }
+
+    /// Every environment's state in environment order (what [`EnvPool::restore`] takes).
+    pub fn states(&self) -> Vec<EnvState> {
+        self.groups.iter().flat_map(|g| g.pool.states()).collect()
+    }
+
+    /// The current observations and targets of all environments, environment order (row 0 of
+    /// a fresh storage).
+    pub fn first_rows(&mut self) -> (Vec<&[f32]>, Vec<&[f32]>) {
+        for g in &mut self.groups {
+            write_group_obs(g, &self.specs, &self.aspecs);
+        }
+        for (i, s) in self.specs.iter().enumerate() {
+            let w = s.len();
+            for g in &self.groups {
+                self.obs[i][g.offset * w..(g.offset + g.n) * w].copy_from_slice(&g.obs[i]);
+            }
+        }
+        for (i, s) in self.aspecs.iter().enumerate() {
+            let w = s.len();
+            for g in &self.groups {
+                self.aux[i][g.offset * w..(g.offset + g.n) * w].copy_from_slice(&g.aux[i]);
+            }
+        }
+        (
+            self.obs.iter().map(Vec::as_slice).collect(),
+            self.aux.iter().map(Vec::as_slice).collect(),
+        )
+    }
+
+    /// Fills the storage up to its length (or until DD-PPO preempts the rollout), pushing every
+    /// finished episode into `window`, and returns the bootstrap values (N) of the observation
+    /// after the last collected step.
+    #[allow(clippy::too_many_arguments)]
+    pub fn collect(
+        &mut self,
+        policy: &Policy,
+        storage: &mut RolloutStorage,
+        rng: &mut ChaCha8Rng,
+        comm: &mut impl Communicator,
+        cfg: &PpoConfig,
+        window: &mut Window,
+        dev: &Device,
+    ) -> Result<(Vec<f32>, RolloutTiming)> {
+        let t_wall = Instant::now();
+        let mut tm = RolloutTiming::default();
+        self.load_from(storage);
+        let k = self.groups.len();
+        let specs = self.specs.clone();
+        let ctx = ActCtx {
+            policy,
+            specs: &specs,
+            nb: self.num_beliefs,
+            hs: self.hidden_size,
+            dev,
+        };
+        // acted[g]: the output of group g's last act (its actions for the step it is at)
+        let mut acted: Vec<Acted> = (0..k).map(|_| Acted::default()).collect();
+        let mut boot: Vec<Option<Vec<f32>>> = vec![None; k];
+        let t0 = Instant::now();
+        acted[0] = ctx.act(&mut self.groups[0], rng)?;
+        tm.inference += t0.elapsed().as_secs_f64();
+        while !storage.is_full() {
+            let last = storage.step() + 1 == storage.spec().num_steps;
+            // the acts of this step, kept for the insert (acted[0] is replaced in phase k−1
+            // by group 0's next act when k = 2)
+            let mut this_step: Vec<Acted> = Vec::with_capacity(k);
+            for gi in 0..k {
+                let next = (gi + 1) % k;
+                if k == 1 {
+                    let st = env_step(&mut self.groups[0], &acted[0].actions, &self.specs, &self.aspecs)?;
+                    tm.render += st.render_s;
+                    tm.env += st.env_s;
+                    this_step.push(std::mem::take(&mut acted[0]));
+                    if !last {
+                        let t0 = Instant::now();
+                        acted[0] = ctx.act(&mut self.groups[0], rng)?;
+                        tm.inference += t0.elapsed().as_secs_f64();
+                    }
+                    continue;
+                }
+                // step group gi on a worker thread while acting on group `next`
+                let actions = std::mem::take(&mut acted[gi]);
+                let (stepping, acting) = pair_mut(&mut self.groups, gi, next);
+                let (specs, aspecs) = (&self.specs, &self.aspecs);
+                // group `next` acts for this step when it comes after gi, else for the next
+                // step (or, after the last step, its bootstrap value: no action drawn)
+                let bootstrap = next < gi && last;
+                let (st, out) = std::thread::scope(|s| {
+                    let worker =
+                        s.spawn(|| env_step(stepping, &actions.actions, specs, aspecs));
+                    let t0 = Instant::now();
+                    let out = if bootstrap {
+                        ctx.value(acting).map(|values| Acted {
+                            values,
+                            ..Acted::default()
+                        })
+                    } else {
+                        ctx.act(acting, rng)
+                    };
+                    let dt = t0.elapsed().as_secs_f64();
+                    let st = worker
+                        .join()
+                        .unwrap_or_else(|_| Err(Error::Render("environment worker panicked".into())));
+                    (st, out.map(|o| (o, dt)))
+                });
+                let st = st?;
+                let (out, dt) = out?;
+                tm.inference += dt;
+                tm.render += st.render_s;
+                tm.env += st.env_s;
+                this_step.push(actions);
+                if bootstrap {
+                    boot[next] = Some(out.values);
+                } else {
+                    acted[next] = out;
+                }
+            }
+            self.insert(storage, &this_step)?;
+            for g in &self.groups {
+                for (_, f) in g.pool.finished() {
+                    window.push(f.clone());
+                }
+            }
+            if ppo::should_preempt(comm, cfg, storage.step())? {
+                break;
+            }
+        }
+        // bootstrap values of the observation after the last step; group 0's already came from
+        // an act on it when the overlap computed one (a sampled act's value is the same)
+        let t0 = Instant::now();
+        let mut next_value = Vec::with_capacity(self.num_envs);
+        for gi in 0..k {
+            let v = match boot[gi].take() {
+                Some(v) => v,
+                None if k > 1 && gi == 0 => std::mem::take(&mut acted[0].values),
+                None => ctx.value(&self.groups[gi])?,
+            };
+            next_value.extend(v);
+        }
+        tm.inference += t0.elapsed().as_secs_f64();
+        tm.wall = t_wall.elapsed().as_secs_f64();
+        Ok((next_value, tm))
+    }
+
+    /// Sets every group's acting buffers from the storage's current row.
+    fn load_from(&mut self, storage: &RolloutStorage) {
+        let (n, nb, hs) = (self.num_envs, self.num_beliefs, self.hidden_size);
+        for g in &mut self.groups {
+            for (i, s) in self.specs.iter().enumerate() {
+                let w = s.len();
+                g.obs[i].copy_from_slice(&storage.current_obs(i)[g.offset * w..(g.offset + g.n) * w]);
+            }
+            g.masks
+                .copy_from_slice(&storage.current_masks()[g.offset..g.offset + g.n]);
+            let h = storage.current_hidden();
+            for b in 0..nb {
+                let src = (b * n + g.offset) * hs;
+                g.hidden[b * g.n * hs..(b + 1) * g.n * hs]
+                    .copy_from_slice(&h[src..src + g.n * hs]);
+            }
+        }
+    }
+
+    /// Writes one whole step (all groups, environment order) into the storage.
+    fn insert(&mut self, storage: &mut RolloutStorage, acts: &[Acted]) -> Result<()> {
+        let (n, nb, hs) = (self.num_envs, self.num_beliefs, self.hidden_size);
+        let ad = policy::ACTION_DIM;
+        for (g, a) in self.groups.iter().zip(acts) {
+            let (o, m) = (g.offset, g.n);
+            for (i, s) in self.specs.iter().enumerate() {
+                let w = s.len();
+                self.obs[i][o * w..(o + m) * w].copy_from_slice(&g.obs[i]);
+            }
+            for (i, s) in self.aspecs.iter().enumerate() {
+                let w = s.len();
+                self.aux[i][o * w..(o + m) * w].copy_from_slice(&g.aux[i]);
+            }
+            for b in 0..nb {
+                let dst = (b * n + o) * hs;
+                self.hidden[dst..dst + m * hs].copy_from_slice(&a.hidden[b * m * hs..(b + 1) * m * hs]);
+            }
+            self.actions[o * ad..(o + m) * ad].copy_from_slice(&a.actions);
+            self.log_probs[o..o + m].copy_from_slice(&a.log_probs);
+            self.values[o..o + m].copy_from_slice(&a.values);
+            self.rewards[o..o + m].copy_from_slice(&g.rewards);
+            self.masks[o..o + m].copy_from_slice(&g.masks);
+        }
+        let o: Vec<&[f32]> = self.obs.iter().map(Vec::as_slice).collect();
+        let x: Vec<&[f32]> = self.aux.iter().map(Vec::as_slice).collect();
+        storage.insert(&Step {
+            obs: &o,
+            aux: &x,
+            hidden: &self.hidden,
+            actions: &self.actions,
+            log_probs: &self.log_probs,
+            values: &self.values,
+            rewards: &self.rewards,
+            masks: &self.masks,
+        })?;
+        Ok(())
+    }
+
+}
+
+struct ActCtx<'a> {
+    policy: &'a Policy,
+    specs: &'a [BufferSpec],
+    nb: usize,
+    hs: usize,
+    dev: &'a Device,
+}
+
+impl ActCtx<'_> {
+    /// Acts on the group's current step, sampling the actions from `rng`; the group then
+    /// carries the returned recurrent state to its next act.
+    fn act(&self, g: &mut Group, rng: &mut ChaCha8Rng) -> Result<Acted> {
+        let out = self.run(g, false, rng)?;
+        g.hidden.copy_from_slice(&out.hidden);
+        Ok(out)
+    }
+
+    /// The value of the group's current observation (the bootstrap value): the Gaussian mean
+    /// act, no noise drawn, the group's state untouched.
+    fn value(&self, g: &Group) -> Result<Vec<f32>> {
+        Ok(self
+            .run(g, true, &mut ChaCha8Rng::seed_from_u64(0))?
+            .values)
+    }
+
+    fn run(&self, g: &Group, deterministic: bool, rng: &mut ChaCha8Rng) -> Result<Acted> {
+        let rows: Vec<&[f32]> = g.obs.iter().map(Vec::as_slice).collect();
+        let input = step_input(self.specs, &rows, &g.masks, self.dev)?;
+        let hidden = Tensor::from_slice(&g.hidden, (self.nb, g.n, self.hs), self.dev)?;
+        let out = self.policy.act(&input, &hidden, deterministic, rng)?;
+        Ok(Acted {
+            actions: out.action.flatten_all()?.to_vec1::<f32>()?,
+            log_probs: out.log_prob.flatten_all()?.to_vec1::<f32>()?,
+            values: out.value.flatten_all()?.to_vec1::<f32>()?,
+            hidden: out.hidden.flatten_all()?.to_vec1::<f32>()?,
+        })
+    }
+}
+
+/// Mutable borrows of two different groups.
+fn pair_mut(groups: &mut [Group], a: usize, b: usize) -> (&mut Group, &mut Group) {
+    debug_assert_ne!(a, b);
+    if a < b {
+        let (lo, hi) = groups.split_at_mut(b);
+        (&mut lo[a], &mut hi[0])
+    } else {
+        let (lo, hi) = groups.split_at_mut(a);
+        (&mut hi[0], &mut lo[b])
+    }
+}
+
+fn write_group_obs(g: &mut Group, specs: &[BufferSpec], aspecs: &[BufferSpec]) {
+    let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
+    let anames: Vec<&str> = aspecs.iter().map(|s| s.name.as_str()).collect();
+    let mut o: Vec<&mut [f32]> = g.obs.iter_mut().map(Vec::as_mut_slice).collect();
+    g.pool.write_obs(&names, &mut o);
+    let mut a: Vec<&mut [f32]> = g.aux.iter_mut().map(Vec::as_mut_slice).collect();
+    g.pool.write_obs(&anames, &mut a);
+}
+
+/// Steps a group with `actions` (n × 2), renders it and packs its new observations, targets,
+/// rewards and masks into its buffers.
+fn env_step(
+    g: &mut Group,
+    actions: &[f32],
+    specs: &[BufferSpec],
+    aspecs: &[BufferSpec],
+) -> Result<StepTiming> {
+    let acts: Vec<[f32; 2]> = actions.chunks_exact(2).map(|f| [f[0], f[1]]).collect();
+    let mut st = g.pool.step(&acts, &mut g.rewards, &mut g.masks)?;
+    let t = Instant::now();
+    write_group_obs(g, specs, aspecs);
+    st.env_s += t.elapsed().as_secs_f64();
+    Ok(st)
+}
