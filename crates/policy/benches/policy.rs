@@ -111,9 +111,24 @@ fn timed(
 /// iteration; prints `manual <name> wall_ms <median> cpu_ms <mean> over <n> iters`. Runs only
 /// when `name` contains the command line's filter (criterion's first free argument), if any.
 fn manual(name: String, iters: usize, mut f: impl FnMut()) {
-    let filter = std::env::args()
-        .skip(1)
-        .find(|a| !a.starts_with('-') && a != "--bench");
+    // criterion's filter: the last argument that is neither an option nor an option's value
+    const WITH_VALUE: [&str; 6] = [
+        "--warm-up-time",
+        "--measurement-time",
+        "--sample-size",
+        "--save-baseline",
+        "--baseline",
+        "--profile-time",
+    ];
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let filter = args
+        .iter()
+        .enumerate()
+        .filter(|(i, a)| {
+            !a.starts_with('-') && (*i == 0 || !WITH_VALUE.contains(&args[i - 1].as_str()))
+        })
+        .map(|(_, a)| a.clone())
+        .next_back();
     if filter.is_some_and(|flt| !name.contains(flt.as_str())) {
         return;
     }
@@ -209,20 +224,24 @@ fn quickstart(c: &mut Criterion, conv: ConvImpl) {
         compass: Some(compass),
     };
     g.measurement_time(Duration::from_secs(3));
-    timed(&mut g, format!("{threads}t/quickstart/{tag}/train64x4"), || {
-        let ev = p.evaluate_actions(&seq, &h0, &actions).unwrap();
-        let mut loss = (ev.log_prob.mean_all().unwrap().neg().unwrap()
-            + ev.value.sqr().unwrap().mean_all().unwrap()
-            - ev.entropy.mean_all().unwrap().affine(0.01, 0.0).unwrap())
-        .unwrap();
-        for (_, l, coef) in p
-            .aux_losses(&ev, &actions, &seq.masks, &targets, &mut rng)
-            .unwrap()
-        {
-            loss = (loss + l.affine(coef, 0.0).unwrap()).unwrap();
-        }
-        black_box(loss.backward().unwrap());
-    });
+    timed(
+        &mut g,
+        format!("{threads}t/quickstart/{tag}/train64x4"),
+        || {
+            let ev = p.evaluate_actions(&seq, &h0, &actions).unwrap();
+            let mut loss = (ev.log_prob.mean_all().unwrap().neg().unwrap()
+                + ev.value.sqr().unwrap().mean_all().unwrap()
+                - ev.entropy.mean_all().unwrap().affine(0.01, 0.0).unwrap())
+            .unwrap();
+            for (_, l, coef) in p
+                .aux_losses(&ev, &actions, &seq.masks, &targets, &mut rng)
+                .unwrap()
+            {
+                loss = (loss + l.affine(coef, 0.0).unwrap()).unwrap();
+            }
+            black_box(loss.backward().unwrap());
+        },
+    );
     g.finish();
 }
 

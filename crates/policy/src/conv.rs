@@ -276,7 +276,10 @@ impl CustomOp2 for ConvOp {
         let mut gx = Vec::new();
         let wt = wmat.t()?;
         let mut cached: Vec<Tensor> = match &self.cache {
-            Some(c) => c.lock().map(|mut v| std::mem::take(&mut *v)).unwrap_or_default(),
+            Some(c) => c
+                .lock()
+                .map(|mut v| std::mem::take(&mut *v))
+                .unwrap_or_default(),
             None => Vec::new(),
         };
         if cached.len() != n.div_ceil(chunk) {
@@ -470,7 +473,11 @@ impl CustomOp2 for BiasAddOp {
         let b = f32_slice(s2, l2)?;
         let c = b.len();
         if c == 0 || *l1.dims().last().unwrap_or(&0) != c {
-            candle_core::bail!("bias add: bias {:?} does not match {:?}", l2.dims(), l1.dims());
+            candle_core::bail!(
+                "bias add: bias {:?} does not match {:?}",
+                l2.dims(),
+                l1.dims()
+            );
         }
         let mut y = x.to_vec();
         for row in y.chunks_exact_mut(c) {
@@ -531,9 +538,7 @@ impl candle_core::CustomOp1 for ReluOp {
     }
 
     fn bwd(&self, _x: &Tensor, res: &Tensor, grad: &Tensor) -> candle_core::Result<Option<Tensor>> {
-        Ok(Some(
-            res.apply_op2_no_bwd(&grad.contiguous()?, &ReluBwdOp)?,
-        ))
+        Ok(Some(res.apply_op2_no_bwd(&grad.contiguous()?, &ReluBwdOp)?))
     }
 }
 
@@ -564,7 +569,17 @@ impl CustomOp2 for ReluBwdOp {
 }
 
 /// Non-overlapping `k × k` max pooling on `N, H, W, C` (kernel == stride, odd remainders dropped).
+/// On the CPU one fused op; its backward routes each gradient to the first maximum of its window.
 pub(crate) fn max_pool_nhwc(x: &Tensor, k: usize) -> candle_core::Result<Tensor> {
+    if is_cpu_f32(x) {
+        x.dims4()?;
+        x.contiguous()?.apply_op1(PoolOp { k, max: true })
+    } else {
+        max_pool_composed(x, k)
+    }
+}
+
+fn max_pool_composed(x: &Tensor, k: usize) -> candle_core::Result<Tensor> {
     let (n, h, w, c) = x.dims4()?;
     let (oh, ow) = (h / k, w / k);
     x.narrow(1, 0, oh * k)?
@@ -575,8 +590,18 @@ pub(crate) fn max_pool_nhwc(x: &Tensor, k: usize) -> candle_core::Result<Tensor>
         .reshape((n, oh, ow, c))
 }
 
-/// Non-overlapping `k × k` average pooling on `N, H, W, C` (as `F.avg_pool2d(x, k)`).
+/// Non-overlapping `k × k` average pooling on `N, H, W, C` (as `F.avg_pool2d(x, k)`). On the CPU
+/// one fused op: candle's strided `sum_keepdim`s took 12 % of a ResNet training step.
 pub(crate) fn avg_pool_nhwc(x: &Tensor, k: usize) -> candle_core::Result<Tensor> {
+    if is_cpu_f32(x) {
+        x.dims4()?;
+        x.contiguous()?.apply_op1(PoolOp { k, max: false })
+    } else {
+        avg_pool_composed(x, k)
+    }
+}
+
+fn avg_pool_composed(x: &Tensor, k: usize) -> candle_core::Result<Tensor> {
     let (n, h, w, c) = x.dims4()?;
     let (oh, ow) = (h / k, w / k);
     x.narrow(1, 0, oh * k)?
@@ -586,6 +611,118 @@ pub(crate) fn avg_pool_nhwc(x: &Tensor, k: usize) -> candle_core::Result<Tensor>
         .sum_keepdim(1)?
         .reshape((n, oh, ow, c))?
         .affine(1.0 / (k * k) as f64, 0.0)
+}
+
+/// `k × k / k` pooling (max or mean) of a contiguous `N, H, W, C` tensor.
+struct PoolOp {
+    k: usize,
+    max: bool,
+}
+
+/// Calls `f(output index, input index)` for every window element, windows in output order.
+fn pool_windows(dims: &[usize], k: usize, mut f: impl FnMut(usize, usize)) {
+    let (n, h, w, c) = (dims[0], dims[1], dims[2], dims[3]);
+    let (oh, ow) = (h / k, w / k);
+    for b in 0..n {
+        for oy in 0..oh {
+            for ox in 0..ow {
+                let o = ((b * oh + oy) * ow + ox) * c;
+                for ky in 0..k {
+                    for kx in 0..k {
+                        let i = ((b * h + oy * k + ky) * w + ox * k + kx) * c;
+                        f(o, i);
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl candle_core::CustomOp1 for PoolOp {
+    fn name(&self) -> &'static str {
+        if self.max {
+            "max-pool-nhwc"
+        } else {
+            "avg-pool-nhwc"
+        }
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+        let x = f32_slice(s, l)?;
+        let d = l.dims();
+        let (n, h, w, c) = (d[0], d[1], d[2], d[3]);
+        let (k, max) = (self.k, self.max);
+        let (oh, ow) = (h / k, w / k);
+        let init = if max { f32::NEG_INFINITY } else { 0.0 };
+        let mut y = vec![init; n * oh * ow * c];
+        pool_windows(d, k, |o, i| {
+            for (yo, xi) in y[o..o + c].iter_mut().zip(&x[i..i + c]) {
+                *yo = if max { yo.max(*xi) } else { *yo + *xi };
+            }
+        });
+        if !max {
+            let s = 1.0 / (k * k) as f32;
+            y.iter_mut().for_each(|v| *v *= s);
+        }
+        Ok((CpuStorage::F32(y), Shape::from((n, oh, ow, c))))
+    }
+
+    fn bwd(&self, x: &Tensor, res: &Tensor, grad: &Tensor) -> candle_core::Result<Option<Tensor>> {
+        let inputs = Tensor::cat(&[x.flatten_all()?, res.flatten_all()?], 0)?;
+        let gx = inputs.apply_op2_no_bwd(
+            &grad.contiguous()?,
+            &PoolBwdOp {
+                k: self.k,
+                max: self.max,
+                dims: x.dims().to_vec(),
+            },
+        )?;
+        Ok(Some(gx.reshape(x.shape())?))
+    }
+}
+
+/// Backward of [`PoolOp`]: `([x, y] flattened, dy)` → `dx` (flattened).
+struct PoolBwdOp {
+    k: usize,
+    max: bool,
+    dims: Vec<usize>,
+}
+
+impl CustomOp2 for PoolBwdOp {
+    fn name(&self) -> &'static str {
+        "pool-nhwc-bwd"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let all = f32_slice(s1, l1)?;
+        let g = f32_slice(s2, l2)?;
+        let c = self.dims[3];
+        let nx: usize = self.dims.iter().product();
+        let (x, y) = all.split_at(nx);
+        let mut gx = vec![0f32; nx];
+        let s = 1.0 / (self.k * self.k) as f32;
+        // max: the first window element equal to the maximum takes the gradient
+        let mut taken = vec![false; if self.max { g.len() } else { 0 }];
+        pool_windows(&self.dims, self.k, |o, i| {
+            for ci in 0..c {
+                if self.max {
+                    if !taken[o + ci] && x[i + ci] == y[o + ci] {
+                        taken[o + ci] = true;
+                        gx[i + ci] = g[o + ci];
+                    }
+                } else {
+                    gx[i + ci] = g[o + ci] * s;
+                }
+            }
+        });
+        Ok((CpuStorage::F32(gx), Shape::from(nx)))
+    }
 }
 
 /// Per-image statistics of group normalisation: `(mean, 1 / sqrt(var + eps))` of each group of
@@ -602,10 +739,12 @@ fn group_stats(x: &[f32], c: usize, groups: usize, eps: f64, mean: &mut [f64], r
     for (g, m) in mean.iter_mut().enumerate() {
         *m = acc[g * cg..(g + 1) * cg].iter().sum::<f64>() / count;
     }
+    // per-channel copy of the group means: no division in the element loop
+    let mc: Vec<f64> = (0..c).map(|ci| mean[ci / cg]).collect();
     acc.fill(0.0);
     for px in x.chunks_exact(c) {
-        for (ci, (a, v)) in acc.iter_mut().zip(px).enumerate() {
-            let d = f64::from(*v) - mean[ci / cg];
+        for ((a, v), m) in acc.iter_mut().zip(px).zip(&mc) {
+            let d = f64::from(*v) - m;
             *a += d * d;
         }
     }
@@ -652,9 +791,13 @@ impl candle_core::CustomOp3 for GroupNormOp {
                 let (mut mean, mut rstd) = (vec![0f64; groups], vec![0f64; groups]);
                 group_stats(src, c, groups, eps, &mut mean, &mut rstd);
                 // y = x * a[c] + d[c] with a = rstd w, d = b - mean rstd w
-                let a: Vec<f32> = (0..c).map(|ci| (rstd[ci / cg] * f64::from(w[ci])) as f32).collect();
+                let a: Vec<f32> = (0..c)
+                    .map(|ci| (rstd[ci / cg] * f64::from(w[ci])) as f32)
+                    .collect();
                 let d: Vec<f32> = (0..c)
-                    .map(|ci| (f64::from(b[ci]) - mean[ci / cg] * rstd[ci / cg] * f64::from(w[ci])) as f32)
+                    .map(|ci| {
+                        (f64::from(b[ci]) - mean[ci / cg] * rstd[ci / cg] * f64::from(w[ci])) as f32
+                    })
                     .collect();
                 for (yo, xi) in dst.chunks_exact_mut(c).zip(src.chunks_exact(c)) {
                     for ci in 0..c {
@@ -919,7 +1062,11 @@ mod tests {
             let proj = Tensor::randn(0f32, 1.0, y.shape(), &dev)?;
             let g1 = (y * &proj)?.sum_all()?.backward()?;
             let g2 = (y_ref * &proj)?.sum_all()?.backward()?;
-            for (name, t) in [("x", x.as_tensor()), ("w", w.as_tensor()), ("b", b.as_tensor())] {
+            for (name, t) in [
+                ("x", x.as_tensor()),
+                ("w", w.as_tensor()),
+                ("b", b.as_tensor()),
+            ] {
                 let a = g1.get(t).unwrap();
                 let r = g2.get(t).unwrap();
                 let scale = r.abs()?.max_all()?.to_scalar::<f32>()?.max(1.0);
@@ -950,6 +1097,32 @@ mod tests {
         assert_eq!(gx, vec![vec![0.0, 0.0, 3.0], vec![4.0, 0.0, 6.0]]);
         let gb = g.get(&b).unwrap().to_vec1::<f32>()?;
         assert_eq!(gb, vec![4.0, 0.0, 9.0]);
+        Ok(())
+    }
+
+    /// The fused pools and their gradients equal candle's compositions (odd sizes: remainders
+    /// dropped; random inputs: no ties in the max windows).
+    #[test]
+    fn fused_pools_match_composition_and_gradients() -> candle_core::Result<()> {
+        let dev = Device::Cpu;
+        for &(k, h, w) in &[(2, 6, 7), (3, 7, 9)] {
+            let x = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (2, h, w, 3), &dev)?)?;
+            for (fused, composed) in [
+                (max_pool_nhwc(&x, k)?, max_pool_composed(&x, k)?),
+                (avg_pool_nhwc(&x, k)?, avg_pool_composed(&x, k)?),
+            ] {
+                let d = (&fused - &composed)?.abs()?.max_all()?.to_scalar::<f32>()?;
+                assert!(d < 1e-6, "forward k{k}: {d}");
+                let proj = Tensor::randn(0f32, 1.0, fused.shape(), &dev)?;
+                let g1 = (fused * &proj)?.sum_all()?.backward()?;
+                let g2 = (composed * &proj)?.sum_all()?.backward()?;
+                let d = (g1.get(&x).unwrap() - g2.get(&x).unwrap())?
+                    .abs()?
+                    .max_all()?
+                    .to_scalar::<f32>()?;
+                assert!(d < 1e-6, "gradient k{k}: {d}");
+            }
+        }
         Ok(())
     }
 }

@@ -20,7 +20,10 @@ fn init(hidden: usize) -> candle_nn::Init {
 pub(crate) fn gru_cell(gi: &Tensor, gh: &Tensor, h: &Tensor) -> candle_core::Result<Tensor> {
     if h.device().is_cpu() && [gi, gh, h].iter().all(|t| t.dtype() == DType::F32) {
         let hs = h.dim(D::Minus1)?;
-        if gi.dims() != gh.dims() || gi.dim(D::Minus1)? != 3 * hs || gi.dims()[..gi.rank() - 1] != h.dims()[..h.rank() - 1] {
+        if gi.dims() != gh.dims()
+            || gi.dim(D::Minus1)? != 3 * hs
+            || gi.dims()[..gi.rank() - 1] != h.dims()[..h.rank() - 1]
+        {
             candle_core::bail!(
                 "gru cell: gates {:?}/{:?} do not match the state {:?}",
                 gi.dims(),
@@ -108,7 +111,8 @@ impl CustomOp3 for GruCellOp {
         grad: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
         let inputs = Tensor::cat(&[gi.flatten_all()?, gh.flatten_all()?, h.flatten_all()?], 0)?;
-        let packed = inputs.apply_op2_no_bwd(&grad.contiguous()?, &GruCellBwdOp(h.dims().to_vec()))?;
+        let packed =
+            inputs.apply_op2_no_bwd(&grad.contiguous()?, &GruCellBwdOp(h.dims().to_vec()))?;
         let (ng, nh) = (gi.elem_count(), h.elem_count());
         Ok((
             Some(packed.narrow(0, 0, ng)?.reshape(gi.shape())?),
@@ -145,7 +149,10 @@ impl CustomOp2 for GruCellBwdOp {
         let (dgh, dh) = rest.split_at_mut(ng);
         let rows = nh / hs.max(1);
         for i in 0..rows {
-            let (gir, ghr) = (&gi[i * 3 * hs..(i + 1) * 3 * hs], &gh[i * 3 * hs..(i + 1) * 3 * hs]);
+            let (gir, ghr) = (
+                &gi[i * 3 * hs..(i + 1) * 3 * hs],
+                &gh[i * 3 * hs..(i + 1) * 3 * hs],
+            );
             let (dgir, dghr) = (
                 &mut dgi[i * 3 * hs..(i + 1) * 3 * hs],
                 &mut dgh[i * 3 * hs..(i + 1) * 3 * hs],
@@ -275,7 +282,11 @@ mod tests {
             let proj = Tensor::randn(0f32, 1.0, y.shape(), &dev)?;
             let g1 = (y * &proj)?.sum_all()?.backward()?;
             let g2 = (y_ref * &proj)?.sum_all()?.backward()?;
-            for (name, t) in [("gi", gi.as_tensor()), ("gh", gh.as_tensor()), ("h", h.as_tensor())] {
+            for (name, t) in [
+                ("gi", gi.as_tensor()),
+                ("gh", gh.as_tensor()),
+                ("h", h.as_tensor()),
+            ] {
                 let a = g1.get(t).unwrap();
                 let b = g2.get(t).unwrap();
                 let d = (a - b)?.abs()?.max_all()?.to_scalar::<f32>()?;

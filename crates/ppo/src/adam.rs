@@ -79,7 +79,10 @@ impl Adam {
                 ));
             }
         }
-        let zeros: Vec<Vec<f32>> = vars.iter().map(|(_, v)| vec![0.0; v.elem_count()]).collect();
+        let zeros: Vec<Vec<f32>> = vars
+            .iter()
+            .map(|(_, v)| vec![0.0; v.elem_count()])
+            .collect();
         Ok(Self {
             exp_avg: zeros.clone(),
             exp_avg_sq: zeros,

@@ -18,7 +18,7 @@
 use std::cell::RefCell;
 use std::time::Duration;
 
-use glam::{Vec3, Vec3A};
+use glam::{Vec3, Vec3A, Vec4};
 use obvhs::{
     BvhBuildParams,
     bvh2::{Bvh2, builder::build_bvh2_from_tris},
@@ -38,6 +38,8 @@ const FAST_BUILD_TRIANGLES: usize = 200_000;
 const TILE: usize = 8;
 /// Rays in a tile.
 const LANES: usize = TILE * TILE;
+/// Groups of four rays in a tile (one `Vec4`, an SSE/NEON register, each).
+const QUADS: usize = LANES / 4;
 /// `TileHits::inst` of a ray that hit nothing.
 const NO_HIT: u32 = u32::MAX;
 /// `TileHits::inst` of a scene hit; person `k` of the view is `k + 1`.
@@ -213,27 +215,112 @@ impl PersonXf {
     }
 }
 
-/// Image-plane coordinates of a tile's rays: ray `i` has direction `f + a[i]·r + b[i]·u`.
+/// Image-plane coordinates of a tile's rays, four to a `Vec4`, row-major: ray `i` has
+/// direction `f + a·r + b·u` with `a = a[i / 4][i % 4]`, `b` likewise.
 struct TileRays {
-    a: [f32; LANES],
-    b: [f32; LANES],
+    a: [Vec4; QUADS],
+    b: [Vec4; QUADS],
 }
 
-/// Closest hits of a tile's rays so far.
+/// Closest hits of a tile's rays so far, laid out like [`TileRays`]. `prim` and `inst` hold
+/// `u32`s as `f32` bit patterns, so that one bitwise select updates them with the rest.
 struct TileHits {
-    t: [f32; LANES],
-    u: [f32; LANES],
-    v: [f32; LANES],
-    prim: [u32; LANES],
-    inst: [u32; LANES],
+    t: [Vec4; QUADS],
+    u: [Vec4; QUADS],
+    v: [Vec4; QUADS],
+    prim: [Vec4; QUADS],
+    inst: [Vec4; QUADS],
     /// Largest `t` over the rays: nothing farther can change the tile.
     max_t: f32,
 }
 
 impl TileHits {
-    fn update_max(&mut self) {
-        self.max_t = self.t.iter().fold(0.0f32, |m, &t| m.max(t));
+    /// No hits; rays `i` with `live(i)` reach `far`, the others (outside the image) nothing.
+    fn new(far: f32, live: impl Fn(usize) -> bool) -> Self {
+        let mut t = [Vec4::ZERO; QUADS];
+        for (q, tq) in t.iter_mut().enumerate() {
+            *tq = Vec4::from_array(std::array::from_fn(|k| {
+                if live(q * 4 + k) { far } else { 0.0 }
+            }));
+        }
+        let mut h = Self {
+            t,
+            u: [Vec4::ZERO; QUADS],
+            v: [Vec4::ZERO; QUADS],
+            prim: [Vec4::ZERO; QUADS],
+            inst: [Vec4::splat(f32::from_bits(NO_HIT)); QUADS],
+            max_t: 0.0,
+        };
+        h.update_max();
+        h
     }
+
+    fn update_max(&mut self) {
+        self.max_t = self
+            .t
+            .iter()
+            .fold(Vec4::ZERO, |m, &t| m.max(t))
+            .max_element();
+    }
+
+    /// `(t, u, v, prim, inst)` of ray `i`.
+    #[inline]
+    fn get(&self, i: usize) -> (f32, f32, f32, u32, u32) {
+        let (q, k) = (i / 4, i % 4);
+        (
+            self.t[q][k],
+            self.u[q][k],
+            self.v[q][k],
+            self.prim[q][k].to_bits(),
+            self.inst[q][k].to_bits(),
+        )
+    }
+}
+
+/// Reciprocals of a tile's ray directions in one mesh's frame, per axis (for box tests).
+struct TileDirs {
+    inv: [[Vec4; QUADS]; 3],
+}
+
+impl TileDirs {
+    fn new(cam: &LocalCam, rays: &TileRays) -> Self {
+        let mut inv = [[Vec4::ZERO; QUADS]; 3];
+        for axis in 0..3 {
+            let (f, r, u) = (
+                Vec4::splat(cam.f[axis]),
+                Vec4::splat(cam.r[axis]),
+                Vec4::splat(cam.u[axis]),
+            );
+            for q in 0..QUADS {
+                let c = f + rays.a[q] * r + rays.b[q] * u;
+                // keep 1/c finite so that box tests never see 0·inf = NaN
+                inv[axis][q] = Vec4::ONE / c.abs().max(Vec4::splat(1e-20)).copysign(c);
+            }
+        }
+        Self { inv }
+    }
+}
+
+/// Whether some ray of the tile meets the box before its current closest hit (slab test).
+#[inline]
+fn box_hit_by_any_ray(min: Vec3A, max: Vec3A, eye: Vec3A, dirs: &TileDirs, h: &TileHits) -> bool {
+    let (lo, hi) = (min - eye, max - eye);
+    let near = Vec4::splat(NEAR_M);
+    for q in 0..QUADS {
+        let mut t_in = near;
+        let mut t_out = h.t[q];
+        for axis in 0..3 {
+            let inv = dirs.inv[axis][q];
+            let t1 = Vec4::splat(lo[axis]) * inv;
+            let t2 = Vec4::splat(hi[axis]) * inv;
+            t_in = t_in.max(t1.min(t2));
+            t_out = t_out.min(t1.max(t2));
+        }
+        if t_in.cmple(t_out).any() {
+            return true;
+        }
+    }
+    false
 }
 
 thread_local! {
@@ -273,21 +360,38 @@ fn intersect_tile(tri: &Tri, cam: &LocalCam, rays: &TileRays, id: u32, inst: u32
     let ku = tri.e2.cross(s);
     let kv = s.cross(tri.e1);
     let kt = tri.e2.dot(kv);
-    let (d0, d1, d2) = (kd.dot(cam.f), kd.dot(cam.r), kd.dot(cam.u));
-    let (u0, u1, u2) = (ku.dot(cam.f), ku.dot(cam.r), ku.dot(cam.u));
-    let (v0, v1, v2) = (kv.dot(cam.f), kv.dot(cam.r), kv.dot(cam.u));
-    for i in 0..LANES {
-        let (a, b) = (rays.a[i], rays.b[i]);
-        let inv = 1.0 / (d0 + a * d1 + b * d2);
+    let s4 = |k: Vec3A| {
+        (
+            Vec4::splat(k.dot(cam.f)),
+            Vec4::splat(k.dot(cam.r)),
+            Vec4::splat(k.dot(cam.u)),
+        )
+    };
+    let ((d0, d1, d2), (u0, u1, u2), (v0, v1, v2)) = (s4(kd), s4(ku), s4(kv));
+    let (kt, near) = (Vec4::splat(kt), Vec4::splat(NEAR_M));
+    let (id, inst) = (
+        Vec4::splat(f32::from_bits(id)),
+        Vec4::splat(f32::from_bits(inst)),
+    );
+    for q in 0..QUADS {
+        let (a, b) = (rays.a[q], rays.b[q]);
+        // a ray parallel to the plane gets inv = ±inf and u or v = NaN: no hit
+        let inv = Vec4::ONE / (d0 + a * d1 + b * d2);
         let u = (u0 + a * u1 + b * u2) * inv;
         let v = (v0 + a * v1 + b * v2) * inv;
         let t = kt * inv;
-        let hit = (u >= 0.0) & (v >= 0.0) & (u + v <= 1.0) & (t > NEAR_M) & (t < h.t[i]);
-        h.t[i] = if hit { t } else { h.t[i] };
-        h.u[i] = if hit { u } else { h.u[i] };
-        h.v[i] = if hit { v } else { h.v[i] };
-        h.prim[i] = if hit { id } else { h.prim[i] };
-        h.inst[i] = if hit { inst } else { h.inst[i] };
+        let hit = u.cmpge(Vec4::ZERO)
+            & v.cmpge(Vec4::ZERO)
+            & (u + v).cmple(Vec4::ONE)
+            & t.cmpgt(near)
+            & t.cmplt(h.t[q]);
+        if hit.any() {
+            h.t[q] = Vec4::select(hit, t, h.t[q]);
+            h.u[q] = Vec4::select(hit, u, h.u[q]);
+            h.v[q] = Vec4::select(hit, v, h.v[q]);
+            h.prim[q] = Vec4::select(hit, id, h.prim[q]);
+            h.inst[q] = Vec4::select(hit, inst, h.inst[q]);
+        }
     }
 }
 
@@ -309,6 +413,15 @@ fn trace_tile(
     let Some(z) = box_in_tile(root.aabb().min, root.aabb().max, cam, planes, h.max_t) else {
         return;
     };
+    let dirs = TileDirs::new(cam, rays);
+    // the frustum and depth tests first (cheap), then the rays themselves
+    let visit = |b: &obvhs::aabb::Aabb, h: &TileHits| {
+        box_in_tile(b.min, b.max, cam, planes, h.max_t)
+            .filter(|_| box_hit_by_any_ray(b.min, b.max, cam.eye, &dirs, h))
+    };
+    if !box_hit_by_any_ray(root.aabb().min, root.aabb().max, cam.eye, &dirs, h) {
+        return;
+    }
     stack.clear();
     stack.push((0, z));
     while let Some((index, z)) = stack.pop() {
@@ -335,8 +448,7 @@ fn trace_tile(
         }
         let (l, r) = (node.first_index, node.first_index + 1);
         let (bl, br) = (nodes[l as usize].aabb(), nodes[r as usize].aabb());
-        let zl = box_in_tile(bl.min, bl.max, cam, planes, h.max_t);
-        let zr = box_in_tile(br.min, br.max, cam, planes, h.max_t);
+        let (zl, zr) = (visit(bl, h), visit(br, h));
         // push the farther child first so the nearer one is popped next
         match (zl, zr) {
             (Some(a), Some(b)) if a <= b => stack.extend([(r, b), (l, a)]),
@@ -531,32 +643,31 @@ fn render_tile(
     let rig = ctx.rig;
     let [x0, y0] = origin;
     let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
-    let mut rays = TileRays {
-        a: [0.0; LANES],
-        b: [0.0; LANES],
+    // the same expressions as `CameraRig::pixel_dir`
+    let lane = |i: usize| (x0 + i % TILE, y0 + i / TILE);
+    let quad = |q: usize, f: &dyn Fn(usize, usize) -> f32| {
+        Vec4::from_array(std::array::from_fn(|k| {
+            let (px, py) = lane(q * 4 + k);
+            f(px, py)
+        }))
+    };
+    let rays = TileRays {
+        a: std::array::from_fn(|q| {
+            quad(q, &|px, _| {
+                (2.0 * (px as f32 + 0.5) / w as f32 - 1.0) * rig.tan_half_h
+            })
+        }),
+        b: std::array::from_fn(|q| {
+            quad(q, &|_, py| {
+                (1.0 - 2.0 * (py as f32 + 0.5) / h as f32) * rig.tan_half_v
+            })
+        }),
     };
     // rays outside the image start with t = 0: they never hit and never hold up culling
-    let mut hits = TileHits {
-        t: [0.0; LANES],
-        u: [0.0; LANES],
-        v: [0.0; LANES],
-        prim: [0; LANES],
-        inst: [NO_HIT; LANES],
-        max_t: 0.0,
-    };
-    for ly in 0..TILE {
-        for lx in 0..TILE {
-            let i = ly * TILE + lx;
-            let (px, py) = (x0 + lx, y0 + ly);
-            // the same expressions as `CameraRig::pixel_dir`
-            rays.a[i] = (2.0 * (px as f32 + 0.5) / w as f32 - 1.0) * rig.tan_half_h;
-            rays.b[i] = (1.0 - 2.0 * (py as f32 + 0.5) / h as f32) * rig.tan_half_v;
-            if px < x1 && py < y1 {
-                hits.t[i] = rig.far_m;
-            }
-        }
-    }
-    hits.update_max();
+    let mut hits = TileHits::new(rig.far_m, |i| {
+        let (px, py) = lane(i);
+        px < x1 && py < y1
+    });
     let planes = tile_planes(rig, w, h, [x0, x1], [y0, y1]);
     // people first: they are near, and their hits let the scene skip what they hide
     for (k, p) in ctx.people.iter().enumerate() {
@@ -570,8 +681,9 @@ fn render_tile(
         for lx in 0..x1 - x0 {
             let i = ly * TILE + lx;
             let o = ly * w + x0 + lx;
-            let (t, u, v, prim) = (hits.t[i], hits.u[i], hits.v[i], hits.prim[i] as usize);
-            let (color, m) = match (hits.inst[i], &ctx.scene.mesh) {
+            let (t, u, v, prim, inst) = hits.get(i);
+            let prim = prim as usize;
+            let (color, m) = match (inst, &ctx.scene.mesh) {
                 (NO_HIT, _) => {
                     out.depth[o] = rig.far_m;
                     out.rgb[o * 3..o * 3 + 3].fill(0);
@@ -641,32 +753,24 @@ mod tests {
         };
         // lane 0 aims at the point with weights (0.2 v0, 0.5 v1, 0.3 v2); the others are off
         let mut rays = TileRays {
-            a: [0.0; LANES],
-            b: [0.0; LANES],
+            a: [Vec4::ZERO; QUADS],
+            b: [Vec4::ZERO; QUADS],
         };
-        (rays.a[0], rays.b[0]) = (0.25, 0.15);
-        let mut h = TileHits {
-            t: [0.0; LANES],
-            u: [0.0; LANES],
-            v: [0.0; LANES],
-            prim: [0; LANES],
-            inst: [NO_HIT; LANES],
-            max_t: 0.0,
-        };
-        h.t[0] = 100.0;
-        h.update_max();
+        (rays.a[0].x, rays.b[0].x) = (0.25, 0.15);
+        let mut h = TileHits::new(100.0, |i| i == 0);
         let everywhere = Plane {
             n: Vec3A::ZERO,
             d: 1.0,
         };
         let mut stack = Vec::new();
         trace_tile(&m, &cam, &[everywhere; 4], &rays, SCENE, &mut h, &mut stack);
-        assert_eq!(h.inst[0], SCENE);
-        assert!((h.t[0] - 2.0).abs() < 1e-5, "{}", h.t[0]);
-        assert!((h.u[0] - 0.5).abs() < 1e-5 && (h.v[0] - 0.3).abs() < 1e-5);
-        let c = m.shade[h.prim[0] as usize].color(h.u[0], h.v[0]);
+        let (t, u, v, prim, inst) = h.get(0);
+        assert_eq!(inst, SCENE);
+        assert!((t - 2.0).abs() < 1e-5, "{t}");
+        assert!((u - 0.5).abs() < 1e-5 && (v - 0.3).abs() < 1e-5);
+        let c = m.shade[prim as usize].color(u, v);
         assert!((c.x - (0.5 + 0.3 * 0.5)).abs() < 1e-5, "{c:?}");
-        assert!(h.inst[1..].iter().all(|&i| i == NO_HIT));
+        assert!((1..LANES).all(|i| h.get(i).4 == NO_HIT));
     }
 
     /// Closest `t` in `(NEAR_M, far)` of a ray against every triangle, Möller–Trumbore.

@@ -553,9 +553,10 @@ impl WgpuRenderer {
             height: used_rows * h,
             depth_or_array_layers: 1,
         };
-        for (k, (texture, aspect)) in [
-            (&atlas.color, wgpu::TextureAspect::All),
-            (&atlas.zbuf, wgpu::TextureAspect::DepthOnly),
+        // depth can only be copied whole
+        for (k, (texture, aspect, extent)) in [
+            (&atlas.color, wgpu::TextureAspect::All, extent),
+            (&atlas.zbuf, wgpu::TextureAspect::DepthOnly, atlas.zbuf.size()),
         ]
         .into_iter()
         .enumerate()

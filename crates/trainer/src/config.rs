@@ -109,9 +109,12 @@ pub struct TrainConfig {
     /// Render backend: `auto`, `wgpu` or `raycast`.
     pub backend: render::Backend,
     /// Overlap stepping and rendering half of the environments with inference on the other
-    /// half during the rollout (two environment groups, each with its own sensor); needs at
-    /// least 2 environments. Same results as the sequential rollout.
-    #[serde(default = "yes")]
+    /// half during the rollout (two environment groups, each with its own sensor; rollout.rs);
+    /// needs at least 2 environments. Same results as the sequential rollout up to f32
+    /// rounding. Off in both presets: on the 2-core CPU box it is ≈10 % slower, since an act
+    /// on half the batch costs as much as one on all of it (docs/bench/trainer.md); it is meant
+    /// for machines where inference and rendering do not share the same cores.
+    #[serde(default)]
     pub overlap_rollout: bool,
     /// Table-1 model row the policy was built from (`baseline`, …, `proximity_aux`).
     pub model: String,
@@ -121,10 +124,6 @@ pub struct TrainConfig {
     pub ppo: PpoConfig,
     pub dataset: DatasetConfig,
     pub eval: EvalConfig,
-}
-
-fn yes() -> bool {
-    true
 }
 
 /// The preset configuration of `model`.
@@ -166,7 +165,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                 metrics_window: 100,
                 threads: 0,
                 backend: render::Backend::Auto,
-                overlap_rollout: true,
+                overlap_rollout: false,
                 model: model.to_string(),
                 camera: CameraConfig {
                     width: policy.image_size.1 as u32,
@@ -203,7 +202,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
             metrics_window: 200,
             threads: 0,
             backend: render::Backend::Auto,
-            overlap_rollout: true,
+            overlap_rollout: false,
             model: model.to_string(),
             camera: CameraConfig {
                 width: named.image_size.1 as u32,

@@ -9,11 +9,13 @@
 //!    observations (the next step's actions, or at the rollout's end A's bootstrap value).
 //!
 //! So only the very first act of a rollout (A at step 0) and B's bootstrap value run without an
-//! environment beside them. The result is the same as the sequential loop's: the action noise is
+//! environment beside them. The result is the sequential loop's up to f32 rounding (candle's
+//! kernels round a half batch differently from the whole one): the action noise is
 //! drawn in the same order (A's rows, then B's, step after step — what one `act` over all `N`
 //! rows draws), the environments are the same (global indices, episode streams), and the storage
 //! receives whole steps of all `N` environments in environment order. With one environment, or
-//! `overlap_rollout = false`, it is the sequential loop: act on all, then step all.
+//! `overlap_rollout = false` (the presets' default), it is the sequential loop: act on all, then
+//! step all.
 
 use std::time::Instant;
 
@@ -165,11 +167,6 @@ impl Collector {
         })
     }
 
-    /// Whether stepping overlaps with inference (two groups).
-    pub fn overlapped(&self) -> bool {
-        self.groups.len() > 1
-    }
-
     /// Every environment's state in environment order (what [`EnvPool::restore`] takes).
     pub fn states(&self) -> Vec<EnvState> {
         self.groups.iter().flat_map(|g| g.pool.states()).collect()
@@ -239,7 +236,12 @@ impl Collector {
             for gi in 0..k {
                 let next = (gi + 1) % k;
                 if k == 1 {
-                    let st = env_step(&mut self.groups[0], &acted[0].actions, &self.specs, &self.aspecs)?;
+                    let st = env_step(
+                        &mut self.groups[0],
+                        &acted[0].actions,
+                        &self.specs,
+                        &self.aspecs,
+                    )?;
                     tm.render += st.render_s;
                     tm.env += st.env_s;
                     this_step.push(std::mem::take(&mut acted[0]));
@@ -258,8 +260,7 @@ impl Collector {
                 // step (or, after the last step, its bootstrap value: no action drawn)
                 let bootstrap = next < gi && last;
                 let (st, out) = std::thread::scope(|s| {
-                    let worker =
-                        s.spawn(|| env_step(stepping, &actions.actions, specs, aspecs));
+                    let worker = s.spawn(|| env_step(stepping, &actions.actions, specs, aspecs));
                     let t0 = Instant::now();
                     let out = if bootstrap {
                         ctx.value(acting).map(|values| Acted {
@@ -270,9 +271,9 @@ impl Collector {
                         ctx.act(acting, rng)
                     };
                     let dt = t0.elapsed().as_secs_f64();
-                    let st = worker
-                        .join()
-                        .unwrap_or_else(|_| Err(Error::Render("environment worker panicked".into())));
+                    let st = worker.join().unwrap_or_else(|_| {
+                        Err(Error::Render("environment worker panicked".into()))
+                    });
                     (st, out.map(|o| (o, dt)))
                 });
                 let st = st?;
@@ -301,11 +302,11 @@ impl Collector {
         // an act on it when the overlap computed one (a sampled act's value is the same)
         let t0 = Instant::now();
         let mut next_value = Vec::with_capacity(self.num_envs);
-        for gi in 0..k {
-            let v = match boot[gi].take() {
+        for (gi, (b, g)) in boot.iter_mut().zip(&self.groups).enumerate() {
+            let v = match b.take() {
                 Some(v) => v,
                 None if k > 1 && gi == 0 => std::mem::take(&mut acted[0].values),
-                None => ctx.value(&self.groups[gi])?,
+                None => ctx.value(g)?,
             };
             next_value.extend(v);
         }
@@ -320,15 +321,15 @@ impl Collector {
         for g in &mut self.groups {
             for (i, s) in self.specs.iter().enumerate() {
                 let w = s.len();
-                g.obs[i].copy_from_slice(&storage.current_obs(i)[g.offset * w..(g.offset + g.n) * w]);
+                g.obs[i]
+                    .copy_from_slice(&storage.current_obs(i)[g.offset * w..(g.offset + g.n) * w]);
             }
             g.masks
                 .copy_from_slice(&storage.current_masks()[g.offset..g.offset + g.n]);
             let h = storage.current_hidden();
             for b in 0..nb {
                 let src = (b * n + g.offset) * hs;
-                g.hidden[b * g.n * hs..(b + 1) * g.n * hs]
-                    .copy_from_slice(&h[src..src + g.n * hs]);
+                g.hidden[b * g.n * hs..(b + 1) * g.n * hs].copy_from_slice(&h[src..src + g.n * hs]);
             }
         }
     }
@@ -349,7 +350,8 @@ impl Collector {
             }
             for b in 0..nb {
                 let dst = (b * n + o) * hs;
-                self.hidden[dst..dst + m * hs].copy_from_slice(&a.hidden[b * m * hs..(b + 1) * m * hs]);
+                self.hidden[dst..dst + m * hs]
+                    .copy_from_slice(&a.hidden[b * m * hs..(b + 1) * m * hs]);
             }
             self.actions[o * ad..(o + m) * ad].copy_from_slice(&a.actions);
             self.log_probs[o..o + m].copy_from_slice(&a.log_probs);
@@ -371,7 +373,6 @@ impl Collector {
         })?;
         Ok(())
     }
-
 }
 
 struct ActCtx<'a> {
@@ -394,9 +395,7 @@ impl ActCtx<'_> {
     /// The value of the group's current observation (the bootstrap value): the Gaussian mean
     /// act, no noise drawn, the group's state untouched.
     fn value(&self, g: &Group) -> Result<Vec<f32>> {
-        Ok(self
-            .run(g, true, &mut ChaCha8Rng::seed_from_u64(0))?
-            .values)
+        Ok(self.run(g, true, &mut ChaCha8Rng::seed_from_u64(0))?.values)
     }
 
     fn run(&self, g: &Group, deterministic: bool, rng: &mut ChaCha8Rng) -> Result<Acted> {

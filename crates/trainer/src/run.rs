@@ -524,7 +524,8 @@ fn train_with<C: Communicator>(
                     )
                 })
                 .collect::<Result<Vec<_>>>()?;
-            let mut collector = Collector::new(pools, cfg.overlap_rollout, &specs, &aspecs, nb, hs)?;
+            let mut collector =
+                Collector::new(pools, cfg.overlap_rollout, &specs, &aspecs, nb, hs)?;
             let (o, a) = collector.first_rows();
             storage.set_first(&o, &a, &vec![0.0; nb * n * hs])?;
             collector

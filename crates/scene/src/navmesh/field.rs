@@ -24,7 +24,10 @@
 //!   than the best seen for it (Polyanya's root pruning, with a 1e-6 m tie slack);
 //! - **collinear nodes** (the root lies on the entry interval itself: a corner turning around
 //!   itself, or a goal on an edge): all of `Q` is visible from the root, so every other edge is
-//!   a successor. This walks the fan of polygons around a corner until the boundary.
+//!   a successor. This walks the fan of polygons around a corner until the boundary. A root on
+//!   the interval's line but beyond it (a path grazing a wall up to the corner `c` at the
+//!   interval's near end) sees nothing of `Q`: all of `Q` lies behind `c`, so `Q` is re-rooted
+//!   at `c` as above.
 //!
 //! Every node is stored on its polygon; the distance of `p` in polygon `Q` is the minimum of
 //! `g + |p − r|` over the nodes of `Q` whose cone contains `p` (the goal's own polygon holds
@@ -62,6 +65,9 @@ const GOAL_ROOT: u32 = u32::MAX - 1;
 const SLACK: f64 = 1e-6;
 /// Geometric tolerance (m) for cone sides and collinearity during the build.
 const GEOM_EPS: f64 = 1e-9;
+/// Distance (m) within which a root counts as lying on an edge's line: point location accepts
+/// points this close outside a polygon, so a goal on an edge may sit on either side of it.
+const NEAR: f64 = 1e-5;
 /// Relative tolerance of the query's cone test.
 const QUERY_EPS: f32 = 1e-5;
 
@@ -134,6 +140,18 @@ impl GoalField {
             // never seen in the tests; the reference answer rather than a wrong one
             navmesh.geodesic_distance(s, self.goal)
         }
+    }
+
+    /// Debug view: `(polygon, root, g, full)` of every stored candidate.
+    #[doc(hidden)]
+    pub fn debug_candidates(&self) -> Vec<(usize, Vec2, f32, bool)> {
+        let mut out = Vec::new();
+        for pi in 0..self.poly_count {
+            for c in &self.cands[self.starts[pi] as usize..self.starts[pi + 1] as usize] {
+                out.push((pi, c.root, c.g, c.a == Vec2::ZERO));
+            }
+        }
+        out
     }
 
     /// Distance of xz point `q` lying in (or on) polygon `poly` (no snapping, no fallback).
@@ -428,12 +446,23 @@ impl Builder<'_> {
         let edge = qb - qa;
         let elen = edge.length();
         let side = cross(edge, r - qa) / elen;
-        if side > -GEOM_EPS {
-            // collinear (or, by rounding, on the polygon's side): visible only if on [a, b]
+        if side > -NEAR {
+            // on the edge's line (or, within point location's tolerance, on the polygon's
+            // side: a goal on an edge): visible only if on [a, b]
+            if side >= NEAR {
+                return;
+            }
             let u = |p: DVec2| (p - qa).dot(edge) / (elen * elen);
             let (ur, ua, ub) = (u(r), u(n.a), u(n.b));
-            if side < GEOM_EPS && ur >= ua - GEOM_EPS && ur <= ub + GEOM_EPS {
+            let tol = NEAR / elen;
+            if ur >= ua - tol && ur <= ub + tol {
                 self.full(n.poly, r, n.root_id, n.g, k);
+            } else if ur < ua && n.a_vert && nav.vert_boundary[ia as usize] {
+                // the root sees the interval edge-on along a wall: all of the polygon lies
+                // behind the corner at the interval's near end
+                self.turn(n, ia, qa, |_| 1.0);
+            } else if ur > ub && n.b_vert && nav.vert_boundary[ib as usize] {
+                self.turn(n, ib, qb, |_| 1.0);
             }
             return;
         }

@@ -13,6 +13,8 @@ struct Stats {
     points: usize,
     infinite: usize,
     max_abs_err: f32,
+    goals: usize,
+    candidates: usize,
 }
 
 fn close(got: f32, want: f32) -> bool {
@@ -56,13 +58,30 @@ fn query_points(nav: &NavMesh, goal: Vec3, rng: &mut ChaCha8Rng, n: usize) -> Ve
 
 fn check_goal(nav: &NavMesh, goal: Vec3, rng: &mut ChaCha8Rng, n: usize, st: &mut Stats) {
     let field = nav.goal_field(goal);
+    st.candidates += field.candidate_count();
+    st.goals += 1;
     for p in query_points(nav, field.goal(), rng, n) {
         let want = nav.geodesic_distance(p, goal);
         let got = field.distance(nav, p);
+        if !close(got, want) {
+            // diagnostics: the reference path's corners and the field's candidates rooted there
+            for w in nav.shortest_path(p, goal).unwrap_or_default() {
+                let roots: Vec<_> = field
+                    .debug_candidates()
+                    .into_iter()
+                    .filter(|c| c.1.distance(w.xz()) < 1e-4)
+                    .collect();
+                println!(
+                    "corner {w}: polyanya {} field {} candidates rooted here {roots:?}",
+                    nav.geodesic_distance(w, goal),
+                    field.distance(nav, w)
+                );
+            }
+        }
         assert!(
             close(got, want),
-            "goal {goal} point {p}: field {got} vs polyanya {want} (candidates {})",
-            field.candidate_count()
+            "goal {goal} point {p}: field {got} vs polyanya {want} (polygon {:?})",
+            nav.locate(p)
         );
         st.points += 1;
         if want.is_infinite() {
@@ -71,6 +90,33 @@ fn check_goal(nav: &NavMesh, goal: Vec3, rng: &mut ChaCha8Rng, n: usize, st: &mu
             st.max_abs_err = st.max_abs_err.max((got - want).abs());
         }
     }
+}
+
+/// `nav`'s polygons again (vertices welded by position) plus a 1 m square 2 m beyond its bounds.
+fn with_island(nav: &NavMesh) -> NavMesh {
+    let mut verts: Vec<Vec3> = Vec::new();
+    let mut polys = Vec::new();
+    let mut index = |v: Vec3, verts: &mut Vec<Vec3>| match verts.iter().position(|&w| w == v) {
+        Some(i) => i as u32,
+        None => {
+            verts.push(v);
+            verts.len() as u32 - 1
+        }
+    };
+    for pi in 0..nav.polygon_count() {
+        polys.push(nav.polygon(pi).map(|v| index(v, &mut verts)).collect());
+    }
+    let (_, hi) = nav.bounds();
+    let base = verts.len() as u32;
+    for (dx, dz) in [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)] {
+        verts.push(Vec3::new(hi.x + 2.0 + dx, hi.y, hi.z + 2.0 + dz));
+    }
+    polys.push((base..base + 4).collect());
+    let cfg = NavMeshConfig {
+        keep_all_floor_islands: true,
+        ..NavMeshConfig::default()
+    };
+    NavMesh::from_polygons(verts, polys, &cfg).unwrap()
 }
 
 /// Goals: random points, a polygon corner (a boundary vertex) and an edge midpoint.
@@ -94,7 +140,7 @@ fn goal_field_matches_polyanya_on_procedural_houses() {
         },
         ..SceneConfig::default()
     };
-    for seed in 0..6u64 {
+    for seed in 0..12u64 {
         let cfg = if seed % 2 == 0 {
             all_islands.clone()
         } else {
@@ -106,11 +152,22 @@ fn goal_field_matches_polyanya_on_procedural_houses() {
             check_goal(nav, goal, &mut rng, 200, &mut st);
         }
     }
+    // a house plus a disjoint square: unreachable points must be ∞ in both
+    let house = Scene::procedural(3, &HouseConfig::default(), &SceneConfig::default()).unwrap();
+    let nav = with_island(&house.navmesh);
+    assert_eq!(nav.island_count(), 2);
+    for goal in goals(&nav, &mut rng, 3) {
+        check_goal(&nav, goal, &mut rng, 300, &mut st);
+    }
+    assert!(st.infinite > 20, "{} unreachable points", st.infinite);
     println!(
-        "goal field vs polyanya, 6 houses: {} points ({} unreachable), max |err| {:.2e} m",
-        st.points, st.infinite, st.max_abs_err
+        "goal field vs polyanya, 12 houses: {} points ({} unreachable), max |err| {:.2e} m, {:.0} candidates a goal",
+        st.points,
+        st.infinite,
+        st.max_abs_err,
+        st.candidates as f32 / st.goals as f32
     );
-    assert!(st.points > 5000);
+    assert!(st.points > 10_000);
 }
 
 #[test]
@@ -181,6 +238,8 @@ fn goal_field_bends_around_corners_and_is_infinite_across_islands() {
     assert!((field.distance(&nav, p) - want).abs() < 1e-5);
     assert!((nav.geodesic_distance(p, goal) - want).abs() < 1e-3);
     assert_eq!(field.distance(&nav, v(5.5, 0.5)), f32::INFINITY);
-    assert!((field.distance(&nav, v(0.9, 1.9)) - v(0.9, 1.9).xz().distance(goal.xz())).abs() < 1e-6);
+    assert!(
+        (field.distance(&nav, v(0.9, 1.9)) - v(0.9, 1.9).xz().distance(goal.xz())).abs() < 1e-6
+    );
     assert_eq!(field.distance(&nav, goal), 0.0);
 }

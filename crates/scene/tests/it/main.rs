@@ -3,7 +3,7 @@
 mod analytic;
 mod bad_input;
 mod gltf;
+mod goal_field;
 mod procedural;
 mod simple_room;
 mod support;
-mod goal_field;
