@@ -148,6 +148,23 @@ fn f32_slice<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]
     }
 }
 
+/// Weight `(Cout, Cin, KH, KW)` → matrix `(KH·KW·Cin, Cout)` in im2col's `(kh, kw, c)` order.
+fn weight_matrix(g: &ConvGeom, w: &[f32], cout: usize) -> Vec<f32> {
+    let (cin, kh, kw) = (g.c, g.kh, g.kw);
+    let mut m = vec![0f32; g.k() * cout];
+    for co in 0..cout {
+        for ci in 0..cin {
+            for ky in 0..kh {
+                for kx in 0..kw {
+                    m[((ky * kw + kx) * cin + ci) * cout + co] =
+                        w[((co * cin + ci) * kh + ky) * kw + kx];
+                }
+            }
+        }
+    }
+    m
+}
+
 /// `x (N,H,W,C)` → columns `(N*OH*OW, KH*KW*C)`, no autograd (used inside backward passes).
 struct Im2ColOp(ConvGeom);
 
@@ -182,7 +199,7 @@ impl candle_core::CustomOp1 for Col2ImOp {
     }
 }
 
-/// The convolution itself: `(x NHWC, wmat (K, Cout))` → `y (N, OH, OW, Cout)`.
+/// The convolution itself: `(x NHWC, weight (Cout, Cin, KH, KW))` → `y (N, OH, OW, Cout)`.
 struct ConvOp {
     geom: ConvGeom,
     /// False for a network's first layer: its input is data, so `col2im` is skipped.
@@ -224,10 +241,10 @@ impl CustomOp2 for ConvOp {
         let x = f32_slice(s1, l1)?;
         let w = f32_slice(s2, l2)?;
         let n = l1.dims()[0];
-        let cout = l2.dims()[1];
+        let cout = l2.dims()[0];
         let (oh, ow) = g.out_hw();
         let rpi = g.rows_per_image();
-        let wt = Tensor::from_slice(w, (g.k(), cout), &Device::Cpu)?;
+        let wt = Tensor::from_vec(weight_matrix(&g, w, cout), (g.k(), cout), &Device::Cpu)?;
         let mut out: Vec<f32> = Vec::new();
         let chunk = g.chunk(n);
         let img_in = g.h * g.w * g.c;
@@ -261,13 +278,18 @@ impl CustomOp2 for ConvOp {
     fn bwd(
         &self,
         x: &Tensor,
-        wmat: &Tensor,
+        weight: &Tensor,
         _res: &Tensor,
         grad: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
         let g = self.geom;
         let n = x.dim(0)?;
-        let cout = wmat.dim(1)?;
+        let cout = weight.dim(0)?;
+        // (Cout, Cin, KH, KW) -> (KH, KW, Cin, Cout) -> (K, Cout), matching im2col's order.
+        let wmat = weight
+            .permute((2, 3, 1, 0))?
+            .contiguous()?
+            .reshape((g.k(), cout))?;
         let rpi = g.rows_per_image();
         let grad = grad.contiguous()?;
         let x = x.contiguous()?;
@@ -312,6 +334,15 @@ impl CustomOp2 for ConvOp {
             Some(Tensor::cat(&gx, 0)?)
         } else {
             None
+        };
+        // (K, Cout) -> (Cout, Cin, KH, KW), the weight's layout
+        let gw = match gw {
+            Some(m) => Some(
+                m.reshape((g.kh, g.kw, g.c, cout))?
+                    .permute((3, 2, 0, 1))?
+                    .contiguous()?,
+            ),
+            None => None,
         };
         Ok((gx, gw))
     }
@@ -401,14 +432,10 @@ impl Module for Conv2d {
                 stride: self.stride,
                 pad: self.pad,
             };
-            // (Cout, Cin, KH, KW) -> (KH, KW, Cin, Cout) -> (K, Cout), matching im2col's order.
-            let wmat = self
-                .weight
-                .permute((2, 3, 1, 0))?
-                .contiguous()?
-                .reshape((geom.k(), self.weight.dim(0)?))?;
+            // the op reorders the weight itself (a tight loop; candle's strided permute copy
+            // of every weight was 17 % of a ResNet acting step)
             x.contiguous()?.apply_op2(
-                &wmat,
+                &self.weight.contiguous()?,
                 ConvOp {
                     geom,
                     input_grad: self.input_grad,

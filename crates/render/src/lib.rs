@@ -29,8 +29,7 @@ macro_rules! forward_sensor {
                 &mut self,
                 mesh: &scene::SceneMesh,
             ) -> std::result::Result<$crate::SceneHandle, $crate::SensorError> {
-                let prepared =
-                    $crate::prep::prepare(mesh, $crate::prep::default_chunk_size(mesh))?;
+                let prepared = $crate::prep::prepare(mesh, $crate::prep::default_chunk_size(mesh))?;
                 Ok(self.add_prepared(&prepared)?)
             }
 
@@ -217,7 +216,9 @@ pub fn create_sensor(
 /// later sensor that fell back to the ray caster, is still new.
 fn first_time(line: &str) -> bool {
     static SEEN: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
-    let mut seen = SEEN.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let mut seen = SEEN
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     if seen.iter().any(|s| s == line) {
         return false;
     }

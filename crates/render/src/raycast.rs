@@ -239,9 +239,11 @@ impl TileHits {
     fn new(far: f32, live: impl Fn(usize) -> bool) -> Self {
         let mut t = [Vec4::ZERO; QUADS];
         for (q, tq) in t.iter_mut().enumerate() {
-            *tq = Vec4::from_array(std::array::from_fn(|k| {
-                if live(q * 4 + k) { far } else { 0.0 }
-            }));
+            *tq = Vec4::from_array(std::array::from_fn(
+                |k| {
+                    if live(q * 4 + k) { far } else { 0.0 }
+                },
+            ));
         }
         let mut h = Self {
             t,
@@ -285,16 +287,16 @@ struct TileDirs {
 impl TileDirs {
     fn new(cam: &LocalCam, rays: &TileRays) -> Self {
         let mut inv = [[Vec4::ZERO; QUADS]; 3];
-        for axis in 0..3 {
+        for (axis, per_axis) in inv.iter_mut().enumerate() {
             let (f, r, u) = (
                 Vec4::splat(cam.f[axis]),
                 Vec4::splat(cam.r[axis]),
                 Vec4::splat(cam.u[axis]),
             );
-            for q in 0..QUADS {
-                let c = f + rays.a[q] * r + rays.b[q] * u;
+            for ((out, &a), &b) in per_axis.iter_mut().zip(&rays.a).zip(&rays.b) {
+                let c = f + a * r + b * u;
                 // keep 1/c finite so that box tests never see 0·inf = NaN
-                inv[axis][q] = Vec4::ONE / c.abs().max(Vec4::splat(1e-20)).copysign(c);
+                *out = Vec4::ONE / c.abs().max(Vec4::splat(1e-20)).copysign(c);
             }
         }
         Self { inv }
@@ -352,7 +354,14 @@ fn box_in_tile(
 
 /// Intersects one triangle with all rays of a tile, keeping the closer hits.
 #[inline]
-fn intersect_tile(tri: &Tri, cam: &LocalCam, rays: &TileRays, id: u32, inst: u32, h: &mut TileHits) {
+fn intersect_tile(
+    tri: &Tri,
+    cam: &LocalCam,
+    rays: &TileRays,
+    id: u32,
+    inst: u32,
+    h: &mut TileHits,
+) {
     // Möller–Trumbore with s = eye − v0: det = d·(e2×e1), u·det = d·(e2×s), v·det = d·(s×e1),
     // t·det = e2·(s×e1); with d = f + a·r + b·u each is affine in (a, b)
     let s = cam.eye - tri.v0;
@@ -434,6 +443,11 @@ fn trace_tile(
             for id in first..first + node.prim_count {
                 let tri = &mesh.tris[id as usize];
                 let (p0, p1, p2) = (tri.v0, tri.v0 + tri.e1, tri.v0 + tri.e2);
+                // wholly behind every ray's closest hit
+                let z = |p: Vec3A| cam.f.dot(p - cam.eye);
+                if z(p0).min(z(p1)).min(z(p2)) >= h.max_t {
+                    continue;
+                }
                 // all three corners outside one side plane: the triangle misses the tile
                 if planes
                     .iter()
@@ -490,6 +504,10 @@ pub struct RaycastRenderer {
     camera: CameraConfig,
     scenes: Vec<RtScene>,
     humanoid: RtMesh,
+    /// Image-plane coordinate of each pixel column (`a`) and row (`b`), as
+    /// `CameraRig::pixel_dir` computes them.
+    cols: Vec<f32>,
+    rows: Vec<f32>,
     // per-batch scratch, reused: people of all views, and each view's range
     people: Vec<PersonXf>,
     ranges: Vec<std::ops::Range<usize>>,
@@ -501,10 +519,21 @@ impl RaycastRenderer {
         check_camera(&camera)?;
         let human = prep::prepare(&humanoid::humanoid_mesh(), 10.0)?;
         let humanoid = RtMesh::build(&human).expect("the humanoid has triangles");
+        let rig = CameraRig::new(&camera, &scene::Pose::new(Vec3::ZERO, 0.0));
+        let (w, h) = (camera.width, camera.height);
+        // the same expressions as `CameraRig::pixel_dir`
+        let cols = (0..w)
+            .map(|px| (2.0 * (px as f32 + 0.5) / w as f32 - 1.0) * rig.tan_half_h)
+            .collect();
+        let rows = (0..h)
+            .map(|py| (1.0 - 2.0 * (py as f32 + 0.5) / h as f32) * rig.tan_half_v)
+            .collect();
         Ok(Self {
             camera,
             scenes: Vec::new(),
             humanoid,
+            cols,
+            rows,
             people: Vec::new(),
             ranges: Vec::new(),
         })
@@ -561,13 +590,14 @@ impl RaycastRenderer {
             crate::ensure_frame(f, &cam);
         }
         let (scenes, human, people) = (&self.scenes, &self.humanoid, &self.people);
+        let (cols, rows) = (&self.cols[..], &self.rows[..]);
         out.par_iter_mut()
             .zip(views.par_iter().zip(self.ranges.par_iter()))
             .for_each(|(frame, (view, range))| {
                 let rig = CameraRig::new(&cam, &view.agent);
                 let scene = &scenes[view.scene.0];
                 let people = &people[range.clone()];
-                render_view(&cam, &rig, scene, human, people, frame);
+                render_view(&cam, cols, rows, &rig, scene, human, people, frame);
             });
         Ok(())
     }
@@ -585,6 +615,9 @@ fn world_cam(rig: &CameraRig) -> LocalCam {
 /// What every tile of one camera needs.
 struct ViewCtx<'a> {
     cam: &'a CameraConfig,
+    /// Image-plane coordinate `a` of each pixel column, `b` of each row.
+    cols: &'a [f32],
+    rows: &'a [f32],
     rig: &'a CameraRig,
     scene: &'a RtScene,
     human: &'a RtMesh,
@@ -599,8 +632,11 @@ struct TileRowOut<'a> {
 }
 
 /// Renders one camera, rayon over rows of tiles.
+#[allow(clippy::too_many_arguments)] // the parts of a `ViewCtx`, which borrows them
 fn render_view(
     cam: &CameraConfig,
+    cols: &[f32],
+    rows: &[f32],
     rig: &CameraRig,
     scene: &RtScene,
     human: &RtMesh,
@@ -609,18 +645,20 @@ fn render_view(
 ) {
     let ctx = ViewCtx {
         cam,
+        cols,
+        rows,
         rig,
         scene,
         human,
         people,
     };
     let w = cam.width as usize;
-    let rows = TILE * w;
+    let tile_row = TILE * w;
     frame
         .rgb
-        .par_chunks_mut(rows * 3)
-        .zip(frame.depth_m.par_chunks_mut(rows))
-        .zip(frame.mask.par_chunks_mut(rows))
+        .par_chunks_mut(tile_row * 3)
+        .zip(frame.depth_m.par_chunks_mut(tile_row))
+        .zip(frame.mask.par_chunks_mut(tile_row))
         .enumerate()
         .for_each(|(ty, ((rgb, depth), mask))| {
             STACK.with_borrow_mut(|stack| {
@@ -643,24 +681,19 @@ fn render_tile(
     let rig = ctx.rig;
     let [x0, y0] = origin;
     let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
-    // the same expressions as `CameraRig::pixel_dir`
     let lane = |i: usize| (x0 + i % TILE, y0 + i / TILE);
-    let quad = |q: usize, f: &dyn Fn(usize, usize) -> f32| {
-        Vec4::from_array(std::array::from_fn(|k| {
-            let (px, py) = lane(q * 4 + k);
-            f(px, py)
-        }))
-    };
+    // image-plane coordinates of the pixel columns and rows, clamped into the image for the
+    // lanes beyond its edge (those rays are dead anyway)
     let rays = TileRays {
         a: std::array::from_fn(|q| {
-            quad(q, &|px, _| {
-                (2.0 * (px as f32 + 0.5) / w as f32 - 1.0) * rig.tan_half_h
-            })
+            Vec4::from_array(std::array::from_fn(|k| {
+                ctx.cols[lane(q * 4 + k).0.min(w - 1)]
+            }))
         }),
         b: std::array::from_fn(|q| {
-            quad(q, &|_, py| {
-                (1.0 - 2.0 * (py as f32 + 0.5) / h as f32) * rig.tan_half_v
-            })
+            Vec4::from_array(std::array::from_fn(|k| {
+                ctx.rows[lane(q * 4 + k).1.min(h - 1)]
+            }))
         }),
     };
     // rays outside the image start with t = 0: they never hit and never hold up culling
@@ -672,10 +705,26 @@ fn render_tile(
     // people first: they are near, and their hits let the scene skip what they hide
     for (k, p) in ctx.people.iter().enumerate() {
         let local = planes.map(|pl| p.plane_to_local(&pl));
-        trace_tile(ctx.human, &p.cam, &local, &rays, k as u32 + 1, &mut hits, stack);
+        trace_tile(
+            ctx.human,
+            &p.cam,
+            &local,
+            &rays,
+            k as u32 + 1,
+            &mut hits,
+            stack,
+        );
     }
     if let Some(mesh) = &ctx.scene.mesh {
-        trace_tile(mesh, &world_cam(rig), &planes, &rays, SCENE, &mut hits, stack);
+        trace_tile(
+            mesh,
+            &world_cam(rig),
+            &planes,
+            &rays,
+            SCENE,
+            &mut hits,
+            stack,
+        );
     }
     for ly in 0..y1 - y0 {
         for lx in 0..x1 - x0 {
@@ -788,11 +837,7 @@ mod tests {
             let q = s.cross(e1);
             let v = d.dot(q) / det;
             let tt = e2.dot(q) / det;
-            if u >= 0.0
-                && v >= 0.0
-                && u + v <= 1.0
-                && tt > NEAR_M
-                && tt < best.map_or(far, |b| b.0)
+            if u >= 0.0 && v >= 0.0 && u + v <= 1.0 && tt > NEAR_M && tt < best.map_or(far, |b| b.0)
             {
                 best = Some((tt, k));
             }
@@ -827,7 +872,10 @@ mod tests {
             let room = &house.rooms[i % house.rooms.len()];
             let x = rng.random_range(room.min_xz.x + 0.3..room.max_xz.x - 0.3);
             let z = rng.random_range(room.min_xz.y + 0.3..room.max_xz.y - 0.3);
-            let agent = Pose::new(Vec3::new(x, room.center().y, z), rng.random_range(-3.1..3.1));
+            let agent = Pose::new(
+                Vec3::new(x, room.center().y, z),
+                rng.random_range(-3.1..3.1),
+            );
             let people = [
                 Pose::new(agent.position + agent.forward() * 1.5, 1.0),
                 Pose::new(agent.position + agent.forward() * 3.0 + Vec3::X * 0.4, -2.0),

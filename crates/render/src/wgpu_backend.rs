@@ -442,8 +442,7 @@ impl WgpuRenderer {
                 view_proj: rig.view_proj().to_cols_array_2d(),
             };
             let at = self.camera_bytes.len();
-            self.camera_bytes
-                .resize(at + CAMERA_STRIDE as usize, 0);
+            self.camera_bytes.resize(at + CAMERA_STRIDE as usize, 0);
             self.camera_bytes[at..at + size_of::<CameraUniform>()]
                 .copy_from_slice(bytemuck::bytes_of(&cu));
             let planes = rig.frustum_planes();
@@ -556,7 +555,11 @@ impl WgpuRenderer {
         // depth can only be copied whole
         for (k, (texture, aspect, extent)) in [
             (&atlas.color, wgpu::TextureAspect::All, extent),
-            (&atlas.zbuf, wgpu::TextureAspect::DepthOnly, atlas.zbuf.size()),
+            (
+                &atlas.zbuf,
+                wgpu::TextureAspect::DepthOnly,
+                atlas.zbuf.size(),
+            ),
         ]
         .into_iter()
         .enumerate()

@@ -1,4 +1,4 @@
-//! Navmesh build, geodesic distance and try_step benches (numbers in docs/bench/scene.md).
+//! Navmesh build, geodesic distance, goal field and try_step benches (numbers in docs/bench/scene.md).
 
 use std::hint::black_box;
 use std::path::Path;
@@ -51,6 +51,25 @@ fn benches(c: &mut Criterion) {
             i = (i + 1) % pairs.len();
             let (a, z) = pairs[i];
             black_box(nav.geodesic_distance(a, z))
+        })
+    });
+    // the per-goal distance field: built once per goal, then one query per point; the
+    // polyanya query above is its baseline
+    let goal = pairs[0].1;
+    c.bench_function("goal_field_build/house7", |b| {
+        b.iter(|| black_box(nav.goal_field(black_box(goal))))
+    });
+    let field = nav.goal_field(goal);
+    c.bench_function("goal_field_query/house7", |b| {
+        b.iter(|| {
+            i = (i + 1) % pairs.len();
+            black_box(field.distance(&nav, black_box(pairs[i].0)))
+        })
+    });
+    c.bench_function("geodesic_distance_to_goal/house7", |b| {
+        b.iter(|| {
+            i = (i + 1) % pairs.len();
+            black_box(nav.geodesic_distance(black_box(pairs[i].0), goal))
         })
     });
     // baseline: the straight-line distance (what a geodesic costs on top of it)

@@ -6,7 +6,8 @@
 //! - [`load_mesh`] reads `.glb`/`.gltf`/`.obj` into a world-space [`SceneMesh`].
 //! - [`NavMesh::build`] makes the walkable floor for the agent cylinder (Recast → polygons →
 //!   polyanya) and answers `is_navigable`, `snap`, `geodesic_distance`, `shortest_path`,
-//!   `sample_navigable`, `try_step` (sliding), islands.
+//!   `sample_navigable`, `try_step` (sliding), islands; [`NavMesh::goal_field`] builds an
+//!   exact distance field to one goal ([`GoalField`], ~40× faster per query than polyanya).
 //! - [`Scene`] bundles a mesh, its navmesh and a triangle grid for [`Scene::line_of_sight`].
 //! - [`generate_house`] makes seeded apartments; [`write_glb`] writes any mesh as `.glb`.
 

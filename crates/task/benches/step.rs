@@ -52,8 +52,9 @@ fn bench(c: &mut Criterion) {
             black_box(env.step(black_box(acts[k])).unwrap());
         })
     });
-    // What one step is made of, on the same episode: the goal geodesic (one per moving
-    // step), the sliding move, and the people.
+    // What one step is made of, on the same episode: the goal distance (one per moving step:
+    // the goal field's query, and polyanya's geodesic as the baseline it replaced; the field
+    // is built once per episode), the sliding move, and the people.
     let nav = &env.scene().navmesh;
     let goal = env.goal();
     let pts: Vec<_> = {
@@ -68,6 +69,16 @@ fn bench(c: &mut Criterion) {
             k = (k + 1) % pts.len();
             black_box(nav.geodesic_distance(black_box(pts[k]), goal))
         })
+    });
+    let field = nav.goal_field(goal);
+    g.bench_function("part_goal_field_query", |b| {
+        b.iter(|| {
+            k = (k + 1) % pts.len();
+            black_box(field.distance(nav, black_box(pts[k])))
+        })
+    });
+    g.bench_function("part_goal_field_build", |b| {
+        b.iter(|| black_box(nav.goal_field(black_box(goal))))
     });
     g.bench_function("part_try_step", |b| {
         b.iter(|| {
@@ -90,13 +101,43 @@ fn bench(c: &mut Criterion) {
     let mut v = VecEnv::new(&cfg, 64, list, 3, None).unwrap();
     let mut batch = vec![[0.0f32; 2]; 64];
     let mut k = 0usize;
-    g.bench_function("64_envs_2_threads", |b| {
+    // `install` per step, as a caller outside the pool pays it: a wake-up of the pool's
+    // threads and a blocking wait for every step
+    g.bench_function("64_envs_2_threads_install_per_step", |b| {
         b.iter(|| {
             for a in &mut batch {
                 k = (k + 1) % acts.len();
                 *a = acts[k];
             }
             pool.install(|| v.step(&batch).unwrap());
+        })
+    });
+    // the loop itself runs on a pool thread (how a trainer should drive it): no hand-off
+    g.bench_function("64_envs_2_threads", |b| {
+        pool.install(|| {
+            b.iter(|| {
+                for a in &mut batch {
+                    k = (k + 1) % acts.len();
+                    *a = acts[k];
+                }
+                v.step(&batch).unwrap();
+            })
+        })
+    });
+    // the same vector on one thread: what the 2-thread number is measured against
+    let pool1 = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    g.bench_function("64_envs_1_thread", |b| {
+        pool1.install(|| {
+            b.iter(|| {
+                for a in &mut batch {
+                    k = (k + 1) % acts.len();
+                    *a = acts[k];
+                }
+                v.step(&batch).unwrap();
+            })
         })
     });
     g.finish();

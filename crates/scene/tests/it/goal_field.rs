@@ -96,7 +96,7 @@ fn check_goal(nav: &NavMesh, goal: Vec3, rng: &mut ChaCha8Rng, n: usize, st: &mu
 fn with_island(nav: &NavMesh) -> NavMesh {
     let mut verts: Vec<Vec3> = Vec::new();
     let mut polys = Vec::new();
-    let mut index = |v: Vec3, verts: &mut Vec<Vec3>| match verts.iter().position(|&w| w == v) {
+    let index = |v: Vec3, verts: &mut Vec<Vec3>| match verts.iter().position(|&w| w == v) {
         Some(i) => i as u32,
         None => {
             verts.push(v);

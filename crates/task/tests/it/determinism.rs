@@ -12,9 +12,12 @@ use task::{
 };
 
 /// The golden values; they change only when the simulation (scene generator, navmesh,
-/// kinematics, people, reward) changes on purpose.
-const GOLDEN_EPISODE: (u32, u64) = (500, 642_594_185_139_722_150);
-const GOLDEN_VEC: u64 = 0x4547_9324_0870_3080;
+/// kinematics, people, reward) changes on purpose. Last change: the goal distance comes from
+/// the exact per-goal field instead of polyanya (same values up to f32 rounding and polyanya's
+/// 1e-3 m boundary nudge, so the hashed reward bits moved), and `try_step` no longer
+/// overshoots at concave corners.
+const GOLDEN_EPISODE: (u32, u64) = (500, 3_869_732_463_237_908_520);
+const GOLDEN_VEC: u64 = 0x4f53_5d87_1cd5_bc20;
 
 fn episodes() -> task::ProceduralEpisodes {
     procedural_episodes(99, 8, &HouseConfig::default(), &ProceduralConfig::default()).unwrap()

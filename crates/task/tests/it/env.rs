@@ -313,3 +313,49 @@ fn reset_replays_the_episode_exactly() {
     let b = run(&mut env);
     assert_eq!(a, b);
 }
+
+/// The per-step goal distance (the goal field) is polyanya's geodesic from the new pose, on
+/// procedural houses with random actions (turns, walls, backwards).
+#[test]
+fn step_goal_distance_matches_the_polyanya_geodesic() {
+    use rand::{Rng, SeedableRng};
+    let set = task::procedural_episodes(
+        5,
+        6,
+        &scene::HouseConfig::default(),
+        &task::ProceduralConfig::default(),
+    )
+    .unwrap();
+    let cfg = TaskConfig {
+        human_collision_distance_m: 0.0,
+        ..TaskConfig::paper()
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let mut checked = 0;
+    for e in &set.episodes {
+        let scene = set.scenes.iter().find(|s| s.name == e.scene_id).unwrap();
+        let mut env = Env::new(cfg.clone(), scene.clone(), e.clone()).unwrap();
+        let reference = |env: &Env| {
+            scene
+                .navmesh
+                .geodesic_distance(env.pose().position, env.goal())
+        };
+        assert!((env.distance_to_goal_m() - reference(&env)).abs() < 1e-3);
+        for _ in 0..150 {
+            if env.is_done() {
+                break;
+            }
+            let a = [rng.random_range(-0.3..1.0), rng.random_range(-1.0..1.0)];
+            let d = env.step(a).unwrap().info.distance_to_goal_m;
+            let want = reference(&env);
+            assert!(
+                (d - want).abs() <= 1e-3 + 1e-3 * want,
+                "{}: field {d} vs polyanya {want} at {}",
+                e.episode_id,
+                env.pose().position
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 300);
+}
