@@ -813,18 +813,17 @@ impl NavMesh {
                 best_poly = pi;
                 break;
             }
-            // the polygon's point nearest `t`, kept within `reach` of the start
-            if let Some(c) = self.closest_within(p, t, s, reach) {
-                let d2 = c.distance_squared(t);
-                if d2 < best_d2 {
-                    best_d2 = d2;
-                    best = c;
-                    best_poly = pi;
-                }
-            }
+            let mut near = t;
+            let mut near_d2 = f32::INFINITY;
             let mut a = self.pv(p, p.count - 1).xz();
             for k in 0..p.count {
                 let b = self.pv(p, k).xz();
+                let c = closest_on_segment(a, b, t);
+                let d2 = c.distance_squared(t);
+                if d2 < near_d2 {
+                    near_d2 = d2;
+                    near = c;
+                }
                 // edge k-1 → k is stored at index (k + count - 1) % count
                 let n = self.poly_nei[(p.first + (k + p.count - 1) % p.count) as usize];
                 if n != NONE
@@ -839,6 +838,20 @@ impl NavMesh {
                 }
                 a = b;
             }
+            // the polygon's point nearest `t`, kept within `reach` of the start
+            let near = if near.distance_squared(s) <= reach * reach * (1.0 + 1e-6) {
+                Some(near)
+            } else {
+                self.nearest_on_circle(p, t, s, reach)
+            };
+            if let Some(c) = near {
+                let d2 = c.distance_squared(t);
+                if d2 < best_d2 {
+                    best_d2 = d2;
+                    best = c;
+                    best_poly = pi;
+                }
+            }
         }
         let y = self.height_at(&self.polys[best_poly], best);
         let position = Vec3::new(best.x, y, best.y);
@@ -850,28 +863,12 @@ impl NavMesh {
         }
     }
 
-    /// The point of convex polygon `p` nearest `t` (outside it) among those within `reach`
-    /// of `s` (xz), `None` when no point of `p` is that close. If the unconstrained nearest
-    /// point is too far, the constrained one lies on the circle (the distance is convex): the
-    /// nearest to `t` of the circle's crossings with the polygon's edges.
-    fn closest_within(&self, p: &Poly, t: Vec2, s: Vec2, reach: f32) -> Option<Vec2> {
-        let mut best = t;
-        let mut best_d2 = f32::INFINITY;
-        let mut a = self.pv(p, p.count - 1).xz();
-        for k in 0..p.count {
-            let b = self.pv(p, k).xz();
-            let c = closest_on_segment(a, b, t);
-            let d2 = c.distance_squared(t);
-            if d2 < best_d2 {
-                best_d2 = d2;
-                best = c;
-            }
-            a = b;
-        }
+    /// The point of convex polygon `p` nearest `t` (outside it) among those within `reach` of
+    /// `s` (xz), when the polygon's unconstrained nearest point is farther than `reach`: then the
+    /// constrained one lies on the circle (the distance is convex), at the crossing of the
+    /// circle with the polygon's edges nearest `t`. `None` when the circle misses the polygon.
+    fn nearest_on_circle(&self, p: &Poly, t: Vec2, s: Vec2, reach: f32) -> Option<Vec2> {
         let r2 = reach * reach;
-        if best.distance_squared(s) <= r2 * (1.0 + 1e-6) {
-            return Some(best);
-        }
         let mut out = None;
         let mut out_d2 = f32::INFINITY;
         let mut a = self.pv(p, p.count - 1).xz();

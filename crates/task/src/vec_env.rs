@@ -106,6 +106,10 @@ impl VecEnv {
     /// episode ends is reset to its next episode at once: its `outcome` is the final step's,
     /// its `observation` (and frame) the new episode's first, and `finished` holds the ended
     /// episode's measures until the next step.
+    ///
+    /// Runs on the current rayon pool. Called from outside a pool, every step is handed to the
+    /// pool and waited for (a wake-up and a blocking wait, ~7% of a 64-env step in
+    /// `benches/step.rs`); drive a training loop from inside `pool.install` instead.
     pub fn step(&mut self, actions: &[[f32; 2]]) -> Result<()> {
         let n = self.slots.len();
         if actions.len() != n {

@@ -298,14 +298,18 @@ impl Collector {
                 break;
             }
         }
-        // bootstrap values of the observation after the last step; group 0's already came from
-        // an act on it when the overlap computed one (a sampled act's value is the same)
+        // bootstrap values of the observation after the last step. Group 0's came from an act
+        // on it already when the overlap computed it, or when DD-PPO preempted the rollout after
+        // group 0's next act (a sampled act's value is the same; that act also advanced the
+        // group's recurrent state, so a fresh `value` would start from the wrong one)
         let t0 = Instant::now();
         let mut next_value = Vec::with_capacity(self.num_envs);
         for (gi, (b, g)) in boot.iter_mut().zip(&self.groups).enumerate() {
             let v = match b.take() {
                 Some(v) => v,
-                None if k > 1 && gi == 0 => std::mem::take(&mut acted[0].values),
+                None if gi == 0 && !acted[0].values.is_empty() => {
+                    std::mem::take(&mut acted[0].values)
+                }
                 None => ctx.value(g)?,
             };
             next_value.extend(v);
