@@ -34,15 +34,12 @@ use crate::{Result, check_camera, check_views};
 
 /// Meshes above this many triangles get obvhs's faster build preset.
 const FAST_BUILD_TRIANGLES: usize = 200_000;
-/// Side of a tile of rays traced together, pixels, for images up to [`SMALL_IMAGE_PIXELS`].
+/// Side of a tile of rays traced together, pixels.
 const TILE: usize = 8;
-/// Side of a tile for larger images: 16×16 keeps a 128×128 image at 64 tiles, as many BVH walks
-/// as a 64×64 image with 8×8 tiles.
-const BIG_TILE: usize = 16;
-/// Images with more pixels than this use [`BIG_TILE`].
-const SMALL_IMAGE_PIXELS: usize = 96 * 96;
-/// Most groups of four rays in a tile (one `Vec4`, an SSE/NEON register, each).
-const QUADS: usize = BIG_TILE * BIG_TILE / 4;
+/// Rays in a tile.
+const LANES: usize = TILE * TILE;
+/// Groups of four rays in a tile (one `Vec4`, an SSE/NEON register, each).
+const QUADS: usize = LANES / 4;
 /// `TileHits::inst` of a ray that hit nothing.
 const NO_HIT: u32 = u32::MAX;
 /// `TileHits::inst` of a scene hit; person `k` of the view is `k + 1`.
@@ -219,70 +216,10 @@ impl PersonXf {
 }
 
 /// Image-plane coordinates of a tile's rays, four to a `Vec4`, row-major: ray `i` has
-/// direction `f + a·r + b·u` with `a = a[i / 4][i % 4]`, `b` likewise. Only the first
-/// `side² / 4` quads are used.
+/// direction `f + a·r + b·u` with `a = a[i / 4][i % 4]`, `b` likewise.
 struct TileRays {
     a: [Vec4; QUADS],
     b: [Vec4; QUADS],
-    /// Tile side in pixels (a multiple of 4): quad `q` is row `q / (side / 4)` of the tile.
-    side: usize,
-    /// `a` of the tile's first column and `b` of its first row; `a` grows by `1 / inv_da` per
-    /// column, `b` falls by `1 / inv_db` per row.
-    a0: f32,
-    b0: f32,
-    inv_da: f32,
-    inv_db: f32,
-}
-
-impl TileRays {
-    #[inline]
-    fn quads(&self) -> usize {
-        self.side * self.side / 4
-    }
-
-    /// The rows and quad columns of the tile whose rays may meet a triangle with corners
-    /// `p` (given relative to the eye) in a frame with camera basis `cam`: the pixel box around
-    /// the corners' projections, one pixel wider each side; everything if a corner is not in
-    /// front of the eye, `None` if the box misses the tile.
-    #[inline]
-    fn quad_rect(
-        &self,
-        cam: &LocalCam,
-        planes: &[Plane; 4],
-        p: [Vec3A; 3],
-    ) -> Option<([usize; 2], [usize; 2])> {
-        let z = p.map(|p| cam.f.dot(p));
-        if z[0].min(z[1]).min(z[2]) <= 1e-6 {
-            // a corner at or behind the eye: no projection; all quads unless the corners all
-            // lie outside one side plane of the tile
-            let w = p.map(|p| p + cam.eye);
-            if planes
-                .iter()
-                .any(|pl| pl.dist(w[0]) < 0.0 && pl.dist(w[1]) < 0.0 && pl.dist(w[2]) < 0.0)
-            {
-                return None;
-            }
-            return Some(([0, self.side - 1], [0, self.side / 4 - 1]));
-        }
-        let a = [0, 1, 2].map(|k| cam.r.dot(p[k]) / z[k]);
-        let b = [0, 1, 2].map(|k| cam.u.dot(p[k]) / z[k]);
-        let (amin, amax) = (a[0].min(a[1]).min(a[2]), a[0].max(a[1]).max(a[2]));
-        let (bmin, bmax) = (b[0].min(b[1]).min(b[2]), b[0].max(b[1]).max(b[2]));
-        let last = (self.side - 1) as f32;
-        let x_lo = ((amin - self.a0) * self.inv_da).floor() - 1.0;
-        let x_hi = ((amax - self.a0) * self.inv_da).ceil() + 1.0;
-        let y_lo = ((self.b0 - bmax) * self.inv_db).floor() - 1.0;
-        let y_hi = ((self.b0 - bmin) * self.inv_db).ceil() + 1.0;
-        if x_hi < 0.0 || y_hi < 0.0 || x_lo > last || y_lo > last || !(x_lo <= x_hi) {
-            return None;
-        }
-        let (x_lo, x_hi) = (x_lo.max(0.0) as usize, x_hi.min(last) as usize);
-        let (y_lo, y_hi) = (y_lo.max(0.0) as usize, y_hi.min(last) as usize);
-        if !(y_lo <= y_hi) {
-            return None;
-        }
-        Some(([y_lo, y_hi], [x_lo / 4, x_hi / 4]))
-    }
 }
 
 /// Closest hits of a tile's rays so far, laid out like [`TileRays`]. `prim` and `inst` hold
@@ -295,16 +232,13 @@ struct TileHits {
     inst: [Vec4; QUADS],
     /// Largest `t` over the rays: nothing farther can change the tile.
     max_t: f32,
-    /// Quads in use.
-    n: usize,
 }
 
 impl TileHits {
-    /// No hits for `n` quads; rays `i` with `live(i)` reach `far`, the others (outside the
-    /// image) nothing.
-    fn new(far: f32, n: usize, live: impl Fn(usize) -> bool) -> Self {
+    /// No hits; rays `i` with `live(i)` reach `far`, the others (outside the image) nothing.
+    fn new(far: f32, live: impl Fn(usize) -> bool) -> Self {
         let mut t = [Vec4::ZERO; QUADS];
-        for (q, tq) in t[..n].iter_mut().enumerate() {
+        for (q, tq) in t.iter_mut().enumerate() {
             *tq = Vec4::from_array(std::array::from_fn(
                 |k| {
                     if live(q * 4 + k) { far } else { 0.0 }
@@ -318,14 +252,14 @@ impl TileHits {
             prim: [Vec4::ZERO; QUADS],
             inst: [Vec4::splat(f32::from_bits(NO_HIT)); QUADS],
             max_t: 0.0,
-            n,
         };
         h.update_max();
         h
     }
 
     fn update_max(&mut self) {
-        self.max_t = self.t[..self.n]
+        self.max_t = self
+            .t
             .iter()
             .fold(Vec4::ZERO, |m, &t| m.max(t))
             .max_element();
@@ -359,8 +293,7 @@ impl TileDirs {
                 Vec4::splat(cam.r[axis]),
                 Vec4::splat(cam.u[axis]),
             );
-            let n = rays.quads();
-            for ((out, &a), &b) in per_axis[..n].iter_mut().zip(&rays.a).zip(&rays.b) {
+            for ((out, &a), &b) in per_axis.iter_mut().zip(&rays.a).zip(&rays.b) {
                 let c = f + a * r + b * u;
                 // keep 1/c finite so that box tests never see 0·inf = NaN
                 *out = Vec4::ONE / c.abs().max(Vec4::splat(1e-20)).copysign(c);
@@ -375,7 +308,7 @@ impl TileDirs {
 fn box_hit_by_any_ray(min: Vec3A, max: Vec3A, eye: Vec3A, dirs: &TileDirs, h: &TileHits) -> bool {
     let (lo, hi) = (min - eye, max - eye);
     let near = Vec4::splat(NEAR_M);
-    for q in 0..h.n {
+    for q in 0..QUADS {
         let mut t_in = near;
         let mut t_out = h.t[q];
         for axis in 0..3 {
@@ -425,7 +358,6 @@ fn intersect_tile(
     tri: &Tri,
     cam: &LocalCam,
     rays: &TileRays,
-    rect: ([usize; 2], [usize; 2]),
     id: u32,
     inst: u32,
     h: &mut TileHits,
@@ -450,9 +382,7 @@ fn intersect_tile(
         Vec4::splat(f32::from_bits(id)),
         Vec4::splat(f32::from_bits(inst)),
     );
-    let per_row = rays.side / 4;
-    let ([y0, y1], [qx0, qx1]) = rect;
-    for q in (y0..=y1).flat_map(|y| y * per_row + qx0..=y * per_row + qx1) {
+    for q in 0..QUADS {
         let (a, b) = (rays.a[q], rays.b[q]);
         // a ray parallel to the plane gets inv = ±inf and u or v = NaN: no hit
         let inv = Vec4::ONE / (d0 + a * d1 + b * d2);
@@ -512,20 +442,20 @@ fn trace_tile(
             let first = node.first_index;
             for id in first..first + node.prim_count {
                 let tri = &mesh.tris[id as usize];
-                let p0 = tri.v0 - cam.eye;
-                let (p1, p2) = (p0 + tri.e1, p0 + tri.e2);
+                let (p0, p1, p2) = (tri.v0, tri.v0 + tri.e1, tri.v0 + tri.e2);
                 // wholly behind every ray's closest hit
-                let z = |p: Vec3A| cam.f.dot(p);
+                let z = |p: Vec3A| cam.f.dot(p - cam.eye);
                 if z(p0).min(z(p1)).min(z(p2)) >= h.max_t {
                     continue;
                 }
-                // only the quads near the triangle's image (none if it misses the tile)
-                let rect = if let Some(r) = rays.quad_rect(cam, planes, [p0, p1, p2]) {
-                    r
-                } else {
+                // all three corners outside one side plane: the triangle misses the tile
+                if planes
+                    .iter()
+                    .any(|p| p.dist(p0) < 0.0 && p.dist(p1) < 0.0 && p.dist(p2) < 0.0)
+                {
                     continue;
-                };
-                intersect_tile(tri, cam, rays, rect, id, inst, h);
+                }
+                intersect_tile(tri, cam, rays, id, inst, h);
             }
             h.update_max();
             continue;
@@ -694,16 +624,7 @@ struct ViewCtx<'a> {
     people: &'a [PersonXf],
 }
 
-/// Tile side for a camera: [`TILE`], or [`BIG_TILE`] above [`SMALL_IMAGE_PIXELS`].
-fn tile_side(cam: &CameraConfig) -> usize {
-    if cam.width as usize * cam.height as usize > SMALL_IMAGE_PIXELS {
-        BIG_TILE
-    } else {
-        TILE
-    }
-}
-
-/// One row of tiles of a frame (`tile_side` pixel rows, fewer at the bottom).
+/// One row of tiles of a frame (`TILE` pixel rows, fewer at the bottom).
 struct TileRowOut<'a> {
     rgb: &'a mut [u8],
     depth: &'a mut [f32],
@@ -732,8 +653,7 @@ fn render_view(
         people,
     };
     let w = cam.width as usize;
-    let side = tile_side(cam);
-    let tile_row = side * w;
+    let tile_row = TILE * w;
     frame
         .rgb
         .par_chunks_mut(tile_row * 3)
@@ -743,8 +663,8 @@ fn render_view(
         .for_each(|(ty, ((rgb, depth), mask))| {
             STACK.with_borrow_mut(|stack| {
                 let mut out = TileRowOut { rgb, depth, mask };
-                for x0 in (0..w).step_by(side) {
-                    render_tile(&ctx, side, [x0, ty * side], stack, &mut out);
+                for x0 in (0..w).step_by(TILE) {
+                    render_tile(&ctx, [x0, ty * TILE], stack, &mut out);
                 }
             });
         });
@@ -753,7 +673,6 @@ fn render_view(
 /// Traces and shades the tile whose top-left pixel is `origin`.
 fn render_tile(
     ctx: &ViewCtx<'_>,
-    side: usize,
     origin: [usize; 2],
     stack: &mut Vec<(u32, f32)>,
     out: &mut TileRowOut<'_>,
@@ -761,31 +680,24 @@ fn render_tile(
     let (w, h) = (ctx.cam.width as usize, ctx.cam.height as usize);
     let rig = ctx.rig;
     let [x0, y0] = origin;
-    let (x1, y1) = ((x0 + side).min(w), (y0 + side).min(h));
-    let lane = |i: usize| (x0 + i % side, y0 + i / side);
-    let n = side * side / 4;
+    let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
+    let lane = |i: usize| (x0 + i % TILE, y0 + i / TILE);
     // image-plane coordinates of the pixel columns and rows, clamped into the image for the
     // lanes beyond its edge (those rays are dead anyway)
-    let coords = |f: &dyn Fn(usize) -> f32| -> [Vec4; QUADS] {
-        std::array::from_fn(|q| {
-            if q < n {
-                Vec4::from_array(std::array::from_fn(|k| f(q * 4 + k)))
-            } else {
-                Vec4::ZERO
-            }
-        })
-    };
     let rays = TileRays {
-        a: coords(&|i| ctx.cols[lane(i).0.min(w - 1)]),
-        b: coords(&|i| ctx.rows[lane(i).1.min(h - 1)]),
-        side,
-        a0: ctx.cols[x0],
-        b0: ctx.rows[y0],
-        inv_da: w as f32 / (2.0 * rig.tan_half_h),
-        inv_db: h as f32 / (2.0 * rig.tan_half_v),
+        a: std::array::from_fn(|q| {
+            Vec4::from_array(std::array::from_fn(|k| {
+                ctx.cols[lane(q * 4 + k).0.min(w - 1)]
+            }))
+        }),
+        b: std::array::from_fn(|q| {
+            Vec4::from_array(std::array::from_fn(|k| {
+                ctx.rows[lane(q * 4 + k).1.min(h - 1)]
+            }))
+        }),
     };
     // rays outside the image start with t = 0: they never hit and never hold up culling
-    let mut hits = TileHits::new(rig.far_m, n, |i| {
+    let mut hits = TileHits::new(rig.far_m, |i| {
         let (px, py) = lane(i);
         px < x1 && py < y1
     });
@@ -816,7 +728,7 @@ fn render_tile(
     }
     for ly in 0..y1 - y0 {
         for lx in 0..x1 - x0 {
-            let i = ly * side + lx;
+            let i = ly * TILE + lx;
             let o = ly * w + x0 + lx;
             let (t, u, v, prim, inst) = hits.get(i);
             let prim = prim as usize;
@@ -892,14 +804,9 @@ mod tests {
         let mut rays = TileRays {
             a: [Vec4::ZERO; QUADS],
             b: [Vec4::ZERO; QUADS],
-            side: TILE,
-            a0: 0.0,
-            b0: 0.0,
-            inv_da: 1.0,
-            inv_db: 1.0,
         };
         (rays.a[0].x, rays.b[0].x) = (0.25, 0.15);
-        let mut h = TileHits::new(100.0, TILE * TILE / 4, |i| i == 0);
+        let mut h = TileHits::new(100.0, |i| i == 0);
         let everywhere = Plane {
             n: Vec3A::ZERO,
             d: 1.0,
@@ -912,7 +819,7 @@ mod tests {
         assert!((u - 0.5).abs() < 1e-5 && (v - 0.3).abs() < 1e-5);
         let c = m.shade[prim as usize].color(u, v);
         assert!((c.x - (0.5 + 0.3 * 0.5)).abs() < 1e-5, "{c:?}");
-        assert!((1..TILE * TILE).all(|i| h.get(i).4 == NO_HIT));
+        assert!((1..LANES).all(|i| h.get(i).4 == NO_HIT));
     }
 
     /// Closest `t` in `(NEAR_M, far)` of a ray against every triangle, Möller–Trumbore.
