@@ -1003,6 +1003,7 @@ impl Module for GroupNormNhwc {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testutil::{GradTol, assert_grads_match, assert_matches_reference, max_abs_diff};
     use candle_nn::VarMap;
 
     /// The im2col convolution and its gradients equal candle's own `conv2d` (NCHW).
@@ -1042,22 +1043,22 @@ mod tests {
                 .conv2d(&conv.weight, p, s, 1, 1)?
                 .broadcast_add(&conv.bias.clone().unwrap().reshape((1, cout, 1, 1))?)?
                 .permute((0, 2, 3, 1))?;
-            let diff = (&y - &y_ref)?.abs()?.max_all()?.to_scalar::<f32>()?;
-            assert!(diff < 1e-4, "forward k{k} s{s} p{p}: {diff}");
+            let ctx = format!("k{k} s{s} p{p} c{cin}");
+            let diff = max_abs_diff(&y, &y_ref)?;
+            assert!(diff < 1e-4, "forward {ctx}: {diff}");
             let wproj = Tensor::randn(0f32, 1.0, y.shape(), &dev)?;
             let loss = (y * &wproj)?.sum_all()?;
             // first backward: columns cached by the forward pass; second: rebuilt
             let g1 = loss.backward()?;
             let g1_rebuilt = loss.backward()?;
             let g2 = (y_ref * &wproj)?.sum_all()?.backward()?;
-            for t in [xn.as_tensor(), &conv.weight, conv.bias.as_ref().unwrap()] {
-                let b = g2.get(t).unwrap();
-                let scale = b.abs()?.max_all()?.to_scalar::<f32>()?.max(1.0);
-                for g in [&g1, &g1_rebuilt] {
-                    let a = g.get(t).unwrap();
-                    let d = (a - b)?.abs()?.max_all()?.to_scalar::<f32>()? / scale;
-                    assert!(d < 1e-4, "gradient k{k} s{s} p{p} c{cin}: {d}");
-                }
+            let vars = [
+                ("x", xn.as_tensor()),
+                ("w", &conv.weight),
+                ("b", conv.bias.as_ref().unwrap()),
+            ];
+            for g in [&g1, &g1_rebuilt] {
+                assert_grads_match(&ctx, g, &g2, &vars, GradTol::Scaled(1e-4))?;
             }
         }
         Ok(())
@@ -1084,22 +1085,18 @@ mod tests {
             )?;
             let y = gn.forward(&x)?;
             let y_ref = gn.forward_composed(&x)?;
-            let diff = (&y - &y_ref)?.abs()?.max_all()?.to_scalar::<f32>()?;
-            assert!(diff < 1e-4, "forward g{groups} c{c}: {diff}");
-            let proj = Tensor::randn(0f32, 1.0, y.shape(), &dev)?;
-            let g1 = (y * &proj)?.sum_all()?.backward()?;
-            let g2 = (y_ref * &proj)?.sum_all()?.backward()?;
-            for (name, t) in [
-                ("x", x.as_tensor()),
-                ("w", w.as_tensor()),
-                ("b", b.as_tensor()),
-            ] {
-                let a = g1.get(t).unwrap();
-                let r = g2.get(t).unwrap();
-                let scale = r.abs()?.max_all()?.to_scalar::<f32>()?.max(1.0);
-                let d = (a - r)?.abs()?.max_all()?.to_scalar::<f32>()? / scale;
-                assert!(d < 1e-4, "gradient {name} g{groups} c{c}: {d}");
-            }
+            assert_matches_reference(
+                &format!("g{groups} c{c}"),
+                &y,
+                &y_ref,
+                &[
+                    ("x", x.as_tensor()),
+                    ("w", w.as_tensor()),
+                    ("b", b.as_tensor()),
+                ],
+                1e-4,
+                GradTol::Scaled(1e-4),
+            )?;
         }
         Ok(())
     }
@@ -1115,7 +1112,7 @@ mod tests {
         let b = candle_core::Var::from_tensor(&Tensor::new(&[0.5f32, 0.0, -1.0], &dev)?)?;
         let y = relu(&bias_add(&x, &b)?)?;
         let y_ref = x.broadcast_add(&b)?.relu()?;
-        let d = (&y - &y_ref)?.abs()?.max_all()?.to_scalar::<f32>()?;
+        let d = max_abs_diff(&y, &y_ref)?;
         assert!(d == 0.0, "forward: {d}");
         let proj = Tensor::new(&[[1f32, 2.0, 3.0], [4.0, 5.0, 6.0]], &dev)?;
         let g = (y * &proj)?.sum_all()?.backward()?;
@@ -1138,16 +1135,14 @@ mod tests {
                 (max_pool_nhwc(&x, k)?, max_pool_composed(&x, k)?),
                 (avg_pool_nhwc(&x, k)?, avg_pool_composed(&x, k)?),
             ] {
-                let d = (&fused - &composed)?.abs()?.max_all()?.to_scalar::<f32>()?;
-                assert!(d < 1e-6, "forward k{k}: {d}");
-                let proj = Tensor::randn(0f32, 1.0, fused.shape(), &dev)?;
-                let g1 = (fused * &proj)?.sum_all()?.backward()?;
-                let g2 = (composed * &proj)?.sum_all()?.backward()?;
-                let d = (g1.get(&x).unwrap() - g2.get(&x).unwrap())?
-                    .abs()?
-                    .max_all()?
-                    .to_scalar::<f32>()?;
-                assert!(d < 1e-6, "gradient k{k}: {d}");
+                assert_matches_reference(
+                    &format!("k{k}"),
+                    &fused,
+                    &composed,
+                    &[("x", x.as_tensor())],
+                    1e-6,
+                    GradTol::Abs(1e-6),
+                )?;
             }
         }
         Ok(())

@@ -262,6 +262,7 @@ impl GruStack {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testutil::{GradTol, assert_matches_reference};
     use candle_core::{Device, Var};
 
     /// The fused cell and its gradients (gi, gh, h) equal the candle composition.
@@ -277,21 +278,18 @@ mod tests {
             let h = Var::from_tensor(&Tensor::randn(0f32, 1.0, dims.as_slice(), &dev)?)?;
             let y = gru_cell(&gi, &gh, &h)?;
             let y_ref = gru_cell_composed(&gi, &gh, &h)?;
-            let d = (&y - &y_ref)?.abs()?.max_all()?.to_scalar::<f32>()?;
-            assert!(d < 1e-5, "forward {dims:?}: {d}");
-            let proj = Tensor::randn(0f32, 1.0, y.shape(), &dev)?;
-            let g1 = (y * &proj)?.sum_all()?.backward()?;
-            let g2 = (y_ref * &proj)?.sum_all()?.backward()?;
-            for (name, t) in [
-                ("gi", gi.as_tensor()),
-                ("gh", gh.as_tensor()),
-                ("h", h.as_tensor()),
-            ] {
-                let a = g1.get(t).unwrap();
-                let b = g2.get(t).unwrap();
-                let d = (a - b)?.abs()?.max_all()?.to_scalar::<f32>()?;
-                assert!(d < 1e-5, "gradient {name} {dims:?}: {d}");
-            }
+            assert_matches_reference(
+                &format!("{dims:?}"),
+                &y,
+                &y_ref,
+                &[
+                    ("gi", gi.as_tensor()),
+                    ("gh", gh.as_tensor()),
+                    ("h", h.as_tensor()),
+                ],
+                1e-5,
+                GradTol::Abs(1e-5),
+            )?;
         }
         Ok(())
     }

@@ -26,6 +26,8 @@ mod config;
 mod conv;
 mod gru;
 mod net;
+#[cfg(test)]
+pub(crate) mod testutil;
 
 pub use aux::{AuxTargets, future_validity};
 pub use checkpoint::{load_checkpoint, save_safetensors, summary};
