@@ -140,12 +140,21 @@ fn col2im(g: &ConvGeom, cols: &[f32], x: &mut [f32]) {
         });
 }
 
-fn f32_slice<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]> {
+/// The f32 values of a contiguous CPU tensor; `op` names the custom op in the error.
+pub(crate) fn contiguous_f32<'a>(
+    op: &str,
+    s: &'a CpuStorage,
+    l: &Layout,
+) -> candle_core::Result<&'a [f32]> {
     let data = s.as_slice::<f32>()?;
     match l.contiguous_offsets() {
         Some((a, b)) => Ok(&data[a..b]),
-        None => candle_core::bail!("im2col conv: expected a contiguous f32 tensor"),
+        None => candle_core::bail!("{op}: expected a contiguous f32 tensor"),
     }
+}
+
+fn f32_slice<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]> {
+    contiguous_f32("im2col conv", s, l)
 }
 
 /// Weight `(Cout, Cin, KH, KW)` → matrix `(KH·KW·Cin, Cout)` in im2col's `(kh, kw, c)` order.

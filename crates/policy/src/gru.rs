@@ -54,10 +54,7 @@ fn sig(x: f32) -> f32 {
 }
 
 fn f32s<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]> {
-    match l.contiguous_offsets() {
-        Some((a, b)) => Ok(&s.as_slice::<f32>()?[a..b]),
-        None => candle_core::bail!("gru cell: expected a contiguous f32 tensor"),
-    }
+    crate::conv::contiguous_f32("gru cell", s, l)
 }
 
 /// Gates of one row: `(r, z, n)` from the row's `gi`, `gh` (3H each).
