@@ -25,6 +25,7 @@ mod checkpoint;
 mod config;
 mod conv;
 mod gru;
+mod init;
 mod net;
 #[cfg(test)]
 pub(crate) mod testutil;
@@ -32,6 +33,7 @@ pub(crate) mod testutil;
 pub use aux::{AuxTargets, future_validity};
 pub use checkpoint::{load_checkpoint, save_safetensors, summary};
 pub use config::{ACTION_DIM, AuxParams, AuxTask, Backbone, ConvImpl, GOAL_DIM, PolicyConfig};
+pub use init::build_seeded;
 pub use net::{ActOutput, EvalOutput, Policy, PolicyInput, state_attention};
 
 /// Errors of the policy crate.

@@ -1,5 +1,5 @@
-use candle_core::{DType, Device, Tensor};
-use candle_nn::{VarBuilder, VarMap};
+use candle_core::{Device, Tensor};
+use candle_nn::VarMap;
 use policy::{Policy, PolicyConfig, PolicyInput};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -18,10 +18,8 @@ pub fn tiny(name: &str) -> PolicyConfig {
 }
 
 pub fn build(cfg: &PolicyConfig) -> (VarMap, Policy) {
-    let vm = VarMap::new();
-    let vb = VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
-    let p = Policy::new(cfg, vb).expect("policy builds");
-    (vm, p)
+    // seeded weights: every run of a test starts from the same policy
+    policy::build_seeded(cfg, 0, &Device::Cpu).expect("policy builds")
 }
 
 /// Random observations with leading dims `lead` (rgb as u8, channels-first).
