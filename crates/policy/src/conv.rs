@@ -15,6 +15,8 @@ use candle_core::{CpuStorage, CustomOp2, DType, Device, Layout, Module, Shape, T
 use candle_nn::VarBuilder;
 use rayon::prelude::*;
 
+use crate::gemm::{MatRef, sgemm};
+
 /// Largest column buffer (f32 elements) built at once: 4 Mi floats = 16 MiB. Below glibc's
 /// largest dynamic mmap threshold (32 MiB), so after the first iterations the buffers come
 /// from the heap: 64 MiB buffers were mmapped afresh every call, and their page faults were
@@ -157,82 +159,99 @@ fn f32_slice<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]
     contiguous_f32("im2col conv", s, l)
 }
 
-/// Weight `(Cout, Cin, KH, KW)` → matrix `(KH·KW·Cin, Cout)` in im2col's `(kh, kw, c)` order.
-fn weight_matrix(g: &ConvGeom, w: &[f32], cout: usize) -> Vec<f32> {
-    let (cin, kh, kw) = (g.c, g.kh, g.kw);
-    let mut m = vec![0f32; g.k() * cout];
-    for co in 0..cout {
-        for ci in 0..cin {
-            for ky in 0..kh {
-                for kx in 0..kw {
-                    m[((ky * kw + kx) * cin + ci) * cout + co] =
-                        w[((co * cin + ci) * kh + ky) * kw + kx];
+/// Runs `f` on the f32 values of a CPU tensor (made contiguous first).
+fn with_f32<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> candle_core::Result<R> {
+    let t = t.contiguous()?;
+    let (s, l) = t.storage_and_layout();
+    match &*s {
+        candle_core::Storage::Cpu(c) => Ok(f(f32_slice(c, l)?)),
+        _ => candle_core::bail!("im2col conv: expected a CPU tensor"),
+    }
+}
+
+thread_local! {
+    /// Column buffers reused between calls on this thread (see [`with_scratch`]).
+    static SCRATCH: std::cell::RefCell<Vec<Vec<f32>>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Runs `f` on a reused buffer of `len` floats with unspecified contents. A fresh `vec![0; n]`
+/// per call was zeroed by `memset` (9 % of a ResNet acting step) and, above glibc's mmap
+/// threshold, page-faulted afresh. The buffer is taken out of the thread's pool while `f`
+/// runs, so a nested or stolen rayon job on the same thread simply gets another one.
+fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f32]) -> R) -> R {
+    let mut buf = SCRATCH
+        .with(|s| s.borrow_mut().pop())
+        .unwrap_or_default();
+    if buf.len() < len {
+        buf.resize(len, 0.0);
+    }
+    let r = f(&mut buf[..len]);
+    SCRATCH.with(|s| {
+        let mut pool = s.borrow_mut();
+        if pool.len() < 4 {
+            pool.push(buf);
+        }
+    });
+    r
+}
+
+/// Weight `(Cout, Cin, KH, KW)` → rows `(Cout, KH·KW·Cin)` in im2col's `(kh, kw, c)` order: a
+/// small transpose inside each output channel's row (none for 1×1 kernels), in parallel.
+/// The GEMM reads the result transposed, as the `K × Cout` right-hand side.
+fn weight_rows<'a>(g: &ConvGeom, w: &'a [f32]) -> std::borrow::Cow<'a, [f32]> {
+    let (cin, khw) = (g.c, g.kh * g.kw);
+    if khw == 1 {
+        return std::borrow::Cow::Borrowed(w);
+    }
+    let mut m = vec![0f32; w.len()];
+    m.par_chunks_mut(g.k())
+        .zip(w.par_chunks(g.k()))
+        .for_each(|(dst, src)| {
+            for ci in 0..cin {
+                for kk in 0..khw {
+                    dst[kk * cin + ci] = src[ci * khw + kk];
                 }
             }
-        }
-    }
-    m
+        });
+    std::borrow::Cow::Owned(m)
 }
 
-/// `x (N,H,W,C)` → columns `(N*OH*OW, KH*KW*C)`, no autograd (used inside backward passes).
-struct Im2ColOp(ConvGeom);
-
-impl candle_core::CustomOp1 for Im2ColOp {
-    fn name(&self) -> &'static str {
-        "im2col-nhwc"
+/// The inverse of [`weight_rows`]: `(Cout, KH·KW·Cin)` rows → `(Cout, Cin, KH, KW)`.
+fn weight_from_rows(g: &ConvGeom, m: Vec<f32>) -> Vec<f32> {
+    let (cin, khw) = (g.c, g.kh * g.kw);
+    if khw == 1 {
+        return m;
     }
-    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
-        let x = f32_slice(s, l)?;
-        let n = l.dims()[0];
-        let rows = n * self.0.rows_per_image();
-        let mut cols = vec![0f32; rows * self.0.k()];
-        im2col(&self.0, x, &mut cols);
-        Ok((CpuStorage::F32(cols), Shape::from((rows, self.0.k()))))
-    }
-}
-
-/// Columns `(N*OH*OW, KH*KW*C)` → `x (N,H,W,C)` by summation, no autograd.
-struct Col2ImOp(ConvGeom);
-
-impl candle_core::CustomOp1 for Col2ImOp {
-    fn name(&self) -> &'static str {
-        "col2im-nhwc"
-    }
-    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
-        let cols = f32_slice(s, l)?;
-        let g = self.0;
-        let n = l.dims()[0] / g.rows_per_image();
-        let mut x = vec![0f32; n * g.h * g.w * g.c];
-        col2im(&g, cols, &mut x);
-        Ok((CpuStorage::F32(x), Shape::from((n, g.h, g.w, g.c))))
-    }
+    let mut w = vec![0f32; m.len()];
+    w.par_chunks_mut(g.k())
+        .zip(m.par_chunks(g.k()))
+        .for_each(|(dst, src)| {
+            for ci in 0..cin {
+                for kk in 0..khw {
+                    dst[ci * khw + kk] = src[kk * cin + ci];
+                }
+            }
+        });
+    w
 }
 
 /// The convolution itself: `(x NHWC, weight (Cout, Cin, KH, KW))` → `y (N, OH, OW, Cout)`.
+///
+/// Forward, per chunk of images: `im2col` into a reused buffer, then one GEMM
+/// `cols (rows × K) · W (K × Cout)` written straight into the output. Backward, per chunk:
+/// `dW (Cout × K) += dYᵀ · cols` and `dcols = dY · W`, then `col2im`.
 struct ConvOp {
     geom: ConvGeom,
     /// False for a network's first layer: its input is data, so `col2im` is skipped.
     input_grad: bool,
     /// The forward pass's column chunks, kept for the backward pass (which otherwise rebuilds
     /// them); `None` when nothing needs a gradient or the columns are too large to keep.
-    cache: Option<std::sync::Mutex<Vec<Tensor>>>,
+    cache: Option<std::sync::Mutex<Vec<Vec<f32>>>>,
 }
 
 /// Most column elements one convolution keeps from its forward pass for the backward pass
 /// (32 Mi floats = 128 MiB); above it the backward pass rebuilds them chunk by chunk.
 const MAX_CACHED_COLS: usize = 32 << 20;
-
-impl ConvOp {
-    fn cols(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let g = self.geom;
-        if g.is_pointwise() {
-            let n = x.dim(0)?;
-            x.reshape((n * g.h * g.w, g.c))
-        } else {
-            x.apply_op1_no_bwd(&Im2ColOp(g))
-        }
-    }
-}
 
 impl CustomOp2 for ConvOp {
     fn name(&self) -> &'static str {
@@ -252,34 +271,36 @@ impl CustomOp2 for ConvOp {
         let n = l1.dims()[0];
         let cout = l2.dims()[0];
         let (oh, ow) = g.out_hw();
-        let rpi = g.rows_per_image();
-        let wt = Tensor::from_vec(weight_matrix(&g, w, cout), (g.k(), cout), &Device::Cpu)?;
-        let mut out: Vec<f32> = Vec::new();
+        let (rpi, k) = (g.rows_per_image(), g.k());
+        let w_rows = weight_rows(&g, w);
+        let rhs = MatRef::transposed(&w_rows, k);
+        let mut out = vec![0f32; n * rpi * cout];
         let chunk = g.chunk(n);
         let img_in = g.h * g.w * g.c;
-        for start in (0..n).step_by(chunk) {
+        let mut cached = Vec::new();
+        for (ci, dst) in out.chunks_mut(chunk * rpi * cout).enumerate() {
+            let start = ci * chunk;
             let len = chunk.min(n - start);
+            let rows = len * rpi;
             let xs = &x[start * img_in..(start + len) * img_in];
-            let lhs = if g.is_pointwise() {
-                Tensor::from_slice(xs, (len * rpi, g.k()), &Device::Cpu)?
-            } else {
-                // built in place and moved into the tensor: no copy of the column buffer
-                let mut cols = vec![0f32; len * rpi * g.k()];
+            if g.is_pointwise() {
+                sgemm(dst, (rows, cout, k), MatRef::rows(xs, k), rhs, false);
+            } else if self.cache.is_some() {
+                let mut cols = vec![0f32; rows * k];
                 im2col(&g, xs, &mut cols);
-                let t = Tensor::from_vec(cols, (len * rpi, g.k()), &Device::Cpu)?;
-                if let Some(cache) = &self.cache
-                    && let Ok(mut c) = cache.lock()
-                {
-                    c.push(t.clone());
-                }
-                t
-            };
-            let y = lhs.matmul(&wt)?.flatten_all()?.to_vec1::<f32>()?;
-            if out.is_empty() {
-                out = y;
+                sgemm(dst, (rows, cout, k), MatRef::rows(&cols, k), rhs, false);
+                cached.push(cols);
             } else {
-                out.extend_from_slice(&y);
+                with_scratch(rows * k, |cols| {
+                    im2col(&g, xs, cols);
+                    sgemm(dst, (rows, cout, k), MatRef::rows(cols, k), rhs, false);
+                });
             }
+        }
+        if let Some(cache) = &self.cache
+            && let Ok(mut c) = cache.lock()
+        {
+            *c = cached;
         }
         Ok((CpuStorage::F32(out), Shape::from((n, oh, ow, cout))))
     }
@@ -294,19 +315,10 @@ impl CustomOp2 for ConvOp {
         let g = self.geom;
         let n = x.dim(0)?;
         let cout = weight.dim(0)?;
-        // (Cout, Cin, KH, KW) -> (KH, KW, Cin, Cout) -> (K, Cout), matching im2col's order.
-        let wmat = weight
-            .permute((2, 3, 1, 0))?
-            .contiguous()?
-            .reshape((g.k(), cout))?;
-        let rpi = g.rows_per_image();
-        let grad = grad.contiguous()?;
-        let x = x.contiguous()?;
+        let (rpi, k) = (g.rows_per_image(), g.k());
+        let img_in = g.h * g.w * g.c;
         let chunk = g.chunk(n);
-        let mut gw: Option<Tensor> = None;
-        let mut gx = Vec::new();
-        let wt = wmat.t()?;
-        let mut cached: Vec<Tensor> = match &self.cache {
+        let mut cached: Vec<Vec<f32>> = match &self.cache {
             Some(c) => c
                 .lock()
                 .map(|mut v| std::mem::take(&mut *v))
@@ -317,44 +329,91 @@ impl CustomOp2 for ConvOp {
             cached.clear();
         }
         let mut cached = cached.into_iter();
-        for start in (0..n).step_by(chunk) {
-            let len = chunk.min(n - start);
-            let gy = grad.narrow(0, start, len)?.reshape((len * rpi, cout))?;
-            let cols = match cached.next() {
-                Some(c) => c,
-                None => self.cols(&x.narrow(0, start, len)?)?,
-            };
-            let gwc = cols.t()?.matmul(&gy)?;
-            gw = Some(match gw {
-                None => gwc,
-                Some(acc) => (acc + gwc)?,
-            });
-            if self.input_grad {
-                let gcols = gy.matmul(&wt)?;
-                let gxc = if g.is_pointwise() {
-                    gcols.reshape((len, g.h, g.w, g.c))?
-                } else {
-                    gcols.apply_op1_no_bwd(&Col2ImOp(g))?
-                };
-                gx.push(gxc);
-            }
-        }
+        let mut gw_rows = vec![0f32; cout * k];
+        let mut gx = vec![0f32; if self.input_grad { n * img_in } else { 0 }];
+        with_f32(x, |x| {
+            with_f32(weight, |w| {
+                with_f32(grad, |gy| {
+                    let w_rows = weight_rows(&g, w);
+                    for start in (0..n).step_by(chunk) {
+                        let len = chunk.min(n - start);
+                        let rows = len * rpi;
+                        let gy = &gy[start * rpi * cout..(start + len) * rpi * cout];
+                        let xs = &x[start * img_in..(start + len) * img_in];
+                        // dW (Cout × K) += dYᵀ (Cout × rows) · cols (rows × K)
+                        let mut weight_grad = |cols: &[f32]| {
+                            sgemm(
+                                &mut gw_rows,
+                                (cout, k, rows),
+                                MatRef::transposed(gy, cout),
+                                MatRef::rows(cols, k),
+                                start > 0,
+                            )
+                        };
+                        if g.is_pointwise() {
+                            weight_grad(xs);
+                        } else {
+                            match cached.next() {
+                                Some(cols) => weight_grad(&cols),
+                                None => with_scratch(rows * k, |cols| {
+                                    im2col(&g, xs, cols);
+                                    weight_grad(cols);
+                                }),
+                            }
+                        }
+                        if !self.input_grad {
+                            continue;
+                        }
+                        // dcols (rows × K) = dY (rows × Cout) · W (Cout × K), then col2im
+                        let gxs = &mut gx[start * img_in..(start + len) * img_in];
+                        let rhs = MatRef::rows(&w_rows, k);
+                        if g.is_pointwise() {
+                            sgemm(gxs, (rows, k, cout), MatRef::rows(gy, cout), rhs, false);
+                        } else {
+                            with_scratch(rows * k, |gcols| {
+                                sgemm(gcols, (rows, k, cout), MatRef::rows(gy, cout), rhs, false);
+                                col2im(&g, gcols, gxs);
+                            });
+                        }
+                    }
+                })
+            })
+        })???;
+        let gw = Tensor::from_vec(
+            weight_from_rows(&g, gw_rows),
+            (cout, g.c, g.kh, g.kw),
+            &Device::Cpu,
+        )?;
         let gx = if self.input_grad {
-            Some(Tensor::cat(&gx, 0)?)
+            Some(Tensor::from_vec(gx, (n, g.h, g.w, g.c), &Device::Cpu)?)
         } else {
             None
         };
-        // (K, Cout) -> (Cout, Cin, KH, KW), the weight's layout
-        let gw = match gw {
-            Some(m) => Some(
-                m.reshape((g.kh, g.kw, g.c, cout))?
-                    .permute((3, 2, 0, 1))?
-                    .contiguous()?,
-            ),
-            None => None,
-        };
-        Ok((gx, gw))
+        Ok((gx, Some(gw)))
     }
+}
+
+thread_local! {
+    static INFERENCE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f` with this thread in inference mode: the fused convolutions build no autograd graph
+/// and keep no columns for a backward pass (the weights are `Var`s, so without this every acting
+/// step allocated, zeroed and cached its column buffers: 9 % of a ResNet acting step).
+/// Nothing `f` returns can be differentiated through the convolutions.
+pub(crate) fn inference<R>(f: impl FnOnce() -> R) -> R {
+    struct Restore(bool);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            INFERENCE.with(|c| c.set(self.0));
+        }
+    }
+    let _restore = Restore(INFERENCE.with(|c| c.replace(true)));
+    f()
+}
+
+fn inference_mode() -> bool {
+    INFERENCE.with(|c| c.get())
 }
 
 /// A 2-D convolution on `N, H, W, C` tensors, weight `Cout, Cin, KH, KW` (PyTorch layout).
@@ -443,12 +502,17 @@ impl Module for Conv2d {
             };
             // the op reorders the weight itself (a tight loop; candle's strided permute copy
             // of every weight was 17 % of a ResNet acting step)
+            let (x, weight) = if inference_mode() {
+                (x.detach(), self.weight.detach())
+            } else {
+                (x.clone(), self.weight.clone())
+            };
             x.contiguous()?.apply_op2(
-                &self.weight.contiguous()?,
+                &weight.contiguous()?,
                 ConvOp {
                     geom,
                     input_grad: self.input_grad,
-                    cache: ((x.track_op() || self.weight.track_op())
+                    cache: ((x.track_op() || weight.track_op())
                         && !geom.is_pointwise()
                         && x.dim(0)? * geom.rows_per_image() * geom.k() <= MAX_CACHED_COLS)
                         .then(|| std::sync::Mutex::new(Vec::new())),
@@ -1055,6 +1119,12 @@ mod tests {
             let ctx = format!("k{k} s{s} p{p} c{cin}");
             let diff = max_abs_diff(&y, &y_ref)?;
             assert!(diff < 1e-4, "forward {ctx}: {diff}");
+            // without a gradient the columns go to a reused scratch buffer instead of the cache
+            // (twice: the second call reuses the first call's buffer)
+            for _ in 0..2 {
+                let diff = max_abs_diff(&conv.forward(&x_nhwc.detach())?, &y_ref)?;
+                assert!(diff < 1e-4, "forward without grad {ctx}: {diff}");
+            }
             let wproj = Tensor::randn(0f32, 1.0, y.shape(), &dev)?;
             let loss = (y * &wproj)?.sum_all()?;
             // first backward: columns cached by the forward pass; second: rebuilt

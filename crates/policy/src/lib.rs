@@ -24,6 +24,7 @@ mod backbone;
 mod checkpoint;
 mod config;
 mod conv;
+mod gemm;
 mod gru;
 mod init;
 mod net;

@@ -264,7 +264,8 @@ impl Policy {
     ) -> Result<ActOutput> {
         let n = obs.goal.dim(0)?;
         self.check_hidden(hidden, n)?;
-        let (_, feat, gru_in) = self.encode(obs, &[n])?;
+        // acting never differentiates: the convolutions skip their autograd bookkeeping
+        let (_, feat, gru_in) = crate::conv::inference(|| self.encode(obs, &[n]))?;
         let masks = self.check(&obs.masks, "masks", &[n], 1)?;
         let gi = self.state_encoder.input_gates(&gru_in)?.transpose(0, 1)?; // B, N, 3H
         let h = hidden.broadcast_mul(&masks.unsqueeze(0)?)?;
