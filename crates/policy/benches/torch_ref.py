@@ -12,7 +12,7 @@ either the small Nature-DQN CNN at 64x64 or habitat's ResNet-18 (32 base planes,
               heads): act8 = one step of 8 envs, train64x4 = one PPO minibatch pass (64 steps x
               4 envs, aux losses, backward)
 
-Usage: python torch_ref.py THREADS [--full] [CASE...]    (pip install torch numpy)
+Usage: python torch_ref.py THREADS [--full] [--act-only] [CASE...]    (pip install torch numpy)
 CASE: quickstart, small64, resnet18_32_128, resnet18_32_224 (default: all; 224 needs --full).
 Prints one line per case: `torch/<threads>t/<case> wall_ms <median> cpu_ms <mean process CPU>`.
 """
@@ -304,7 +304,7 @@ def main():
         with torch.no_grad():
             ms, cpu = timeit(lambda: p.act(obs, h0))
         print(f"torch/{threads}t/{label}/act16 wall_ms {ms:.2f} cpu_ms {cpu:.2f}", flush=True)
-        if train:
+        if train and "--act-only" not in sys.argv:
             seq = inputs(t * n, size)
             actions = torch.randn(t * n, 2) * 0.5
 

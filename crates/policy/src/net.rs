@@ -147,8 +147,14 @@ impl Policy {
         )?)
     }
 
-    /// Images `lead…, C|H|W` → `L, H, W, C` f32 in [0, 1] (RGB then depth channels).
-    fn image(&self, x: &Tensor, name: &'static str, c: usize, lead: &[usize]) -> Result<Tensor> {
+    /// Checks an image `lead…, C, H, W` or `lead…, H, W, C` → `(L, ·, ·, ·)` view, channels-first?
+    fn image(
+        &self,
+        x: &Tensor,
+        name: &'static str,
+        c: usize,
+        lead: &[usize],
+    ) -> Result<(Tensor, bool)> {
         let (h, w) = self.cfg.image_size;
         let dims = x.dims();
         let nl = lead.len();
@@ -160,21 +166,34 @@ impl Policy {
         if dims.len() != nl + 3 || &dims[..nl] != lead {
             return Err(bad());
         }
-        let l: usize = lead.iter().product();
-        let x = x.reshape((l, dims[nl], dims[nl + 1], dims[nl + 2]))?;
-        let x = if dims[nl..] == [c, h, w] {
-            x.permute((0, 2, 3, 1))?
+        let chw = if dims[nl..] == [c, h, w] {
+            true
         } else if dims[nl..] == [h, w, c] {
-            x
+            false
         } else {
             return Err(bad());
         };
-        let x = match x.dtype() {
-            DType::U8 => (x.to_dtype(DType::F32)? / 255.0)?,
-            DType::F32 => x,
-            _ => x.to_dtype(DType::F32)?,
-        };
-        Ok(x)
+        let l: usize = lead.iter().product();
+        Ok((x.reshape((l, dims[nl], dims[nl + 1], dims[nl + 2]))?, chw))
+    }
+
+    /// The sensors' images → one `L, H, W, C` f32 tensor in [0, 1] (RGB then depth channels;
+    /// `u8` is scaled by 1/255). On the CPU one parallel pass writes the channels-last result
+    /// (candle's strided `permute` + `to_dtype` + `cat` were 7 % of a ResNet acting step).
+    fn images(&self, parts: Vec<(Tensor, bool)>) -> Result<Tensor> {
+        if parts.iter().all(|(t, _)| t.device().is_cpu()) {
+            return Ok(crate::conv::images_nhwc(&parts)?);
+        }
+        let mut chans = Vec::with_capacity(parts.len());
+        for (x, chw) in parts {
+            let x = if chw { x.permute((0, 2, 3, 1))? } else { x };
+            chans.push(match x.dtype() {
+                DType::U8 => (x.to_dtype(DType::F32)? / 255.0)?,
+                DType::F32 => x,
+                _ => x.to_dtype(DType::F32)?,
+            });
+        }
+        Ok(Tensor::cat(&chans, 3)?)
     }
 
     fn check(&self, t: &Tensor, name: &'static str, lead: &[usize], last: usize) -> Result<Tensor> {
@@ -210,11 +229,7 @@ impl Policy {
                 _ => {}
             }
         }
-        let img = if chans.len() == 1 {
-            chans.pop().unwrap_or_else(|| unreachable!())
-        } else {
-            Tensor::cat(&chans, 3)?
-        };
+        let img = self.images(chans)?;
         let visual = self.visual.forward(&img)?;
         let goal = self.check(&obs.goal, "goal", lead, GOAL_DIM)?;
         let masks = self.check(&obs.masks, "masks", lead, 1)?;
