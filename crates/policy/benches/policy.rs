@@ -5,6 +5,11 @@
 //! (same networks). `POLICY_BENCH_FULL=1` adds candle's own conv2d on the ResNet training step
 //! (slow: tens of seconds an iteration) and the 224×224 ResNet.
 //!
+//! Every measured call runs on a rayon worker (`rayon::scope`), as the trainer calls the policy
+//! (acting and the PPO update): the parallel loops inside then start on the calling worker
+//! rather than waking the pool from outside; `POLICY_BENCH_OUTSIDE_POOL=1` calls from the main
+//! thread instead.
+//!
 //! Besides criterion's wall time every case prints the process CPU time of the measured
 //! iterations only (`cpu <name> … ms/iter`), summed over all threads from
 //! `/proc/self/task/*/schedstat` (nanoseconds), so criterion's own analysis is not counted.
@@ -83,15 +88,21 @@ fn cpu_s() -> f64 {
 fn timed(
     g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
     name: String,
-    mut f: impl FnMut(),
+    mut f: impl FnMut() + Send,
 ) {
     let (mut iters, mut cpu) = (0u64, 0f64);
+    // `POLICY_BENCH_OUTSIDE_POOL=1`: call from the main thread instead (slower on 2 threads)
+    let outside = std::env::var("POLICY_BENCH_OUTSIDE_POOL").is_ok_and(|v| v == "1");
     g.bench_function(&name, |b| {
         b.iter_custom(|n| {
             let c0 = cpu_s();
             let t0 = Instant::now();
             for _ in 0..n {
-                f();
+                if outside {
+                    f();
+                } else {
+                    rayon::scope(|_| f());
+                }
             }
             let wall = t0.elapsed();
             cpu += cpu_s() - c0;
@@ -110,7 +121,7 @@ fn timed(
 /// A few timed iterations outside criterion (after one warm-up call), for cases of seconds an
 /// iteration; prints `manual <name> wall_ms <median> cpu_ms <mean> over <n> iters`. Runs only
 /// when `name` contains the command line's filter (criterion's first free argument), if any.
-fn manual(name: String, iters: usize, mut f: impl FnMut()) {
+fn manual(name: String, iters: usize, mut f: impl FnMut() + Send) {
     // criterion's filter: the last argument that is neither an option nor an option's value
     const WITH_VALUE: [&str; 6] = [
         "--warm-up-time",
@@ -132,12 +143,20 @@ fn manual(name: String, iters: usize, mut f: impl FnMut()) {
     if filter.is_some_and(|flt| !name.contains(flt.as_str())) {
         return;
     }
-    f();
+    let outside = std::env::var("POLICY_BENCH_OUTSIDE_POOL").is_ok_and(|v| v == "1");
+    let mut run = || {
+        if outside {
+            f();
+        } else {
+            rayon::scope(|_| f());
+        }
+    };
+    run();
     let mut walls = Vec::with_capacity(iters);
     let c0 = cpu_s();
     for _ in 0..iters {
         let t0 = Instant::now();
-        f();
+        run();
         walls.push(t0.elapsed().as_secs_f64());
     }
     let cpu = (cpu_s() - c0) / iters as f64;

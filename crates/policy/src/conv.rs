@@ -179,9 +179,7 @@ thread_local! {
 /// threshold, page-faulted afresh. The buffer is taken out of the thread's pool while `f`
 /// runs, so a nested or stolen rayon job on the same thread simply gets another one.
 fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f32]) -> R) -> R {
-    let mut buf = SCRATCH
-        .with(|s| s.borrow_mut().pop())
-        .unwrap_or_default();
+    let mut buf = SCRATCH.with(|s| s.borrow_mut().pop()).unwrap_or_default();
     if buf.len() < len {
         buf.resize(len, 0.0);
     }
@@ -405,7 +403,11 @@ pub(crate) fn images_nhwc(parts: &[(Tensor, bool)]) -> candle_core::Result<Tenso
         candle_core::bail!("images_nhwc: no image");
     };
     let d = first.dims4()?;
-    let (l, h, w) = if *first_chw { (d.0, d.2, d.3) } else { (d.0, d.1, d.2) };
+    let (l, h, w) = if *first_chw {
+        (d.0, d.2, d.3)
+    } else {
+        (d.0, d.1, d.2)
+    };
     let mut owned = Vec::with_capacity(parts.len());
     for (t, chw) in parts {
         let t = match t.dtype() {
@@ -419,7 +421,10 @@ pub(crate) fn images_nhwc(parts: &[(Tensor, bool)]) -> candle_core::Result<Tenso
         }
         owned.push((t, *chw, tc));
     }
-    let guards: Vec<_> = owned.iter().map(|(t, _, _)| t.storage_and_layout()).collect();
+    let guards: Vec<_> = owned
+        .iter()
+        .map(|(t, _, _)| t.storage_and_layout())
+        .collect();
     let mut srcs = Vec::with_capacity(owned.len());
     for ((s, lay), (_, chw, c)) in guards.iter().zip(&owned) {
         let candle_core::Storage::Cpu(cpu) = &**s else {

@@ -48,7 +48,11 @@ pub(crate) fn sgemm(
     rhs: MatRef<'_>,
     accumulate: bool,
 ) {
-    assert!(dst.len() >= m * n, "sgemm: dst holds {} < {m}×{n}", dst.len());
+    assert!(
+        dst.len() >= m * n,
+        "sgemm: dst holds {} < {m}×{n}",
+        dst.len()
+    );
     assert!(lhs.covers(m, k), "sgemm: lhs too short for {m}×{k}");
     assert!(rhs.covers(k, n), "sgemm: rhs too short for {k}×{n}");
     if m == 0 || n == 0 {
@@ -106,7 +110,14 @@ fn split_k(
                 data: &rhs.data[k0 * rhs.rs..],
                 ..rhs
             };
-            raw(&mut buf, (m, n, k1 - k0), l, r, false, gemm::Parallelism::None);
+            raw(
+                &mut buf,
+                (m, n, k1 - k0),
+                l,
+                r,
+                false,
+                gemm::Parallelism::None,
+            );
             buf
         })
         .collect();
@@ -182,8 +193,12 @@ mod tests {
     #[test]
     fn sgemm_matches_naive_product_for_every_stride_order() {
         let (m, n, k) = (37, 19, 53);
-        let a: Vec<f32> = (0..m * k).map(|i| ((i * 7919) % 101) as f32 / 50.0 - 1.0).collect();
-        let b: Vec<f32> = (0..k * n).map(|i| ((i * 104729) % 97) as f32 / 48.0 - 1.0).collect();
+        let a: Vec<f32> = (0..m * k)
+            .map(|i| ((i * 7919) % 101) as f32 / 50.0 - 1.0)
+            .collect();
+        let b: Vec<f32> = (0..k * n)
+            .map(|i| ((i * 104729) % 97) as f32 / 48.0 - 1.0)
+            .collect();
         for (lhs, rhs) in [
             (MatRef::rows(&a, k), MatRef::rows(&b, n)),
             (MatRef::transposed(&a, m), MatRef::rows(&b, n)),
@@ -208,11 +223,18 @@ mod tests {
     #[test]
     fn split_k_product_matches_naive_product() {
         let (m, n, k) = (8, 24, 6000);
-        let a: Vec<f32> = (0..m * k).map(|i| ((i * 7919) % 101) as f32 / 50.0 - 1.0).collect();
-        let b: Vec<f32> = (0..k * n).map(|i| ((i * 104729) % 97) as f32 / 48.0 - 1.0).collect();
+        let a: Vec<f32> = (0..m * k)
+            .map(|i| ((i * 7919) % 101) as f32 / 50.0 - 1.0)
+            .collect();
+        let b: Vec<f32> = (0..k * n)
+            .map(|i| ((i * 104729) % 97) as f32 / 48.0 - 1.0)
+            .collect();
         let (lhs, rhs) = (MatRef::transposed(&a, m), MatRef::rows(&b, n));
         let want = naive(m, n, k, lhs, rhs);
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(3)
+            .build()
+            .unwrap();
         let mut got = vec![1f32; m * n];
         pool.install(|| sgemm(&mut got, (m, n, k), lhs, rhs, true));
         for (g, w) in got.iter().zip(&want) {
@@ -226,6 +248,12 @@ mod tests {
         let a = vec![0f32; 5];
         let b = vec![0f32; 6];
         let mut c = vec![0f32; 6];
-        sgemm(&mut c, (2, 3, 3), MatRef::rows(&a, 3), MatRef::rows(&b, 3), false);
+        sgemm(
+            &mut c,
+            (2, 3, 3),
+            MatRef::rows(&a, 3),
+            MatRef::rows(&b, 3),
+            false,
+        );
     }
 }

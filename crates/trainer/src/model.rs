@@ -2,7 +2,7 @@
 //! [`ppo::ActorCritic`] adapter, and the conversion of rollout buffers into
 //! [`policy::PolicyInput`].
 
-use std::cell::RefCell;
+use std::sync::{Mutex, MutexGuard, PoisonError};
 
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::VarMap;
@@ -96,7 +96,9 @@ pub fn step_input(
 pub struct PolicyAdapter {
     pub policy: Policy,
     pub varmap: VarMap,
-    rng: RefCell<ChaCha8Rng>,
+    /// A mutex (not a `RefCell`) so the adapter can be shared with the rayon worker the PPO
+    /// update runs on; never contended.
+    rng: Mutex<ChaCha8Rng>,
 }
 
 impl std::fmt::Debug for PolicyAdapter {
@@ -110,16 +112,21 @@ impl PolicyAdapter {
         Self {
             policy,
             varmap,
-            rng: RefCell::new(rng),
+            rng: Mutex::new(rng),
         }
     }
 
+    /// The RNG; a panic elsewhere cannot leave it half-updated, so a poisoned lock is taken.
+    fn rng(&self) -> MutexGuard<'_, ChaCha8Rng> {
+        self.rng.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
     pub fn rng_state(&self) -> ppo::RngState {
-        ppo::RngState::capture(&self.rng.borrow())
+        ppo::RngState::capture(&self.rng())
     }
 
     pub fn set_rng(&self, rng: ChaCha8Rng) {
-        *self.rng.borrow_mut() = rng;
+        *self.rng() = rng;
     }
 }
 
@@ -158,7 +165,7 @@ impl ActorCritic for PolicyAdapter {
                     &batch.actions,
                     &batch.masks,
                     &targets,
-                    &mut self.rng.borrow_mut(),
+                    &mut self.rng(),
                 )
                 .map_err(ppo::Error::model)?;
             let mut total: Option<Tensor> = None;

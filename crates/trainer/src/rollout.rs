@@ -406,7 +406,10 @@ impl ActCtx<'_> {
         let rows: Vec<&[f32]> = g.obs.iter().map(Vec::as_slice).collect();
         let input = step_input(self.specs, &rows, &g.masks, self.dev)?;
         let hidden = Tensor::from_slice(&g.hidden, (self.nb, g.n, self.hs), self.dev)?;
-        let out = self.policy.act(&input, &hidden, deterministic, rng)?;
+        // on a rayon worker, as the PPO update (run.rs): the policy's parallel loops start
+        // there instead of waking the pool from outside; `act` waits on nothing, so this cannot
+        // deadlock even with one thread and the overlapped rollout's stepping thread
+        let out = rayon::scope(|_| self.policy.act(&input, &hidden, deterministic, rng))?;
         Ok(Acted {
             actions: out.action.flatten_all()?.to_vec1::<f32>()?,
             log_probs: out.log_prob.flatten_all()?.to_vec1::<f32>()?,

@@ -664,19 +664,37 @@ fn train_with<C: Communicator>(
                 |p| p.display().to_string(),
             )
         };
-        let stats: UpdateStats =
-            match ppo::ppo_update(&adapter, &mut opt, &storage, &pcfg, comm, &mut rng_update) {
-                Ok(s) => s,
-                Err(ppo::Error::NonFinite { what }) => {
-                    pb.abandon();
-                    return Err(Error::NonFinite {
-                        what,
-                        update: update + 1,
-                        last_good: last_good(),
-                    });
-                }
-                Err(e) => return Err(e.into()),
-            };
+        let result = if world == 1 {
+            // On one process the update runs on a rayon worker: the fused ops' parallel loops
+            // and the GEMMs then start on the calling worker instead of waking two sleeping
+            // ones from outside the pool (quickstart PPO pass 173–204 ms vs 187–218 ms, 2
+            // threads, docs/bench/policy.md). With one rank the allreduce is the identity, so
+            // `SingleProcess` stands in for `comm` (whose MPI handle must stay on this thread).
+            rayon::scope(|_| {
+                ppo::ppo_update(
+                    &adapter,
+                    &mut opt,
+                    &storage,
+                    &pcfg,
+                    &mut SingleProcess,
+                    &mut rng_update,
+                )
+            })
+        } else {
+            ppo::ppo_update(&adapter, &mut opt, &storage, &pcfg, comm, &mut rng_update)
+        };
+        let stats: UpdateStats = match result {
+            Ok(s) => s,
+            Err(ppo::Error::NonFinite { what }) => {
+                pb.abandon();
+                return Err(Error::NonFinite {
+                    what,
+                    update: update + 1,
+                    last_good: last_good(),
+                });
+            }
+            Err(e) => return Err(e.into()),
+        };
         for (name, v) in &opt.vars().to_vec() {
             let s = v.as_tensor().sqr()?.sum_all()?.to_scalar::<f32>()?;
             if !s.is_finite() {
