@@ -640,6 +640,29 @@ pub(crate) fn relu(x: &Tensor) -> candle_core::Result<Tensor> {
     }
 }
 
+/// Element-wise `out[i] = f(a[i], b[i])` into a fresh vector, in parallel chunks of
+/// [`PAR_CHUNK`] when large (the fused element-wise ops ran on one thread of two: 4 % of a
+/// ResNet acting step at 2 threads, docs/bench/policy.md).
+fn par_zip_map(a: &[f32], b: &[f32], f: impl Fn(f32, f32) -> f32 + Sync) -> Vec<f32> {
+    let mut out = vec![0f32; a.len()];
+    let run = |(o, (a, b)): (&mut [f32], (&[f32], &[f32]))| {
+        for ((o, a), b) in o.iter_mut().zip(a).zip(b) {
+            *o = f(*a, *b);
+        }
+    };
+    if a.len() <= PAR_CHUNK {
+        run((&mut out, (a, b)));
+    } else {
+        out.par_chunks_mut(PAR_CHUNK)
+            .zip(a.par_chunks(PAR_CHUNK).zip(b.par_chunks(PAR_CHUNK)))
+            .for_each(run);
+    }
+    out
+}
+
+/// Elements per parallel chunk of the element-wise ops (256 KiB of f32).
+const PAR_CHUNK: usize = 1 << 16;
+
 struct BiasAddOp;
 
 impl CustomOp2 for BiasAddOp {
@@ -664,12 +687,18 @@ impl CustomOp2 for BiasAddOp {
                 l1.dims()
             );
         }
-        let mut y = x.to_vec();
-        for row in y.chunks_exact_mut(c) {
-            for (v, bb) in row.iter_mut().zip(b) {
-                *v += *bb;
-            }
-        }
+        // whole rows per chunk, so the bias lines up with each chunk's start
+        let rows = (PAR_CHUNK / c).max(1) * c;
+        let mut y = vec![0f32; x.len()];
+        y.par_chunks_mut(rows)
+            .zip(x.par_chunks(rows))
+            .for_each(|(y, x)| {
+                for (yr, xr) in y.chunks_exact_mut(c).zip(x.chunks_exact(c)) {
+                    for ((v, xv), bb) in yr.iter_mut().zip(xr).zip(b) {
+                        *v = *xv + *bb;
+                    }
+                }
+            });
         Ok((CpuStorage::F32(y), l1.shape().clone()))
     }
 
@@ -718,7 +747,7 @@ impl candle_core::CustomOp1 for ReluOp {
 
     fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
         let x = f32_slice(s, l)?;
-        let y: Vec<f32> = x.iter().map(|v| v.max(0.0)).collect();
+        let y = par_zip_map(x, x, |v, _| v.max(0.0));
         Ok((CpuStorage::F32(y), l.shape().clone()))
     }
 
@@ -744,11 +773,7 @@ impl CustomOp2 for ReluBwdOp {
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let y = f32_slice(s1, l1)?;
         let g = f32_slice(s2, l2)?;
-        let out: Vec<f32> = y
-            .iter()
-            .zip(g)
-            .map(|(y, g)| if *y > 0.0 { *g } else { 0.0 })
-            .collect();
+        let out = par_zip_map(y, g, |y, g| if y > 0.0 { g } else { 0.0 });
         Ok((CpuStorage::F32(out), l1.shape().clone()))
     }
 }
@@ -804,19 +829,16 @@ struct PoolOp {
     max: bool,
 }
 
-/// Calls `f(output index, input index)` for every window element, windows in output order.
-fn pool_windows(dims: &[usize], k: usize, mut f: impl FnMut(usize, usize)) {
-    let (n, h, w, c) = (dims[0], dims[1], dims[2], dims[3]);
+/// Calls `f(output index, input index)` for every window element of one `H, W, C` image,
+/// windows in output order (indices within the image).
+fn pool_windows(h: usize, w: usize, c: usize, k: usize, mut f: impl FnMut(usize, usize)) {
     let (oh, ow) = (h / k, w / k);
-    for b in 0..n {
-        for oy in 0..oh {
-            for ox in 0..ow {
-                let o = ((b * oh + oy) * ow + ox) * c;
-                for ky in 0..k {
-                    for kx in 0..k {
-                        let i = ((b * h + oy * k + ky) * w + ox * k + kx) * c;
-                        f(o, i);
-                    }
+    for oy in 0..oh {
+        for ox in 0..ow {
+            let o = (oy * ow + ox) * c;
+            for ky in 0..k {
+                for kx in 0..k {
+                    f(o, ((oy * k + ky) * w + ox * k + kx) * c);
                 }
             }
         }
@@ -840,15 +862,20 @@ impl candle_core::CustomOp1 for PoolOp {
         let (oh, ow) = (h / k, w / k);
         let init = if max { f32::NEG_INFINITY } else { 0.0 };
         let mut y = vec![init; n * oh * ow * c];
-        pool_windows(d, k, |o, i| {
-            for (yo, xi) in y[o..o + c].iter_mut().zip(&x[i..i + c]) {
-                *yo = if max { yo.max(*xi) } else { *yo + *xi };
-            }
-        });
-        if !max {
-            let s = 1.0 / (k * k) as f32;
-            y.iter_mut().for_each(|v| *v *= s);
-        }
+        let s = 1.0 / (k * k) as f32;
+        // images in parallel
+        y.par_chunks_mut((oh * ow * c).max(1))
+            .zip(x.par_chunks((h * w * c).max(1)))
+            .for_each(|(y, x)| {
+                pool_windows(h, w, c, k, |o, i| {
+                    for (yo, xi) in y[o..o + c].iter_mut().zip(&x[i..i + c]) {
+                        *yo = if max { yo.max(*xi) } else { *yo + *xi };
+                    }
+                });
+                if !max {
+                    y.iter_mut().for_each(|v| *v *= s);
+                }
+            });
         Ok((CpuStorage::F32(y), Shape::from((n, oh, ow, c))))
     }
 
@@ -887,25 +914,32 @@ impl CustomOp2 for PoolBwdOp {
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let all = f32_slice(s1, l1)?;
         let g = f32_slice(s2, l2)?;
-        let c = self.dims[3];
+        let (h, w, c, k) = (self.dims[1], self.dims[2], self.dims[3], self.k);
         let nx: usize = self.dims.iter().product();
         let (x, y) = all.split_at(nx);
         let mut gx = vec![0f32; nx];
-        let s = 1.0 / (self.k * self.k) as f32;
-        // max: the first window element equal to the maximum takes the gradient
-        let mut taken = vec![false; if self.max { g.len() } else { 0 }];
-        pool_windows(&self.dims, self.k, |o, i| {
-            for ci in 0..c {
-                if self.max {
-                    if !taken[o + ci] && x[i + ci] == y[o + ci] {
-                        taken[o + ci] = true;
-                        gx[i + ci] = g[o + ci];
+        let s = 1.0 / (k * k) as f32;
+        let (img_in, img_out) = ((h * w * c).max(1), ((h / k) * (w / k) * c).max(1));
+        // images in parallel
+        gx.par_chunks_mut(img_in)
+            .zip(x.par_chunks(img_in))
+            .zip(y.par_chunks(img_out).zip(g.par_chunks(img_out)))
+            .for_each(|((gx, x), (y, g))| {
+                // max: the first window element equal to the maximum takes the gradient
+                let mut taken = vec![false; if self.max { g.len() } else { 0 }];
+                pool_windows(h, w, c, k, |o, i| {
+                    for ci in 0..c {
+                        if self.max {
+                            if !taken[o + ci] && x[i + ci] == y[o + ci] {
+                                taken[o + ci] = true;
+                                gx[i + ci] = g[o + ci];
+                            }
+                        } else {
+                            gx[i + ci] = g[o + ci] * s;
+                        }
                     }
-                } else {
-                    gx[i + ci] = g[o + ci] * s;
-                }
-            }
-        });
+                });
+            });
         Ok((CpuStorage::F32(gx), Shape::from(nx)))
     }
 }
@@ -1308,6 +1342,22 @@ mod tests {
         assert_eq!(gx, vec![vec![0.0, 0.0, 3.0], vec![4.0, 0.0, 6.0]]);
         let gb = g.get(&b).unwrap().to_vec1::<f32>()?;
         assert_eq!(gb, vec![4.0, 0.0, 9.0]);
+        // large enough for several parallel chunks (rows of 7 do not divide a chunk evenly)
+        let x = candle_core::Var::from_tensor(&Tensor::randn(
+            0f32,
+            1.0,
+            (3 * PAR_CHUNK / 7, 7),
+            &dev,
+        )?)?;
+        let b = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, 7, &dev)?)?;
+        let y = relu(&bias_add(&x, &b)?)?;
+        let y_ref = x.broadcast_add(&b)?.relu()?;
+        assert_eq!(max_abs_diff(&y, &y_ref)?, 0.0);
+        let proj = Tensor::randn(0f32, 1.0, y.shape(), &dev)?;
+        let g = (y * &proj)?.sum_all()?.backward()?;
+        let pre = x.broadcast_add(&b)?;
+        let want = (pre.gt(0f64)?.to_dtype(DType::F32)? * &proj)?;
+        assert_eq!(max_abs_diff(g.get(&x).unwrap(), &want)?, 0.0);
         Ok(())
     }
 
