@@ -257,35 +257,3 @@ mod tests {
         );
     }
 }
-
-#[cfg(test)]
-mod xp {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn xp_gemm_threads() {
-        let (m, n, k) = (4096, 128, 576);
-        let a = vec![0.5f32; m * k];
-        let b = vec![0.25f32; k * n];
-        let mut c = vec![0f32; m * n];
-        for t in [1, 2, 1, 2] {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(t)
-                .build()
-                .unwrap();
-            pool.install(|| {
-                let t0 = std::time::Instant::now();
-                for _ in 0..50 {
-                    sgemm(
-                        &mut c,
-                        (m, n, k),
-                        MatRef::rows(&a, k),
-                        MatRef::transposed(&b, k),
-                        false,
-                    );
-                }
-                eprintln!("threads {t}: {:?} per call", t0.elapsed() / 50);
-            });
-        }
-    }
-}
