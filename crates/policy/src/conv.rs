@@ -1299,6 +1299,56 @@ mod tests {
         Ok(())
     }
 
+    /// Outputs and gradients do not depend on the thread count, bit for bit (ARCHITECTURE.md):
+    /// every parallel split is over independent outputs, never over a sum.
+    #[test]
+    fn conv_results_do_not_depend_on_the_thread_count() -> candle_core::Result<()> {
+        let dev = Device::Cpu;
+        let vm = VarMap::new();
+        let vb = VarBuilder::from_varmap(&vm, DType::F32, &dev);
+        let conv = Conv2d::new(
+            ConvSpec {
+                cin: 16,
+                cout: 24,
+                kernel: 3,
+                stride: 1,
+                pad: 1,
+                bias: true,
+                input_grad: true,
+                candle: false,
+            },
+            vb.pp("c"),
+        )?;
+        let gn = GroupNormNhwc::new(4, 24, vb.pp("gn"))?;
+        let x = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (6, 33, 31, 16), &dev)?)?;
+        let proj = Tensor::randn(0f32, 1.0, (6, 33, 31, 24), &dev)?;
+        let run = |threads: usize| -> candle_core::Result<Vec<Vec<f32>>> {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map_err(candle_core::Error::wrap)?;
+            pool.install(|| {
+                let y = relu(&gn.forward(&conv.forward(x.as_tensor())?)?)?;
+                let g = (&y * &proj)?.sum_all()?.backward()?;
+                let mut out = vec![y.flatten_all()?.to_vec1::<f32>()?];
+                for v in vm
+                    .all_vars()
+                    .iter()
+                    .map(|v| v.as_tensor())
+                    .chain([x.as_tensor()])
+                {
+                    out.push(g.get(v).unwrap().flatten_all()?.to_vec1::<f32>()?);
+                }
+                Ok(out)
+            })
+        };
+        let one = run(1)?;
+        for threads in [2, 3] {
+            assert!(run(threads)? == one, "{threads} threads differ from 1");
+        }
+        Ok(())
+    }
+
     /// The one-pass image conversion equals candle's permute + to_dtype + cat, bit for bit.
     #[test]
     fn images_nhwc_matches_permute_convert_and_cat() -> candle_core::Result<()> {

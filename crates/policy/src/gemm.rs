@@ -65,74 +65,12 @@ pub(crate) fn sgemm(
         return;
     }
     let threads = rayon::current_num_threads();
-    if threads > 1 && k >= SPLIT_K_RATIO * m.max(n) && m * n * k >= SPLIT_K_MIN_WORK {
-        split_k(dst, (m, n, k), lhs, rhs, accumulate, threads);
-        return;
-    }
     let parallelism = if threads > 1 {
         gemm::Parallelism::Rayon(threads)
     } else {
         gemm::Parallelism::None
     };
     raw(dst, (m, n, k), lhs, rhs, accumulate, parallelism);
-}
-
-/// A product is split along `k` when `k ≥ SPLIT_K_RATIO · max(m, n)` …
-const SPLIT_K_RATIO: usize = 4;
-/// … and it has at least this many multiply-adds.
-const SPLIT_K_MIN_WORK: usize = 1 << 20;
-
-/// `dst (+)= lhs · rhs` for a small output and a long inner dimension — a convolution's weight
-/// gradient, `dW (Cout × K) = dYᵀ · cols` over every output pixel of the batch. `gemm` splits
-/// only the output among threads, so such a product ran mostly on one thread; here each thread
-/// multiplies its own slice of `k` into a private buffer and the buffers are summed.
-fn split_k(
-    dst: &mut [f32],
-    (m, n, k): (usize, usize, usize),
-    lhs: MatRef<'_>,
-    rhs: MatRef<'_>,
-    accumulate: bool,
-    parts: usize,
-) {
-    use rayon::prelude::*;
-    let kc = k.div_ceil(parts);
-    let partials: Vec<Vec<f32>> = (0..parts)
-        .into_par_iter()
-        .filter(|p| p * kc < k)
-        .map(|p| {
-            let (k0, k1) = (p * kc, ((p + 1) * kc).min(k));
-            let mut buf = vec![0f32; m * n];
-            let l = MatRef {
-                data: &lhs.data[k0 * lhs.cs..],
-                ..lhs
-            };
-            let r = MatRef {
-                data: &rhs.data[k0 * rhs.rs..],
-                ..rhs
-            };
-            raw(
-                &mut buf,
-                (m, n, k1 - k0),
-                l,
-                r,
-                false,
-                gemm::Parallelism::None,
-            );
-            buf
-        })
-        .collect();
-    let dst = &mut dst[..m * n];
-    if !accumulate {
-        dst.fill(0.0);
-    }
-    dst.par_chunks_mut(4096).enumerate().for_each(|(i, d)| {
-        let (o, len) = (i * 4096, d.len());
-        for part in &partials {
-            for (a, b) in d.iter_mut().zip(&part[o..o + len]) {
-                *a += *b;
-            }
-        }
-    });
 }
 
 /// The `gemm` call itself, after the checks of [`sgemm`] (`m, n, k > 0`).
@@ -216,29 +154,6 @@ mod tests {
             for (g, w) in got.iter().zip(&want) {
                 assert!((g - 2.0 * w).abs() < 2e-4, "{g} vs 2×{w}");
             }
-        }
-    }
-
-    /// A long inner dimension on two threads takes the split-k path; same result.
-    #[test]
-    fn split_k_product_matches_naive_product() {
-        let (m, n, k) = (8, 24, 6000);
-        let a: Vec<f32> = (0..m * k)
-            .map(|i| ((i * 7919) % 101) as f32 / 50.0 - 1.0)
-            .collect();
-        let b: Vec<f32> = (0..k * n)
-            .map(|i| ((i * 104729) % 97) as f32 / 48.0 - 1.0)
-            .collect();
-        let (lhs, rhs) = (MatRef::transposed(&a, m), MatRef::rows(&b, n));
-        let want = naive(m, n, k, lhs, rhs);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(3)
-            .build()
-            .unwrap();
-        let mut got = vec![1f32; m * n];
-        pool.install(|| sgemm(&mut got, (m, n, k), lhs, rhs, true));
-        for (g, w) in got.iter().zip(&want) {
-            assert!((g - 1.0 - w).abs() < 1e-2, "{g} vs 1 + {w}");
         }
     }
 
