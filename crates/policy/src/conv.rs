@@ -193,44 +193,38 @@ fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f32]) -> R) -> R {
     r
 }
 
-/// Weight `(Cout, Cin, KH, KW)` → rows `(Cout, KH·KW·Cin)` in im2col's `(kh, kw, c)` order: a
-/// small transpose inside each output channel's row (none for 1×1 kernels), in parallel.
-/// The GEMM reads the result transposed, as the `K × Cout` right-hand side.
-fn weight_rows<'a>(g: &ConvGeom, w: &'a [f32]) -> std::borrow::Cow<'a, [f32]> {
-    let (cin, khw) = (g.c, g.kh * g.kw);
-    if khw == 1 {
-        return std::borrow::Cow::Borrowed(w);
-    }
-    let mut m = vec![0f32; w.len()];
-    m.par_chunks_mut(g.k())
-        .zip(w.par_chunks(g.k()))
+/// Each row of `m` (rows of `a·b` floats) read as an `a × b` matrix and transposed to `b × a`,
+/// rows in parallel.
+fn transpose_in_rows(m: &[f32], a: usize, b: usize) -> Vec<f32> {
+    let mut t = vec![0f32; m.len()];
+    t.par_chunks_mut((a * b).max(1))
+        .zip(m.par_chunks((a * b).max(1)))
         .for_each(|(dst, src)| {
-            for ci in 0..cin {
-                for kk in 0..khw {
-                    dst[kk * cin + ci] = src[ci * khw + kk];
+            for i in 0..a {
+                for j in 0..b {
+                    dst[j * a + i] = src[i * b + j];
                 }
             }
         });
-    std::borrow::Cow::Owned(m)
+    t
+}
+
+/// Weight `(Cout, Cin, KH, KW)` → rows `(Cout, KH·KW·Cin)` in im2col's `(kh, kw, c)` order: a
+/// small transpose inside each output channel's row (none for 1×1 kernels).
+/// The GEMM reads the result transposed, as the `K × Cout` right-hand side.
+fn weight_rows<'a>(g: &ConvGeom, w: &'a [f32]) -> std::borrow::Cow<'a, [f32]> {
+    match g.kh * g.kw {
+        1 => std::borrow::Cow::Borrowed(w),
+        khw => std::borrow::Cow::Owned(transpose_in_rows(w, g.c, khw)),
+    }
 }
 
 /// The inverse of [`weight_rows`]: `(Cout, KH·KW·Cin)` rows → `(Cout, Cin, KH, KW)`.
 fn weight_from_rows(g: &ConvGeom, m: Vec<f32>) -> Vec<f32> {
-    let (cin, khw) = (g.c, g.kh * g.kw);
-    if khw == 1 {
-        return m;
+    match g.kh * g.kw {
+        1 => m,
+        khw => transpose_in_rows(&m, khw, g.c),
     }
-    let mut w = vec![0f32; m.len()];
-    w.par_chunks_mut(g.k())
-        .zip(m.par_chunks(g.k()))
-        .for_each(|(dst, src)| {
-            for ci in 0..cin {
-                for kk in 0..khw {
-                    dst[ci * khw + kk] = src[kk * cin + ci];
-                }
-            }
-        });
-    w
 }
 
 /// The convolution itself: `(x NHWC, weight (Cout, Cin, KH, KW))` → `y (N, OH, OW, Cout)`.
