@@ -56,10 +56,10 @@ impl SmallCnn {
         Ok(Self { convs, fc })
     }
 
-    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+    fn forward(&self, x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
         let mut x = x.clone();
         for c in &self.convs {
-            x = relu(&c.forward(&x)?)?;
+            x = relu(&c.forward_t(&x, train)?)?;
         }
         let x = x.flatten_from(1)?;
         relu(&self.fc.forward(&x)?)
@@ -102,11 +102,11 @@ impl BasicBlock {
         })
     }
 
-    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let y = relu(&self.gn1.forward(&self.conv1.forward(x)?)?)?;
-        let y = self.gn2.forward(&self.conv2.forward(&y)?)?;
+    fn forward(&self, x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
+        let y = relu(&self.gn1.forward(&self.conv1.forward_t(x, train)?)?)?;
+        let y = self.gn2.forward(&self.conv2.forward_t(&y, train)?)?;
         let skip = match &self.down {
-            Some((c, g)) => g.forward(&c.forward(x)?)?,
+            Some((c, g)) => g.forward(&c.forward_t(x, train)?)?,
             None => x.clone(),
         };
         relu(&(y + skip)?)
@@ -181,14 +181,18 @@ impl ResNet {
         })
     }
 
-    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+    fn forward(&self, x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
         let x = avg_pool_nhwc(x, 2)?;
-        let x = relu(&self.stem_gn.forward(&self.stem.forward(&x)?)?)?;
+        let x = relu(&self.stem_gn.forward(&self.stem.forward_t(&x, train)?)?)?;
         let mut x = max_pool_nhwc(&x, 2)?;
         for b in &self.blocks {
-            x = b.forward(&x)?;
+            x = b.forward(&x, train)?;
         }
-        let x = relu(&self.compress_gn.forward(&self.compress.forward(&x)?)?)?;
+        let x = relu(
+            &self
+                .compress_gn
+                .forward(&self.compress.forward_t(&x, train)?)?,
+        )?;
         relu(&self.fc.forward(&x.flatten_from(1)?)?)
     }
 }
@@ -214,10 +218,11 @@ impl VisualEncoder {
         }))
     }
 
-    pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+    /// `train = false` for acting: the convolutions skip their autograd bookkeeping.
+    pub fn forward(&self, x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
         match &self.0 {
-            Inner::Small(m) => m.forward(x),
-            Inner::ResNet(m) => m.forward(x),
+            Inner::Small(m) => m.forward(x, train),
+            Inner::ResNet(m) => m.forward(x, train),
         }
     }
 }

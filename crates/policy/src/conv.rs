@@ -472,29 +472,6 @@ pub(crate) fn images_nhwc(parts: &[(Tensor, bool)]) -> candle_core::Result<Tenso
     Tensor::from_vec(out, (l, h, w, ctot), &Device::Cpu)
 }
 
-thread_local! {
-    static INFERENCE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-/// Runs `f` with this thread in inference mode: the fused convolutions build no autograd graph
-/// and keep no columns for a backward pass (the weights are `Var`s, so without this every acting
-/// step allocated, zeroed and cached its column buffers: 9 % of a ResNet acting step).
-/// Nothing `f` returns can be differentiated through the convolutions.
-pub(crate) fn inference<R>(f: impl FnOnce() -> R) -> R {
-    struct Restore(bool);
-    impl Drop for Restore {
-        fn drop(&mut self) {
-            INFERENCE.with(|c| c.set(self.0));
-        }
-    }
-    let _restore = Restore(INFERENCE.with(|c| c.replace(true)));
-    f()
-}
-
-fn inference_mode() -> bool {
-    INFERENCE.with(|c| c.get())
-}
-
 /// A 2-D convolution on `N, H, W, C` tensors, weight `Cout, Cin, KH, KW` (PyTorch layout).
 #[derive(Debug, Clone)]
 pub(crate) struct Conv2d {
@@ -568,6 +545,17 @@ impl Conv2d {
 
 impl Module for Conv2d {
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        self.forward_t(x, true)
+    }
+}
+
+impl Conv2d {
+    /// The convolution; `train = false` (acting) builds no autograd node and keeps no columns
+    /// for a backward pass. The weights are `Var`s, so without it every acting step allocated,
+    /// zeroed and cached its column buffers (9 % of a ResNet acting step, docs/bench/policy.md).
+    /// An explicit argument, not a thread-local flag: a rayon worker waiting inside one call can
+    /// run another caller's job (another test, another thread's update) meanwhile.
+    pub fn forward_t(&self, x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
         let (_, h, w, c) = x.dims4()?;
         let y = if !self.candle && x.device().is_cpu() && x.dtype() == DType::F32 {
             let geom = ConvGeom {
@@ -581,7 +569,7 @@ impl Module for Conv2d {
             };
             // the op reorders the weight itself (a tight loop; candle's strided permute copy
             // of every weight was 17 % of a ResNet acting step)
-            let (x, weight) = if inference_mode() {
+            let (x, weight) = if !train {
                 (x.detach(), self.weight.detach())
             } else {
                 (x.clone(), self.weight.clone())

@@ -211,7 +211,13 @@ impl Policy {
     }
 
     /// Encodes observations with leading dims `lead` → `(φ^v (L, V), φ^f (L, F), gru input (L, in))`.
-    fn encode(&self, obs: &PolicyInput, lead: &[usize]) -> Result<(Tensor, Tensor, Tensor)> {
+    /// `train = false` (acting): no autograd bookkeeping in the convolutions.
+    fn encode(
+        &self,
+        obs: &PolicyInput,
+        lead: &[usize],
+        train: bool,
+    ) -> Result<(Tensor, Tensor, Tensor)> {
         let mut chans = Vec::new();
         for (want, t, name, c) in [
             (self.cfg.rgb, &obs.rgb, "rgb", 3),
@@ -230,7 +236,7 @@ impl Policy {
             }
         }
         let img = self.images(chans)?;
-        let visual = self.visual.forward(&img)?;
+        let visual = self.visual.forward(&img, train)?;
         let goal = self.check(&obs.goal, "goal", lead, GOAL_DIM)?;
         let masks = self.check(&obs.masks, "masks", lead, 1)?;
         let prev = self.check(&obs.prev_action, "prev_action", lead, ACTION_DIM)?;
@@ -280,7 +286,7 @@ impl Policy {
         let n = obs.goal.dim(0)?;
         self.check_hidden(hidden, n)?;
         // acting never differentiates: the convolutions skip their autograd bookkeeping
-        let (_, feat, gru_in) = crate::conv::inference(|| self.encode(obs, &[n]))?;
+        let (_, feat, gru_in) = self.encode(obs, &[n], false)?;
         let masks = self.check(&obs.masks, "masks", &[n], 1)?;
         let gi = self.state_encoder.input_gates(&gru_in)?.transpose(0, 1)?; // B, N, 3H
         let h = hidden.broadcast_mul(&masks.unsqueeze(0)?)?;
@@ -317,7 +323,7 @@ impl Policy {
         let (t, n) = obs.goal.dims3().map(|(t, n, _)| (t, n))?;
         self.check_hidden(hidden0, n)?;
         let actions = self.check(actions, "actions", &[t, n], ACTION_DIM)?;
-        let (visual, feat, gru_in) = self.encode(obs, &[t, n])?;
+        let (visual, feat, gru_in) = self.encode(obs, &[t, n], true)?;
         let masks = self
             .check(&obs.masks, "masks", &[t, n], 1)?
             .reshape((t, 1, n, 1))?;
