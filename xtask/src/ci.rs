@@ -114,7 +114,25 @@ pub fn test(args: &[String]) -> anyhow::Result<()> {
         // the evaluator's report is loaded in headless Chromium and must show no console errors
         cmd.env("SOCNAV_CHROMIUM_TESTS", "1");
     }
+    if let Some(dir) = private_runtime_dir()? {
+        cmd.env("XDG_RUNTIME_DIR", dir);
+    }
     run(&mut cmd)
+}
+
+/// On a headless machine without `XDG_RUNTIME_DIR`, Mesa's window-system probe prints
+/// "error: XDG_RUNTIME_DIR is invalid or not set" once per wgpu instance: hundreds of lines in
+/// a test run. The tests get a private one under `target/` instead (mode 0700, as Mesa wants).
+fn private_runtime_dir() -> anyhow::Result<Option<PathBuf>> {
+    use std::os::unix::fs::PermissionsExt;
+    if std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|d| Path::new(&d).is_dir()) {
+        return Ok(None);
+    }
+    let dir = workspace_root().join("target").join("xdg-runtime");
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700))
+        .with_context(|| format!("cannot make {} private", dir.display()))?;
+    Ok(Some(dir))
 }
 
 /// `cargo xtask ci`: everything `.ci/run` checks.
