@@ -85,24 +85,32 @@ fn cpu_s() -> f64 {
     (tick(11) + tick(12)) / 100.0
 }
 
+/// Calls `f` on a rayon worker, or from this thread with `POLICY_BENCH_OUTSIDE_POOL=1`.
+fn call(outside: bool, f: &mut (impl FnMut() + Send)) {
+    if outside {
+        f();
+    } else {
+        rayon::scope(|_| f());
+    }
+}
+
+fn outside_pool() -> bool {
+    std::env::var("POLICY_BENCH_OUTSIDE_POOL").is_ok_and(|v| v == "1")
+}
+
 fn timed(
     g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
     name: String,
     mut f: impl FnMut() + Send,
 ) {
     let (mut iters, mut cpu) = (0u64, 0f64);
-    // `POLICY_BENCH_OUTSIDE_POOL=1`: call from the main thread instead (slower on 2 threads)
-    let outside = std::env::var("POLICY_BENCH_OUTSIDE_POOL").is_ok_and(|v| v == "1");
+    let outside = outside_pool();
     g.bench_function(&name, |b| {
         b.iter_custom(|n| {
             let c0 = cpu_s();
             let t0 = Instant::now();
             for _ in 0..n {
-                if outside {
-                    f();
-                } else {
-                    rayon::scope(|_| f());
-                }
+                call(outside, &mut f);
             }
             let wall = t0.elapsed();
             cpu += cpu_s() - c0;
@@ -143,20 +151,13 @@ fn manual(name: String, iters: usize, mut f: impl FnMut() + Send) {
     if filter.is_some_and(|flt| !name.contains(flt.as_str())) {
         return;
     }
-    let outside = std::env::var("POLICY_BENCH_OUTSIDE_POOL").is_ok_and(|v| v == "1");
-    let mut run = || {
-        if outside {
-            f();
-        } else {
-            rayon::scope(|_| f());
-        }
-    };
-    run();
+    let outside = outside_pool();
+    call(outside, &mut f);
     let mut walls = Vec::with_capacity(iters);
     let c0 = cpu_s();
     for _ in 0..iters {
         let t0 = Instant::now();
-        run();
+        call(outside, &mut f);
         walls.push(t0.elapsed().as_secs_f64());
     }
     let cpu = (cpu_s() - c0) / iters as f64;

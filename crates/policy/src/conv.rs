@@ -1220,10 +1220,10 @@ mod tests {
             let ctx = format!("k{k} s{s} p{p} c{cin}");
             let diff = max_abs_diff(&y, &y_ref)?;
             assert!(diff < 1e-4, "forward {ctx}: {diff}");
-            // without a gradient the columns go to a reused scratch buffer instead of the cache
-            // (twice: the second call reuses the first call's buffer)
+            // acting (`train = false`): the columns go to a reused scratch buffer instead of
+            // the cache (twice: the second call reuses the first call's buffer)
             for _ in 0..2 {
-                let diff = max_abs_diff(&conv.forward(&x_nhwc.detach())?, &y_ref)?;
+                let diff = max_abs_diff(&conv.forward_t(&x_nhwc, false)?, &y_ref)?;
                 assert!(diff < 1e-4, "forward without grad {ctx}: {diff}");
             }
             let wproj = Tensor::randn(0f32, 1.0, y.shape(), &dev)?;
