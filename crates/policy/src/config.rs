@@ -107,6 +107,20 @@ impl Default for AuxParams {
     }
 }
 
+/// How the Gaussian action head produces its standard deviation σ.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StdParam {
+    /// `σ = clamp(Linear(h), min_std, max_std)`, state-dependent (the authors' reference code).
+    /// Under the entropy bonus and with actions clipped to `[-1, 1]`, σ drifts up to its clamp
+    /// (docs/LEARNING.md); kept for checkpoints written before `log_std` existed.
+    #[default]
+    Linear,
+    /// `σ = clamp(exp(log_std), min_std, max_std)`: one learned log-σ per action dimension,
+    /// independent of the state (OpenAI baselines, Stable-Baselines3, CleanRL).
+    LogStd,
+}
+
 /// Everything that fixes the network's shape.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PolicyConfig {
@@ -126,15 +140,30 @@ pub struct PolicyConfig {
     /// σ clamp range of the Gaussian head (reference: 1e-6, 1).
     pub min_std: f64,
     pub max_std: f64,
-    /// Initial bias of the σ layer. The reference initialises it to 0, which clamps σ to
-    /// `min_std` at the start; 0.5 keeps exploration alive and stays inside the clamp.
+    /// Initial σ: the bias of the σ layer (`StdParam::Linear`; the reference initialises it
+    /// to 0, which clamps σ to `min_std` at the start; 0.5 keeps exploration alive), or
+    /// `exp(log_std)` at the start (`StdParam::LogStd`).
     pub init_std: f64,
+    /// σ parametrisation. A config without this field (written before it existed) reads as
+    /// `linear`, the head it was trained with.
+    #[serde(default)]
+    pub std_param: StdParam,
+    /// Squash the action mean with `tanh` (the reference). Without it the mean is linear and
+    /// the environment's clipping to `[-1, 1]` bounds the action, so a saturated command
+    /// (full speed) is reachable without driving `tanh` into its flat tail. A config without
+    /// this field reads as `true`.
+    #[serde(default = "default_true")]
+    pub tanh_mean: bool,
     /// Auxiliary tasks, one belief each (one belief when empty).
     pub aux: Vec<AuxTask>,
     pub aux_params: AuxParams,
     /// CPU convolution implementation (does not change the weights or the outputs).
     #[serde(default)]
     pub conv: ConvImpl,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 /// Action dimension: `(lin_vel, ang_vel)`.
@@ -172,6 +201,8 @@ impl Default for PolicyConfig {
             min_std: 1e-6,
             max_std: 1.0,
             init_std: 0.5,
+            std_param: StdParam::LogStd,
+            tanh_mean: false,
             aux: vec![
                 AuxTask::CpcA4,
                 AuxTask::Gid4,
@@ -263,7 +294,20 @@ impl PolicyConfig {
                 return Err(bad(field, "must be positive".into()));
             }
         }
-        if !(self.min_std > 0.0 && self.min_std <= self.max_std) {
+        let init_ok = match self.std_param {
+            StdParam::Linear => self.init_std.is_finite(),
+            StdParam::LogStd => self.init_std.is_finite() && self.init_std > 0.0,
+        };
+        if !init_ok {
+            return Err(bad(
+                "init_std",
+                format!(
+                    "must be finite (and > 0 with std_param = log_std), got {}",
+                    self.init_std
+                ),
+            ));
+        }
+        if !(self.min_std > 0.0 && self.min_std <= self.max_std && self.max_std.is_finite()) {
             return Err(bad(
                 "min_std/max_std",
                 format!(

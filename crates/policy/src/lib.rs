@@ -33,7 +33,9 @@ pub(crate) mod testutil;
 
 pub use aux::{AuxTargets, future_validity};
 pub use checkpoint::{load_checkpoint, save_safetensors, summary};
-pub use config::{ACTION_DIM, AuxParams, AuxTask, Backbone, ConvImpl, GOAL_DIM, PolicyConfig};
+pub use config::{
+    ACTION_DIM, AuxParams, AuxTask, Backbone, ConvImpl, GOAL_DIM, PolicyConfig, StdParam,
+};
 pub use init::build_seeded;
 pub use net::{ActOutput, EvalOutput, Policy, PolicyInput, state_attention};
 

@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::aux::AuxHead;
 use crate::backbone::VisualEncoder;
-use crate::config::{ACTION_DIM, GOAL_DIM, PolicyConfig};
+use crate::config::{ACTION_DIM, GOAL_DIM, PolicyConfig, StdParam};
 use crate::gru::GruStack;
 use crate::{PolicyError, Result};
 
@@ -81,10 +81,19 @@ pub struct Policy {
     fc_k: Linear,
     fc_a: Linear,
     mu: Linear,
-    std: Linear,
+    std: StdHead,
     critic: Linear,
     pub(crate) aux: Vec<AuxHead>,
     device: Device,
+}
+
+/// The σ part of the Gaussian head ([`StdParam`]).
+#[derive(Debug, Clone)]
+enum StdHead {
+    /// `Linear(h)` (tensor names `action.std.{weight,bias}`).
+    Linear(Linear),
+    /// A learned `log σ` per action dimension, shape `[ACTION_DIM]` (`action.log_std`).
+    LogStd(Tensor),
 }
 
 fn small_linear(i: usize, o: usize, bias: f64, vb: VarBuilder) -> candle_core::Result<Linear> {
@@ -121,7 +130,19 @@ impl Policy {
             fc_k: candle_nn::linear(feat, cfg.hidden, vb.pp("state_attention.fc_k"))?,
             fc_a: candle_nn::linear(cfg.hidden, cfg.hidden, vb.pp("state_attention.fc_a"))?,
             mu: small_linear(cfg.hidden, ACTION_DIM, 0.0, vb.pp("action.mu"))?,
-            std: small_linear(cfg.hidden, ACTION_DIM, cfg.init_std, vb.pp("action.std"))?,
+            std: match cfg.std_param {
+                StdParam::Linear => StdHead::Linear(small_linear(
+                    cfg.hidden,
+                    ACTION_DIM,
+                    cfg.init_std,
+                    vb.pp("action.std"),
+                )?),
+                StdParam::LogStd => StdHead::LogStd(vb.pp("action").get_with_hints(
+                    ACTION_DIM,
+                    "log_std",
+                    candle_nn::Init::Const(cfg.init_std.ln()),
+                )?),
+            },
             critic: candle_nn::linear(cfg.hidden, 1, vb.pp("critic"))?,
             aux,
             device: vb.device().clone(),
@@ -253,11 +274,21 @@ impl Policy {
     fn heads(&self, beliefs: &Tensor, feat: &Tensor) -> Result<(Tensor, Tensor, Tensor)> {
         let key = self.fc_k.forward(feat)?;
         let fused = self.fc_a.forward(&state_attention(beliefs, &key)?)?;
-        let mean = self.mu.forward(&fused)?.tanh()?;
-        let std = self
-            .std
-            .forward(&fused)?
-            .clamp(self.cfg.min_std, self.cfg.max_std)?;
+        let mean = self.mu.forward(&fused)?;
+        let mean = if self.cfg.tanh_mean {
+            mean.tanh()?
+        } else {
+            mean
+        };
+        let raw_std = match &self.std {
+            StdHead::Linear(l) => l.forward(&fused)?,
+            StdHead::LogStd(log_std) => log_std
+                .exp()?
+                .unsqueeze(0)?
+                .broadcast_as(mean.shape())?
+                .contiguous()?,
+        };
+        let std = raw_std.clamp(self.cfg.min_std, self.cfg.max_std)?;
         let value = self.critic.forward(&fused)?;
         Ok((mean, std, value))
     }

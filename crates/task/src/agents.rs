@@ -113,11 +113,11 @@ impl Agent for Oracle {
         let ang = (-err / max_turn).clamp(-1.0, 1.0);
         let aligned = err.abs() <= self.cfg.align_tolerance_deg.to_radians();
         let blocked = self.yield_to_people && self.person_in_front(env);
-        let lin = if aligned && !blocked {
+        let lin = cfg.linear_action(if aligned && !blocked {
             (dist / (cfg.max_lin_vel_mps * cfg.dt_s)).min(1.0)
         } else {
             0.0
-        };
+        });
         [lin, ang]
     }
 }

@@ -68,6 +68,11 @@ pub struct TaskConfig {
     pub agent_height_m: f32,
     /// `v_max`: linear speed at action 1, m/s (0.25).
     pub max_lin_vel_mps: f32,
+    /// Linear speed at action −1, m/s: `lin_vel ∈ [-1, 1]` maps linearly onto
+    /// `[min_lin_vel_mps, max_lin_vel_mps]`. The paper preset (SPEC §1) uses `-v_max`
+    /// (backwards allowed, penalised); habitat's `VelocityAction` default, which the authors'
+    /// code runs, is `[0, 0.25]` (no reversing; action 0 = half speed forward).
+    pub min_lin_vel_mps: f32,
     /// `w_max`: angular speed at action 1, degrees/s (10; +action = clockwise).
     pub max_ang_vel_deg_s: f32,
     /// Time step, seconds (1.0).
@@ -107,6 +112,7 @@ impl TaskConfig {
             agent_radius_m: 0.18,
             agent_height_m: 0.88,
             max_lin_vel_mps: 0.25,
+            min_lin_vel_mps: -0.25,
             max_ang_vel_deg_s: 10.0,
             dt_s: 1.0,
             success_distance_m: 0.2,
@@ -160,6 +166,15 @@ impl TaskConfig {
                 return Err(TaskError::Config(format!("{name} = {v} must be > 0")));
             }
         }
+        if !(self.min_lin_vel_mps.is_finite()
+            && self.min_lin_vel_mps >= -self.max_lin_vel_mps
+            && self.min_lin_vel_mps < self.max_lin_vel_mps)
+        {
+            return Err(TaskError::Config(format!(
+                "min_lin_vel_mps = {} must lie in [-max_lin_vel_mps, max_lin_vel_mps) = [{}, {})",
+                self.min_lin_vel_mps, -self.max_lin_vel_mps, self.max_lin_vel_mps
+            )));
+        }
         let non_negative = |v: f32| v.is_finite() && v >= 0.0;
         if !non_negative(self.human_collision_distance_m) || !non_negative(self.hit_eps_m) {
             return Err(TaskError::Config(
@@ -175,6 +190,28 @@ impl TaskConfig {
             ));
         }
         Ok(())
+    }
+
+    /// The linear speed of a clipped action component `a ∈ [-1, 1]`, m/s.
+    pub fn linear_velocity(&self, a: f32) -> f32 {
+        if self.min_lin_vel_mps == -self.max_lin_vel_mps {
+            // the symmetric range, written as the plain product (bit-identical to before the
+            // range existed)
+            a * self.max_lin_vel_mps
+        } else {
+            self.min_lin_vel_mps + 0.5 * (a + 1.0) * (self.max_lin_vel_mps - self.min_lin_vel_mps)
+        }
+    }
+
+    /// The action component that drives forward at `fraction ∈ [0, 1]` of `max_lin_vel_mps`
+    /// (the inverse of [`TaskConfig::linear_velocity`]; scripted agents use it).
+    pub fn linear_action(&self, fraction: f32) -> f32 {
+        if self.min_lin_vel_mps == -self.max_lin_vel_mps {
+            fraction
+        } else {
+            let v = fraction * self.max_lin_vel_mps;
+            2.0 * (v - self.min_lin_vel_mps) / (self.max_lin_vel_mps - self.min_lin_vel_mps) - 1.0
+        }
     }
 
     /// People's motion config with the task's time step.

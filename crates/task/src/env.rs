@@ -190,7 +190,8 @@ impl Env {
         // Agent: translate along the current heading, filter through the navmesh with
         // sliding, then turn (habitat's velocity-control integration order).
         let from = self.pose.position;
-        let asked = forward_from_yaw(self.pose.yaw_rad) * (a[0] * cfg.max_lin_vel_mps * dt);
+        let lin_vel = cfg.linear_velocity(a[0]);
+        let asked = forward_from_yaw(self.pose.yaw_rad) * (lin_vel * dt);
         let asked_len = asked.length();
         let (to, hit_navmesh) = if asked_len > 0.0 {
             let r = navmesh.try_step(from, from + asked);
@@ -243,7 +244,7 @@ impl Env {
         self.steps += 1;
         let timeout = !success && !human_collision && self.steps >= cfg.max_steps;
         let done = success || human_collision || timeout;
-        let moving_backwards = a[0] < 0.0;
+        let moving_backwards = lin_vel < 0.0;
         let r = &cfg.reward;
         let reward = -(self.d_goal - d_prev)
             - r.slack_penalty
