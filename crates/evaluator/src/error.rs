@@ -50,6 +50,14 @@ pub enum EvalError {
         /// The OS error.
         source: std::io::Error,
     },
+    /// The report folder (`--out`) cannot be used: it exists and is not a report.
+    #[error("--out {}: {reason}", path.display())]
+    Out {
+        /// The folder.
+        path: PathBuf,
+        /// Why it is refused.
+        reason: String,
+    },
     /// Serialising the report failed.
     #[error("report: {0}")]
     Report(String),

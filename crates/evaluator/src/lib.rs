@@ -38,7 +38,7 @@ pub use checkpoint::{LoadedPolicy, load_policy, newest_checkpoint};
 pub use chrome::{CheckOutcome, check_report};
 pub use config::{AgentSpec, EvalConfig};
 pub use error::{EvalError, Result};
-pub use report::Plot;
+pub use report::{Plot, REPORT_MARKER, check_out_dir};
 pub use run::{EvalEpisodes, RunOutput, load_episodes};
 pub use summary::{AgentReport, Report};
 
@@ -76,6 +76,8 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
             cfg.psc_threshold_m
         )));
     }
+    // before any work: a long evaluation must not end in "refusing to replace DIR"
+    report::check_out_dir(&cfg.out)?;
     let specs = if cfg.agents.is_empty() {
         match newest_checkpoint(&cfg.runs_dir) {
             Some(p) => vec![AgentSpec::Checkpoint(p)],

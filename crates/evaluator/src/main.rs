@@ -63,7 +63,8 @@ struct Args {
     /// Encounter maps per class.
     #[arg(long, default_value_t = 1)]
     maps_per_class: usize,
-    /// Report folder.
+    /// Report folder; an existing one is replaced only when it is empty or an earlier report
+    /// (it carries the `.socnav-report` marker), anything else is refused.
     #[arg(long, value_name = "DIR", default_value = "report")]
     out: PathBuf,
     /// No progress bar.

@@ -2,6 +2,10 @@
 //! and a self-contained `index.html` (plots inlined as base64 PNG, no external resource) —
 //! built in a temporary folder beside the target and renamed over it, so a failed evaluation
 //! never leaves a partial report.
+//!
+//! A report folder carries the marker file [`REPORT_MARKER`]; `--out DIR` replaces an existing
+//! DIR only when it is empty or carries the marker ([`check_out_dir`]), so a mistyped `--out runs`
+//! or `--out data` is an error, never a deletion.
 
 use std::fmt::Write as _;
 use std::io::{BufWriter, Write};
@@ -9,6 +13,46 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{EvalError, Result, io_err};
 use crate::summary::{Report, markdown_table};
+
+/// Marker file the evaluator writes into every report folder; only a folder carrying it (or an
+/// empty one) may be replaced by a new report.
+pub const REPORT_MARKER: &str = ".socnav-report";
+
+/// Whether `out` may receive a report: it does not exist, or it is a folder (not a symbolic
+/// link) that is empty or carries [`REPORT_MARKER`]. Anything else is an [`EvalError::Out`]
+/// naming the folder and the reason; nothing is touched.
+pub fn check_out_dir(out: &Path) -> Result<()> {
+    let refuse = |reason: String| EvalError::Out {
+        path: out.to_path_buf(),
+        reason,
+    };
+    let meta = match std::fs::symlink_metadata(out) {
+        Ok(m) => m,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(io_err(out)(e)),
+    };
+    if meta.file_type().is_symlink() {
+        return Err(refuse(
+            "is a symbolic link; refusing to replace it (name a plain folder)".into(),
+        ));
+    }
+    if !meta.is_dir() {
+        return Err(refuse(
+            "exists and is not a folder; refusing to replace it".into(),
+        ));
+    }
+    if out.join(REPORT_MARKER).is_file() {
+        return Ok(());
+    }
+    let mut entries = std::fs::read_dir(out).map_err(io_err(out))?;
+    if entries.next().is_none() {
+        return Ok(());
+    }
+    Err(refuse(format!(
+        "exists, is not empty and is not an evaluator report (no {REPORT_MARKER} marker); \
+         refusing to replace it (choose another --out or remove the folder yourself)"
+    )))
+}
 
 /// One file of the report.
 #[derive(Debug, Clone)]
@@ -179,6 +223,8 @@ pub fn index_html(report: &Report, table_md: &str, plots: &[Plot]) -> String {
 }
 
 /// Writes the whole report into `out` atomically. `logs` streams `trajectories.jsonl`.
+/// An existing `out` is replaced only when [`check_out_dir`] allows it (checked again just
+/// before the swap).
 pub fn write_report(
     out: &Path,
     report: &Report,
@@ -189,6 +235,7 @@ pub fn write_report(
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
+    check_out_dir(out)?;
     std::fs::create_dir_all(&parent).map_err(io_err(&parent))?;
     let name = out
         .file_name()
@@ -202,6 +249,14 @@ pub fn write_report(
             let p = tmp.join(file);
             std::fs::write(&p, bytes).map_err(io_err(&p))
         };
+        put(
+            REPORT_MARKER,
+            format!(
+                "socnav evaluator report ({}); the evaluator may replace this folder\n",
+                report.schema
+            )
+            .as_bytes(),
+        )?;
         let json =
             serde_json::to_string_pretty(report).map_err(|e| EvalError::Report(e.to_string()))?;
         put("metrics.json", json.as_bytes())?;
@@ -224,7 +279,12 @@ pub fn write_report(
         let _ = std::fs::remove_dir_all(&tmp);
         return Err(e);
     }
-    // Swap the new folder in: old → backup, new → out, drop the backup.
+    // Swap the new folder in: old → backup, new → out, drop the backup. The check runs again
+    // here: the evaluation may have run for hours since the first one.
+    if let Err(e) = check_out_dir(out) {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e);
+    }
     let backup = parent.join(format!(".{name}.old-{}", std::process::id()));
     let had_old = out.exists();
     if had_old {

@@ -1,8 +1,10 @@
 //! Integration tests of the evaluator library: end to end on the shipped test split, bad
-//! checkpoints, atomic report folders, a trained checkpoint, and the Chromium check.
+//! checkpoints, atomic report folders that never replace a non-report, a trained checkpoint,
+//! and the Chromium check.
 
 mod checkpoint;
 mod end_to_end;
+mod out_dir;
 mod report_check;
 
 use std::path::{Path, PathBuf};
