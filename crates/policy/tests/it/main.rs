@@ -1,5 +1,6 @@
 //! Integration tests of the policy crate (one binary).
 
+mod action_head;
 mod attention;
 mod aux;
 mod checkpoint;
