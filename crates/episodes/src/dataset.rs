@@ -399,7 +399,8 @@ pub struct SceneReport {
 /// Generates every job into `out` in parallel over scenes (on the current rayon pool), calling
 /// `on_scene_done` as each scene finishes (for a progress bar). Reports come back in job order.
 ///
-/// A failing scene is reported (status `Failed`, naming the scene) and the rest go on; only a
+/// A failing scene (bad file, bad geometry, even a panic below) is reported (status `Failed`,
+/// naming the scene and the reason) and the rest go on; only a
 /// failure to write a split's top-level file is an error of the whole run. Output does not
 /// depend on the thread count: each scene draws from its own seed.
 pub fn generate_dataset(
@@ -429,10 +430,24 @@ pub fn generate_dataset(
         .map(|job| {
             let t0 = Instant::now();
             let path = content_file_path(out, job.split.as_str(), &job.name);
-            let (status, stats) = match run_job(job, out, &path, cfg) {
-                Ok((status, eps)) => (status, eps.iter().map(EpisodeStats::of).collect()),
-                Err(e) => (
+            // A panic in a lower layer (Recast, polyanya) on some unforeseen geometry fails
+            // this scene only, like an error: the batch goes on. Nothing is shared between
+            // jobs but the callback, so unwinding leaves no broken state behind.
+            let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                run_job(job, out, &path, cfg)
+            }));
+            let (status, stats) = match ran {
+                Ok(Ok((status, eps))) => (status, eps.iter().map(EpisodeStats::of).collect()),
+                Ok(Err(e)) => (
                     SceneStatus::Failed(format!("{}: {e}", job.scene_id)),
+                    Vec::new(),
+                ),
+                Err(panic) => (
+                    SceneStatus::Failed(format!(
+                        "{}: internal error (panic) while building it: {}",
+                        job.scene_id,
+                        panic_message(panic.as_ref())
+                    )),
                     Vec::new(),
                 ),
             };
@@ -449,6 +464,13 @@ pub fn generate_dataset(
             report
         })
         .collect())
+}
+
+fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| (*s).to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "no message".into())
 }
 
 /// Loads the job's scene: the file, or the procedural house exported to GLB first (atomically,

@@ -39,7 +39,10 @@ pub struct LoadConfig {
 /// Loads `.glb`, `.gltf` or `.obj` into world-space triangles (node transforms applied),
 /// converted to +Y up, keeping vertex colours, UVs, base colours and base-colour textures.
 ///
-/// Errors name the file: missing/unreadable, malformed, unsupported extension, no triangles.
+/// Errors name the file: missing/unreadable, malformed, a non-finite vertex (NaN or ±inf, also
+/// after the node transforms), unsupported extension, no triangles. Size limits are the
+/// navmesh's ([`crate::NavMeshConfig::MAX_EXTENT_M`] and the cell counts), checked when it is
+/// built.
 pub fn load_mesh(path: &Path, cfg: &LoadConfig) -> Result<SceneMesh> {
     let ext = path
         .extension()
@@ -263,11 +266,18 @@ fn append_primitive(
         Some(&v0) => v0,
         None => {
             let v0 = out.positions.len() as u32;
-            out.positions.extend(
-                positions
-                    .iter()
-                    .map(|p| up.to_y_up(world.transform_point3(Vec3::from_array(*p)))),
-            );
+            for (i, p) in positions.iter().enumerate() {
+                let w = up.to_y_up(world.transform_point3(Vec3::from_array(*p)));
+                if !w.is_finite() {
+                    return Err(format!(
+                        "non-finite vertex: {} vertex {i} is {:?} in the file, {w} in the \
+                         world",
+                        prim_name(prim, node),
+                        p
+                    ));
+                }
+                out.positions.push(w);
+            }
             out.colors.extend_from_slice(&colors);
             out.uvs.extend(uvs.iter().map(|t| Vec2::from_array(*t)));
             vertex_map.insert(key, v0);
@@ -283,6 +293,11 @@ fn append_primitive(
         out.tri_material.push(mat_index);
     }
     Ok(())
+}
+
+/// `node N primitive P`, for error messages.
+fn prim_name(prim: &gltf::Primitive, node: usize) -> String {
+    format!("node {node} primitive {}", prim.index())
 }
 
 fn to_rgba8(img: &gltf::image::Data) -> Option<Texture> {
@@ -358,6 +373,12 @@ pub fn load_obj_str(path: &Path, text: &str, cfg: &LoadConfig) -> Result<SceneMe
                 } else {
                     [1.0; 4]
                 };
+                if !p.is_finite() {
+                    return Err(err(
+                        ln,
+                        format!("non-finite vertex ({} {} {})", p.x, p.y, p.z),
+                    ));
+                }
                 v.push((cfg.up_axis.to_y_up(p), c));
             }
             "vt" => {

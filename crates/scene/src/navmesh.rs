@@ -88,7 +88,24 @@ impl Default for NavMeshConfig {
 }
 
 impl NavMeshConfig {
-    fn validate(&self) -> Result<()> {
+    /// Largest extent of a scene along any axis (its vertices' bounding box), metres. Far past
+    /// any building; a mesh with one vertex kilometres away is an error, not a huge voxel grid.
+    pub const MAX_EXTENT_M: f32 = 1000.0;
+    /// Most voxel columns (x × z cells of the bounding box at `cell_size_m`) a build may use:
+    /// 2²⁴, e.g. 120 × 120 m at the default 0.03 m cells, about 1.5 GB of heightfield at worst.
+    /// A bigger floor (or a smaller cell) is an error naming the cell count, never an
+    /// allocation of gigabytes or a build of minutes.
+    pub const MAX_GRID_CELLS: u64 = 1 << 24;
+    /// Most voxel layers (y extent + agent height at `cell_height_m`): Recast stores span
+    /// heights in 16 bits and panics past them.
+    pub const MAX_HEIGHT_CELLS: u64 = 60_000;
+    /// Smallest `cell_size_m` accepted.
+    pub const MIN_CELL_SIZE_M: f32 = 0.005;
+    /// Smallest `cell_height_m` accepted.
+    pub const MIN_CELL_HEIGHT_M: f32 = 0.001;
+
+    /// Checks every field for range and finiteness; errors name the field.
+    pub fn validate(&self) -> Result<()> {
         let pos = |v: f32, name: &str| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
@@ -102,13 +119,45 @@ impl NavMeshConfig {
         pos(self.agent_height_m, "agent_height_m")?;
         pos(self.cell_size_m, "cell_size_m")?;
         pos(self.cell_height_m, "cell_height_m")?;
+        if self.cell_size_m < Self::MIN_CELL_SIZE_M {
+            return Err(Error::InvalidConfig(format!(
+                "navmesh cell_size_m {} is below the limit of {} m",
+                self.cell_size_m,
+                Self::MIN_CELL_SIZE_M
+            )));
+        }
+        if self.cell_height_m < Self::MIN_CELL_HEIGHT_M {
+            return Err(Error::InvalidConfig(format!(
+                "navmesh cell_height_m {} is below the limit of {} m",
+                self.cell_height_m,
+                Self::MIN_CELL_HEIGHT_M
+            )));
+        }
+        let non_neg = |v: f32, name: &str| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(Error::InvalidConfig(format!(
+                    "navmesh {name} must be a finite number >= 0, got {v}"
+                )))
+            }
+        };
+        non_neg(
+            self.max_simplification_error_cells,
+            "max_simplification_error_cells",
+        )?;
+        non_neg(self.max_edge_len_m, "max_edge_len_m")?;
+        non_neg(self.min_region_area_m2, "min_region_area_m2")?;
+        non_neg(self.merge_region_area_m2, "merge_region_area_m2")?;
+        non_neg(self.floor_band_m, "floor_band_m")?;
+        pos(self.max_y_delta_m, "max_y_delta_m")?;
         if !(self.max_slope_deg > 0.0 && self.max_slope_deg < 90.0) {
             return Err(Error::InvalidConfig(format!(
                 "navmesh max_slope_deg must be in (0, 90), got {}",
                 self.max_slope_deg
             )));
         }
-        if self.max_climb_m.is_nan() || self.max_climb_m < 0.0 {
+        if !self.max_climb_m.is_finite() || self.max_climb_m < 0.0 {
             return Err(Error::InvalidConfig(format!(
                 "navmesh max_climb_m must be >= 0, got {}",
                 self.max_climb_m
@@ -1101,6 +1150,48 @@ fn build_polyanya(verts: &[Vec3], polys: &[Vec<u32>]) -> Result<polyanya::Mesh> 
 }
 
 /// Recast: triangles → convex polygons in world metres.
+/// The limits of [`NavMeshConfig`] on a bounding box `lo..hi` (finite, extent, voxel columns
+/// and layers, margins included); the reason on failure.
+fn check_extent(lo: Vec3, hi: Vec3, cfg: &NavMeshConfig) -> std::result::Result<(), String> {
+    if !(lo.is_finite() && hi.is_finite()) {
+        return Err("vertex coordinates are not finite".into());
+    }
+    let ext = hi - lo;
+    let max = NavMeshConfig::MAX_EXTENT_M;
+    if ext.max_element() > max {
+        return Err(format!(
+            "scene extent {:.0} × {:.0} × {:.0} m (x × y × z) is beyond the limit of {max} m \
+             per axis (a stray far-away vertex?)",
+            ext.x, ext.y, ext.z
+        ));
+    }
+    let (cs, ch) = (f64::from(cfg.cell_size_m), f64::from(cfg.cell_height_m));
+    let nx = (f64::from(ext.x) / cs).ceil() + 5.0;
+    let nz = (f64::from(ext.z) / cs).ceil() + 5.0;
+    let cols = nx * nz;
+    if cols > NavMeshConfig::MAX_GRID_CELLS as f64 {
+        return Err(format!(
+            "floor of {:.0} × {:.0} m at cell size {} m is {cols:.3e} voxel columns, beyond \
+             the limit of {:.3e} (NavMeshConfig::MAX_GRID_CELLS; use a larger cell_size_m)",
+            ext.x,
+            ext.z,
+            cfg.cell_size_m,
+            NavMeshConfig::MAX_GRID_CELLS as f64
+        ));
+    }
+    let layers = ((f64::from(ext.y) + f64::from(cfg.agent_height_m)) / ch).ceil();
+    if layers > NavMeshConfig::MAX_HEIGHT_CELLS as f64 {
+        return Err(format!(
+            "scene height {:.1} m at cell height {} m is {layers:.0} voxel layers, beyond the \
+             limit of {} (NavMeshConfig::MAX_HEIGHT_CELLS)",
+            ext.y,
+            cfg.cell_height_m,
+            NavMeshConfig::MAX_HEIGHT_CELLS
+        ));
+    }
+    Ok(())
+}
+
 fn recast_polygons(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<RawPolys> {
     let nav_err = |reason: String| Error::Navmesh {
         scene: "mesh".into(),
@@ -1112,6 +1203,26 @@ fn recast_polygons(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<RawPolys> {
     };
     if mesh.indices.is_empty() {
         return Err(no_floor("the mesh has no triangles"));
+    }
+    // Recast indexes out of bounds on a NaN vertex; loaders reject them naming the line or
+    // vertex, this covers meshes built in memory
+    if let Some((i, p)) = mesh
+        .positions
+        .iter()
+        .enumerate()
+        .find(|(_, p)| !p.is_finite())
+    {
+        return Err(nav_err(format!("vertex {i} is not finite ({p})")));
+    }
+    if let Some(t) = mesh
+        .indices
+        .iter()
+        .find(|t| t.iter().any(|&i| i as usize >= mesh.positions.len()))
+    {
+        return Err(nav_err(format!(
+            "triangle {t:?} indexes past the {} vertices",
+            mesh.positions.len()
+        )));
     }
     let mut tm = rerecast::TriMesh {
         vertices: mesh.positions.iter().map(|p| Vec3A::from(*p)).collect(),
@@ -1132,25 +1243,12 @@ fn recast_polygons(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<RawPolys> {
     let Some(mut aabb) = tm.compute_aabb() else {
         return Err(no_floor("the mesh has no vertices"));
     };
-    if !(aabb.min.is_finite() && aabb.max.is_finite()) {
-        return Err(nav_err("vertex coordinates are not finite".into()));
-    }
     let cs = cfg.cell_size_m;
     let ch = cfg.cell_height_m;
+    check_extent(aabb.min, aabb.max, cfg).map_err(nav_err)?;
     // a margin of 2 cells so that geometry on the bounds is rasterised whole
     aabb.min -= glam::Vec3::new(2.0 * cs, 0.0, 2.0 * cs);
     aabb.max += glam::Vec3::new(2.0 * cs, cfg.agent_height_m, 2.0 * cs);
-    let cols = ((aabb.max.x - aabb.min.x) / cs) as f64 * ((aabb.max.z - aabb.min.z) / cs) as f64;
-    if (aabb.max.x - aabb.min.x) / cs > 65000.0
-        || (aabb.max.z - aabb.min.z) / cs > 65000.0
-        || cols > 4e8
-    {
-        return Err(nav_err(format!(
-            "scene is too large for cell size {cs} m ({:.0} × {:.0} m)",
-            aabb.max.x - aabb.min.x,
-            aabb.max.z - aabb.min.z
-        )));
-    }
     let walkable_height = (cfg.agent_height_m / ch).ceil() as u16;
     let walkable_climb = (cfg.max_climb_m / ch).floor() as u16;
     let walkable_radius = (cfg.agent_radius_m / cs - 1e-3).ceil() as u16;

@@ -1,8 +1,10 @@
 //! End-to-end tests across socnav's crates (one binary): the trajectory-log contract between
 //! `task` and `encounters`, the shipped `data/hm3ds` dataset run through `task`, the ray-cast
-//! sensor inside a `task::VecEnv`, and `proximity`'s targets as `task` observes them.
+//! sensor inside a `task::VecEnv`, `proximity`'s targets as `task` observes them, and a bounded
+//! fuzz of the file loaders (scenes, episodes, checkpoints).
 
 mod dataset;
+mod fuzz;
 mod log_contract;
 mod proximity_targets;
 mod sensor;

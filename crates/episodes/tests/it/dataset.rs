@@ -330,3 +330,53 @@ fn shipped_dataset_loads_and_its_scenes_resolve() {
     }
     assert!(total >= 400, "{total}");
 }
+
+/// Issue 16: a NaN vertex or a floor hundreds of metres wide panicked (or aborted) the whole
+/// `gen-hm3ds --scenes` batch; now each is a failed scene naming its file and the reason, and
+/// the other scenes are generated.
+#[test]
+fn a_nan_or_oversized_scene_is_skipped_saying_why_and_the_batch_goes_on() {
+    let out = scratch("bad-geometry");
+    let nan = out.join("nan.obj");
+    std::fs::write(
+        &nan,
+        "v nan 0 0\nv 4 0 0\nv 4 0 4\nv 0 0 4\nf 1 3 2\nf 1 4 3\n",
+    )
+    .unwrap();
+    let plaza = out.join("plaza.obj");
+    write_floor_obj(&plaza, 500.0, 500.0);
+    let mut jobs = Vec::new();
+    for (name, path) in [("nan", &nan), ("plaza", &plaza)] {
+        jobs.push(SceneJob {
+            split: Split::Train,
+            name: name.into(),
+            scene_id: format!("mine/{name}.obj"),
+            source: SceneSource::File(path.clone()),
+            episodes: 5,
+        });
+    }
+    jobs.extend(procedural_jobs(
+        &EpisodeCounts {
+            train: 1,
+            val: 0,
+            test: 0,
+        },
+        &small_counts(),
+        0,
+    ));
+    let t0 = std::time::Instant::now();
+    let reports = generate_dataset(&jobs, &out, &DatasetConfig::default(), &|_| {}).unwrap();
+    assert!(t0.elapsed().as_secs() < 60, "{:?}", t0.elapsed());
+    for (r, file, why) in [
+        (&reports[0], "nan.obj", "non-finite vertex"),
+        (&reports[1], "plaza.obj", "voxel columns"),
+    ] {
+        let SceneStatus::Failed(msg) = &r.status else {
+            panic!("{r:?}")
+        };
+        assert!(!msg.contains('\n'), "{msg}");
+        assert!(msg.contains(file) && msg.contains(why), "{msg}");
+        assert!(!r.path.exists(), "no content file for {file}");
+    }
+    assert_eq!(reports[2].status, SceneStatus::Generated);
+}

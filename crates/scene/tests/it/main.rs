@@ -1,6 +1,7 @@
 //! Integration tests of the `scene` crate (one binary).
 
 mod analytic;
+mod bad_geometry;
 mod bad_input;
 mod gltf;
 mod goal_field;
