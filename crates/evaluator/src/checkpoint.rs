@@ -19,6 +19,8 @@ struct CheckpointMeta {
     env_steps: u64,
     /// The run's resolved `TrainConfig`, as TOML.
     config: String,
+    /// Hash of the weights' bits (`trainer::params_hash`), checked on load.
+    params_hash: u64,
 }
 
 /// Format tag of the trainer's main checkpoint files.
@@ -49,7 +51,8 @@ impl std::fmt::Debug for LoadedPolicy {
 }
 
 /// Loads `path` (a trainer main checkpoint, `ckpt-NNNNNN.safetensors`), rebuilds the network of
-/// its stored configuration and assigns the weights. Every failure is one
+/// its stored configuration and assigns the weights, after checking them (every value finite,
+/// the metadata's `params_hash` matches: `trainer::verify_weights`). Every failure is one
 /// [`EvalError::Checkpoint`] naming the file.
 pub fn load_policy(path: &Path, device: &Device) -> Result<LoadedPolicy> {
     let bad = |reason: String| EvalError::Checkpoint {
@@ -67,6 +70,8 @@ pub fn load_policy(path: &Path, device: &Device) -> Result<LoadedPolicy> {
             ck.meta.format
         )));
     }
+    // flipped data bytes or NaN weights would otherwise evaluate "fine"
+    trainer::verify_weights(&ck.tensors, None, ck.meta.params_hash).map_err(bad)?;
     let config: trainer::TrainConfig = toml::from_str(&ck.meta.config)
         .map_err(|e| bad(format!("stored config: {}", one_line(&e.to_string()))))?;
     let (varmap, policy) = trainer::build_policy(&config.policy, config.seed, device)

@@ -32,7 +32,7 @@ pub use envs::{
     Dataset, EnvPool, EnvState, Finished, OrderedEpisodes, SampledEpisodes, load_dataset,
 };
 pub use metrics::{EpisodeStats, MetricsLog, Window, plot_curve};
-pub use model::{PolicyAdapter, build_policy, named_vars, params_hash};
+pub use model::{PolicyAdapter, build_policy, named_vars, params_hash, verify_weights};
 pub use rollout::{RolloutTiming, group_ranges};
 pub use run::{RunSummary, TrainOptions, evaluate, latest_checkpoint, train};
 

@@ -195,20 +195,96 @@ impl ActorCritic for PolicyAdapter {
 }
 
 /// A hash of the parameters' bits (sorted by name): equal hashes ⇔ (almost surely) equal
-/// parameters. Used by the DD-PPO sync check.
+/// parameters. Used by the DD-PPO sync check, and written into every checkpoint's metadata
+/// (`params_hash`), where [`verify_weights`] checks it on load.
 pub fn params_hash(vars: &[(String, Var)]) -> candle_core::Result<u64> {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    let mut eat = |b: u8| {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    };
-    let mut sorted: Vec<&(String, Var)> = vars.iter().collect();
-    sorted.sort_by(|a, b| a.0.cmp(&b.0));
-    for (name, v) in sorted {
+    let mut sorted: Vec<(&str, &Tensor)> = vars
+        .iter()
+        .map(|(n, v)| (n.as_str(), v.as_tensor()))
+        .collect();
+    sorted.sort_by(|a, b| a.0.cmp(b.0));
+    let mut h = Fnv::default();
+    for (name, t) in sorted {
+        h.named(name, &t.flatten_all()?.to_vec1::<f32>()?);
+    }
+    Ok(h.0)
+}
+
+/// FNV-1a over names and f32 bits.
+struct Fnv(u64);
+
+impl Default for Fnv {
+    fn default() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv {
+    fn named(&mut self, name: &str, values: &[f32]) {
+        let mut eat = |b: u8| {
+            self.0 ^= u64::from(b);
+            self.0 = self.0.wrapping_mul(0x0100_0000_01b3);
+        };
         name.bytes().for_each(&mut eat);
-        for x in v.as_tensor().flatten_all()?.to_vec1::<f32>()? {
+        for x in values {
             x.to_bits().to_le_bytes().into_iter().for_each(&mut eat);
         }
     }
-    Ok(h)
+}
+
+/// Checks a trainer checkpoint's weights as loaded (`tensors`, by name, and the optimizer's
+/// moments when given): every value finite, and the weights' [`params_hash`] equal to
+/// `expected` (the metadata's `params_hash`). The reason on failure, e.g. flipped data bytes
+/// or NaN weights; the caller names the file.
+pub fn verify_weights(
+    tensors: &std::collections::BTreeMap<String, Tensor>,
+    optimizer: Option<&ppo::AdamState>,
+    expected: u64,
+) -> Result<(), String> {
+    let mut h = Fnv::default();
+    for (name, t) in tensors {
+        let v = finite_values(name, t)?;
+        h.named(name, &v);
+    }
+    if let Some(st) = optimizer {
+        for (kind, moments) in [("exp_avg", &st.exp_avg), ("exp_avg_sq", &st.exp_avg_sq)] {
+            for (name, t) in moments {
+                finite_values(&format!("optimizer.{kind}.{name}"), t)?;
+            }
+        }
+    }
+    if h.0 != expected {
+        return Err(format!(
+            "weights do not match their params_hash (computed {:016x}, stored {expected:016x}): \
+             the file is corrupt",
+            h.0
+        ));
+    }
+    Ok(())
+}
+
+/// Every value of every tensor is finite (the reason, naming the tensor, otherwise).
+pub(crate) fn check_finite(
+    tensors: &std::collections::BTreeMap<String, Tensor>,
+) -> Result<(), String> {
+    for (name, t) in tensors {
+        finite_values(name, t)?;
+    }
+    Ok(())
+}
+
+/// `t`'s values as f32, when all are finite.
+fn finite_values(name: &str, t: &Tensor) -> Result<Vec<f32>, String> {
+    let v = t
+        .flatten_all()
+        .and_then(|t| t.to_dtype(DType::F32))
+        .and_then(|t| t.to_vec1::<f32>())
+        .map_err(|e| format!("tensor {name:?}: {e}"))?;
+    match v.iter().filter(|x| !x.is_finite()).count() {
+        0 => Ok(v),
+        bad => Err(format!(
+            "tensor {name:?} holds {bad} non-finite value(s) of {}",
+            v.len()
+        )),
+    }
 }

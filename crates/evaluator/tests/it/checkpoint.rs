@@ -114,3 +114,51 @@ fn a_trained_checkpoint_is_rebuilt_and_evaluated_with_images() {
     // max_steps 40: every episode ends within 40 actions
     assert!(logs.iter().all(|l| l.steps.len() <= 41));
 }
+
+/// Issue 16: a checkpoint with flipped data bytes or all-NaN weights evaluated with exit 0 and
+/// a plausible table; now both are a one-line error naming the file, and no report is written.
+#[test]
+fn corrupt_checkpoints_are_rejected_naming_the_file() {
+    let dir = scratch("corrupt_ckpt");
+    let dev = candle_core::Device::Cpu;
+    let mut cfg = trainer::preset_config(trainer::Preset::Quickstart, "baseline").unwrap();
+    cfg.policy.hidden = 16;
+    let (varmap, _) = trainer::build_policy(&cfg.policy, cfg.seed, &dev).unwrap();
+    let vars = trainer::named_vars(&varmap);
+    let meta = serde_json::json!({
+        "format": evaluator::checkpoint::TRAINER_FORMAT,
+        "update": 1,
+        "env_steps": 8,
+        "wall_s": 1.0,
+        "world_size": 1,
+        "params_hash": trainer::params_hash(&vars).unwrap(),
+        "config": cfg.to_toml().unwrap(),
+    });
+    let ck = dir.join("ckpt-000001.safetensors");
+    ppo::save_checkpoint(&ck, &ppo::var_tensors(&vars), None, &meta).unwrap();
+    evaluator::load_policy(&ck, &dev).expect("the good checkpoint loads");
+
+    // one mantissa bit of one weight: still finite, no longer the stored weights
+    let mut bytes = std::fs::read(&ck).unwrap();
+    let data = 8 + u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    bytes[data + 40] ^= 1;
+    let flipped = dir.join("flipped.safetensors");
+    std::fs::write(&flipped, &bytes).unwrap();
+    let out = dir.join("report");
+    let e = evaluate(&with_checkpoint(flipped.clone(), out.clone()))
+        .unwrap_err()
+        .to_string();
+    one_line_naming(&e, &flipped);
+    assert!(e.contains("params_hash"), "{e}");
+    assert!(!out.exists());
+
+    let nan = dir.join("nan.safetensors");
+    let tensors: Vec<(String, candle_core::Tensor)> = ppo::var_tensors(&vars)
+        .into_iter()
+        .map(|(n, t)| (n, (t.ones_like().unwrap() * f64::NAN).unwrap()))
+        .collect();
+    ppo::save_checkpoint(&nan, &tensors, None, &meta).unwrap();
+    let e = evaluator::load_policy(&nan, &dev).unwrap_err().to_string();
+    one_line_naming(&e, &nan);
+    assert!(e.contains("non-finite"), "{e}");
+}
