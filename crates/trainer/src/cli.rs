@@ -33,10 +33,16 @@ pub struct Cli {
     /// Render backend: auto, wgpu or raycast.
     #[arg(long, value_name = "NAME")]
     pub backend: Option<render::Backend>,
-    /// Continue a run from its latest checkpoint: RUN_DIR (its config.toml is used), or the
-    /// run the other flags name.
-    #[arg(long, value_name = "RUN_DIR", num_args = 0..=1, default_missing_value = "")]
-    pub resume: Option<PathBuf>,
+    /// Continue a run from its newest checkpoint that verifies: RUN_DIR (its config.toml is
+    /// used), or, given with no value, the run the other flags name.
+    // `Option<Option<_>>`: `--resume` alone is `Some(None)`. (An empty `default_missing_value`
+    // was rejected by clap's path parser: "a value is required".)
+    #[arg(long, value_name = "RUN_DIR", num_args = 0..=1)]
+    pub resume: Option<Option<PathBuf>>,
+    /// Start again over an existing run folder (its metrics, evaluation log, curve and
+    /// checkpoints are removed); without it a new run refuses a folder that holds one.
+    #[arg(long, conflicts_with = "resume")]
+    pub overwrite: bool,
     /// Run folder name under runs_dir (default `{model}-{preset}-seed{seed}`).
     #[arg(long, value_name = "NAME")]
     pub run_name: Option<String>,
@@ -70,7 +76,7 @@ fn config_of(cli: &Cli) -> anyhow::Result<(TrainConfig, PathBuf, bool)> {
         sets.push(format!("run_name={}", toml::Value::String(n.clone())));
     }
     match &cli.resume {
-        Some(dir) if !dir.as_os_str().is_empty() => {
+        Some(Some(dir)) => {
             let file = dir.join("config.toml");
             if !file.is_file() {
                 anyhow::bail!(
@@ -105,7 +111,7 @@ fn config_of(cli: &Cli) -> anyhow::Result<(TrainConfig, PathBuf, bool)> {
     }
 }
 
-/// Runs the command line: resolve the config, install the Ctrl-C handler, train.
+/// Runs the command line: resolve the config, install the Ctrl-C / SIGTERM handler, train.
 pub fn run_cli(cli: Cli) -> anyhow::Result<()> {
     if let Some(dir) = &cli.plot {
         let png = dir.join("curve.png");
@@ -121,18 +127,24 @@ pub fn run_cli(cli: Cli) -> anyhow::Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
+        // with ctrlc's `termination` feature this also catches SIGTERM (kill, timeout, Slurm,
+        // docker stop) and SIGHUP: every polite stop keeps the run
         ctrlc::set_handler(move || {
             if stop.swap(true, Ordering::SeqCst) {
-                eprintln!("second Ctrl-C: exiting without a checkpoint");
+                eprintln!("second stop signal: exiting without a checkpoint");
                 std::process::exit(130);
             }
-            eprintln!("Ctrl-C: finishing the current update, then saving a checkpoint (Ctrl-C again to abort)");
+            eprintln!(
+                "stop signal (Ctrl-C or SIGTERM): finishing the current update, then saving a \
+                 checkpoint (signal again to abort)"
+            );
         })
-        .context("cannot install the Ctrl-C handler")?;
+        .context("cannot install the Ctrl-C / SIGTERM handler")?;
     }
     let opts = TrainOptions {
         run_dir,
         resume,
+        overwrite: cli.overwrite,
         max_updates: cli.updates,
         progress: !cli.no_progress,
         stop,

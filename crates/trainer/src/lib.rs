@@ -22,6 +22,7 @@ mod metrics;
 mod model;
 mod rollout;
 mod run;
+mod run_files;
 
 pub use cli::{Cli, run_cli};
 pub use config::{

@@ -106,7 +106,8 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
 
 impl MetricsLog {
     /// Opens the logs in `dir`. With `keep_through = Some(u)` (resume), rows of updates after
-    /// `u` — written after the checkpoint being resumed — are dropped first; with `None` the
+    /// `u` — written after the checkpoint being resumed — are dropped first, the files rewritten
+    /// atomically (a stop leaves the old or the new file, never a truncated one); with `None` the
     /// files start empty.
     pub fn open(dir: &Path, keep_through: Option<u64>) -> Result<Self> {
         let jsonl = dir.join("metrics.jsonl");
@@ -130,7 +131,9 @@ impl MetricsLog {
                     .filter(|l| keep(l))
                     .map(|l| format!("{l}\n"))
                     .collect();
-                std::fs::write(&jsonl, kept).map_err(io(&jsonl))?;
+                // atomically (temporary file + rename): a kill here once left metrics.jsonl
+                // empty and the resumed run went on without its history
+                ppo::write_atomic(&jsonl, kept.as_bytes())?;
                 let text = std::fs::read_to_string(&csv).unwrap_or_default();
                 let mut lines = text.lines();
                 let mut out = String::new();
@@ -146,7 +149,7 @@ impl MetricsLog {
                         }
                     }
                 }
-                std::fs::write(&csv, out).map_err(io(&csv))?;
+                ppo::write_atomic(&csv, out.as_bytes())?;
             }
         }
         Ok(Self { jsonl, csv, header })

@@ -32,13 +32,17 @@ const FORMAT: &str = "socnav-trainer-checkpoint-1";
 pub struct TrainOptions {
     /// The run folder (`runs/NAME`).
     pub run_dir: PathBuf,
-    /// Continue from the run folder's latest checkpoint.
+    /// Continue from the run folder's newest checkpoint that verifies.
     pub resume: bool,
+    /// Start again over an existing run folder (without `resume`): its metrics, evaluation log,
+    /// curve and checkpoints are removed first. Without it such a folder is refused.
+    pub overwrite: bool,
     /// Stop after this many updates in this call (a checkpoint is written), e.g. for tests.
     pub max_updates: Option<u64>,
     /// Draw the progress bar (rank 0, when stderr is a terminal).
     pub progress: bool,
-    /// Set (by a Ctrl-C handler) to stop after the update in progress with a checkpoint.
+    /// Set (by the Ctrl-C / SIGTERM handler) to stop after the update in progress with a
+    /// checkpoint.
     pub stop: Arc<AtomicBool>,
     /// DD-PPO: after every update, check that all ranks hold bit-identical parameters.
     pub check_sync: bool,
@@ -51,6 +55,7 @@ impl TrainOptions {
         Self {
             run_dir: run_dir.into(),
             resume: false,
+            overwrite: false,
             max_updates: None,
             progress: false,
             stop: Arc::new(AtomicBool::new(false)),
@@ -108,6 +113,59 @@ pub fn latest_checkpoint(run_dir: &Path) -> Option<PathBuf> {
     let stem = std::fs::read_to_string(dir.join("latest")).ok()?;
     let p = dir.join(format!("{}.safetensors", stem.trim()));
     p.is_file().then_some(p)
+}
+
+/// Loads `main_path` and this rank's file and checks them: formats, world size, the weights
+/// (finite, `params_hash`: [`crate::verify_weights`]), the optimizer state and carried rollout
+/// state finite, the rank file matching. Every failure names the file.
+fn load_verified(
+    main_path: &Path,
+    rank: usize,
+    world: usize,
+) -> Result<crate::run_files::Resumable<MainMeta, RankMeta>> {
+    let dev = device();
+    let bad = |p: &Path, reason: String| Error::Resume(format!("{}: {reason}", p.display()));
+    let main: ppo::Checkpoint<MainMeta> = ppo::load_checkpoint(main_path, &dev)?;
+    if main.meta.format != FORMAT {
+        return Err(bad(
+            main_path,
+            format!("format {:?}, expected {FORMAT:?}", main.meta.format),
+        ));
+    }
+    if main.meta.world_size != world {
+        return Err(bad(
+            main_path,
+            format!(
+                "saved by {} ranks, resumed with {world}",
+                main.meta.world_size
+            ),
+        ));
+    }
+    crate::model::verify_weights(
+        &main.tensors,
+        main.optimizer.as_ref(),
+        main.meta.params_hash,
+    )
+    .map_err(|r| bad(main_path, r))?;
+    let rp = rank_file(main_path, rank);
+    let rk: ppo::Checkpoint<RankMeta> = ppo::load_checkpoint(&rp, &dev)?;
+    if rk.meta.update != main.meta.update || rk.meta.rank != rank {
+        return Err(bad(
+            &rp,
+            format!(
+                "rank {} update {} does not match {}",
+                rk.meta.rank,
+                rk.meta.update,
+                main_path.display()
+            ),
+        ));
+    }
+    crate::model::check_finite(&rk.tensors).map_err(|r| bad(&rp, r))?;
+    Ok(crate::run_files::Resumable {
+        path: main_path.to_path_buf(),
+        main,
+        rank: rk,
+    })
 }
 
 fn rank_file(main: &Path, rank: usize) -> PathBuf {
@@ -345,24 +403,30 @@ fn train_with<C: Communicator>(
             .num_threads(cfg.threads)
             .build_global();
     }
-    let resume_from = if opts.resume {
-        Some(latest_checkpoint(run_dir).ok_or_else(|| {
-            Error::Resume(format!(
-                "{}: no checkpoint (checkpoints/latest) to resume from",
-                run_dir.display()
-            ))
+    let resume = if opts.resume {
+        Some(crate::run_files::resumable(run_dir, world, &|p: &Path| {
+            load_verified(p, rank, world)
         })?)
     } else {
-        if root && latest_checkpoint(run_dir).is_some() {
+        if root && !opts.overwrite && crate::run_files::holds_a_run(run_dir) {
             return Err(Error::Resume(format!(
-                "{} already holds a run; pass --resume to continue it or --run-name for a new one",
+                "{} already holds a run; pass --resume to continue it, --overwrite to start it \
+                 again or --run-name for a new one",
                 run_dir.display()
             )));
         }
+        if root && opts.overwrite {
+            crate::run_files::clear_run(run_dir)?;
+        }
         None
     };
+    let resume_from = resume.as_ref().map(|r| r.path.clone());
     if root {
         std::fs::create_dir_all(&ckpt_dir).map_err(io_err(&ckpt_dir))?;
+        // found now, not at the first save (after the whole run with checkpoint_interval 0)
+        crate::run_files::check_writable(&ckpt_dir)?;
+        crate::run_files::remove_stray_tmp(&ckpt_dir, &say);
+        crate::run_files::remove_stray_tmp(run_dir, &say);
         let path = run_dir.join("config.toml");
         ppo::write_atomic(&path, cfg.to_toml()?.as_bytes())?;
     }
@@ -439,39 +503,18 @@ fn train_with<C: Communicator>(
     let mut env_steps: u64 = 0;
     let mut wall_before = 0.0f64;
     let mut window = Window::new(cfg.metrics_window);
-    let mut collector = match &resume_from {
-        Some(main_path) => {
-            let main: ppo::Checkpoint<MainMeta> = ppo::load_checkpoint(main_path, &dev)?;
-            if main.meta.format != FORMAT {
-                return Err(Error::Resume(format!(
-                    "{}: format {:?}, expected {FORMAT:?}",
-                    main_path.display(),
-                    main.meta.format
-                )));
-            }
-            if main.meta.world_size != world {
-                return Err(Error::Resume(format!(
-                    "{}: saved by {} ranks, resumed with {world}",
-                    main_path.display(),
-                    main.meta.world_size
-                )));
-            }
+    let mut collector = match resume {
+        Some(crate::run_files::Resumable {
+            path: ref main_path,
+            main,
+            rank: rk,
+        }) => {
             ppo::assign_vars(&vars, &main.tensors)?;
             let st = main.optimizer.ok_or_else(|| {
                 Error::Resume(format!("{}: no optimizer state", main_path.display()))
             })?;
             opt.load_state(&st)?;
             let rp = rank_file(main_path, rank);
-            let rk: ppo::Checkpoint<RankMeta> = ppo::load_checkpoint(&rp, &dev)?;
-            if rk.meta.update != main.meta.update || rk.meta.rank != rank {
-                return Err(Error::Resume(format!(
-                    "{}: rank {} update {} does not match {}",
-                    rp.display(),
-                    rk.meta.rank,
-                    rk.meta.update,
-                    main_path.display()
-                )));
-            }
             storage.load_carry(&rk.tensors)?;
             rng_act = rk.meta.rng_act.restore()?;
             rng_update = rk.meta.rng_update.restore()?;
@@ -814,7 +857,7 @@ fn train_with<C: Communicator>(
         }
         if stopped {
             say(format!(
-                "stopped by Ctrl-C after update {update}; checkpoint written"
+                "stopped by Ctrl-C or SIGTERM after update {update}; checkpoint written"
             ));
             break;
         }

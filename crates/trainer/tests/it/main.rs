@@ -2,5 +2,6 @@
 
 mod common;
 mod config;
+mod reliability;
 mod resume;
 mod rollout;

@@ -1,0 +1,247 @@
+//! Issue 16: corrupt checkpoints are rejected on resume (falling back to the newest that
+//! verifies), every stop keeps the run (SIGTERM like Ctrl-C), a new run never clobbers an old
+//! one, the checkpoint folder is checked at start, stray temporary files are removed, and
+//! the command line parses `--resume` with and without a value.
+
+use std::path::{Path, PathBuf};
+
+use clap::Parser;
+use trainer::{Cli, Error, latest_checkpoint, train};
+
+use crate::common::{opts, run_dir, tiny_config};
+
+/// `err` is one line naming `file` and containing `what`.
+fn one_line_naming(err: &str, file: &Path, what: &str) {
+    assert!(!err.contains('\n'), "not one line: {err}");
+    assert!(
+        err.contains(&file.display().to_string()),
+        "does not name {}: {err}",
+        file.display()
+    );
+    assert!(err.contains(what), "{err:?} lacks {what:?}");
+}
+
+/// Offset of the tensor data in a safetensors file (8-byte header length, then the header).
+fn data_start(bytes: &[u8]) -> usize {
+    8 + u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize
+}
+
+/// Flips the lowest mantissa bit of one f32 in the data: still finite, different weights.
+fn flip_a_data_bit(path: &Path) {
+    let mut b = std::fs::read(path).unwrap();
+    let at = data_start(&b) + 4 * 10;
+    b[at] ^= 1;
+    std::fs::write(path, b).unwrap();
+}
+
+/// Rewrites `path` with every weight NaN and the metadata (hash included) unchanged.
+fn nan_weights(path: &Path) {
+    let dev = candle_core::Device::Cpu;
+    let ck: ppo::Checkpoint<serde_json::Value> = ppo::load_checkpoint(path, &dev).unwrap();
+    let tensors: Vec<(String, candle_core::Tensor)> = ck
+        .tensors
+        .iter()
+        .map(|(n, t)| (n.clone(), (t.ones_like().unwrap() * f64::NAN).unwrap()))
+        .collect();
+    ppo::save_checkpoint(path, &tensors, None, &ck.meta).unwrap();
+}
+
+#[test]
+fn a_corrupt_latest_checkpoint_falls_back_to_the_newest_that_verifies() {
+    let cfg = tiny_config();
+    let dir = run_dir("corrupt_fallback");
+    train(&cfg, &opts(&dir, false, 2)).expect("2 updates");
+    let ck2 = latest_checkpoint(&dir).expect("a checkpoint");
+    assert!(
+        ck2.ends_with("ckpt-000002.safetensors"),
+        "{}",
+        ck2.display()
+    );
+    flip_a_data_bit(&ck2);
+    let again = train(&cfg, &opts(&dir, true, 1)).expect("resumes from update 1");
+    assert_eq!(again.updates, 2, "resumed from update 1, then one update");
+    let aside = ck2.with_file_name("ckpt-000002.safetensors.corrupt");
+    assert!(aside.is_file(), "the corrupt file is kept aside");
+    assert_eq!(latest_checkpoint(&dir).as_deref(), Some(ck2.as_path()));
+    // metrics: rows 1 (kept) and 2 (rewritten), nothing else
+    let rows = std::fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
+    assert_eq!(rows.lines().count(), 2, "{rows}");
+}
+
+#[test]
+fn a_checkpoint_with_nan_weights_or_flipped_bytes_is_rejected_naming_the_file() {
+    let cfg = tiny_config();
+    let dir = run_dir("corrupt_only");
+    train(&cfg, &opts(&dir, false, 1)).expect("1 update");
+    let ck = latest_checkpoint(&dir).expect("a checkpoint");
+    let good = std::fs::read(&ck).unwrap();
+    nan_weights(&ck);
+    let e = train(&cfg, &opts(&dir, true, 1)).expect_err("NaN weights");
+    assert!(matches!(e, Error::Resume(_)), "{e:?}");
+    one_line_naming(&e.to_string(), &ck, "non-finite");
+    std::fs::write(&ck, &good).unwrap();
+    flip_a_data_bit(&ck);
+    let e = train(&cfg, &opts(&dir, true, 1)).expect_err("flipped bytes");
+    one_line_naming(&e.to_string(), &ck, "params_hash");
+    // nothing was renamed: there was nothing to fall back to
+    assert!(ck.is_file());
+    assert!(trainer::verify_weights(&Default::default(), None, 0).is_err());
+}
+
+#[test]
+fn a_plain_rerun_over_a_run_with_metrics_is_refused_unless_overwrite() {
+    let cfg = tiny_config();
+    let dir = run_dir("overwrite");
+    // a run killed before its first checkpoint: only metrics (checkpoint_interval = 0)
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("metrics.jsonl"), "{\"update\":1}\n").unwrap();
+    std::fs::write(dir.join("notes.txt"), "mine").unwrap();
+    let e = train(&cfg, &opts(&dir, false, 1)).expect_err("refused");
+    one_line_naming(&e.to_string(), &dir, "--overwrite");
+    assert_eq!(
+        std::fs::read_to_string(dir.join("metrics.jsonl")).unwrap(),
+        "{\"update\":1}\n"
+    );
+    let mut o = opts(&dir, false, 1);
+    o.overwrite = true;
+    train(&cfg, &o).expect("--overwrite starts again");
+    let rows = std::fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
+    assert_eq!(rows.lines().count(), 1);
+    assert!(!rows.contains("{\"update\":1}"), "{rows}");
+    assert_eq!(
+        std::fs::read_to_string(dir.join("notes.txt")).unwrap(),
+        "mine"
+    );
+}
+
+#[test]
+fn stray_tmp_files_are_removed_and_an_unwritable_checkpoint_folder_is_found_at_start() {
+    let cfg = tiny_config();
+    let dir = run_dir("stray_tmp");
+    train(&cfg, &opts(&dir, false, 1)).expect("1 update");
+    let ckd = dir.join("checkpoints");
+    let stray = [
+        ckd.join("ckpt-000002.safetensors.tmp4242"),
+        ckd.join("latest.tmp17"),
+        dir.join("metrics.jsonl.tmp99"),
+    ];
+    for p in &stray {
+        std::fs::write(p, b"half written").unwrap();
+    }
+    std::fs::write(ckd.join("notes.tmp"), b"not ours").unwrap();
+    train(&cfg, &opts(&dir, true, 1)).expect("resume");
+    for p in &stray {
+        assert!(!p.exists(), "{} left behind", p.display());
+    }
+    assert!(ckd.join("notes.tmp").is_file());
+
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = run_dir("unwritable");
+        let ckd = dir.join("checkpoints");
+        std::fs::create_dir_all(&ckd).unwrap();
+        std::fs::set_permissions(&ckd, std::fs::Permissions::from_mode(0o555)).unwrap();
+        // root writes anyway: then there is nothing to find
+        let privileged = std::fs::write(ckd.join("probe"), b"").is_ok();
+        let _ = std::fs::remove_file(ckd.join("probe"));
+        if !privileged {
+            let mut c = cfg.clone();
+            c.checkpoint_interval = 0;
+            let e = train(&c, &opts(&dir, false, 1)).expect_err("unwritable");
+            one_line_naming(&e.to_string(), &ckd, "not writable");
+            assert!(
+                !dir.join("metrics.jsonl").exists(),
+                "refused before training"
+            );
+        } else {
+            println!("running with privileges: the unwritable-folder check is not exercised");
+        }
+        std::fs::set_permissions(&ckd, std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
+}
+
+/// SIGTERM (kill, timeout, Slurm, docker stop) stops the trainer like Ctrl-C: after the update
+/// in progress, with a checkpoint, exit 0. `checkpoint_interval = 0`: the only checkpoint is
+/// the one the signal wrote.
+#[cfg(unix)]
+#[test]
+fn sigterm_stops_the_trainer_with_a_checkpoint() {
+    use std::time::{Duration, Instant};
+    let mut cfg = tiny_config();
+    cfg.checkpoint_interval = 0;
+    let runs = run_dir("sigterm");
+    cfg.runs_dir = runs.clone();
+    cfg.run_name = "run".into();
+    std::fs::create_dir_all(&runs).unwrap();
+    let file = runs.join("config.toml");
+    std::fs::write(&file, cfg.to_toml().unwrap()).unwrap();
+    let run = runs.join("run");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_trainer"))
+        .arg("--config")
+        .arg(&file)
+        .arg("--no-progress")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("trainer starts");
+    let t0 = Instant::now();
+    while !std::fs::read_to_string(run.join("metrics.jsonl")).is_ok_and(|s| !s.is_empty()) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(300),
+            "no update within 300 s"
+        );
+        if let Some(st) = child.try_wait().unwrap() {
+            let out = child.wait_with_output().unwrap();
+            panic!(
+                "trainer exited early ({st}): {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(
+        latest_checkpoint(&run).is_none(),
+        "no checkpoint before the signal"
+    );
+    let kill = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(kill.success());
+    let out = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{}: {stderr}", out.status);
+    assert!(stderr.contains("stop signal"), "{stderr}");
+    assert!(stdout.contains("checkpoint written"), "{stdout}");
+    let ck = latest_checkpoint(&run).expect("SIGTERM wrote a checkpoint");
+    // and it resumes
+    let summary = train(&cfg, &opts(&run, true, 1)).expect("resumes");
+    assert!(summary.updates >= 2);
+    assert!(ck.is_file());
+}
+
+/// `Cli` parses the way README and docs/TRAINING.md use it.
+#[test]
+fn command_line_parses_resume_with_and_without_a_value() {
+    let parse =
+        |args: &[&str]| Cli::try_parse_from(std::iter::once("trainer").chain(args.iter().copied()));
+    let c = parse(&["--resume"]).expect("--resume alone");
+    assert_eq!(c.resume, Some(None));
+    let c = parse(&["--resume", "--updates", "3"]).expect("--resume then a flag");
+    assert_eq!((c.resume, c.updates), (Some(None), Some(3)));
+    let c = parse(&["--resume", "runs/x"]).expect("--resume DIR");
+    assert_eq!(c.resume, Some(Some(PathBuf::from("runs/x"))));
+    let c = parse(&["--model", "aux", "--resume"]).expect("--resume last");
+    assert_eq!(c.resume, Some(None));
+    let c = parse(&[]).unwrap();
+    assert_eq!((c.resume, c.overwrite), (None, false));
+    assert!(parse(&["--overwrite"]).unwrap().overwrite);
+    let e = parse(&["--overwrite", "--resume"]).expect_err("contradictory");
+    assert!(e.to_string().contains("--overwrite"), "{e}");
+    assert!(
+        parse(&["--resume", "a", "b"]).is_err(),
+        "one run folder at most"
+    );
+}
