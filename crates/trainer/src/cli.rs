@@ -27,7 +27,8 @@ pub struct Cli {
     /// proximity, proximity_aux.
     #[arg(long, value_name = "NAME")]
     pub model: Option<String>,
-    /// Starting point: quickstart (CPU, default) or paper (the paper's sizes, for a GPU).
+    /// Starting point: quickstart (CPU, default), cpu (the quickstart for 500 k steps, the CPU
+    /// Table-1 run) or paper (the paper's sizes, for a GPU).
     #[arg(long, value_name = "NAME")]
     pub preset: Option<Preset>,
     /// Render backend: auto, wgpu or raycast.

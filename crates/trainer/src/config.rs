@@ -23,6 +23,9 @@ pub enum Preset {
     /// minutes on 2 cores.
     #[default]
     Quickstart,
+    /// The quickstart trained for 500 k steps (under an hour on 2 cores): the CPU run behind
+    /// Table 1, scored under the paper's task rules by the evaluator (docs/LEARNING.md).
+    Cpu,
     /// The paper's sizes: ResNet-18 on 224×224 RGB-D, rollouts of 128 steps (meant for a GPU).
     Paper,
 }
@@ -32,12 +35,27 @@ impl std::str::FromStr for Preset {
     fn from_str(s: &str) -> std::result::Result<Self, String> {
         match s {
             "quickstart" => Ok(Self::Quickstart),
+            "cpu" => Ok(Self::Cpu),
             "paper" => Ok(Self::Paper),
             other => Err(format!(
-                "unknown preset `{other}` (expected quickstart or paper)"
+                "unknown preset `{other}` (expected quickstart, cpu or paper)"
             )),
         }
     }
+}
+
+/// Where an episode's people come from (training and the trainer's evaluations alike).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PeopleMode {
+    /// The people stored in each episode (`info.people`; reproducible, SPEC §3 **+**).
+    #[default]
+    Stored,
+    /// No people at all: plain PointNav (the first rung of the sanity ladder).
+    None,
+    /// Fresh people at every reset, drawn with the task's spawn rules (`task.spawn`: count,
+    /// speeds) from the episode's own RNG stream, as the authors' reference code does.
+    Resample,
 }
 
 /// Where the training (and evaluation) episodes come from.
@@ -58,6 +76,9 @@ pub struct DatasetConfig {
     /// Keep only episodes whose geodesic start–goal distance is at most this (0 = all): a
     /// simple curriculum for short CPU runs.
     pub max_geodesic_m: f32,
+    /// Where the episodes' people come from: `stored`, `none` or `resample`.
+    #[serde(default)]
+    pub people: PeopleMode,
 }
 
 /// The evaluation run before and after training (the "before / after" numbers).
@@ -78,6 +99,10 @@ pub struct EvalConfig {
     pub at_end: bool,
     /// Act with the Gaussian mean (the paper's evaluation) instead of sampling.
     pub deterministic: bool,
+    /// Where the evaluation episodes' people come from (independent of `dataset.people`, so a
+    /// run can train on resampled crowds and still be scored on the stored ones).
+    #[serde(default)]
+    pub people: PeopleMode,
 }
 
 /// Everything a training run needs; written to `runs/NAME/config.toml` resolved.
@@ -135,8 +160,26 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
         scenes_dir: PathBuf::new(),
         max_scenes: 0,
         max_geodesic_m: 0.0,
+        people: PeopleMode::Stored,
     };
     Ok(match preset {
+        Preset::Cpu => {
+            // the quickstart trained 6x longer (docs/LEARNING.md: its 8 m curriculum and
+            // 200-step training timeout kept; without the curriculum 80 k steps learn nothing);
+            // Table 1 scores its checkpoints under the paper's rules (`evaluator --task-preset
+            // paper`, 500 steps) whatever it trained with
+            let q = preset_config(Preset::Quickstart, model)?;
+            TrainConfig {
+                preset,
+                total_steps: 500_000,
+                checkpoint_interval: 50,
+                eval: EvalConfig {
+                    at_start: false,
+                    ..q.eval.clone()
+                },
+                ..q
+            }
+        }
         Preset::Quickstart => {
             let mut policy = named.cpu();
             // narrow layers: the quickstart is sized for 2 CPU cores (docs/bench/trainer.md)
@@ -186,6 +229,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                     at_start: true,
                     at_end: true,
                     deterministic: true,
+                    people: PeopleMode::Stored,
                 },
             }
         }
@@ -220,6 +264,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                 at_start: false,
                 at_end: true,
                 deterministic: true,
+                people: PeopleMode::Stored,
             },
         },
     })
@@ -286,6 +331,7 @@ impl TrainConfig {
         if self.run_name.is_empty() {
             let p = match self.preset {
                 Preset::Quickstart => "quickstart",
+                Preset::Cpu => "cpu",
                 Preset::Paper => "paper",
             };
             format!("{}-{p}-seed{}", self.model, self.seed)

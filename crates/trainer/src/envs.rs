@@ -19,7 +19,7 @@ use task::{
     episode_rng,
 };
 
-use crate::config::{DatasetConfig, resolve_data_path};
+use crate::config::{DatasetConfig, PeopleMode, resolve_data_path};
 use crate::model::{AUX_COMPASS, AUX_RISK, OBS_DEPTH, OBS_GOAL, OBS_PREV_ACTION, OBS_RGB};
 use crate::{Error, Result};
 
@@ -30,6 +30,30 @@ pub struct Dataset {
     pub episodes: Vec<EpisodeSpec>,
     /// Episodes of the split dropped by validation against our navmesh.
     pub rejected: usize,
+    /// Where each episode's people come from ([`DatasetConfig::people`]).
+    pub people: PeopleMode,
+    /// Spawn rules for [`PeopleMode::Resample`] (the task's).
+    pub spawn: pedsim::SpawnConfig,
+}
+
+impl Dataset {
+    /// Episode `spec` as an environment plays it: its scene, and its people per
+    /// [`Dataset::people`] (resampled ones drawn from `rng`, the episode's own stream, so a
+    /// resumed run replays the same crowd).
+    fn episode(&self, mut spec: EpisodeSpec, rng: &mut ChaCha8Rng) -> task::Result<Episode> {
+        let scene = self.scenes[&spec.scene_id].clone();
+        if self.people == PeopleMode::Resample {
+            spec.people =
+                pedsim::spawn_people(&scene.navmesh, spec.start.position, &self.spawn, rng)
+                    .map_err(|e| {
+                        task::TaskError::Config(format!(
+                            "resampling people of episode {}: {e}",
+                            spec.episode_id
+                        ))
+                    })?;
+        }
+        Ok(Episode { scene, spec })
+    }
 }
 
 /// Loads `split` of the dataset: episodes (filtered by `max_geodesic_m`, limited to
@@ -115,10 +139,18 @@ pub fn load_dataset(cfg: &DatasetConfig, split: &str, task: &TaskConfig) -> Resu
             root.display()
         )));
     }
+    let mut episodes = episodes;
+    if cfg.people == PeopleMode::None {
+        for e in &mut episodes {
+            e.people.clear();
+        }
+    }
     Ok(Dataset {
         rejected: total - episodes.len(),
         scenes,
         episodes,
+        people: cfg.people,
+        spawn: task.spawn,
     })
 }
 
@@ -130,10 +162,7 @@ pub struct SampledEpisodes(pub Arc<Dataset>);
 impl EpisodeSource for SampledEpisodes {
     fn episode(&self, _req: &EpisodeRequest, rng: &mut ChaCha8Rng) -> task::Result<Episode> {
         let spec = self.0.episodes[rng.random_range(0..self.0.episodes.len())].clone();
-        Ok(Episode {
-            scene: self.0.scenes[&spec.scene_id].clone(),
-            spec,
-        })
+        self.0.episode(spec, rng)
     }
 }
 
@@ -142,13 +171,10 @@ impl EpisodeSource for SampledEpisodes {
 pub struct OrderedEpisodes(pub Arc<Dataset>);
 
 impl EpisodeSource for OrderedEpisodes {
-    fn episode(&self, req: &EpisodeRequest, _rng: &mut ChaCha8Rng) -> task::Result<Episode> {
+    fn episode(&self, req: &EpisodeRequest, rng: &mut ChaCha8Rng) -> task::Result<Episode> {
         let k = req.env_index as u64 + req.num_envs as u64 * req.episode_count;
         let spec = self.0.episodes[(k % self.0.episodes.len() as u64) as usize].clone();
-        Ok(Episode {
-            scene: self.0.scenes[&spec.scene_id].clone(),
-            spec,
-        })
+        self.0.episode(spec, rng)
     }
 }
 

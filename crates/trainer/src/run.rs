@@ -225,6 +225,7 @@ fn eval_dataset(cfg: &TrainConfig, say: &dyn Fn(String)) -> Result<Arc<Dataset>>
     };
     let dcfg = crate::config::DatasetConfig {
         max_geodesic_m: cfg.eval.max_geodesic_m,
+        people: cfg.eval.people,
         ..cfg.dataset.clone()
     };
     Ok(Arc::new(load_dataset(&dcfg, &split, &cfg.task)?))

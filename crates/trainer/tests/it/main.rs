@@ -2,6 +2,7 @@
 
 mod common;
 mod config;
+mod learning;
 mod reliability;
 mod resume;
 mod rollout;
