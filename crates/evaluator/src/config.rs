@@ -50,8 +50,15 @@ pub struct EvalConfig {
     pub resample_people: bool,
     /// Render backend when a checkpoint needs images.
     pub backend: render::Backend,
-    /// Task preset for scripted agents (`paper` or `reference`); checkpoints use their run's.
-    pub task_preset: String,
+    /// Task preset (`paper` or `reference`). Scripted agents always run a preset (`paper`
+    /// when `None`); checkpoints run the task they were trained with when `None`, and this
+    /// preset when it is given (e.g. the paper's 500-step rules for a checkpoint trained with
+    /// the quickstart's 200-step timeout), so every agent of a table plays the same task.
+    pub task_preset: Option<String>,
+    /// One row per model: checkpoints whose runs share a Table-1 model are pooled into one
+    /// agent whose runs are all their (checkpoint, seed) runs, so the table's mean ± std is
+    /// over independently trained runs (the paper's Table 1 pools five).
+    pub pool_by_model: bool,
     /// PSC threshold, metres (iGibson 0.5; Falcon 1.0).
     pub psc_threshold_m: f32,
     /// Encounter-protocol thresholds.
@@ -81,7 +88,8 @@ impl Default for EvalConfig {
             first_seed: 0,
             resample_people: false,
             backend: render::Backend::Auto,
-            task_preset: "paper".into(),
+            task_preset: None,
+            pool_by_model: false,
             psc_threshold_m: 0.5,
             encounter: EncounterConfig::default(),
             num_envs: 8,

@@ -101,7 +101,8 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
             AgentSpec::Checkpoint(p) => Agent::Policy(Box::new(load_policy(p, &device)?)),
         });
     }
-    let mut scripted_task = task::TaskConfig::preset(&cfg.task_preset)?;
+    let mut scripted_task =
+        task::TaskConfig::preset(cfg.task_preset.as_deref().unwrap_or("paper"))?;
     scripted_task.psc_distance_m = cfg.psc_threshold_m;
     let data = load_episodes(
         &cfg.dataset,
@@ -139,6 +140,7 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
 
     let mut reports = Vec::with_capacity(agents.len());
     let mut all_runs: Vec<Vec<RunOutput>> = Vec::with_capacity(agents.len());
+    let mut rows: Vec<Row> = Vec::with_capacity(agents.len());
     for agent in &agents {
         let mut runs = Vec::with_capacity(seeds.len());
         let (name, kind, ckpt, model, visibility);
@@ -161,7 +163,10 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
                     (n.clone(), "scripted", None, None, "line_of_sight_fov");
             }
             Agent::Policy(lp) => {
-                let mut tcfg = lp.config.task.clone();
+                let mut tcfg = match &cfg.task_preset {
+                    Some(p) => task::TaskConfig::preset(p)?,
+                    None => lp.config.task.clone(),
+                };
                 tcfg.psc_distance_m = cfg.psc_threshold_m;
                 let pc = lp.policy.config();
                 let needs_images = pc.rgb || pc.depth;
@@ -202,18 +207,31 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
                 );
             }
         }
-        reports.push(summary::summarise_agent(
+        rows.push(Row {
             name,
             kind,
             ckpt,
             model,
             visibility,
-            &runs,
-            &cfg.encounter,
-        ));
-        all_runs.push(runs);
+            runs,
+        });
     }
     pb.finish_and_clear();
+    if cfg.pool_by_model {
+        rows = pool_rows(rows);
+    }
+    for r in rows {
+        reports.push(summary::summarise_agent(
+            r.name,
+            r.kind,
+            r.ckpt,
+            r.model,
+            r.visibility,
+            &r.runs,
+            &cfg.encounter,
+        ));
+        all_runs.push(r.runs);
+    }
 
     let report = Report {
         schema: summary::REPORT_SCHEMA.into(),
@@ -243,6 +261,58 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
         episodes: total as usize,
         wall_s: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// One agent's runs before they are summarised (a table row).
+struct Row {
+    name: String,
+    kind: &'static str,
+    ckpt: Option<String>,
+    model: Option<String>,
+    visibility: &'static str,
+    runs: Vec<RunOutput>,
+}
+
+/// Merges the checkpoint rows of one model into one row (in order of first appearance):
+/// named `MODEL (K runs)`, its runs every run of those checkpoints, its checkpoint field the
+/// files joined by `, `. Scripted agents stay as they are.
+fn pool_rows(rows: Vec<Row>) -> Vec<Row> {
+    let mut out: Vec<Row> = Vec::with_capacity(rows.len());
+    let mut members: Vec<usize> = Vec::with_capacity(rows.len());
+    for r in rows {
+        let target = match (&r.model, r.kind) {
+            (Some(m), "checkpoint") => out
+                .iter()
+                .position(|o| o.kind == "checkpoint" && o.model.as_ref() == Some(m)),
+            _ => None,
+        };
+        match target {
+            Some(i) => {
+                let o = &mut out[i];
+                o.runs.extend(r.runs);
+                if let (Some(a), Some(b)) = (&mut o.ckpt, r.ckpt) {
+                    a.push_str(", ");
+                    a.push_str(&b);
+                }
+                if o.visibility != r.visibility {
+                    o.visibility = "mixed";
+                }
+                members[i] += 1;
+            }
+            None => {
+                out.push(r);
+                members.push(1);
+            }
+        }
+    }
+    for (o, k) in out.iter_mut().zip(members) {
+        if o.kind == "checkpoint"
+            && let Some(m) = &o.model
+        {
+            o.name = format!("{m} ({k} run{})", if k == 1 { "" } else { "s" });
+        }
+    }
+    out
 }
 
 /// The classes the paper plots (everything but "other").

@@ -48,9 +48,15 @@ struct Args {
     /// Renderer for checkpoints that see images: auto, wgpu or raycast.
     #[arg(long, default_value = "auto")]
     backend: render::Backend,
-    /// Task preset for scripted agents: paper or reference.
-    #[arg(long, default_value = "paper")]
-    task_preset: String,
+    /// Task preset: paper or reference. Scripted agents run it (default paper); checkpoints
+    /// run their training task unless it is given, then this one (e.g. `--task-preset paper`
+    /// scores a quickstart checkpoint under the paper's 500-step timeout).
+    #[arg(long, value_name = "NAME")]
+    task_preset: Option<String>,
+    /// One table row per model: checkpoints of the same model are pooled, mean ± std over
+    /// all their runs (independently trained checkpoints × seeds), as the paper's Table 1.
+    #[arg(long)]
+    pool_by_model: bool,
     /// PSC personal-space threshold, metres.
     #[arg(long, value_name = "M", default_value_t = 0.5)]
     psc_threshold: f32,
@@ -92,6 +98,7 @@ fn main() -> anyhow::Result<()> {
         resample_people: a.resample_people,
         backend: a.backend,
         task_preset: a.task_preset,
+        pool_by_model: a.pool_by_model,
         psc_threshold_m: a.psc_threshold,
         num_envs: a.num_envs,
         deterministic: !a.sample,

@@ -47,6 +47,8 @@ pub fn load_episodes(
             .unwrap_or_default(),
         max_scenes: 0,
         max_geodesic_m: 0.0,
+        // the evaluator resamples people itself (`run_episodes`, per seed and episode)
+        people: trainer::PeopleMode::Stored,
     };
     let data = trainer::load_dataset(&cfg, split, task).map_err(|e| {
         // trainer says "dataset: ROOT: …"; we name the root once
