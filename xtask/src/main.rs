@@ -7,6 +7,7 @@ mod ci;
 mod gen_hm3ds;
 mod render_cmd;
 mod scene_cmds;
+mod table1;
 
 const USAGE: &str = "usage: cargo xtask <command> [args]
 
@@ -18,6 +19,8 @@ commands:
   render <FILE|--procedural SEED> --pose x,y,z,yaw --out PNG
                                              RGB, false-colour depth and mask side by side
   gen-hm3ds [--scenes DIR] --out DIR         HM3D-S episode datasets
+  table1 [--models a,b] [--seeds K] [--preset cpu]
+                                             train every (model, seed), one pooled row per model
   test                                       install what the tests need (as root), run them all
   ci                                         everything .ci/run checks";
 
@@ -37,6 +40,7 @@ fn main() -> anyhow::Result<()> {
         "topdown" => scene_cmds::topdown(&sub),
         "render" => render_cmd::run(&sub),
         "gen-hm3ds" => gen_hm3ds::run(&sub),
+        "table1" => table1::run(&sub),
         "test" => ci::test(&sub),
         "ci" => ci::ci(&sub),
         "-h" | "--help" | "help" => {

@@ -1,0 +1,317 @@
+//! `cargo xtask table1`: the paper's Table 1 as one command. Trains every (model, seed) run
+//! with the release `trainer` (finished runs are skipped, unfinished ones resumed), then scores
+//! every final checkpoint with the release `evaluator` on one split under one task preset
+//! (the paper's rules by default, whatever task the runs trained with), pooling the runs of a
+//! model into one row: mean ± std over independently trained runs, as the paper's Table 1.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use clap::Parser;
+
+/// Train every (model, seed) run and pool each model's runs into one Table-1 row.
+///
+/// Runs live in RUNS_DIR/{model}-{preset}-seed{seed}; a run whose metrics reach the total steps
+/// is skipped, one with a checkpoint is resumed (`trainer --resume`), anything else starts
+/// over. The evaluation report (one row per model, encounter analysis included) goes to OUT,
+/// and OUT/table1.md adds each run's wall time.
+#[derive(Debug, Parser)]
+#[command(name = "xtask table1")]
+struct Args {
+    /// Table-1 model rows, comma-separated (trainer --model names).
+    #[arg(long, value_delimiter = ',', default_value = "baseline,proximity_aux")]
+    models: Vec<String>,
+    /// Independently trained runs per model (seeds 0..K).
+    #[arg(long, default_value_t = 3)]
+    seeds: u64,
+    /// Trainer preset: quickstart, cpu or paper.
+    #[arg(long, default_value = "cpu")]
+    preset: String,
+    /// Environment steps per run (default: the preset's).
+    #[arg(long, value_name = "N")]
+    total_steps: Option<u64>,
+    /// Extra trainer override for every run (repeatable), e.g. `--set num_envs=16`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Folder of the training runs.
+    #[arg(long, value_name = "DIR", default_value = "runs/table1")]
+    runs_dir: PathBuf,
+    /// Split the final checkpoints are scored on.
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// Task preset of the evaluation (applies to every checkpoint): paper or reference.
+    #[arg(long, default_value = "paper")]
+    task_preset: String,
+    /// Evaluation seeds per checkpoint (1 suffices for a deterministic policy on stored people).
+    #[arg(long, default_value_t = 1)]
+    eval_seeds: usize,
+    /// Draw fresh people per (seed, episode) in the evaluation.
+    #[arg(long)]
+    resample_people: bool,
+    /// Report folder.
+    #[arg(long, value_name = "DIR", default_value = "report-table1")]
+    out: PathBuf,
+    /// Extra cargo features for the two binaries (e.g. `cuda` on a GPU machine).
+    #[arg(long, value_name = "LIST")]
+    features: Option<String>,
+    /// Train only (no evaluation).
+    #[arg(long)]
+    no_eval: bool,
+}
+
+fn workspace_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("xtask sits in the workspace")
+        .to_path_buf()
+}
+
+/// Where a run stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum RunState {
+    /// No folder, or a folder with nothing to resume from.
+    Fresh,
+    /// A checkpoint exists and the metrics stop short of the total.
+    Resume,
+    /// The metrics reach the total steps and a checkpoint exists.
+    Done,
+}
+
+/// Environment steps of the last row of `metrics.jsonl` (0 when there is none).
+fn last_env_steps(metrics: &Path) -> anyhow::Result<u64> {
+    let Ok(text) = std::fs::read_to_string(metrics) else {
+        return Ok(0);
+    };
+    let Some(line) = text.lines().rev().find(|l| !l.trim().is_empty()) else {
+        return Ok(0);
+    };
+    let row: serde_json::Value = serde_json::from_str(line)
+        .with_context(|| format!("{}: last row is not JSON", metrics.display()))?;
+    Ok(row["env_steps"].as_u64().unwrap_or(0))
+}
+
+/// The checkpoint `checkpoints/latest` names, if any.
+fn latest_checkpoint(run: &Path) -> Option<PathBuf> {
+    let dir = run.join("checkpoints");
+    let name = std::fs::read_to_string(dir.join("latest")).ok()?;
+    let p = dir.join(name.trim());
+    p.is_file().then_some(p)
+}
+
+fn run_state(run: &Path, total: u64) -> anyhow::Result<RunState> {
+    if latest_checkpoint(run).is_none() {
+        return Ok(RunState::Fresh);
+    }
+    Ok(if last_env_steps(&run.join("metrics.jsonl"))? >= total {
+        RunState::Done
+    } else {
+        RunState::Resume
+    })
+}
+
+/// Total steps a run of `preset` trains for, as the trainer resolves it.
+fn preset_total_steps(trainer: &Path, a: &Args, model: &str) -> anyhow::Result<u64> {
+    let out = Command::new(trainer)
+        .args(["--preset", &a.preset, "--model", model, "--print-config"])
+        .args(a.sets.iter().flat_map(|s| ["--set", s.as_str()]))
+        .output()
+        .with_context(|| format!("cannot start {}", trainer.display()))?;
+    if !out.status.success() {
+        bail!(
+            "trainer --print-config failed: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    text.lines()
+        .find_map(|l| {
+            l.strip_prefix("total_steps = ")
+                .and_then(|v| v.trim().parse().ok())
+        })
+        .context("trainer --print-config shows no total_steps")
+}
+
+fn status_ok(cmd: &mut Command) -> anyhow::Result<()> {
+    eprintln!("xtask table1: running {cmd:?}");
+    let status = cmd
+        .current_dir(workspace_root())
+        .status()
+        .with_context(|| format!("cannot start {cmd:?}"))?;
+    if !status.success() {
+        bail!("{cmd:?} failed with {status}");
+    }
+    Ok(())
+}
+
+pub fn run(args: &[String]) -> anyhow::Result<()> {
+    let a = Args::try_parse_from(args).unwrap_or_else(|e| e.exit());
+    if a.models.is_empty() || a.seeds == 0 {
+        bail!("table1: need at least one model and one seed");
+    }
+    let root = workspace_root();
+    let mut build = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+    build.args(["build", "--release", "-p", "trainer", "-p", "evaluator"]);
+    if let Some(f) = &a.features {
+        build.args(["--features", f]);
+    }
+    status_ok(&mut build)?;
+    let trainer = root.join("target/release/trainer");
+    let evaluator = root.join("target/release/evaluator");
+    let runs_dir = if a.runs_dir.is_absolute() {
+        a.runs_dir.clone()
+    } else {
+        root.join(&a.runs_dir)
+    };
+
+    let mut walls: Vec<(String, u64, RunState, f64)> = Vec::new();
+    let mut checkpoints = Vec::new();
+    for model in &a.models {
+        let total = match a.total_steps {
+            Some(t) => t,
+            None => preset_total_steps(&trainer, &a, model)?,
+        };
+        for seed in 0..a.seeds {
+            let name = format!("{model}-{}-seed{seed}", a.preset);
+            let dir = runs_dir.join(&name);
+            let state = run_state(&dir, total)?;
+            let t0 = Instant::now();
+            let mut cmd = Command::new(&trainer);
+            match state {
+                RunState::Done => eprintln!("xtask table1: {name} finished, skipped"),
+                RunState::Resume => {
+                    cmd.arg("--resume").arg(&dir);
+                    cmd.args(["--total-steps", &total.to_string(), "--no-progress"]);
+                    status_ok(&mut cmd)?;
+                }
+                RunState::Fresh => {
+                    cmd.args(["--preset", &a.preset, "--model", model]);
+                    cmd.args(["--set", &format!("seed={seed}")]);
+                    cmd.args([
+                        "--set",
+                        &format!("runs_dir={:?}", runs_dir.display().to_string()),
+                    ]);
+                    cmd.args(["--run-name", &name, "--total-steps", &total.to_string()]);
+                    cmd.args(a.sets.iter().flat_map(|s| ["--set", s.as_str()]));
+                    if dir.exists() {
+                        // a folder with nothing to resume from (killed before its first
+                        // checkpoint): start it over
+                        cmd.arg("--overwrite");
+                    }
+                    cmd.arg("--no-progress");
+                    status_ok(&mut cmd)?;
+                }
+            }
+            let ckpt = latest_checkpoint(&dir)
+                .with_context(|| format!("{}: no checkpoint after training", dir.display()))?;
+            walls.push((name, seed, state, t0.elapsed().as_secs_f64()));
+            checkpoints.push(ckpt);
+        }
+    }
+    if a.no_eval {
+        return Ok(());
+    }
+    let mut cmd = Command::new(&evaluator);
+    for c in &checkpoints {
+        cmd.arg("--checkpoint").arg(c);
+    }
+    cmd.args(["--pool-by-model", "--task-preset", &a.task_preset]);
+    cmd.args(["--split", &a.split, "--seeds", &a.eval_seeds.to_string()]);
+    if a.resample_people {
+        cmd.arg("--resample-people");
+    }
+    cmd.arg("--out").arg(&a.out).arg("--quiet");
+    status_ok(&mut cmd)?;
+
+    // wall times from each run's own metrics (the training loop's clock), not this invocation
+    let out_dir = if a.out.is_absolute() {
+        a.out.clone()
+    } else {
+        root.join(&a.out)
+    };
+    let mut md = String::from(
+        "# Table 1 runs\n\n| run | steps | training wall time (s) | this invocation |\n|---|---|---|---|\n",
+    );
+    for (name, _, state, _) in &walls {
+        let dir = runs_dir.join(name);
+        let (steps, wall) = run_totals(&dir.join("metrics.jsonl"))?;
+        let how = match state {
+            RunState::Done => "skipped (finished)",
+            RunState::Resume => "resumed",
+            RunState::Fresh => "trained",
+        };
+        md.push_str(&format!("| {name} | {steps} | {wall:.0} | {how} |\n"));
+    }
+    let table = std::fs::read_to_string(out_dir.join("table.md")).unwrap_or_default();
+    md.push('\n');
+    md.push_str(&table);
+    let path = out_dir.join("table1.md");
+    let mut f =
+        std::fs::File::create(&path).with_context(|| format!("cannot write {}", path.display()))?;
+    f.write_all(md.as_bytes())
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    println!("{md}");
+    println!("report: {}/index.html", out_dir.display());
+    Ok(())
+}
+
+/// (last `env_steps`, summed `time_total_s`) of a run's `metrics.jsonl`.
+fn run_totals(metrics: &Path) -> anyhow::Result<(u64, f64)> {
+    let text = std::fs::read_to_string(metrics)
+        .with_context(|| format!("cannot read {}", metrics.display()))?;
+    let mut steps = 0;
+    let mut wall = 0.0;
+    for line in text.lines().filter(|l| !l.trim().is_empty()) {
+        let row: serde_json::Value = serde_json::from_str(line)
+            .with_context(|| format!("{}: a row is not JSON", metrics.display()))?;
+        steps = row["env_steps"].as_u64().unwrap_or(steps);
+        wall += row["time_total_s"].as_f64().unwrap_or(0.0);
+    }
+    Ok((steps, wall))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_state_follows_metrics_and_checkpoint() {
+        let dir = std::env::temp_dir().join(format!("xtask-table1-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("checkpoints")).unwrap();
+        assert_eq!(run_state(&dir, 100).unwrap(), RunState::Fresh);
+        std::fs::write(dir.join("checkpoints/ckpt-000001.safetensors"), b"x").unwrap();
+        std::fs::write(dir.join("checkpoints/latest"), "ckpt-000001.safetensors\n").unwrap();
+        std::fs::write(dir.join("metrics.jsonl"), "{\"env_steps\": 64}\n").unwrap();
+        assert_eq!(run_state(&dir, 100).unwrap(), RunState::Resume);
+        std::fs::write(
+            dir.join("metrics.jsonl"),
+            "{\"env_steps\": 64, \"time_total_s\": 1.5}\n{\"env_steps\": 128, \"time_total_s\": 2.0}\n",
+        )
+        .unwrap();
+        assert_eq!(run_state(&dir, 100).unwrap(), RunState::Done);
+        assert_eq!(run_totals(&dir.join("metrics.jsonl")).unwrap(), (128, 3.5));
+        std::fs::write(dir.join("metrics.jsonl"), "not json\n").unwrap();
+        let e = run_state(&dir, 100).unwrap_err().to_string();
+        assert!(e.contains("metrics.jsonl") && e.contains("not JSON"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn help_names_every_option() {
+        let e = Args::try_parse_from(["xtask table1", "--help"]).unwrap_err();
+        let help = e.to_string();
+        for opt in [
+            "--models",
+            "--seeds",
+            "--preset",
+            "--split",
+            "--task-preset",
+            "--out",
+        ] {
+            assert!(help.contains(opt), "{opt} missing from:\n{help}");
+        }
+    }
+}
