@@ -48,6 +48,10 @@ struct Args {
     /// Evaluation seeds per checkpoint (1 suffices for a deterministic policy on stored people).
     #[arg(long, default_value_t = 1)]
     eval_seeds: usize,
+    /// Scripted reference rows scored beside the models on the same episodes and people
+    /// (comma-separated: oracle, oracle_yield, random; empty for none).
+    #[arg(long, value_delimiter = ',', default_value = "oracle,oracle_yield")]
+    scripted: Vec<String>,
     /// Draw fresh people per (seed, episode) in the evaluation.
     #[arg(long)]
     resample_people: bool,
@@ -216,6 +220,9 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
     let mut cmd = Command::new(&evaluator);
     for c in &checkpoints {
         cmd.arg("--checkpoint").arg(c);
+    }
+    for agent in a.scripted.iter().filter(|s| !s.is_empty()) {
+        cmd.args(["--agent", agent]);
     }
     cmd.args(["--pool-by-model", "--task-preset", &a.task_preset]);
     cmd.args(["--split", &a.split, "--seeds", &a.eval_seeds.to_string()]);
