@@ -156,6 +156,32 @@ impl Episode {
             .collect()
     }
 
+    /// Why the episode's numbers are unusable, if they are: a non-finite number, a
+    /// `start_rotation` that is not a unit quaternion (`[0, 0, 0, 0]` has no yaw), or a person
+    /// whose speed is not positive. Names the field; readers list the episode with the reason
+    /// rather than guess a value.
+    pub fn format_problem(&self) -> Option<String> {
+        if let Some(field) = self.first_non_finite() {
+            return Some(format!("{field} holds a non-finite number"));
+        }
+        let q = self.start_rotation;
+        let norm = q.iter().map(|x| x * x).sum::<f32>().sqrt();
+        if (norm - 1.0).abs() > 1e-3 {
+            return Some(format!(
+                "start_rotation {q:?} is not a unit quaternion (norm {norm})"
+            ));
+        }
+        for (i, p) in self.info.people.iter().enumerate() {
+            if p.speed <= 0.0 {
+                return Some(format!(
+                    "info.people[{i}].speed {} m/s is not positive",
+                    p.speed
+                ));
+            }
+        }
+        None
+    }
+
     /// The first non-finite number of the episode, named by field, if any.
     fn first_non_finite(&self) -> Option<&'static str> {
         let fin = |v: &[f32]| v.iter().all(|x| x.is_finite());

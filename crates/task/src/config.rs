@@ -151,19 +151,72 @@ impl TaskConfig {
         }
     }
 
-    /// Checks ranges; called by every environment constructor.
+    /// Checks every field for range and finiteness; called by every environment constructor.
+    /// A message starts with the field's dotted path under the task (`reward.success_reward`,
+    /// `people.orca.time_horizon_s`, …), so a caller can name the key the user wrote.
     pub fn validate(&self) -> Result<()> {
+        let bad =
+            |name: &str, v: f32, why: &str| Err(TaskError::Config(format!("{name} = {v} {why}")));
+        let (r, p, o, s, x, v) = (
+            &self.reward,
+            &self.people,
+            &self.people.orca,
+            &self.spawn,
+            &self.proximity,
+            &self.visibility,
+        );
         let positive = [
             ("agent_radius_m", self.agent_radius_m),
+            ("agent_height_m", self.agent_height_m),
             ("max_lin_vel_mps", self.max_lin_vel_mps),
             ("max_ang_vel_deg_s", self.max_ang_vel_deg_s),
             ("dt_s", self.dt_s),
             ("success_distance_m", self.success_distance_m),
             ("psc_distance_m", self.psc_distance_m),
+            ("people.turn_speed_deg_s", p.turn_speed_deg_s),
+            ("people.person_radius_m", p.person_radius_m),
+            ("people.orca.time_horizon_s", o.time_horizon_s),
+            ("people.orca.neighbor_dist_m", o.neighbor_dist_m),
+            ("people.orca.arrive_radius_m", o.arrive_radius_m),
+            ("spawn.speed_min_mps", s.speed_min_mps),
+            ("spawn.max_dy_m", s.max_dy_m),
+            ("proximity.risk_radius_m", x.risk_radius_m),
+            ("proximity.compass_radius_m", x.compass_radius_m),
+            ("visibility.max_range_m", v.max_range_m),
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(TaskError::Config(format!("{name} = {v} must be > 0")));
+                return bad(name, v, "must be a finite number > 0");
+            }
+        }
+        let non_negative = [
+            (
+                "human_collision_distance_m",
+                self.human_collision_distance_m,
+            ),
+            ("hit_eps_m", self.hit_eps_m),
+            ("start_snap_tolerance_m", self.start_snap_tolerance_m),
+            ("reward.slack_penalty", r.slack_penalty),
+            ("reward.hit_navmesh_penalty", r.hit_navmesh_penalty),
+            ("reward.backwards_penalty", r.backwards_penalty),
+            ("reward.success_reward", r.success_reward),
+            ("reward.human_collision_penalty", r.human_collision_penalty),
+            ("spawn.min_geodesic_m", s.min_geodesic_m),
+            ("spawn.min_agent_distance_m", s.min_agent_distance_m),
+        ];
+        for (name, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(name, v, "must be a finite number >= 0");
+            }
+        }
+        let finite = [
+            ("people.dt_s", p.dt_s),
+            ("people.orca.pass_right_bias_deg", o.pass_right_bias_deg),
+            ("visibility.height_m", v.height_m),
+        ];
+        for (name, v) in finite {
+            if !v.is_finite() {
+                return bad(name, v, "must be finite");
             }
         }
         if !(self.min_lin_vel_mps.is_finite()
@@ -175,18 +228,28 @@ impl TaskConfig {
                 self.min_lin_vel_mps, -self.max_lin_vel_mps, self.max_lin_vel_mps
             )));
         }
-        let non_negative = |v: f32| v.is_finite() && v >= 0.0;
-        if !non_negative(self.human_collision_distance_m) || !non_negative(self.hit_eps_m) {
-            return Err(TaskError::Config(
-                "human_collision_distance_m and hit_eps_m must be >= 0".into(),
-            ));
+        if !(s.speed_max_mps.is_finite() && s.speed_max_mps >= s.speed_min_mps) {
+            return bad(
+                "spawn.speed_max_mps",
+                s.speed_max_mps,
+                "must be finite and >= spawn.speed_min_mps",
+            );
+        }
+        if !(s.shrink > 0.0 && s.shrink < 1.0) {
+            return bad("spawn.shrink", s.shrink, "must lie in (0, 1)");
+        }
+        if !(v.hfov_deg > 0.0 && v.hfov_deg <= 360.0) {
+            return bad("visibility.hfov_deg", v.hfov_deg, "must lie in (0, 360]");
         }
         if self.max_steps == 0 {
-            return Err(TaskError::Config("max_steps must be > 0".into()));
+            return Err(TaskError::Config("max_steps = 0 must be > 0".into()));
         }
-        if self.proximity.compass_sectors == 0 {
+        if s.max_tries == 0 {
+            return Err(TaskError::Config("spawn.max_tries = 0 must be > 0".into()));
+        }
+        if x.compass_sectors == 0 {
             return Err(TaskError::Config(
-                "proximity.compass_sectors must be > 0".into(),
+                "proximity.compass_sectors = 0 must be > 0".into(),
             ));
         }
         Ok(())

@@ -36,8 +36,9 @@ pub struct CheckedEpisode {
 
 /// Rejects an episode whose start is off the navmesh (beyond
 /// `cfg.start_snap_tolerance_m`), whose goal is unreachable from the start (another island,
-/// or farther than `cfg.success_distance_m` from the navmesh), or whose numbers are not
-/// finite. Errors name the episode.
+/// or farther than `cfg.success_distance_m` from the navmesh), whose numbers are not finite,
+/// or whose people have a speed that is not positive or a start or end off the navmesh
+/// (beyond the same tolerance). Errors name the episode.
 pub fn validate_episode(
     navmesh: &NavMesh,
     spec: &EpisodeSpec,
@@ -102,6 +103,20 @@ pub fn validate_episode(
                 "person {i} speed {} m/s is not positive",
                 p.speed_mps
             )));
+        }
+        for (what, at) in [("start", p.start), ("end", p.end)] {
+            let off_m = if navmesh.is_navigable(at) {
+                0.0
+            } else {
+                navmesh.snap(at).map_or(f32::INFINITY, |s| s.distance(at))
+            };
+            if off_m > cfg.start_snap_tolerance_m {
+                return Err(bad(format!(
+                    "person {i} {what} {at} is off the navmesh ({off_m} m from it, beyond \
+                     start_snap_tolerance_m {})",
+                    cfg.start_snap_tolerance_m
+                )));
+            }
         }
     }
     Ok(CheckedEpisode {

@@ -320,9 +320,11 @@ impl TrainConfig {
         self.ppo
             .validate()
             .map_err(|e| Error::Config(e.to_string()))?;
-        self.task
-            .validate()
-            .map_err(|e| Error::Config(format!("task: {e}")))?;
+        // a task field's message starts with its path under `task`: say the key as written
+        self.task.validate().map_err(|e| match e {
+            task::TaskError::Config(m) => Error::Config(format!("task.{m}")),
+            e => Error::Config(format!("task: {e}")),
+        })?;
         Ok(())
     }
 
@@ -546,4 +548,99 @@ pub fn resolve_data_path(p: &Path) -> PathBuf {
     } else {
         workspace_root().join(p)
     }
+}
+
+/// The keys a resume may change (`eval` stands for every `eval.*` key): how long the run goes
+/// on, how often it logs and saves, how many checkpoints it keeps, how it runs (threads, render
+/// backend) and how it is evaluated. Everything else shapes the saved state (environments,
+/// network, optimizer, episodes) or labels the run, so changing it on resume is refused.
+/// `metrics_window` is not here: the window is restored from the checkpoint with its size.
+pub const RESUME_MAY_CHANGE: &[&str] = &[
+    "total_steps",
+    "log_interval",
+    "checkpoint_interval",
+    "keep_checkpoints",
+    "threads",
+    "backend",
+    "eval",
+];
+
+fn resume_may_change(key: &str) -> bool {
+    RESUME_MAY_CHANGE.iter().any(|k| {
+        key == *k
+            || key
+                .strip_prefix(k)
+                .is_some_and(|rest| rest.starts_with('.'))
+    })
+}
+
+/// Dotted keys whose values differ between `a` and `b` (a key missing on one side differs).
+fn changed_keys(a: &toml::Table, b: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+    let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    for k in keys {
+        let key = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        match (a.get(k), b.get(k)) {
+            (Some(toml::Value::Table(ta)), Some(toml::Value::Table(tb))) => {
+                changed_keys(ta, tb, &key, out);
+            }
+            (va, vb) if va == vb => {}
+            _ => out.push(key),
+        }
+    }
+}
+
+/// On resume: `cfg` may differ from the run's stored config (`stored_file`, its
+/// `config.toml`) only in [`RESUME_MAY_CHANGE`]; any other changed key is a one-line error
+/// naming the key and the file. Reads only, so a refused resume leaves the run as it was.
+pub fn check_resume_config(stored_file: &Path, cfg: &TrainConfig) -> Result<()> {
+    let stored = resolve_config(&ConfigSources {
+        file: Some(stored_file.to_path_buf()),
+        ..ConfigSources::default()
+    })?;
+    let table = |c: &TrainConfig| {
+        toml::Table::try_from(c)
+            .map_err(|e| Error::Config(format!("config does not serialise: {e}")))
+    };
+    let (stored_tree, new_tree) = (table(&stored)?, table(cfg)?);
+    let mut changed = Vec::new();
+    changed_keys(&stored_tree, &new_tree, "", &mut changed);
+    let refused: Vec<String> = changed
+        .into_iter()
+        .filter(|k| !resume_may_change(k))
+        .collect();
+    if refused.is_empty() {
+        return Ok(());
+    }
+    let value_at = |t: &toml::Table, key: &str| -> String {
+        let mut v: Option<&toml::Value> = None;
+        let mut table = Some(t);
+        for p in key.split('.') {
+            v = table.and_then(|t| t.get(p));
+            table = v.and_then(toml::Value::as_table);
+        }
+        v.map_or_else(|| "(absent)".to_string(), ToString::to_string)
+    };
+    let list = refused
+        .iter()
+        .map(|k| {
+            format!(
+                "`{k}` ({} -> {})",
+                value_at(&stored_tree, k),
+                value_at(&new_tree, k)
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(", ");
+    Err(Error::Resume(format!(
+        "{}: a resume cannot change {list}; it may change only {} (eval.*); start a new run \
+         (--run-name) to change the rest",
+        stored_file.display(),
+        RESUME_MAY_CHANGE.join(", ")
+    )))
 }

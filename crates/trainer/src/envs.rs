@@ -30,6 +30,9 @@ pub struct Dataset {
     pub episodes: Vec<EpisodeSpec>,
     /// Episodes of the split dropped by validation against our navmesh.
     pub rejected: usize,
+    /// Each dropped episode's id and why (its format or its validation against the navmesh),
+    /// in file order; `rejections.len() == rejected`.
+    pub rejections: Vec<(String, String)>,
     /// Where each episode's people come from ([`DatasetConfig::people`]).
     pub people: PeopleMode,
     /// Spawn rules for [`PeopleMode::Resample`] (the task's).
@@ -78,11 +81,16 @@ pub fn load_dataset(cfg: &DatasetConfig, split: &str, task: &TaskConfig) -> Resu
     }
     let keep: BTreeSet<&str> = ids.iter().map(String::as_str).collect();
     let mut specs = Vec::new();
+    let mut rejections: Vec<(String, String)> = Vec::new();
     for e in &raw {
         if !keep.contains(e.scene_id.as_str()) {
             continue;
         }
         if cfg.max_geodesic_m > 0.0 && e.geodesic_distance_m() > cfg.max_geodesic_m {
+            continue;
+        }
+        if let Some(why) = e.format_problem() {
+            rejections.push((e.episode_id.clone(), why));
             continue;
         }
         let goal = e.goal_position().ok_or_else(|| {
@@ -120,38 +128,58 @@ pub fn load_dataset(cfg: &DatasetConfig, split: &str, task: &TaskConfig) -> Resu
                 .map_err(|e| Error::Dataset(format!("scene {}: {e}", path.display())))
         })
         .collect::<Result<HashMap<_, _>>>()?;
-    let total = specs.len();
-    let checked: Vec<(EpisodeSpec, bool)> = specs
+    let total = specs.len() + rejections.len();
+    let checked: Vec<(EpisodeSpec, Option<String>)> = specs
         .into_par_iter()
         .map(|s| {
-            let ok = task::validate_episode(&scenes[&s.scene_id].navmesh, &s, task).is_ok();
-            (s, ok)
+            let why = task::validate_episode(&scenes[&s.scene_id].navmesh, &s, task)
+                .err()
+                .map(|e| {
+                    let e = e.to_string();
+                    let prefix = format!("episode {}: ", s.episode_id);
+                    e.strip_prefix(&prefix).map_or(e.clone(), str::to_string)
+                });
+            (s, why)
         })
         .collect();
-    let episodes: Vec<EpisodeSpec> = checked
-        .into_iter()
-        .filter(|(_, ok)| *ok)
-        .map(|(s, _)| s)
-        .collect();
+    let mut episodes = Vec::with_capacity(checked.len());
+    for (s, why) in checked {
+        match why {
+            None => episodes.push(s),
+            Some(why) => rejections.push((s.episode_id, why)),
+        }
+    }
     if episodes.is_empty() {
+        let first = rejections
+            .first()
+            .map(|(id, why)| format!(" (first: episode {id}: {why})"))
+            .unwrap_or_default();
         return Err(Error::Dataset(format!(
-            "{}: split {split}: all {total} episodes fail validation against the navmesh",
+            "{}: split {split}: all {total} episodes fail validation against the navmesh{first}",
             root.display()
         )));
     }
-    let mut episodes = episodes;
     if cfg.people == PeopleMode::None {
         for e in &mut episodes {
             e.people.clear();
         }
     }
     Ok(Dataset {
-        rejected: total - episodes.len(),
+        rejected: rejections.len(),
+        rejections,
         scenes,
         episodes,
         people: cfg.people,
         spawn: task.spawn,
     })
+}
+
+/// Writes every rejected episode of `data` (split `split`) to stderr, one line each:
+/// `rejected episode ID of split SPLIT: REASON`.
+pub fn report_rejections(split: &str, data: &Dataset) {
+    for (id, why) in &data.rejections {
+        eprintln!("rejected episode {id} of split {split}: {why}");
+    }
 }
 
 /// Training source: every request draws an episode uniformly (with replacement) from the

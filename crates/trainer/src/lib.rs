@@ -26,8 +26,9 @@ mod run_files;
 
 pub use cli::{Cli, run_cli};
 pub use config::{
-    ConfigSources, DatasetConfig, EvalConfig, PeopleMode, Preset, TrainConfig, parse_override,
-    preset_config, resolve_config, resolve_data_path, workspace_root,
+    ConfigSources, DatasetConfig, EvalConfig, PeopleMode, Preset, RESUME_MAY_CHANGE, TrainConfig,
+    check_resume_config, parse_override, preset_config, resolve_config, resolve_data_path,
+    workspace_root,
 };
 pub use envs::{
     Dataset, EnvPool, EnvState, Finished, OrderedEpisodes, SampledEpisodes, load_dataset,

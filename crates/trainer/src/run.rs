@@ -211,7 +211,9 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<RunSummary> {
 }
 
 /// Loads the evaluation split (falling back to the training split when absent).
-fn eval_dataset(cfg: &TrainConfig, say: &dyn Fn(String)) -> Result<Arc<Dataset>> {
+/// The evaluation split; its rejected episodes are listed on stderr unless `quiet` (the
+/// callers run on the root rank only).
+fn eval_dataset(cfg: &TrainConfig, say: &dyn Fn(String), quiet: bool) -> Result<Arc<Dataset>> {
     let split = if has_split(&cfg.dataset.root, &cfg.eval.split) {
         cfg.eval.split.clone()
     } else {
@@ -228,7 +230,17 @@ fn eval_dataset(cfg: &TrainConfig, say: &dyn Fn(String)) -> Result<Arc<Dataset>>
         people: cfg.eval.people,
         ..cfg.dataset.clone()
     };
-    Ok(Arc::new(load_dataset(&dcfg, &split, &cfg.task)?))
+    let data = load_dataset(&dcfg, &split, &cfg.task)?;
+    if data.rejected > 0 {
+        say(format!(
+            "eval: split {split}: {} episodes rejected by validation",
+            data.rejected
+        ));
+        if !quiet {
+            crate::envs::report_rejections(&split, &data);
+        }
+    }
+    Ok(Arc::new(data))
 }
 
 /// Evaluates `policy` on the first `episodes` episodes of `data` (split order; all of them
@@ -405,6 +417,11 @@ fn train_with<C: Communicator>(
             .build_global();
     }
     let resume = if opts.resume {
+        // before anything is written or renamed: a refused resume leaves the run as it was
+        let stored = run_dir.join("config.toml");
+        if stored.is_file() {
+            crate::config::check_resume_config(&stored, cfg)?;
+        }
         Some(crate::run_files::resumable(run_dir, world, &|p: &Path| {
             load_verified(p, rank, world)
         })?)
@@ -442,6 +459,9 @@ fn train_with<C: Communicator>(
         data.scenes.len(),
         data.rejected
     ));
+    if root && !opts.quiet {
+        crate::envs::report_rejections(&cfg.dataset.split, &data);
+    }
     let dev = device();
     let (varmap, policy) = build_policy(&cfg.policy, cfg.seed, &dev)?;
     let n_params: usize = varmap.all_vars().iter().map(|v| v.elem_count()).sum();
@@ -589,7 +609,7 @@ fn train_with<C: Communicator>(
     let mut eval_start = None;
     if root && cfg.eval.episodes > 0 && cfg.eval.at_start && resume_from.is_none() {
         let t = Instant::now();
-        let ed = eval_dataset(cfg, &say)?;
+        let ed = eval_dataset(cfg, &say, opts.quiet)?;
         let s = evaluate(
             &adapter.policy,
             cfg,
@@ -886,7 +906,7 @@ fn train_with<C: Communicator>(
     let finished = env_steps >= cfg.total_steps;
     if root && finished && !stopped && cfg.eval.episodes > 0 && cfg.eval.at_end {
         let t = Instant::now();
-        let ed = eval_dataset(cfg, &say)?;
+        let ed = eval_dataset(cfg, &say, opts.quiet)?;
         let s = evaluate(
             &adapter.policy,
             cfg,

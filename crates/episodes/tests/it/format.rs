@@ -337,3 +337,27 @@ fn malformed_json_gz_gives_an_error_naming_the_file() {
     let err = read_episodes_file(&missing).unwrap_err();
     assert!(err.to_string().contains("none.json.gz"), "{err}");
 }
+
+/// Issue 16 part 6: `start_rotation [0, 0, 0, 0]` (no yaw) and a negative person speed were
+/// accepted (the rotation read as yaw 0, the person dropped without a word); now each is a
+/// reason naming the field.
+#[test]
+fn a_zero_start_rotation_and_a_negative_speed_are_format_problems() {
+    let eps = sample_episodes();
+    assert_eq!(eps[0].format_problem(), None);
+    let mut e = eps[0].clone();
+    e.start_rotation = [0.0; 4];
+    let why = e.format_problem().expect("zero quaternion");
+    assert!(
+        why.contains("start_rotation") && why.contains("unit"),
+        "{why}"
+    );
+    let mut e = eps[0].clone();
+    e.info.people[1].speed = -0.45;
+    let why = e.format_problem().expect("negative speed");
+    assert!(why.contains("info.people[1].speed"), "{why}");
+    let mut e = eps[0].clone();
+    e.start_position[1] = f32::NAN;
+    let why = e.format_problem().expect("nan");
+    assert!(why.contains("start_position"), "{why}");
+}

@@ -158,3 +158,143 @@ fn bad_configs_are_rejected() {
     let r = TaskConfig::reference();
     assert!(r.spawn.speed_max_mps <= 0.25 && TaskConfig::default() == TaskConfig::paper());
 }
+
+/// Issue 16 part 6: every field of the task config is checked for range and finiteness, and
+/// the message starts with the field's path (`--set task.reward.success_reward=nan` names it).
+#[test]
+fn every_task_config_field_is_checked_for_range_and_finiteness() {
+    type Change = fn(&mut TaskConfig, f32);
+    let fields: [(&str, Change); 30] = [
+        ("agent_radius_m", |c, v| c.agent_radius_m = v),
+        ("agent_height_m", |c, v| c.agent_height_m = v),
+        ("max_lin_vel_mps", |c, v| c.max_lin_vel_mps = v),
+        ("min_lin_vel_mps", |c, v| c.min_lin_vel_mps = v),
+        ("max_ang_vel_deg_s", |c, v| c.max_ang_vel_deg_s = v),
+        ("dt_s", |c, v| c.dt_s = v),
+        ("success_distance_m", |c, v| c.success_distance_m = v),
+        ("human_collision_distance_m", |c, v| {
+            c.human_collision_distance_m = v;
+        }),
+        ("hit_eps_m", |c, v| c.hit_eps_m = v),
+        ("start_snap_tolerance_m", |c, v| {
+            c.start_snap_tolerance_m = v
+        }),
+        ("psc_distance_m", |c, v| c.psc_distance_m = v),
+        ("reward.slack_penalty", |c, v| c.reward.slack_penalty = v),
+        ("reward.hit_navmesh_penalty", |c, v| {
+            c.reward.hit_navmesh_penalty = v;
+        }),
+        ("reward.backwards_penalty", |c, v| {
+            c.reward.backwards_penalty = v
+        }),
+        ("reward.success_reward", |c, v| c.reward.success_reward = v),
+        ("reward.human_collision_penalty", |c, v| {
+            c.reward.human_collision_penalty = v;
+        }),
+        ("people.turn_speed_deg_s", |c, v| {
+            c.people.turn_speed_deg_s = v
+        }),
+        ("people.person_radius_m", |c, v| {
+            c.people.person_radius_m = v
+        }),
+        ("people.orca.time_horizon_s", |c, v| {
+            c.people.orca.time_horizon_s = v;
+        }),
+        ("people.orca.arrive_radius_m", |c, v| {
+            c.people.orca.arrive_radius_m = v;
+        }),
+        ("people.orca.pass_right_bias_deg", |c, v| {
+            c.people.orca.pass_right_bias_deg = v;
+        }),
+        ("spawn.speed_min_mps", |c, v| c.spawn.speed_min_mps = v),
+        ("spawn.speed_max_mps", |c, v| c.spawn.speed_max_mps = v),
+        ("spawn.shrink", |c, v| c.spawn.shrink = v),
+        ("spawn.max_dy_m", |c, v| c.spawn.max_dy_m = v),
+        ("proximity.risk_radius_m", |c, v| {
+            c.proximity.risk_radius_m = v
+        }),
+        ("proximity.compass_radius_m", |c, v| {
+            c.proximity.compass_radius_m = v;
+        }),
+        ("visibility.hfov_deg", |c, v| c.visibility.hfov_deg = v),
+        ("visibility.height_m", |c, v| c.visibility.height_m = v),
+        ("visibility.max_range_m", |c, v| {
+            c.visibility.max_range_m = v
+        }),
+    ];
+    assert!(TaskConfig::paper().validate().is_ok());
+    assert!(TaskConfig::reference().validate().is_ok());
+    for (name, set) in fields {
+        for v in [f32::NAN, f32::INFINITY] {
+            let mut c = TaskConfig::paper();
+            set(&mut c, v);
+            let err = c.validate().expect_err(name).to_string();
+            assert!(
+                err.contains(&format!("{name} =")) || err.starts_with("invalid task config: "),
+                "{name} = {v}: {err}"
+            );
+            assert!(err.contains(name), "{name} = {v}: {err}");
+        }
+    }
+    // ranges, not only finiteness
+    let mut c = TaskConfig::paper();
+    c.reward.success_reward = -1.0;
+    assert!(
+        c.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("reward.success_reward")
+    );
+    let mut c = TaskConfig::paper();
+    c.spawn.speed_min_mps = -0.1;
+    assert!(
+        c.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("spawn.speed_min_mps")
+    );
+    let mut c = TaskConfig::paper();
+    c.spawn.shrink = 1.5;
+    assert!(
+        c.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("spawn.shrink")
+    );
+}
+
+/// Issue 16 part 6: a person starting (or ending) off the navmesh was accepted.
+#[test]
+fn people_off_the_navmesh_are_rejected_naming_the_episode_and_person() {
+    let with = |start: Vec3, end: Vec3| {
+        episode(
+            "walker",
+            Vec3::new(2.0, 0.0, 1.0),
+            FACING_PLUS_X,
+            Vec3::new(8.0, 0.0, 1.0),
+            vec![PersonSpec {
+                start,
+                end,
+                speed_mps: 0.45,
+            }],
+        )
+    };
+    let on = Vec3::new(6.0, 0.0, 1.0);
+    let off = Vec3::new(30.0, 0.0, 30.0);
+    let scene = corridor();
+    let nav = &scene.navmesh;
+    let cfg = TaskConfig::paper();
+    assert!(task::validate_episode(nav, &with(on, Vec3::new(4.0, 0.0, 1.0)), &cfg).is_ok());
+    for (e, what) in [
+        (with(off, on), "person 0 start"),
+        (with(on, off), "person 0 end"),
+    ] {
+        let err = task::validate_episode(nav, &e, &cfg)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("episode walker") && err.contains(what) && err.contains("off the navmesh"),
+            "{err}"
+        );
+    }
+}

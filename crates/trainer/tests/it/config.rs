@@ -120,3 +120,32 @@ fn bad_input_gives_one_line_errors_naming_the_file_or_key() {
     check(sources(None, &["num_envs=1"]), &["num_mini_batch"]);
     check(sources(None, &["model=nope"]), &["nope"]);
 }
+
+/// Issue 16 part 6: `--set` of NaN into reward, proximity, visibility or people fields was
+/// accepted and trained; now each is a one-line error naming the key as written.
+#[test]
+fn a_nan_or_out_of_range_task_value_is_an_error_naming_the_key() {
+    for key in [
+        "task.reward.success_reward",
+        "task.reward.slack_penalty",
+        "task.proximity.risk_radius_m",
+        "task.proximity.compass_radius_m",
+        "task.visibility.hfov_deg",
+        "task.visibility.max_range_m",
+        "task.people.person_radius_m",
+        "task.people.orca.time_horizon_s",
+        "task.spawn.speed_min_mps",
+        "task.agent_height_m",
+    ] {
+        for value in ["nan", "inf", "-1.0"] {
+            let err = resolve_config(&sources(None, &[&format!("{key}={value}")]))
+                .expect_err(key)
+                .to_string();
+            assert!(!err.contains('\n'), "{err}");
+            assert!(err.contains(&format!("{key} = ")), "{key}={value}: {err}");
+        }
+    }
+    // and the policy's init_std (already checked by the policy crate)
+    let err = resolve_config(&sources(None, &["policy.init_std=nan"])).unwrap_err();
+    assert!(err.to_string().contains("init_std"), "{err}");
+}

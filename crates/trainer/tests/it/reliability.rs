@@ -245,3 +245,131 @@ fn command_line_parses_resume_with_and_without_a_value() {
         "one run folder at most"
     );
 }
+
+/// Issue 16 part 4: `trainer --resume DIR --set num_envs=4` once rewrote `config.toml` before
+/// the checkpoint was checked and failed with a shape message, breaking every later resume.
+/// Now it is one line naming the key and the run's `config.toml`, which is left byte for byte,
+/// and a plain `--resume` afterwards works.
+#[test]
+fn a_failed_resume_with_a_changed_key_leaves_config_toml_untouched_and_the_run_resumable() {
+    let cfg = tiny_config();
+    let dir = run_dir("resume_changed_key");
+    train(&cfg, &opts(&dir, false, 1)).expect("1 update");
+    let file = dir.join("config.toml");
+    let before = std::fs::read(&file).unwrap();
+    let trainer = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_trainer"))
+            .arg("--resume")
+            .arg(&dir)
+            .args(["--no-progress", "--updates", "1"])
+            .args(args)
+            // anyhow would append a backtrace: the error itself must be one line
+            .env("RUST_BACKTRACE", "0")
+            .env("RUST_LIB_BACKTRACE", "0")
+            .output()
+            .expect("trainer starts")
+    };
+    for (set, key) in [
+        ("num_envs=4", "`num_envs`"),
+        ("model=\"baseline\"", "`model`"),
+        (
+            "task.reward.success_reward=5.0",
+            "`task.reward.success_reward`",
+        ),
+    ] {
+        let out = trainer(&["--set", set]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "--set {set} was accepted: {stderr}");
+        let err = stderr.trim().trim_start_matches("Error: ");
+        one_line_naming(err, &file, key);
+        assert_eq!(std::fs::read(&file).unwrap(), before, "--set {set}");
+    }
+    // an allowed key (eval.*) and the plain resume both work
+    let out = trainer(&["--set", "eval.episodes=0", "--set", "log_interval=5"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary = train(&cfg, &opts(&dir, true, 1)).expect("a plain resume works");
+    assert_eq!(summary.updates, 3);
+}
+
+/// Which keys a resume may change: [`trainer::RESUME_MAY_CHANGE`], nothing else.
+#[test]
+fn resume_may_change_only_the_documented_keys() {
+    let cfg = tiny_config();
+    let dir = run_dir("resume_allow_list");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("config.toml");
+    std::fs::write(&file, cfg.to_toml().unwrap()).unwrap();
+    let check = |f: &dyn Fn(&mut trainer::TrainConfig)| {
+        let mut c = cfg.clone();
+        f(&mut c);
+        trainer::check_resume_config(&file, &c).map_err(|e| e.to_string())
+    };
+    check(&|_| {}).expect("unchanged");
+    check(&|c| {
+        c.total_steps += 1;
+        c.log_interval = 3;
+        c.checkpoint_interval = 7;
+        c.keep_checkpoints = 2;
+        c.threads = 1;
+        c.backend = render::Backend::Auto;
+        c.eval.episodes = 3;
+        c.eval.split = "train".into();
+    })
+    .expect("all allowed");
+    type Change = fn(&mut trainer::TrainConfig);
+    let refused: [(&str, Change); 5] = [
+        ("`seed`", |c| c.seed += 1),
+        ("`metrics_window`", |c| c.metrics_window += 1),
+        ("`ppo.lr`", |c| c.ppo.lr *= 2.0),
+        ("`dataset.split`", |c| c.dataset.split = "val".into()),
+        ("`run_name`", |c| c.run_name = "other".into()),
+    ];
+    for (key, f) in refused {
+        let err = check(&f).expect_err(key);
+        one_line_naming(&err, &file, key);
+    }
+}
+
+/// Issue 16 part 6: episodes dropped by validation were only counted. Now each is listed with
+/// its id and reason (`Dataset::rejections`, printed once on stderr by the trainer): a zero
+/// `start_rotation`, a start off the navmesh, a negative person speed, a person off the
+/// navmesh.
+#[test]
+fn every_rejected_episode_is_listed_with_its_reason() {
+    let src = crate::common::dataset();
+    let mut eps = episodes::load_split(src, "train").unwrap();
+    assert!(eps.len() >= 5 && eps[..5].iter().all(|e| !e.info.people.is_empty()));
+    eps[0].start_rotation = [0.0; 4];
+    eps[1].start_position[0] += 100.0;
+    eps[2].info.people[0].speed = -0.5;
+    eps[3].info.people[0].start[0] += 100.0;
+    let ids: Vec<String> = eps[..4].iter().map(|e| e.episode_id.clone()).collect();
+    let root = run_dir("rejected_episodes_dataset");
+    episodes::write_episodes_file(&root.join("train/train.json.gz"), &eps).unwrap();
+    let mut cfg = tiny_config();
+    cfg.dataset.root = root;
+    cfg.dataset.scenes_dir = src.to_path_buf();
+    let data = trainer::load_dataset(&cfg.dataset, "train", &cfg.task).unwrap();
+    assert_eq!(data.rejected, data.rejections.len());
+    let find = |id: &str| {
+        data.rejections
+            .iter()
+            .find(|(i, _)| i == id)
+            .map(|(_, why)| why.clone())
+            .unwrap_or_else(|| panic!("episode {id} not listed: {:?}", data.rejections))
+    };
+    for (id, what) in ids.iter().zip([
+        "start_rotation",
+        "off the navmesh",
+        "info.people[0].speed",
+        "person 0 start",
+    ]) {
+        let why = find(id);
+        assert!(why.contains(what), "episode {id}: {why:?} lacks {what:?}");
+    }
+    assert!(data.episodes.iter().all(|e| !ids.contains(&e.episode_id)));
+}

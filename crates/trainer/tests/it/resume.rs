@@ -51,6 +51,9 @@ fn non_finite_loss_stops_and_keeps_the_last_good_checkpoint() {
     let ckpt = latest_checkpoint(&dir).expect("a checkpoint");
     let before = std::fs::read(&ckpt).unwrap();
     cfg.ppo.lr = 1e30;
+    // a resume may not change ppo.lr (trainer::RESUME_MAY_CHANGE): edit the run's config.toml
+    // by hand, the deliberate way to change a refused key
+    std::fs::write(dir.join("config.toml"), cfg.to_toml().unwrap()).unwrap();
     let err = train(&cfg, &opts(&dir, true, 3)).expect_err("lr 1e30 must blow up");
     assert!(matches!(err, Error::NonFinite { .. }), "{err}");
     let msg = err.to_string();
