@@ -94,14 +94,26 @@ fn last_env_steps(metrics: &Path) -> anyhow::Result<u64> {
     };
     let row: serde_json::Value = serde_json::from_str(line)
         .with_context(|| format!("{}: last row is not JSON", metrics.display()))?;
-    Ok(row["env_steps"].as_u64().unwrap_or(0))
+    Ok(env_steps(&row).unwrap_or(0))
+}
+
+/// A metrics row's `env_steps` (the trainer writes it as a JSON number, `80384.0`).
+fn env_steps(row: &serde_json::Value) -> Option<u64> {
+    let v = row["env_steps"].as_f64()?;
+    (v.is_finite() && v >= 0.0).then_some(v as u64)
 }
 
 /// The checkpoint `checkpoints/latest` names, if any.
 fn latest_checkpoint(run: &Path) -> Option<PathBuf> {
     let dir = run.join("checkpoints");
+    // the trainer writes the checkpoint's stem (`ckpt-000157`); accept a full file name too
     let name = std::fs::read_to_string(dir.join("latest")).ok()?;
-    let p = dir.join(name.trim());
+    let name = name.trim();
+    let p = if name.ends_with(".safetensors") {
+        dir.join(name)
+    } else {
+        dir.join(format!("{name}.safetensors"))
+    };
     p.is_file().then_some(p)
 }
 
@@ -273,7 +285,7 @@ fn run_totals(metrics: &Path) -> anyhow::Result<(u64, f64)> {
     for line in text.lines().filter(|l| !l.trim().is_empty()) {
         let row: serde_json::Value = serde_json::from_str(line)
             .with_context(|| format!("{}: a row is not JSON", metrics.display()))?;
-        steps = row["env_steps"].as_u64().unwrap_or(steps);
+        steps = env_steps(&row).unwrap_or(steps);
         wall += row["time_total_s"].as_f64().unwrap_or(0.0);
     }
     Ok((steps, wall))
@@ -290,12 +302,12 @@ mod tests {
         std::fs::create_dir_all(dir.join("checkpoints")).unwrap();
         assert_eq!(run_state(&dir, 100).unwrap(), RunState::Fresh);
         std::fs::write(dir.join("checkpoints/ckpt-000001.safetensors"), b"x").unwrap();
-        std::fs::write(dir.join("checkpoints/latest"), "ckpt-000001.safetensors\n").unwrap();
+        std::fs::write(dir.join("checkpoints/latest"), "ckpt-000001\n").unwrap();
         std::fs::write(dir.join("metrics.jsonl"), "{\"env_steps\": 64}\n").unwrap();
         assert_eq!(run_state(&dir, 100).unwrap(), RunState::Resume);
         std::fs::write(
             dir.join("metrics.jsonl"),
-            "{\"env_steps\": 64, \"time_total_s\": 1.5}\n{\"env_steps\": 128, \"time_total_s\": 2.0}\n",
+            "{\"env_steps\": 64.0, \"time_total_s\": 1.5}\n{\"env_steps\": 128.0, \"time_total_s\": 2.0}\n",
         )
         .unwrap();
         assert_eq!(run_state(&dir, 100).unwrap(), RunState::Done);
