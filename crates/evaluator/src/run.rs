@@ -60,6 +60,10 @@ pub fn load_episodes(
             reason: msg.strip_prefix(&root).unwrap_or(msg).to_string(),
         }
     })?;
+    // every rejected episode once, with its reason (the report keeps the count)
+    for (id, why) in &data.rejections {
+        eprintln!("rejected episode {id} of split {split}: {why}");
+    }
     Ok(EvalEpisodes {
         scenes: data.scenes,
         episodes: data.episodes,
