@@ -43,14 +43,15 @@ const LAYERING: &[(&str, &[&str])] = &[
     ("ppo", &["wgpu", "scene", "task", "policy"]),
 ];
 
-fn workspace_root() -> PathBuf {
+pub(crate) fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
         .expect("xtask sits in the workspace")
         .to_path_buf()
 }
 
-fn run(cmd: &mut Command) -> anyhow::Result<()> {
+/// Runs `cmd` from the workspace root, printing it first; a non-zero exit is an error.
+pub(crate) fn run(cmd: &mut Command) -> anyhow::Result<()> {
     eprintln!("xtask: running {cmd:?}");
     let status = cmd
         .current_dir(workspace_root())

@@ -10,6 +10,8 @@ use std::process::Command;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
+
+use crate::ci::{run as run_cmd, workspace_root};
 use clap::Parser;
 
 /// Train every (model, seed) run and pool each model's runs into one Table-1 row.
@@ -64,13 +66,6 @@ struct Args {
     /// Train only (no evaluation).
     #[arg(long)]
     no_eval: bool,
-}
-
-fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("xtask sits in the workspace")
-        .to_path_buf()
 }
 
 /// Where a run stands.
@@ -150,18 +145,6 @@ fn preset_total_steps(trainer: &Path, a: &Args, model: &str) -> anyhow::Result<u
         .context("trainer --print-config shows no total_steps")
 }
 
-fn status_ok(cmd: &mut Command) -> anyhow::Result<()> {
-    eprintln!("xtask table1: running {cmd:?}");
-    let status = cmd
-        .current_dir(workspace_root())
-        .status()
-        .with_context(|| format!("cannot start {cmd:?}"))?;
-    if !status.success() {
-        bail!("{cmd:?} failed with {status}");
-    }
-    Ok(())
-}
-
 pub fn run(args: &[String]) -> anyhow::Result<()> {
     let a = Args::try_parse_from(args).unwrap_or_else(|e| e.exit());
     if a.models.is_empty() || a.seeds == 0 {
@@ -173,7 +156,7 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
     if let Some(f) = &a.features {
         build.args(["--features", f]);
     }
-    status_ok(&mut build)?;
+    run_cmd(&mut build)?;
     let trainer = root.join("target/release/trainer");
     let evaluator = root.join("target/release/evaluator");
     let runs_dir = if a.runs_dir.is_absolute() {
@@ -200,7 +183,7 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
                 RunState::Resume => {
                     cmd.arg("--resume").arg(&dir);
                     cmd.args(["--total-steps", &total.to_string(), "--no-progress"]);
-                    status_ok(&mut cmd)?;
+                    run_cmd(&mut cmd)?;
                 }
                 RunState::Fresh => {
                     cmd.args(["--preset", &a.preset, "--model", model]);
@@ -217,7 +200,7 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
                         cmd.arg("--overwrite");
                     }
                     cmd.arg("--no-progress");
-                    status_ok(&mut cmd)?;
+                    run_cmd(&mut cmd)?;
                 }
             }
             let ckpt = latest_checkpoint(&dir)
@@ -242,7 +225,7 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
         cmd.arg("--resample-people");
     }
     cmd.arg("--out").arg(&a.out).arg("--quiet");
-    status_ok(&mut cmd)?;
+    run_cmd(&mut cmd)?;
 
     // wall times from each run's own metrics (the training loop's clock), not this invocation
     let out_dir = if a.out.is_absolute() {
