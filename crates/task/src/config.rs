@@ -81,8 +81,17 @@ pub struct TaskConfig {
     pub success_distance_m: f32,
     /// Human collision when agent–person centre distance falls below this, metres (0.3).
     pub human_collision_distance_m: f32,
-    /// Test collisions at the closest approach during the step (true), or only at its end.
+    /// Test collisions at the closest approach during the step (true, the paper preset), or
+    /// only at its end (the reference's `HumanCollision` measure, run after the step).
     pub continuous_collision: bool,
+    /// A step that both reaches the goal and collides with a person is a success (the
+    /// reference: its `HumanCollision` measure clears the collision when `success` is already
+    /// 1); `false` (the paper preset) makes the collision win.
+    pub success_beats_collision: bool,
+    /// Draw fresh people (with `spawn`) every time an episode starts, instead of the ones the
+    /// episode stores (the reference's `SocialNavigationTask.reset` calls `reset_people`).
+    /// Honoured by whoever builds the episode: see [`TaskConfig::people_for_episode`].
+    pub resample_people_at_reset: bool,
     /// Episode timeout in steps (500).
     pub max_steps: u32,
     /// A move counts as `hit_navmesh` when it is shorter than asked by more than this (1e-5 m).
@@ -118,6 +127,8 @@ impl TaskConfig {
             success_distance_m: 0.2,
             human_collision_distance_m: 0.3,
             continuous_collision: true,
+            success_beats_collision: false,
+            resample_people_at_reset: false,
             max_steps: 500,
             hit_eps_m: 1e-5,
             start_snap_tolerance_m: 0.1,
@@ -131,13 +142,41 @@ impl TaskConfig {
         }
     }
 
-    /// The authors' reference code: people at U[0.15, 0.25) m/s, geodesic risk.
+    /// The authors' reference code (`full.yaml`, `hm3d.yaml`, `social_nav.py` of
+    /// EnricoCancelli/ProximitySocialNav and habitat-lab 0.1.7's defaults): people at
+    /// U[0.15, 0.25) m/s resampled at every reset, geodesic risk, the human collision tested
+    /// at the end of the step with success winning a same-step collision, and habitat's
+    /// `VelocityAction` range `[0, 0.25]` m/s (no reversing). docs/PRESETS.md lists every field.
     pub fn reference() -> Self {
         Self {
+            min_lin_vel_mps: 0.0,
+            continuous_collision: false,
+            success_beats_collision: true,
+            resample_people_at_reset: true,
             spawn: SpawnConfig::reference(),
             proximity: ProximityConfig::reference(),
             ..Self::paper()
         }
+    }
+
+    /// The people an episode starts with: its stored ones, or, with
+    /// `resample_people_at_reset`, fresh ones drawn from `rng` with the `spawn` rules (the
+    /// caller owns the stream, so a run stays reproducible).
+    pub fn people_for_episode<R: rand::Rng + ?Sized>(
+        &self,
+        navmesh: &scene::NavMesh,
+        spec: &crate::EpisodeSpec,
+        rng: &mut R,
+    ) -> Result<Vec<pedsim::PersonSpec>> {
+        if !self.resample_people_at_reset {
+            return Ok(spec.people.clone());
+        }
+        pedsim::spawn_people(navmesh, spec.start.position, &self.spawn, rng).map_err(|e| {
+            TaskError::Config(format!(
+                "resampling people of episode {}: {e}",
+                spec.episode_id
+            ))
+        })
     }
 
     /// A preset by name: `paper` or `reference`.

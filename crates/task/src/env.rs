@@ -34,13 +34,15 @@ pub struct Observation {
 /// Flags and measures of one step.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct StepInfo {
-    /// The geodesic distance to the goal fell below `success_distance_m` (and no collision).
+    /// The geodesic distance to the goal fell below `success_distance_m` (and no collision,
+    /// unless `success_beats_collision`).
     pub success: bool,
     /// The navmesh shortened the move (sliding along or stopped by a wall).
     pub hit_navmesh: bool,
     /// `lin_vel < 0`.
     pub moving_backwards: bool,
-    /// The agent came within `human_collision_distance_m` of a person during the step.
+    /// The agent came within `human_collision_distance_m` of a person during the step (or at
+    /// its end without `continuous_collision`), and the step is not a success that beats it.
     pub human_collision: bool,
     /// The step limit ended the episode (a truncation, not a failure of the dynamics).
     pub timeout: bool,
@@ -230,7 +232,7 @@ impl Env {
             self.step_dist[i] = d;
             min_d = min_d.min(d);
         }
-        let human_collision = min_d < cfg.human_collision_distance_m;
+        let touched = min_d < cfg.human_collision_distance_m;
 
         // Goal distance (a pure turn cannot change it).
         let d_prev = self.d_goal;
@@ -240,7 +242,12 @@ impl Env {
                 self.d_goal = d;
             }
         }
-        let success = !human_collision && self.d_goal < cfg.success_distance_m;
+        let reached = self.d_goal < cfg.success_distance_m;
+        let (success, human_collision) = if cfg.success_beats_collision {
+            (reached, touched && !reached)
+        } else {
+            (reached && !touched, touched)
+        };
         self.steps += 1;
         let timeout = !success && !human_collision && self.steps >= cfg.max_steps;
         let done = success || human_collision || timeout;

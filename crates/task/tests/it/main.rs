@@ -4,6 +4,7 @@ mod agents;
 mod determinism;
 mod env;
 mod logs;
+mod reference;
 mod validation;
 mod vec_env;
 

@@ -148,15 +148,57 @@ fn bad_configs_are_rejected() {
         Env::new(cfg, corridor(), ep.clone()),
         Err(TaskError::Config(_))
     ));
-    assert!(TaskConfig::preset("paper").is_ok() && TaskConfig::preset("reference").is_ok());
     assert!(
         TaskConfig::preset("nope")
             .unwrap_err()
             .to_string()
             .contains("nope")
     );
-    let r = TaskConfig::reference();
-    assert!(r.spawn.speed_max_mps <= 0.25 && TaskConfig::default() == TaskConfig::paper());
+}
+
+/// Each preset name gives its own rules, written out here from the sources (paper text; the
+/// authors' `hm3d.yaml`, `social_nav.py` and habitat-lab 0.1.7's `VelocityAction` default), not
+/// read back from the constructors: a name mapped to the wrong preset, or a reference field
+/// left at the paper's value, fails.
+#[test]
+fn presets_by_name_carry_the_rules_of_their_source() {
+    // (continuous collision, success beats collision, resample at reset, min lin vel,
+    //  people speed range, geodesic risk)
+    let rules = |c: &TaskConfig| {
+        (
+            c.continuous_collision,
+            c.success_beats_collision,
+            c.resample_people_at_reset,
+            c.min_lin_vel_mps,
+            (c.spawn.speed_min_mps, c.spawn.speed_max_mps),
+            c.proximity.needs_geodesic(),
+        )
+    };
+    let paper = TaskConfig::preset("paper").unwrap();
+    let reference = TaskConfig::preset("reference").unwrap();
+    assert_eq!(
+        rules(&paper),
+        (true, false, false, -0.25, (0.45, 0.5), false)
+    );
+    assert_eq!(
+        rules(&reference),
+        (false, true, true, 0.0, (0.15, 0.25), true)
+    );
+    // what both share (SPEC §1): v_max, w_max, dt, success radius, collision radius, timeout
+    for c in [&paper, &reference] {
+        assert_eq!(
+            (
+                c.max_lin_vel_mps,
+                c.max_ang_vel_deg_s,
+                c.dt_s,
+                c.success_distance_m,
+                c.human_collision_distance_m,
+                c.max_steps
+            ),
+            (0.25, 10.0, 1.0, 0.2, 0.3, 500)
+        );
+    }
+    assert_eq!(TaskConfig::default(), paper);
 }
 
 /// Issue 16 part 6: every field of the task config is checked for range and finiteness, and
