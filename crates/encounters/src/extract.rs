@@ -353,14 +353,29 @@ pub fn angle_between(a: f32, b: f32) -> f32 {
     if d > PI { TAU - d } else { d }
 }
 
-/// Whether the closed segments `p1p2` and `q1q2` (xz) intersect, touching and collinear
-/// overlap included.
+/// Segments closer than this touch, and touching segments intersect (SPEC §8 edge rule), metres.
+pub const TOUCH_TOLERANCE_M: f64 = 1e-6;
+
+/// Whether the closed segments `p1p2` and `q1q2` (xz) intersect: they cross, overlap, or come
+/// within [`TOUCH_TOLERANCE_M`] of each other (so a rounding error in a log cannot turn a
+/// touch into a miss). Computed in f64.
 pub fn segments_intersect(p1: (f32, f32), p2: (f32, f32), q1: (f32, f32), q2: (f32, f32)) -> bool {
-    fn orient(a: (f32, f32), b: (f32, f32), c: (f32, f32)) -> f32 {
+    type P = (f64, f64);
+    let f = |p: (f32, f32)| -> P { (f64::from(p.0), f64::from(p.1)) };
+    let (p1, p2, q1, q2) = (f(p1), f(p2), f(q1), f(q2));
+    fn orient(a: P, b: P, c: P) -> f64 {
         (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0)
     }
-    fn on_segment(a: (f32, f32), b: (f32, f32), c: (f32, f32)) -> bool {
-        c.0 >= a.0.min(b.0) && c.0 <= a.0.max(b.0) && c.1 >= a.1.min(b.1) && c.1 <= a.1.max(b.1)
+    /// Distance from `c` to the closed segment `ab`.
+    fn point_segment(a: P, b: P, c: P) -> f64 {
+        let (dx, dz) = (b.0 - a.0, b.1 - a.1);
+        let len2 = dx * dx + dz * dz;
+        let t = if len2 > 0.0 {
+            (((c.0 - a.0) * dx + (c.1 - a.1) * dz) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (a.0 + t * dx - c.0).hypot(a.1 + t * dz - c.1)
     }
     let d1 = orient(q1, q2, p1);
     let d2 = orient(q1, q2, p2);
@@ -371,8 +386,10 @@ pub fn segments_intersect(p1: (f32, f32), p2: (f32, f32), q1: (f32, f32), q2: (f
     {
         return true;
     }
-    (d1 == 0.0 && on_segment(q1, q2, p1))
-        || (d2 == 0.0 && on_segment(q1, q2, p2))
-        || (d3 == 0.0 && on_segment(p1, p2, q1))
-        || (d4 == 0.0 && on_segment(p1, p2, q2))
+    // no proper crossing: the segments' distance is an endpoint's distance to the other one
+    let gap = point_segment(q1, q2, p1)
+        .min(point_segment(q1, q2, p2))
+        .min(point_segment(p1, p2, q1))
+        .min(point_segment(p1, p2, q2));
+    gap <= TOUCH_TOLERANCE_M
 }

@@ -319,3 +319,49 @@ fn unvalidated_logs_do_not_panic() {
     log.steps.clear();
     assert!(extract_encounters(&log, &EncounterConfig::default()).is_empty());
 }
+
+// ---- the edge rules of SPEC §8 ------------------------------------------------------------
+
+/// A nearly static agent facing −Z (yaw 0 at every step) drifting `drift_m` along +X over the
+/// log, and a person walking +Z towards it 0.5 m to the side.
+fn drifting_agent(drift_m: f32) -> Vec<Encounter> {
+    let mut log = build(&Scenario::new(
+        line((0.0, 0.0), (drift_m / 60.0, 0.0), 60),
+        vec![line((0.5, -6.0), (0.0, 0.1), 60)],
+    ));
+    for s in &mut log.steps {
+        s.agent.yaw_rad = 0.0;
+    }
+    extract_encounters(&log, &EncounterConfig::default())
+}
+
+#[test]
+fn edge_rule_a_displacement_under_1_cm_takes_the_heading_at_t1() {
+    // 0.9 cm of drift: no direction of its own, the heading (−Z) meets the person's +Z head-on
+    let e = drifting_agent(0.009);
+    assert_eq!(e.len(), 1, "{e:#?}");
+    assert_eq!(e[0].class, EncounterClass::Frontal);
+    assert!((e[0].delta_rad - PI).abs() < 1e-4, "{}", e[0].delta_rad);
+    // 30 cm of drift (well over 1 cm between t1 and t2): the displacement (+X) is the
+    // direction, 90° off the person's, and the paths do not cross
+    let e = drifting_agent(0.3);
+    assert_eq!(e.len(), 1, "{e:#?}");
+    assert_eq!(e[0].class, EncounterClass::Other);
+    assert!(
+        (e[0].delta_rad - PI / 2.0).abs() < 1e-3,
+        "{}",
+        e[0].delta_rad
+    );
+}
+
+#[test]
+fn edge_rule_segments_touching_within_a_micrometre_intersect() {
+    let x = |a: (f32, f32), b, c, d| segments_intersect(a, b, c, d);
+    // an end 0.5 µm short of the other segment touches it; 5 µm short does not
+    assert!(x((0.0, -1.0), (0.0, 1.0), (5e-7, 0.0), (1.0, 0.0)));
+    assert!(x((0.0, -1.0), (0.0, 1.0), (-5e-7, 0.0), (-1.0, 0.0)));
+    assert!(!x((0.0, -1.0), (0.0, 1.0), (5e-6, 0.0), (1.0, 0.0)));
+    // an end 0.5 µm past the other segment's end, in line with it
+    assert!(x((0.0, 0.0), (1.0, 0.0), (1.0 + 5e-7, 0.0), (2.0, 0.0)));
+    assert!(!x((0.0, 0.0), (1.0, 0.0), (1.0 + 5e-6, 0.0), (2.0, 0.0)));
+}

@@ -69,8 +69,16 @@ fn esr_alv_ad_on_a_hand_made_log() {
     );
     assert!(approx(e1[0].alv.into(), 0.25) && approx(e1[0].ad_m.into(), 1.5));
 
-    let report = aggregate([(&logs[0], &e1[..]), (&logs[1], &e2[..])], &cfg);
-    assert_eq!(report, analyse(&logs, &cfg));
+    // both entry points (aggregate over extracted encounters, analyse over the logs) are held
+    // to the hand-worked numbers below, not to each other
+    let aggregated = aggregate([(&logs[0], &e1[..]), (&logs[1], &e2[..])], &cfg);
+    for report in [aggregated, analyse(&logs, &cfg)] {
+        check_hand_made_report(&report);
+    }
+}
+
+fn check_hand_made_report(report: &encounters::EncounterReport) {
+    use EncounterClass::*;
     assert_eq!((report.episodes, report.steps), (2, 66));
 
     let f = report.class(Frontal);
@@ -114,11 +122,11 @@ fn esr_alv_ad_on_a_hand_made_log() {
     assert!(approx(report.all.esr.unwrap(), 2.0 / 3.0));
 
     // The report is plain JSON with class names as keys and null for empty values.
-    let json = serde_json::to_value(&report).unwrap();
+    let json = serde_json::to_value(report).unwrap();
     assert_eq!(json["classes"]["frontal"]["count"], 2);
     assert!(json["classes"]["blind_corner"]["esr"].is_null());
     let back: encounters::EncounterReport = serde_json::from_value(json).unwrap();
-    assert_eq!(back, report);
+    assert_eq!(&back, report);
 }
 
 #[test]

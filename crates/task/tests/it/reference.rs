@@ -59,7 +59,10 @@ fn reference_tests_the_human_collision_at_the_end_of_the_step() {
     // paper: the crossing inside step 11 ends the episode
     assert_eq!(play(TaskConfig::paper(), crossing(), 15), (11, false, true));
     // reference: both ends of step 11 are 0.375 m apart, so the walk goes on past the person
-    assert_eq!(play(TaskConfig::reference(), crossing(), 15), (15, false, false));
+    assert_eq!(
+        play(TaskConfig::reference(), crossing(), 15),
+        (15, false, false)
+    );
 }
 
 #[test]
@@ -113,12 +116,7 @@ fn reference_resamples_people_at_every_reset_and_paper_keeps_the_stored_ones() {
         assert!(p.start.distance(spec.start.position) > 0.5, "{p:?}");
     }
     // an episode with resampled people plays
-    let mut env = Env::new(
-        reference,
-        scene,
-        task::EpisodeSpec { people: a, ..spec },
-    )
-    .unwrap();
+    let mut env = Env::new(reference, scene, task::EpisodeSpec { people: a, ..spec }).unwrap();
     assert!(!env.step([1.0, 0.0]).unwrap().done);
 }
 
