@@ -234,3 +234,76 @@ fn a_done_inside_the_window_excludes_later_steps() -> TestResult {
     assert!(norm(1, 0) > 0.0 && norm(2, 1) > 0.0 && norm(3, 0) > 0.0);
     Ok(())
 }
+
+/// The Risk regressor pairs the prediction made at `t` after `j` actions with the target at
+/// `t + j + offset`, and only inside the episode. The head is set to predict a constant
+/// (`sigmoid(0) = 0.5`), the targets change at every step and differ between environments, so
+/// the loss is a number worked out here from the pairing alone: an off-by-one in the offset or
+/// in the validity window changes it. Offsets 0 (the reference) and 1 (the default).
+#[test]
+fn the_regressor_loss_pairs_predictions_with_the_targets_offset_steps_ahead() -> TestResult {
+    let (t_len, n) = (6, 2);
+    let dev = Device::Cpu;
+    // risk target of (t, e): a different value at every step and in each environment
+    let target = |t: usize, e: usize| 0.05 + 0.13 * t as f32 + 0.07 * e as f32;
+    let risk: Vec<f32> = (0..t_len)
+        .flat_map(|t| (0..n).map(move |e| target(t, e)))
+        .collect();
+    // env 0 starts a new episode at t = 3 (masks()); env 1 runs through
+    let new_episode = |t: usize, e: usize| e == 0 && t == 3;
+    for offset in [0usize, 1] {
+        let mut cfg = tiny("risk");
+        cfg.aux_params.subsample = 1.0;
+        cfg.aux_params.regressor_target_offset = offset;
+        let k = cfg.aux_params.regressor_k;
+        let (vm, p) = build(&cfg);
+        let mut zeroed = 0;
+        for (name, var) in vm.data().lock().unwrap().iter() {
+            if name.contains("risk") && name.contains("head.") {
+                var.set(&var.zeros_like()?)?;
+                zeroed += 1;
+            }
+        }
+        assert_eq!(zeroed, 2, "the risk head's weight and bias");
+        let h = cfg.hidden;
+        let ev = EvalOutput {
+            log_prob: Tensor::zeros((t_len, n, 1), DType::F32, &dev)?,
+            entropy: Tensor::zeros((t_len, n, 1), DType::F32, &dev)?,
+            value: Tensor::zeros((t_len, n, 1), DType::F32, &dev)?,
+            beliefs: Tensor::randn(0f32, 1.0, (t_len, n, 1, h), &dev)?,
+            visual: Tensor::zeros((t_len, n, cfg.visual_features), DType::F32, &dev)?,
+            hidden: Tensor::zeros((1, n, h), DType::F32, &dev)?,
+        };
+        let actions = Tensor::randn(0f32, 0.5, (t_len, n, 2), &dev)?;
+        let targets = AuxTargets {
+            risk: Some(Tensor::from_vec(risk.clone(), (t_len, n, 1), &dev)?),
+            compass: None,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let got = p.aux_losses(&ev, &actions, &masks(), &targets, &mut rng)?[0]
+            .1
+            .to_scalar::<f32>()?;
+
+        // by hand: prediction (t, j) is scored against step s = t + j + offset when s is in
+        // the segment and no episode starts in t+1 ..= s
+        let (mut sum, mut count) = (0.0f64, 0usize);
+        for t in 0..t_len {
+            for e in 0..n {
+                for j in 0..k {
+                    let s = t + j + offset;
+                    if s >= t_len || (t + 1..=s).any(|u| new_episode(u, e)) {
+                        continue;
+                    }
+                    sum += f64::from((0.5 - target(s, e)).powi(2));
+                    count += 1;
+                }
+            }
+        }
+        let want = (sum / count as f64) as f32;
+        assert!(
+            (got - want).abs() < 1e-5,
+            "offset {offset}: loss {got}, by hand {want} over {count} pairs"
+        );
+    }
+    Ok(())
+}
