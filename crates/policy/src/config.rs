@@ -154,6 +154,15 @@ pub struct PolicyConfig {
     /// this field reads as `true`.
     #[serde(default = "default_true")]
     pub tanh_mean: bool,
+    /// Dropout probability on the state encoder's input (the fused visual, goal and
+    /// previous-action features), during the PPO update only: the authors' `input_drop` 0.1;
+    /// the paper names none (0). A config without this field reads as 0.
+    #[serde(default)]
+    pub input_dropout: f64,
+    /// Dropout probability on the attended belief that feeds the action and value heads
+    /// (the authors' `output_drop` 0.1; 0 in the paper preset).
+    #[serde(default)]
+    pub output_dropout: f64,
     /// Auxiliary tasks, one belief each (one belief when empty).
     pub aux: Vec<AuxTask>,
     pub aux_params: AuxParams,
@@ -203,6 +212,8 @@ impl Default for PolicyConfig {
             init_std: 0.5,
             std_param: StdParam::LogStd,
             tanh_mean: false,
+            input_dropout: 0.0,
+            output_dropout: 0.0,
             aux: vec![
                 AuxTask::CpcA4,
                 AuxTask::Gid4,
@@ -255,6 +266,24 @@ impl PolicyConfig {
         PolicyConfig {
             backbone: Backbone::SmallCnn,
             image_size: (64, 64),
+            ..self
+        }
+    }
+
+    /// The same row with the authors' reference choices (`RL.POLICY` of `full.yaml`, their
+    /// heads and aux tasks): input and output dropout 0.1, the `tanh` mean with
+    /// `σ = clamp(Linear(h))`, and regressor targets paired with `t … t+k−1` (offset 0).
+    /// docs/PRESETS.md lists every field.
+    pub fn reference(self) -> PolicyConfig {
+        PolicyConfig {
+            input_dropout: 0.1,
+            output_dropout: 0.1,
+            std_param: StdParam::Linear,
+            tanh_mean: true,
+            aux_params: AuxParams {
+                regressor_target_offset: 0,
+                ..self.aux_params.clone()
+            },
             ..self
         }
     }
@@ -315,6 +344,14 @@ impl PolicyConfig {
                     self.min_std, self.max_std
                 ),
             ));
+        }
+        for (field, p) in [
+            ("input_dropout", self.input_dropout),
+            ("output_dropout", self.output_dropout),
+        ] {
+            if !(0.0..1.0).contains(&p) {
+                return Err(bad(field, format!("must lie in [0, 1), got {p}")));
+            }
         }
         let mut seen = std::collections::HashSet::new();
         for t in &self.aux {

@@ -37,7 +37,7 @@ pub use config::{
     ACTION_DIM, AuxParams, AuxTask, Backbone, ConvImpl, GOAL_DIM, PolicyConfig, StdParam,
 };
 pub use init::build_seeded;
-pub use net::{ActOutput, EvalOutput, Policy, PolicyInput, state_attention};
+pub use net::{ActOutput, EvalOutput, Policy, PolicyInput, dropout, state_attention};
 
 /// Errors of the policy crate.
 #[derive(Debug, thiserror::Error)]

@@ -270,10 +270,19 @@ impl Policy {
         Ok((visual, feat, gru_in))
     }
 
-    /// Heads on beliefs `(L, B, H)` and features `(L, F)` → `(mean, std, value)`.
-    fn heads(&self, beliefs: &Tensor, feat: &Tensor) -> Result<(Tensor, Tensor, Tensor)> {
+    /// Heads on beliefs `(L, B, H)` and features `(L, F)` → `(mean, std, value)`; `drop`
+    /// applies the output dropout to the attended belief.
+    fn heads(
+        &self,
+        beliefs: &Tensor,
+        feat: &Tensor,
+        drop: Option<&mut ChaCha8Rng>,
+    ) -> Result<(Tensor, Tensor, Tensor)> {
         let key = self.fc_k.forward(feat)?;
-        let fused = self.fc_a.forward(&state_attention(beliefs, &key)?)?;
+        let mut fused = self.fc_a.forward(&state_attention(beliefs, &key)?)?;
+        if let Some(rng) = drop {
+            fused = dropout(&fused, self.cfg.output_dropout, rng)?;
+        }
         let mean = self.mu.forward(&fused)?;
         let mean = if self.cfg.tanh_mean {
             mean.tanh()?
@@ -322,7 +331,7 @@ impl Policy {
         let gi = self.state_encoder.input_gates(&gru_in)?.transpose(0, 1)?; // B, N, 3H
         let h = hidden.broadcast_mul(&masks.unsqueeze(0)?)?;
         let h = self.state_encoder.step(&gi, &h)?; // B, N, H
-        let (mean, std, value) = self.heads(&h.transpose(0, 1)?, &feat)?;
+        let (mean, std, value) = self.heads(&h.transpose(0, 1)?, &feat, None)?;
         let action = if deterministic {
             mean.clone()
         } else {
@@ -345,16 +354,42 @@ impl Policy {
 
     /// Re-runs a rollout segment of `T` steps × `N` environments from beliefs `hidden0`
     /// (`B, N, H`), resetting beliefs where `masks` is 0, and scores `actions (T, N, 2)`.
+    /// No dropout: see [`Policy::evaluate_actions_dropout`].
     pub fn evaluate_actions(
         &self,
         obs: &PolicyInput,
         hidden0: &Tensor,
         actions: &Tensor,
     ) -> Result<EvalOutput> {
+        self.evaluate(obs, hidden0, actions, None)
+    }
+
+    /// [`Policy::evaluate_actions`] with the config's `input_dropout` / `output_dropout`
+    /// (the PPO update's training mode), masks drawn from `rng` only.
+    pub fn evaluate_actions_dropout(
+        &self,
+        obs: &PolicyInput,
+        hidden0: &Tensor,
+        actions: &Tensor,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<EvalOutput> {
+        self.evaluate(obs, hidden0, actions, Some(rng))
+    }
+
+    fn evaluate(
+        &self,
+        obs: &PolicyInput,
+        hidden0: &Tensor,
+        actions: &Tensor,
+        mut drop: Option<&mut ChaCha8Rng>,
+    ) -> Result<EvalOutput> {
         let (t, n) = obs.goal.dims3().map(|(t, n, _)| (t, n))?;
         self.check_hidden(hidden0, n)?;
         let actions = self.check(actions, "actions", &[t, n], ACTION_DIM)?;
-        let (visual, feat, gru_in) = self.encode(obs, &[t, n], true)?;
+        let (visual, feat, mut gru_in) = self.encode(obs, &[t, n], true)?;
+        if let Some(rng) = drop.as_deref_mut() {
+            gru_in = dropout(&gru_in, self.cfg.input_dropout, rng)?;
+        }
         let masks = self
             .check(&obs.masks, "masks", &[t, n], 1)?
             .reshape((t, 1, n, 1))?;
@@ -374,7 +409,7 @@ impl Policy {
             outs.push(h.clone());
         }
         let beliefs = Tensor::stack(&outs, 0)?.transpose(1, 2)?.contiguous()?; // T, N, B, H
-        let (mean, std, value) = self.heads(&beliefs.reshape((t * n, b, hs))?, &feat)?;
+        let (mean, std, value) = self.heads(&beliefs.reshape((t * n, b, hs))?, &feat, drop)?;
         let log_prob = gaussian_log_prob(&actions, &mean, &std)?.reshape((t, n, 1))?;
         let entropy = gaussian_entropy(&std)?.reshape((t, n, 1))?;
         Ok(EvalOutput {
@@ -386,6 +421,21 @@ impl Policy {
             hidden: h,
         })
     }
+}
+
+/// Inverted dropout (as torch's `nn.Dropout` in training mode): each entry is zeroed with
+/// probability `p`, the rest scaled by `1 / (1 − p)`; the mask comes from `rng` only, so a seed
+/// gives the same mask on any thread count. `p = 0` returns `x` unchanged.
+pub fn dropout(x: &Tensor, p: f64, rng: &mut ChaCha8Rng) -> Result<Tensor> {
+    if p <= 0.0 {
+        return Ok(x.clone());
+    }
+    let keep = (1.0 / (1.0 - p)) as f32;
+    let mask: Vec<f32> = (0..x.elem_count())
+        .map(|_| if rng.random::<f64>() < p { 0.0 } else { keep })
+        .collect();
+    let mask = Tensor::from_vec(mask, x.shape(), x.device())?.to_dtype(x.dtype())?;
+    Ok(x.mul(&mask)?)
 }
 
 const LN_2PI: f64 = 1.837_877_066_409_345_3;

@@ -86,6 +86,18 @@ impl Default for PpoConfig {
 }
 
 impl PpoConfig {
+    /// The authors' reference (`RL.PPO` of `full.yaml` / `baseline.yaml` in
+    /// EnricoCancelli/ProximitySocialNav): the paper's values, with the auxiliary losses
+    /// weighted `aux_loss_coef = 2.0` on top of their per-task factors, and advantages not
+    /// normalised (`use_normalized_advantage: False`). docs/PRESETS.md lists every field.
+    pub fn reference() -> Self {
+        Self {
+            aux_loss_coef: 2.0,
+            use_normalized_advantage: false,
+            ..Self::default()
+        }
+    }
+
     /// Checks every field; call once after loading a config.
     pub fn validate(&self) -> Result<()> {
         let pos = |name: &str, v: f64| {
@@ -191,6 +203,35 @@ mod tests {
         );
         assert!(c.use_gae && c.use_clipped_value_loss);
         c.validate().unwrap();
+    }
+
+    /// Each field against the authors' `RL.PPO` block (full.yaml), written out here.
+    #[test]
+    fn reference_is_the_authors_ppo_block() {
+        let r = PpoConfig::reference();
+        assert_eq!(
+            (r.clip_param, r.ppo_epoch, r.num_mini_batch, r.num_steps),
+            (0.1, 4, 2, 128)
+        );
+        assert_eq!(
+            (r.gamma, r.gae_lambda, r.lr, r.eps),
+            (0.99, 0.95, 2.5e-4, 1e-5)
+        );
+        assert_eq!(
+            (
+                r.max_grad_norm,
+                r.value_loss_coef,
+                r.entropy_coef,
+                r.sync_frac
+            ),
+            (0.5, 0.5, 0.01, 0.6)
+        );
+        assert_eq!(r.aux_loss_coef, 2.0);
+        assert!(r.use_gae && r.use_clipped_value_loss && !r.use_normalized_advantage);
+        assert!(!r.use_linear_lr_decay && !r.use_linear_clip_decay);
+        r.validate().unwrap();
+        // the paper preset keeps the per-task weights as they are
+        assert_eq!(PpoConfig::default().aux_loss_coef, 1.0);
     }
 
     #[test]

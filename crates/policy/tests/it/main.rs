@@ -5,4 +5,5 @@ mod attention;
 mod aux;
 mod checkpoint;
 mod common;
+mod dropout;
 mod shapes;
