@@ -10,7 +10,8 @@
 //!   trainer stores in them;
 //! - [`run`]: the evaluation loops ([`run::run_scripted`], [`run::run_policy`]);
 //! - [`summary`]: the numbers ([`Report`]); [`plot`]: the PNGs; [`report`]: the files;
-//! - [`check_report`]: loads an `index.html` in headless Chromium and fails on console errors.
+//! - [`check_report`]: loads an `index.html` in headless Chromium and fails on console errors;
+//! - [`score_logs`]: the same report from trajectory logs of any simulator (`evaluator score`).
 //!
 //! Visibility per step: from the renderer's person mask when the policy sees images, otherwise
 //! the task's line-of-sight + field-of-view test (scripted agents never render).
@@ -25,6 +26,7 @@ pub mod error;
 pub mod plot;
 pub mod report;
 pub mod run;
+pub mod score;
 pub mod summary;
 
 use std::path::PathBuf;
@@ -40,6 +42,7 @@ pub use config::{AgentSpec, EvalConfig};
 pub use error::{EvalError, Result};
 pub use report::{Plot, REPORT_MARKER, check_out_dir};
 pub use run::{EvalEpisodes, RunOutput, load_episodes};
+pub use score::{ScoreConfig, score_logs};
 pub use summary::{AgentReport, Report};
 
 /// What [`evaluate`] hands back.
@@ -377,11 +380,11 @@ pub fn make_plots(
         caption: "Share of encounters without a human collision (pooled over runs); n/a = no encounter of that class.".into(),
         png: plot::grouped_bars(
             "encounter_esr.png",
-            "Encounter Survival Rate (ESR) per class",
+            "Encounter Survival Rate (ESR) per class, pooled over all runs",
             "ESR",
             &cats,
             &esr,
-            Some(1.45),
+            Some(1.0),
         )?,
     });
     for class in MAIN_CLASSES {
@@ -431,10 +434,12 @@ pub fn make_plots(
                         if e.class != class {
                             continue;
                         }
-                        let Some(scene) = data.scenes.get(&log.scene_id) else {
-                            continue;
-                        };
-                        let walls = scene.navmesh.boundary_edges();
+                        // logs scored without their scene (`evaluator score`) get no walls
+                        let walls = data
+                            .scenes
+                            .get(&log.scene_id)
+                            .map(|scene| scene.navmesh.boundary_edges())
+                            .unwrap_or_default();
                         let file = format!("map_{}_{}.png", class.name(), found);
                         let label = &report.agents[ai].name;
                         plots.push(Plot {

@@ -1,10 +1,11 @@
 //! `cargo run --release -p evaluator -- [--checkpoint FILE | --agent NAME]…`: evaluates and
-//! writes the report folder (see the library's docs).
+//! writes the report folder (see the library's docs); `evaluator score LOGS…` writes the same
+//! report from trajectory logs.
 
 use std::path::PathBuf;
 
-use clap::Parser;
-use evaluator::{AgentSpec, EvalConfig};
+use clap::{Parser, Subcommand};
+use evaluator::{AgentSpec, EvalConfig, ScoreConfig};
 
 /// Evaluate checkpoints or scripted agents on a split: Table-1 metrics, encounter statistics,
 /// plots and a self-contained HTML report.
@@ -12,8 +13,10 @@ use evaluator::{AgentSpec, EvalConfig};
 /// With no agent given: the newest checkpoint under --runs-dir, or, when there is none, the
 /// scripted agents oracle, oracle_yield and random.
 #[derive(Debug, Parser)]
-#[command(name = "evaluator")]
+#[command(name = "evaluator", args_conflicts_with_subcommands = true)]
 struct Args {
+    #[command(subcommand)]
+    command: Option<Command>,
     /// Trainer checkpoint to evaluate (repeatable).
     #[arg(long, value_name = "FILE")]
     checkpoint: Vec<PathBuf>,
@@ -78,8 +81,51 @@ struct Args {
     quiet: bool,
 }
 
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Score trajectory logs (docs/TRAJECTORY_SCHEMA.md; any simulator's) into the same report
+    /// as an evaluation run: agents by the logs' `agent` field, runs by `seed`.
+    Score {
+        /// Trajectory log files (JSON lines).
+        #[arg(value_name = "LOGS", required = true)]
+        logs: Vec<PathBuf>,
+        /// Report folder (same replacement rules as the evaluation's).
+        #[arg(long, value_name = "DIR", default_value = "report")]
+        out: PathBuf,
+        /// PSC personal-space threshold, metres.
+        #[arg(long, value_name = "M", default_value_t = 0.5)]
+        psc_threshold: f32,
+        /// Encounter maps per class.
+        #[arg(long, default_value_t = 1)]
+        maps_per_class: usize,
+    },
+}
+
 fn main() -> anyhow::Result<()> {
     let a = Args::parse();
+    if let Some(Command::Score {
+        logs,
+        out,
+        psc_threshold,
+        maps_per_class,
+    }) = a.command
+    {
+        let out = evaluator::score_logs(&ScoreConfig {
+            logs,
+            out,
+            psc_threshold_m: psc_threshold,
+            maps_per_class,
+            ..ScoreConfig::default()
+        })?;
+        println!("{}", out.table_md);
+        println!(
+            "report: {} ({} episodes scored); open {}/index.html",
+            out.out.display(),
+            out.episodes,
+            out.out.display()
+        );
+        return Ok(());
+    }
     let mut agents: Vec<AgentSpec> = a
         .checkpoint
         .into_iter()

@@ -105,21 +105,22 @@ pub fn grouped_bars(
     series: &[(String, Vec<Option<f64>>)],
     y_max: Option<f64>,
 ) -> Result<Vec<u8>> {
-    let top = y_max.unwrap_or_else(|| {
-        let m = series
-            .iter()
-            .flat_map(|(_, v)| v.iter().flatten().copied())
-            .fold(0.0f64, f64::max);
-        if m <= 0.0 { 1.0 } else { m * 1.35 }
-    });
+    let (top, axis_top) = bar_axis(series, y_max);
     let integer = y_max.is_none();
-    render_png(name, (820, 420), |root| {
+    render_png(name, (820, 450), |canvas| {
+        let (_, ch) = canvas.dim_in_pixel();
+        let (root, foot) = canvas.split_vertically(ch - 28);
+        let root = &root;
+        legend_strip(
+            &foot,
+            series.iter().enumerate().map(|(i, (l, _))| (i, l.clone())),
+        )?;
         let mut chart = ChartBuilder::on(root)
             .caption(title, (FAMILY, 20))
             .margin(12)
             .x_label_area_size(36)
             .y_label_area_size(56)
-            .build_cartesian_2d(0.0..categories.len() as f64, 0.0..top)
+            .build_cartesian_2d(0.0..categories.len() as f64, 0.0..axis_top)
             .map_err(s)?;
         chart
             .configure_mesh()
@@ -127,7 +128,10 @@ pub fn grouped_bars(
             .x_labels(0)
             .y_desc(y_label)
             .y_label_formatter(&|v: &f64| {
-                if integer {
+                if *v > top + 1e-9 {
+                    // the head room above a fixed scale carries value labels, not ticks
+                    String::new()
+                } else if integer {
                     format!("{v:.0}")
                 } else {
                     format!("{v:.1}")
@@ -139,7 +143,7 @@ pub fn grouped_bars(
         let k = series.len().max(1) as f64;
         let group = 0.8;
         let bw = group / k;
-        for (si, (label, vals)) in series.iter().enumerate() {
+        for (si, (_, vals)) in series.iter().enumerate() {
             let c = agent_colour(si);
             let rects = vals.iter().enumerate().filter_map(|(ci, v)| {
                 v.map(|v| {
@@ -147,11 +151,7 @@ pub fn grouped_bars(
                     Rectangle::new([(x0, 0.0), (x0 + bw * 0.92, v)], c.filled())
                 })
             });
-            chart
-                .draw_series(rects)
-                .map_err(s)?
-                .label(label.as_str())
-                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], c.filled()));
+            chart.draw_series(rects).map_err(s)?;
             // value labels
             let texts = vals.iter().enumerate().map(|(ci, v)| {
                 let x = ci as f64 + 0.1 + (si as f64 + 0.46) * bw;
@@ -189,16 +189,68 @@ pub fn grouped_bars(
             ))
             .map_err(s)?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .label_font((FAMILY, 13))
-            .draw()
-            .map_err(s)?;
         Ok(())
     })
+}
+
+/// The bar chart's scale `(top, axis_top)`: a fixed `y_max` (a rate: ESR) keeps its scale and
+/// gets 10 % head room for the value labels, unlabelled, so the axis reads 0…`y_max`; counts
+/// get 35 % above the largest bar.
+pub fn bar_axis(series: &[(String, Vec<Option<f64>>)], y_max: Option<f64>) -> (f64, f64) {
+    match y_max {
+        Some(top) => (top, top * 1.1),
+        None => {
+            let m = series
+                .iter()
+                .flat_map(|(_, v)| v.iter().flatten().copied())
+                .fold(0.0f64, f64::max);
+            let top = if m <= 0.0 { 1.0 } else { m * 1.35 };
+            (top, top)
+        }
+    }
+}
+
+/// The ALV panel's y range: the full [0, 1] of forward driving with a margin, widened to take
+/// every value drawn (ALV reaches −1 for an agent backing away), so no bin sits flat on an edge.
+pub fn alv_axis(curves: &[&[Option<f64>]]) -> (f64, f64) {
+    let (lo, hi) = curves
+        .iter()
+        .flat_map(|c| c.iter().flatten().copied())
+        .filter(|v| v.is_finite())
+        .fold((0.0f64, 1.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    (lo - 0.05, hi + 0.05)
+}
+
+/// One row of legend entries (colour swatch + label) along the bottom of a plot.
+fn legend_strip(
+    foot: &DrawingArea<BitMapBackend<'_>, Shift>,
+    entries: impl Iterator<Item = (usize, String)>,
+) -> std::result::Result<(), String> {
+    let mut x = 60i32;
+    for (colour, text) in entries {
+        let c = agent_colour(colour);
+        foot.draw(&Rectangle::new([(x, 6), (x + 14, 18)], c.filled()))
+            .map_err(s)?;
+        foot.draw(&Text::new(
+            text.clone(),
+            (x + 20, 5),
+            (FAMILY, 13).into_font().color(&BLACK),
+        ))
+        .map_err(s)?;
+        x += 34 + 8 * text.chars().count() as i32;
+    }
+    Ok(())
+}
+
+/// How a map names its episode: episode ids repeat across scenes (habitat numbers them per
+/// scene), so the scene's file stem goes with the id.
+pub fn episode_label(log: &EpisodeLog) -> String {
+    let scene = std::path::Path::new(&log.scene_id).file_stem().map_or_else(
+        || log.scene_id.clone(),
+        |s| s.to_string_lossy().into_owned(),
+    );
+    let scene = scene.strip_suffix(".basis").unwrap_or(&scene).to_string();
+    format!("scene {scene}, episode {}", log.episode_id)
 }
 
 /// One agent's curves of one class.
@@ -256,6 +308,8 @@ pub fn completion_curves(
             .map_err(s)?;
         }
         let (left, right) = root.split_horizontally(490);
+        let alv_curves: Vec<&[Option<f64>]> = agents.iter().map(|a| a.alv).collect();
+        let (alv_lo, alv_hi) = alv_axis(&alv_curves);
         let ad_max = agents
             .iter()
             .flat_map(|a| a.ad.iter().flatten().copied())
@@ -263,7 +317,7 @@ pub fn completion_curves(
             .max(0.5)
             * 1.1;
         for (area, is_ad) in [(&left, true), (&right, false)] {
-            let y = if is_ad { 0.0..ad_max } else { -0.05..1.05 };
+            let y = if is_ad { 0.0..ad_max } else { alv_lo..alv_hi };
             let mut chart = ChartBuilder::on(area)
                 .margin(10)
                 .x_label_area_size(36)
@@ -345,10 +399,10 @@ pub fn encounter_map(
         let root = &root;
         let span = e.t2 - e.t1;
         let title = format!(
-            "{} - {} episode {}, person {}, steps {}-{} ({} steps){}",
+            "{} - {}: {}, person {}, steps {}-{} ({} steps){}",
             e.class.label(),
             agent_label,
-            log.episode_id,
+            episode_label(log),
             e.person,
             e.t1,
             e.t2,

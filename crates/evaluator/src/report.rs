@@ -186,10 +186,10 @@ pub fn index_html(report: &Report, table_md: &str, plots: &[Plot]) -> String {
                 .as_deref()
                 .map(|c| format!(" <code>{}</code>", esc(c)))
                 .unwrap_or_default(),
-            if a.visibility == "mask" {
-                "the rendered person mask"
-            } else {
-                "line of sight + field of view"
+            match a.visibility.as_str() {
+                "mask" => "the rendered person mask".to_string(),
+                "line_of_sight_fov" => "line of sight + field of view".to_string(),
+                other => esc(other),
             }
         );
     }

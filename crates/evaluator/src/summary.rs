@@ -9,6 +9,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::run::RunOutput;
 
+/// The `split` of a report made from trajectory logs (`evaluator score`) rather than a split.
+pub const SCORED_LOGS: &str = "scored trajectory logs";
+
 /// Schema tag of `metrics.json`.
 pub const REPORT_SCHEMA: &str = "socnav-evaluator-report-1";
 
@@ -158,6 +161,48 @@ pub fn summarise_run(run: &RunOutput, cfg: &EncounterConfig) -> RunSummary {
     }
 }
 
+/// One run's summary from its trajectory logs alone (`evaluator score`: logs of any
+/// simulator): success, SPL, human collision, PSC and minimum distance as
+/// [`encounters::episode_metrics`] computes them; STL and timeouts need the simulator and are
+/// NaN (the table prints `–`).
+pub fn summarise_logged_run(
+    seed: u64,
+    logs: &[encounters::EpisodeLog],
+    psc_threshold_m: f32,
+    cfg: &EncounterConfig,
+) -> RunSummary {
+    let mcfg = encounters::EpisodeMetricsConfig { psc_threshold_m };
+    let m: Vec<encounters::EpisodeMetrics> = logs
+        .iter()
+        .map(|l| encounters::episode_metrics(l, &mcfg))
+        .collect();
+    let b = |x: bool| f64::from(u8::from(x));
+    RunSummary {
+        seed,
+        episodes: m.len(),
+        success: mean(m.iter().map(|e| b(e.success))).unwrap_or(f64::NAN),
+        spl: mean(m.iter().map(|e| e.spl.unwrap_or(f64::NAN))).unwrap_or(f64::NAN),
+        human_collision: mean(m.iter().map(|e| b(e.human_collision))).unwrap_or(f64::NAN),
+        psc: mean(m.iter().map(|e| e.psc.unwrap_or(f64::NAN))).unwrap_or(f64::NAN),
+        stl: f64::NAN,
+        min_distance_m: mean(m.iter().filter_map(|e| e.min_person_distance_m)),
+        timeout: f64::NAN,
+        steps: mean(m.iter().map(|e| e.steps as f64)).unwrap_or(f64::NAN),
+        encounters: encounters::analyse(logs, cfg),
+    }
+}
+
+/// Who an agent entry is about (the report's `name`, `kind`, `checkpoint`, `model`,
+/// `visibility`).
+#[derive(Debug, Clone)]
+pub struct AgentInfo {
+    pub name: String,
+    pub kind: String,
+    pub checkpoint: Option<String>,
+    pub model: Option<String>,
+    pub visibility: String,
+}
+
 /// The report entry of one agent from its runs.
 pub fn summarise_agent(
     name: String,
@@ -169,6 +214,23 @@ pub fn summarise_agent(
     cfg: &EncounterConfig,
 ) -> AgentReport {
     let rs: Vec<RunSummary> = runs.iter().map(|r| summarise_run(r, cfg)).collect();
+    let info = AgentInfo {
+        name,
+        kind: kind.into(),
+        checkpoint,
+        model,
+        visibility: visibility.into(),
+    };
+    agent_report(info, rs, runs.iter().flat_map(|r| r.logs.iter()), cfg)
+}
+
+/// The report entry of one agent from its run summaries and all its runs' logs (pooled).
+pub fn agent_report<'a>(
+    info: AgentInfo,
+    rs: Vec<RunSummary>,
+    logs: impl Iterator<Item = &'a encounters::EpisodeLog>,
+    cfg: &EncounterConfig,
+) -> AgentReport {
     let over = |f: &dyn Fn(&RunSummary) -> Option<f64>| MeanStd::of(rs.iter().filter_map(f));
     let table = NavTable {
         success: over(&|r| Some(r.success)),
@@ -182,10 +244,8 @@ pub fn summarise_agent(
     };
     let mut acc = encounters::EncounterAccumulator::new(cfg);
     let mut scratch = Vec::new();
-    for r in runs {
-        for log in &r.logs {
-            acc.add_log(log, &mut scratch);
-        }
+    for log in logs {
+        acc.add_log(log, &mut scratch);
     }
     let per_class = EncounterClass::ALL
         .iter()
@@ -207,11 +267,11 @@ pub fn summarise_agent(
         })
         .collect();
     AgentReport {
-        name,
-        kind: kind.into(),
-        checkpoint,
-        model,
-        visibility: visibility.into(),
+        name: info.name,
+        kind: info.kind,
+        checkpoint: info.checkpoint,
+        model: info.model,
+        visibility: info.visibility,
         table,
         runs: rs,
         encounters: AgentEncounters {
@@ -221,28 +281,54 @@ pub fn summarise_agent(
     }
 }
 
-fn pct(m: &Option<MeanStd>) -> String {
-    match m {
-        Some(m) => format!("{:.1} ± {:.1}", 100.0 * m.mean, 100.0 * m.std),
-        None => "–".into(),
+/// `mean ± std` with `scale` and `p` decimals; no spread when it comes from one run, and the
+/// run count in brackets when it differs from the table's `runs` (a class seen in only some
+/// runs), so a cell never shows a "± 0.0" that no spread was measured for.
+fn cell(m: &Option<MeanStd>, scale: f64, p: usize, runs: usize) -> String {
+    let Some(m) = m else {
+        return "–".into();
+    };
+    let mut out = if m.n > 1 {
+        format!("{:.p$} ± {:.p$}", scale * m.mean, scale * m.std)
+    } else {
+        format!("{:.p$}", scale * m.mean)
+    };
+    if m.n != runs {
+        let _ = write!(out, " ({} run{})", m.n, if m.n == 1 { "" } else { "s" });
     }
+    out
 }
 
-fn num(m: &Option<MeanStd>, p: usize) -> String {
-    match m {
-        Some(m) => format!("{:.p$} ± {:.p$}", m.mean, m.std),
-        None => "–".into(),
-    }
+fn pct(m: &Option<MeanStd>, runs: usize) -> String {
+    cell(m, 100.0, 1, runs)
+}
+
+fn num(m: &Option<MeanStd>, p: usize, runs: usize) -> String {
+    cell(m, 1.0, p, runs)
+}
+
+/// A pooled share as a percentage (`–` when there is nothing to pool).
+fn pooled_pct(v: Option<f64>) -> String {
+    v.map_or_else(|| "–".into(), |v| format!("{:.1}", 100.0 * v))
 }
 
 /// `table.md`: the Table-1 rows and the encounter table, mean ± std over runs.
 pub fn markdown_table(r: &Report) -> String {
     let mut s = String::new();
     let runs = r.seeds.len();
+    let spread = if runs == 1 {
+        "one run, no spread".to_string()
+    } else {
+        format!("mean ± std over the {runs} seeds")
+    };
+    let source = if r.split == SCORED_LOGS {
+        SCORED_LOGS.to_string()
+    } else {
+        format!("{} split", r.split)
+    };
     let _ = writeln!(
         s,
-        "## Navigation ({} split, {} episodes × {runs} seed{}, mean ± std over seeds)\n",
-        r.split,
+        "## Navigation ({source}, {} episodes × {runs} seed{}, {spread})\n",
         r.episodes_per_run,
         if runs == 1 { "" } else { "s" }
     );
@@ -256,13 +342,13 @@ pub fn markdown_table(r: &Report) -> String {
             s,
             "| {} | {} | {} | {} | {} | {} | {} | {} |",
             a.name,
-            pct(&t.success),
-            pct(&t.spl),
-            pct(&t.human_collision),
-            pct(&t.psc),
-            pct(&t.stl),
-            num(&t.min_distance_m, 2),
-            pct(&t.timeout)
+            pct(&t.success, runs),
+            pct(&t.spl, runs),
+            pct(&t.human_collision, runs),
+            pct(&t.psc, runs),
+            pct(&t.stl, runs),
+            num(&t.min_distance_m, 2, runs),
+            pct(&t.timeout, runs)
         );
     }
     let _ = writeln!(
@@ -275,21 +361,28 @@ pub fn markdown_table(r: &Report) -> String {
             .collect::<Vec<_>>()
             .join(", ")
     );
-    s.push_str("## Encounters (per run: mean ± std over seeds; total over all runs)\n\n");
-    s.push_str("| Agent | Class | Count / run | Total | ESR ↑ (%) | ALV | AD (m) |\n");
-    s.push_str("|---|---|---|---|---|---|---|\n");
+    let _ = writeln!(
+        s,
+        "## Encounters (Total and ESR pooled over all runs' encounters, as the ESR plot; \
+         per-run columns: {spread}, over the runs that met the class)\n"
+    );
+    s.push_str(
+        "| Agent | Class | Count / run | Total | ESR pooled ↑ (%) | ESR per run (%) | ALV per run | AD per run (m) |\n",
+    );
+    s.push_str("|---|---|---|---|---|---|---|---|\n");
     for a in &r.agents {
         for (c, cs) in &a.encounters.per_class {
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} |",
                 a.name,
                 c.label(),
-                num(&cs.count, 1),
+                num(&cs.count, 1, runs),
                 cs.total,
-                pct(&cs.esr),
-                num(&cs.alv, 3),
-                num(&cs.ad_m, 2)
+                pooled_pct(a.encounters.pooled.class(*c).esr),
+                pct(&cs.esr, runs),
+                num(&cs.alv, 3, runs),
+                num(&cs.ad_m, 2, runs)
             );
         }
     }

@@ -51,34 +51,81 @@ fn oracle_on_a_small_split_writes_a_plausible_report() {
     );
     let a = &r.agents[0];
     assert_eq!((a.name.as_str(), a.runs.len()), ("oracle", 2));
-    let t = &a.table;
-    let success = t.success.unwrap();
-    let spl = t.spl.unwrap();
-    let coll = t.human_collision.unwrap();
-    assert!((0.0..=1.0).contains(&success.mean));
-    assert!(spl.mean <= success.mean + 1e-9 && spl.mean >= 0.0);
-    assert!(success.mean + coll.mean <= 1.0 + 1e-9);
-    assert!((0.0..=1.0).contains(&t.psc.unwrap().mean));
-    assert!(t.min_distance_m.unwrap().mean >= 0.0);
-    // the oracle is deterministic and the people are stored: seeds agree exactly
-    assert_eq!(success.std, 0.0);
-    assert_eq!(a.runs[0].success, a.runs[1].success);
-    // every encounter class is listed, counts agree with the pooled report
-    assert_eq!(a.encounters.per_class.len(), 5);
-    let pooled: usize = a.encounters.pooled.classes.values().map(|c| c.count).sum();
-    assert_eq!(pooled, a.encounters.pooled.all.count);
-    let totals: usize = a.encounters.per_class.values().map(|c| c.total).sum();
-    assert_eq!(totals, pooled);
 
-    // the logs are valid trajectory logs of the documented schema
+    // The table against numbers recomputed here from the trajectory logs alone, with the
+    // definitions of SPEC §8 (SPL = S·ℓ / max(p, ℓ), p summed over 3D steps; rates per run,
+    // then mean over runs), not read back from the evaluator's own accumulators.
     let logs = encounters::read_jsonl(out.join("trajectories.jsonl")).expect("logs parse");
     assert_eq!(logs.len(), 8);
     assert!(logs.iter().all(|l| l.agent.as_deref() == Some("oracle")));
+    let per_run = |seed: u64, f: &dyn Fn(&encounters::EpisodeLog) -> f64| -> f64 {
+        let run: Vec<_> = logs.iter().filter(|l| l.seed == Some(seed)).collect();
+        assert_eq!(run.len(), 4, "seed {seed}");
+        run.iter().map(|l| f(l)).sum::<f64>() / run.len() as f64
+    };
+    let over_runs =
+        |f: &dyn Fn(&encounters::EpisodeLog) -> f64| (per_run(0, f) + per_run(1, f)) / 2.0;
+    let spl_of = |l: &encounters::EpisodeLog| -> f64 {
+        let ell = f64::from(l.start_goal_geodesic_m.expect("ℓ is logged"));
+        let p: f64 = l
+            .steps
+            .windows(2)
+            .map(|w| {
+                let (a, b) = (w[0].agent.position, w[1].agent.position);
+                let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+                f64::from((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt())
+            })
+            .sum();
+        if l.success { ell / p.max(ell) } else { 0.0 }
+    };
+    let t = &a.table;
+    let close = |name: &str, got: f64, want: f64| {
+        assert!(
+            (got - want).abs() < 1e-4,
+            "{name}: table {got}, from the logs {want}"
+        );
+    };
+    close(
+        "success",
+        t.success.unwrap().mean,
+        over_runs(&|l| f64::from(u8::from(l.success))),
+    );
+    close(
+        "human collision",
+        t.human_collision.unwrap().mean,
+        over_runs(&|l| f64::from(u8::from(l.human_collision))),
+    );
+    close("spl", t.spl.unwrap().mean, over_runs(&spl_of));
+    // (the oracle's paths are no longer than ℓ, so its SPL equals its success here; SPL below
+    // success is worked by hand in task's `spl_of_a_detour_is_ell_over_the_path` and in
+    // `score`'s converted logs)
+    // the oracle is deterministic and the people are stored: seeds agree exactly
+    assert_eq!(t.success.unwrap().std, 0.0);
+    assert_eq!(a.runs[0].success, a.runs[1].success);
+
+    // encounter counts per class: tallied here from each log's encounters
+    let ecfg = encounters::EncounterConfig::default();
+    let mut tally = std::collections::BTreeMap::new();
+    for l in &logs {
+        for e in encounters::extract_encounters(l, &ecfg) {
+            *tally.entry(e.class).or_insert(0usize) += 1;
+        }
+    }
+    assert_eq!(a.encounters.per_class.len(), 5);
+    for (class, stats) in &a.encounters.pooled.classes {
+        assert_eq!(
+            stats.count,
+            tally.get(class).copied().unwrap_or(0),
+            "{class:?}"
+        );
+        assert_eq!(
+            a.encounters.per_class[class].total, stats.count,
+            "{class:?}"
+        );
+    }
+    assert_eq!(a.encounters.pooled.all.count, tally.values().sum::<usize>());
     let steps: usize = a.runs.iter().map(|r| r.encounters.steps).sum();
     assert_eq!(steps, logs.iter().map(|l| l.steps.len()).sum::<usize>());
-    // the log agrees with the simulator's own success flag
-    let succ = logs.iter().filter(|l| l.success).count() as f64 / logs.len() as f64;
-    assert!((succ - success.mean).abs() < 1e-9);
 
     let html = std::fs::read_to_string(out.join("index.html")).unwrap();
     assert!(html.contains("data:image/png;base64,"));

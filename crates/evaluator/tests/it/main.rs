@@ -7,6 +7,8 @@ mod end_to_end;
 mod out_dir;
 mod pooling;
 mod report_check;
+mod report_format;
+mod score;
 
 use std::path::{Path, PathBuf};
 

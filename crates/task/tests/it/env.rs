@@ -359,3 +359,26 @@ fn step_goal_distance_matches_the_polyanya_geodesic() {
     }
     assert!(checked > 300);
 }
+
+/// ℓ = 2 m; the agent backs 0.5 m away, then drives 2.5 m forward onto the goal: p = 3 m, so
+/// SPL = ℓ / max(p, ℓ) = 2/3 (success, but not by the shortest path).
+#[test]
+fn spl_of_a_detour_is_ell_over_the_path() {
+    let mut env = open_env(
+        Vec3::new(2.0, 0.0, 1.0),
+        FACING_PLUS_X,
+        Vec3::new(4.0, 0.0, 1.0),
+    );
+    for _ in 0..2 {
+        assert!(!env.step([-1.0, 0.0]).unwrap().done);
+    }
+    let mut steps = 2;
+    while !env.step([1.0, 0.0]).unwrap().done {
+        steps += 1;
+        assert!(steps < 20, "never arrived");
+    }
+    let m = env.metrics();
+    assert!(m.success && m.steps == 12, "{m:?}");
+    assert!((m.path_length_m - 3.0).abs() < 1e-4, "{}", m.path_length_m);
+    assert!((m.spl - 2.0 / 3.0).abs() < 1e-4, "spl {}", m.spl);
+}

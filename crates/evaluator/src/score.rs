@@ -1,0 +1,178 @@
+//! `evaluator score LOGS…`: the report of an evaluation run from trajectory logs alone, written
+//! by this simulator or any other that follows docs/TRAJECTORY_SCHEMA.md.
+//!
+//! Logs are grouped into agents by their `agent` field (the file stem when it is absent) and
+//! into runs by `seed` (0 when absent); per-episode numbers come from the log
+//! ([`crate::summary::summarise_logged_run`]), encounters from `encounters`, plots and files
+//! from the same code as [`crate::evaluate`]. Without the simulator there is no STL and no
+//! timeout flag (`–` in the table), and the maps have no walls unless the scene is loaded.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::PathBuf;
+use std::time::Instant;
+
+use encounters::{EncounterConfig, EpisodeLog};
+
+use crate::error::{EvalError, Result};
+use crate::run::{EvalEpisodes, RunOutput};
+use crate::summary::{self, AgentInfo, Report};
+use crate::{EvalOutcome, make_plots, report};
+
+/// What to score and where the report goes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScoreConfig {
+    /// Trajectory log files (JSON lines, one episode a line).
+    pub logs: Vec<PathBuf>,
+    /// Report folder (same rules as [`crate::EvalConfig::out`]).
+    pub out: PathBuf,
+    /// PSC threshold, metres.
+    pub psc_threshold_m: f32,
+    /// Encounter-protocol thresholds.
+    pub encounter: EncounterConfig,
+    /// Top-down maps of sample encounters: at most this many per class.
+    pub maps_per_class: usize,
+}
+
+impl Default for ScoreConfig {
+    fn default() -> Self {
+        Self {
+            logs: Vec::new(),
+            out: PathBuf::from("report"),
+            psc_threshold_m: 0.5,
+            encounter: EncounterConfig::default(),
+            maps_per_class: 1,
+        }
+    }
+}
+
+/// Reads, checks and scores `cfg.logs`, and writes the report to `cfg.out` (atomically).
+/// A missing or malformed file, or a log that breaks the schema, is an error naming the file
+/// (and the episode); nothing is written then.
+pub fn score_logs(cfg: &ScoreConfig) -> Result<EvalOutcome> {
+    let t0 = Instant::now();
+    if cfg.logs.is_empty() {
+        return Err(EvalError::Config(
+            "score: no trajectory log given (evaluator score FILE.jsonl…)".into(),
+        ));
+    }
+    if !(cfg.psc_threshold_m.is_finite() && cfg.psc_threshold_m >= 0.0) {
+        return Err(EvalError::Config(format!(
+            "psc threshold {} m is not a non-negative number",
+            cfg.psc_threshold_m
+        )));
+    }
+    report::check_out_dir(&cfg.out)?;
+    // agent → seed → logs, agents in order of first appearance
+    let mut order: Vec<String> = Vec::new();
+    let mut agents: HashMap<String, BTreeMap<u64, Vec<EpisodeLog>>> = HashMap::new();
+    for path in &cfg.logs {
+        let logs = encounters::read_jsonl(path).map_err(|e| EvalError::Report(e.to_string()))?;
+        if logs.is_empty() {
+            return Err(EvalError::Report(format!(
+                "{}: holds no episode",
+                path.display()
+            )));
+        }
+        let stem = path
+            .file_stem()
+            .map_or_else(|| "logs".into(), |s| s.to_string_lossy().into_owned());
+        for log in logs {
+            log.validate().map_err(|why| {
+                EvalError::Report(format!(
+                    "{}: episode {}: {why}",
+                    path.display(),
+                    log.episode_id
+                ))
+            })?;
+            let name = log.agent.clone().unwrap_or_else(|| stem.clone());
+            if !agents.contains_key(&name) {
+                order.push(name.clone());
+            }
+            agents
+                .entry(name)
+                .or_default()
+                .entry(log.seed.unwrap_or(0))
+                .or_default()
+                .push(log);
+        }
+    }
+    let mut reports = Vec::with_capacity(order.len());
+    let mut all_runs: Vec<Vec<RunOutput>> = Vec::with_capacity(order.len());
+    let mut seeds: Vec<u64> = Vec::new();
+    let mut per_run = 0;
+    for name in &order {
+        let runs: Vec<RunOutput> = agents
+            .remove(name)
+            .unwrap_or_default()
+            .into_iter()
+            .map(|(seed, logs)| RunOutput {
+                seed,
+                metrics: Vec::new(),
+                logs,
+            })
+            .collect();
+        let rs = runs
+            .iter()
+            .map(|r| {
+                summary::summarise_logged_run(r.seed, &r.logs, cfg.psc_threshold_m, &cfg.encounter)
+            })
+            .collect();
+        for r in &runs {
+            per_run = per_run.max(r.logs.len());
+            if !seeds.contains(&r.seed) {
+                seeds.push(r.seed);
+            }
+        }
+        let info = AgentInfo {
+            name: name.clone(),
+            kind: "logs".into(),
+            checkpoint: None,
+            model: None,
+            visibility: "the log's visible flags".into(),
+        };
+        reports.push(summary::agent_report(
+            info,
+            rs,
+            runs.iter().flat_map(|r| r.logs.iter()),
+            &cfg.encounter,
+        ));
+        all_runs.push(runs);
+    }
+    seeds.sort_unstable();
+    let files: Vec<String> = cfg.logs.iter().map(|p| p.display().to_string()).collect();
+    let report = Report {
+        schema: summary::REPORT_SCHEMA.into(),
+        dataset: files.join(", "),
+        split: summary::SCORED_LOGS.into(),
+        episodes_per_run: per_run,
+        rejected_episodes: 0,
+        seeds,
+        resample_people: false,
+        psc_threshold_m: cfg.psc_threshold_m,
+        encounter_config: cfg.encounter,
+        agents: reports,
+    };
+    let no_scenes = EvalEpisodes {
+        scenes: HashMap::new(),
+        episodes: Vec::new(),
+        rejected: 0,
+        root: PathBuf::new(),
+    };
+    let plots = make_plots(
+        &report,
+        &all_runs,
+        &no_scenes,
+        &cfg.encounter,
+        cfg.maps_per_class,
+    )?;
+    let mut logs = all_runs.iter().flatten().flat_map(|r| r.logs.iter());
+    report::write_report(&cfg.out, &report, &plots, &mut logs)?;
+    let episodes = all_runs.iter().flatten().map(|r| r.logs.len()).sum();
+    Ok(EvalOutcome {
+        out: cfg.out.clone(),
+        table_md: summary::markdown_table(&report),
+        report,
+        episodes,
+        wall_s: t0.elapsed().as_secs_f64(),
+    })
+}
