@@ -41,6 +41,11 @@ const LAYERING: &[(&str, &[&str])] = &[
     ("render", &["candle-core"]),
     ("policy", &["wgpu", "scene", "task"]),
     ("ppo", &["wgpu", "scene", "task", "policy"]),
+    // the one plotting stack is a leaf: plotters, image and its embedded font only
+    (
+        "plotting",
+        &["wgpu", "candle-core", "scene", "task", "encounters"],
+    ),
 ];
 
 pub(crate) fn workspace_root() -> PathBuf {

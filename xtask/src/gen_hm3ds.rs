@@ -271,8 +271,8 @@ fn print_summary(reports: &[SceneReport], out: &Path, asked: u64, wall_s: f64) {
     );
 }
 
-/// Histograms of the episodes' distances as PNG, drawn with plotters' bitmap backend. Text is
-/// drawn from the embedded `font8x8` bitmap font, so no system font is needed.
+/// Histograms of the episodes' distances as PNG, drawn with the workspace's one plotting stack
+/// (`plotting`: plotters' bitmap backend, text in the embedded TrueType font).
 mod plots {
     use std::path::{Path, PathBuf};
 
@@ -426,7 +426,8 @@ mod plots {
         }
     }
 
-    /// Draws `s` with the 8x8 bitmap font at `(x, y)` (top-left), `scale` pixels per dot.
+    /// Draws `s` at `(x, y)` (top-left) in the embedded font: `scale` 1 for tick labels, 2 for
+    /// titles (the layout reserves about 8 px a character at scale 1).
     fn text<DB: DrawingBackend>(
         area: &DrawingArea<DB, plotters::coord::Shift>,
         s: &str,
@@ -435,25 +436,8 @@ mod plots {
         scale: i32,
         color: RGBColor,
     ) {
-        use font8x8::UnicodeFonts;
-        for (k, ch) in s.chars().enumerate() {
-            let Some(glyph) = font8x8::BASIC_FONTS.get(ch) else {
-                continue;
-            };
-            for (row, bits) in glyph.iter().enumerate() {
-                for col in 0..8 {
-                    if bits & (1 << col) != 0 {
-                        for dy in 0..scale {
-                            for dx in 0..scale {
-                                let px = x + (k as i32 * 8 + col) * scale + dx;
-                                let py = y + row as i32 * scale + dy;
-                                // pixels outside the image are dropped by the backend
-                                let _ = area.draw_pixel((px, py), &color);
-                            }
-                        }
-                    }
-                }
-            }
-        }
+        let size = if scale > 1 { 18 } else { 13 };
+        // text is decoration: a failed glyph must not fail the dataset
+        let _ = plotting::label(area, s, (x, y - 2), size, &color);
     }
 }

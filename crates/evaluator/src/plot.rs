@@ -2,41 +2,17 @@
 //! and ESR per class, AD/ALV against the percentage of encounter completion, and top-down
 //! maps of sample encounters.
 //!
-//! Text uses the DejaVu Sans subset embedded from `assets/` through plotters' `ab_glyph`
-//! feature, so plotting needs neither fontconfig nor any installed font.
-
-use std::sync::Once;
+//! Drawn with the workspace's one plotting stack (`plotting`: plotters' bitmap backend, text in
+//! the embedded DejaVu Sans subset, no fontconfig or installed font needed).
 
 use encounters::{Encounter, EncounterClass, EpisodeLog};
 use glam::Vec3;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotting::FAMILY;
+pub use plotting::PALETTE;
 
 use crate::error::{EvalError, Result};
-
-/// DejaVu Sans 2.37, subset to ASCII and a few symbols (licence: `assets/LICENSE-DejaVu.txt`).
-static FONT: &[u8] = include_bytes!("../assets/DejaVuSans-subset.ttf");
-const FAMILY: &str = "sans-serif";
-
-fn register_font() {
-    static ONCE: Once = Once::new();
-    ONCE.call_once(|| {
-        // The embedded font is known-good; a failure would only mean text-less plots.
-        let _ = plotters::style::register_font(FAMILY, FontStyle::Normal, FONT);
-        let _ = plotters::style::register_font(FAMILY, FontStyle::Bold, FONT);
-    });
-}
-
-/// Distinct colours for agents (Okabe–Ito, colour-blind safe).
-pub const PALETTE: [RGBColor; 7] = [
-    RGBColor(0, 114, 178),
-    RGBColor(230, 159, 0),
-    RGBColor(0, 158, 115),
-    RGBColor(204, 121, 167),
-    RGBColor(86, 180, 233),
-    RGBColor(213, 94, 0),
-    RGBColor(120, 120, 120),
-];
 
 fn agent_colour(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
@@ -73,23 +49,10 @@ fn perr(name: &str) -> impl Fn(String) -> EvalError + '_ {
 /// Draws with `f` on a white `w × h` canvas and returns the PNG bytes.
 fn render_png(
     name: &str,
-    (w, h): (u32, u32),
+    size: (u32, u32),
     f: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> std::result::Result<(), String>,
 ) -> Result<Vec<u8>> {
-    register_font();
-    let mut buf = vec![255u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| perr(name)(e.to_string()))?;
-        f(&root).map_err(perr(name))?;
-        root.present().map_err(|e| perr(name)(e.to_string()))?;
-    }
-    let img = image::RgbImage::from_raw(w, h, buf)
-        .ok_or_else(|| perr(name)("canvas size mismatch".into()))?;
-    let mut png = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .map_err(|e| perr(name)(e.to_string()))?;
-    Ok(png)
+    plotting::render_png(name, size, f).map_err(perr(name))
 }
 
 fn s<E: std::fmt::Display>(e: E) -> String {

@@ -217,7 +217,8 @@ pub fn read_series(jsonl: &Path, keys: &[&str]) -> Result<Vec<Vec<(f64, f64)>>> 
     Ok(out)
 }
 
-/// 8×8 bitmap text (font8x8): plot labels without system fonts.
+/// One line of plot text in the workspace's embedded font (`plotting`), `scale` 1 for tick
+/// labels and 2 for titles (the layout below reserves about 8 px a character at scale 1).
 fn text<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     s: &str,
@@ -226,29 +227,9 @@ fn text<DB: DrawingBackend>(
     scale: i32,
     color: &RGBColor,
 ) {
-    use font8x8::UnicodeFonts;
-    for (k, ch) in s.chars().enumerate() {
-        let Some(glyph) = font8x8::BASIC_FONTS.get(ch) else {
-            continue;
-        };
-        for (row, bits) in glyph.iter().enumerate() {
-            for col in 0..8 {
-                if bits & (1 << col) != 0 {
-                    for dy in 0..scale {
-                        for dx in 0..scale {
-                            let _ = area.draw_pixel(
-                                (
-                                    x + (k as i32 * 8 + col) * scale + dx,
-                                    y + row as i32 * scale + dy,
-                                ),
-                                color,
-                            );
-                        }
-                    }
-                }
-            }
-        }
-    }
+    let size = if scale > 1 { 18 } else { 13 };
+    // text is decoration: a failed glyph must not fail the run's curve
+    let _ = plotting::label(area, s, (x, y - 2), size, color);
 }
 
 fn fmt_num(v: f64) -> String {
