@@ -9,22 +9,47 @@ use anyhow::{Context, bail};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-/// Debian packages the test suite needs, with a file that shows each is installed.
-const APT_PACKAGES: &[(&str, &str)] = &[
-    (
-        "mesa-vulkan-drivers",
-        "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json",
-    ),
-    ("libvulkan1", "/usr/lib/x86_64-linux-gnu/libvulkan.so.1"),
-    (
-        "libopenmpi-dev",
-        "/usr/include/x86_64-linux-gnu/openmpi/mpi.h",
-    ),
-    ("openmpi-bin", "/usr/bin/mpirun"),
-    ("clang", "/usr/bin/clang"),
-    ("libclang-dev", "/usr/lib/llvm-14/lib/libclang.so"),
-    ("chromium", "/usr/bin/chromium"),
-];
+/// Debian packages the test suite needs, with a file that shows each is installed: the lines of
+/// `.ci/apt-packages` (`package probe-file`), which `.ci/run` reads too, before its first build.
+fn apt_packages() -> Vec<(&'static str, &'static str)> {
+    include_str!("../../.ci/apt-packages")
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .filter_map(|l| l.split_once(' '))
+        .map(|(pkg, probe)| (pkg, probe.trim()))
+        .collect()
+}
+
+/// The probe file of `package` in `.ci/apt-packages`.
+fn probe(package: &str) -> Option<&'static str> {
+    apt_packages()
+        .into_iter()
+        .find(|(p, _)| *p == package)
+        .map(|(_, probe)| probe)
+}
+
+fn installed(package: &str) -> bool {
+    probe(package).is_some_and(|p| Path::new(p).exists())
+}
+
+/// DD-PPO (`trainer/distributed`) is built and tested when MPI and libclang (for its bindings)
+/// are installed; `.ci/run` makes the same choice for its one build.
+fn mpi_available() -> bool {
+    ["libopenmpi-dev", "openmpi-bin", "libclang-dev"]
+        .iter()
+        .all(|p| installed(p))
+}
+
+/// The feature arguments of every build and test command (one feature set: nothing is
+/// compiled twice).
+fn feature_args() -> Vec<&'static str> {
+    if mpi_available() {
+        vec!["--features", "trainer/distributed"]
+    } else {
+        Vec::new()
+    }
+}
 
 /// Crates that must not depend on the named packages (the layering invariants of
 /// docs/ARCHITECTURE.md).
@@ -53,6 +78,7 @@ pub(crate) fn workspace_root() -> PathBuf {
 /// Runs `cmd` from the workspace root, printing it first; a non-zero exit is an error.
 pub(crate) fn run(cmd: &mut Command) -> anyhow::Result<()> {
     eprintln!("xtask: running {cmd:?}");
+    let started = std::time::Instant::now();
     let status = cmd
         .current_dir(workspace_root())
         .status()
@@ -60,6 +86,11 @@ pub(crate) fn run(cmd: &mut Command) -> anyhow::Result<()> {
     if !status.success() {
         bail!("{cmd:?} failed with {status}");
     }
+    eprintln!(
+        "xtask: {:?} took {:.0} s",
+        cmd.get_program(),
+        started.elapsed().as_secs_f64()
+    );
     Ok(())
 }
 
@@ -73,10 +104,10 @@ fn is_root() -> bool {
 
 /// Installs the missing apt packages when root; otherwise says what is missing.
 fn install_system_packages() -> anyhow::Result<()> {
-    let missing: Vec<&str> = APT_PACKAGES
-        .iter()
+    let missing: Vec<&str> = apt_packages()
+        .into_iter()
         .filter(|(_, probe)| !Path::new(probe).exists())
-        .map(|(pkg, _)| *pkg)
+        .map(|(pkg, _)| pkg)
         .collect();
     if missing.is_empty() {
         return Ok(());
@@ -106,12 +137,14 @@ fn cargo() -> Command {
 pub fn test(args: &[String]) -> anyhow::Result<()> {
     install_system_packages()?;
     let mut cmd = cargo();
-    cmd.args(["test", "--workspace"]).args(&args[1..]);
-    if Path::new(APT_PACKAGES[0].1).exists() {
+    cmd.args(["test", "--workspace"])
+        .args(feature_args())
+        .args(&args[1..]);
+    if installed("mesa-vulkan-drivers") {
         // lavapipe is installed: the renderer's tests must really render, never skip
         cmd.env("SOCNAV_REQUIRE_GPU_ADAPTER", "1");
     }
-    if Path::new("/usr/bin/chromium").exists() {
+    if installed("chromium") {
         // the evaluator's report is loaded in headless Chromium and must show no console errors
         cmd.env("SOCNAV_CHROMIUM_TESTS", "1");
     }
@@ -139,19 +172,22 @@ fn private_runtime_dir() -> anyhow::Result<Option<PathBuf>> {
 /// `cargo xtask ci`: everything `.ci/run` checks.
 pub fn ci(_args: &[String]) -> anyhow::Result<()> {
     run(cargo().args(["fmt", "--all", "--check"]))?;
-    run(cargo().args([
-        "clippy",
-        "--workspace",
-        "--all-targets",
-        "--",
-        "-D",
-        "warnings",
-    ]))?;
+    if linted_build() {
+        // `.ci/run` built every target with clippy as the rustc wrapper (`-D warnings`)
+        eprintln!("xtask: clippy ran as the rustc wrapper of the build (-D warnings)");
+    } else {
+        run(cargo()
+            .args(["clippy", "--workspace", "--all-targets"])
+            .args(feature_args())
+            .args(["--", "-D", "warnings"]))?;
+    }
     layering()?;
     test(&["test".to_string()])?;
     // the evaluator end to end, then its index.html in headless Chromium without console errors
     // (`--workspace` keeps the test build's feature set, so nothing is recompiled)
-    run(cargo().args(["build", "--workspace", "--bins", "--tests", "--examples"]))?;
+    run(cargo()
+        .args(["build", "--workspace", "--bins", "--tests", "--examples"])
+        .args(feature_args()))?;
     run(
         Command::new(workspace_root().join("target/debug/evaluator"))
             .args(["--agent", "oracle", "--episodes", "6", "--seeds", "1"])
@@ -162,7 +198,13 @@ pub fn ci(_args: &[String]) -> anyhow::Result<()> {
             .arg("target/ci-report/index.html"),
     )?;
     // DD-PPO: 2 MPI ranks hold bit-identical parameters after 3 updates
-    run(Command::new("bash").arg("crates/trainer/scripts/ddppo-sync-check.sh"))?;
+    if mpi_available() {
+        run(Command::new("bash").arg("crates/trainer/scripts/ddppo-sync-check.sh"))?;
+    } else {
+        bail!(
+            "the DD-PPO sync check needs MPI: apt-get install -y libopenmpi-dev openmpi-bin clang libclang-dev"
+        );
+    }
     if std::env::var_os("SOCNAV_CI_DOCS").is_some() {
         // off by default: rustdoc needs its own check build of every dependency (minutes)
         run(cargo()
@@ -171,6 +213,15 @@ pub fn ci(_args: &[String]) -> anyhow::Result<()> {
     }
     eprintln!("xtask: ci passed");
     Ok(())
+}
+
+/// Whether this process runs under `.ci/run`'s build, which ran clippy as the workspace's rustc
+/// wrapper: then the checks reuse its artifacts (same environment, same fingerprints) and a
+/// separate `cargo clippy` (a second check build of every dependency) is not needed.
+fn linted_build() -> bool {
+    std::env::var_os("SOCNAV_CI_LINTED_BUILD").is_some()
+        && std::env::var("RUSTC_WORKSPACE_WRAPPER").is_ok_and(|w| w.contains("clippy-driver"))
+        && std::env::var("CLIPPY_ARGS").is_ok_and(|a| a.contains("warnings"))
 }
 
 /// Checks the layering invariants mechanically with `cargo tree -i`.
