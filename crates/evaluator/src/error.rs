@@ -9,31 +9,21 @@ pub enum EvalError {
     /// A configuration value is unusable.
     #[error("config: {0}")]
     Config(String),
-    /// A checkpoint is missing or malformed.
-    #[error("checkpoint {}: {reason}", path.display())]
-    Checkpoint {
-        /// The checkpoint file.
-        path: PathBuf,
-        /// Why it cannot be used.
-        reason: String,
-    },
-    /// The dataset split or one of its scenes cannot be loaded.
-    #[error("dataset {}: {reason}", path.display())]
-    Dataset {
-        /// The dataset root or scene file.
-        path: PathBuf,
-        /// Why.
-        reason: String,
-    },
+    /// Configuration, dataset, environments, the policy's input or a checkpoint (`runtime`).
+    #[error(transparent)]
+    Runtime(#[from] runtime::RuntimeError),
     /// The simulator refused an episode or a step.
     #[error(transparent)]
     Task(#[from] task::TaskError),
     /// The policy failed.
-    #[error("policy: {0}")]
-    Policy(String),
-    /// The renderer failed.
+    #[error(transparent)]
+    Policy(#[from] policy::PolicyError),
+    /// The renderer could not be created.
     #[error("render: {0}")]
-    Render(String),
+    Render(#[from] render::Error),
+    /// An episode finished without the trajectory log the evaluator asked for.
+    #[error("episode {0}: no trajectory log")]
+    NoLog(String),
     /// A plot could not be drawn.
     #[error("plot {name}: {reason}")]
     Plot {

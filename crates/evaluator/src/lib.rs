@@ -6,8 +6,8 @@
 //! `index.html`.
 //!
 //! - [`EvalConfig`] / [`AgentSpec`]: what to evaluate; [`evaluate`]: the whole run;
-//! - [`load_policy`] / [`newest_checkpoint`]: checkpoints, rebuilt from the configuration the
-//!   trainer stores in them;
+//! - checkpoints: `runtime::load_policy` / `runtime::newest_checkpoint`, rebuilt from the
+//!   configuration the trainer stores in them;
 //! - [`run`]: the evaluation loops ([`run::run_scripted`], [`run::run_policy`]);
 //! - [`summary`]: the numbers ([`Report`]); [`plot`]: the PNGs; [`report`]: the files;
 //! - [`check_report`]: loads an `index.html` in headless Chromium and fails on console errors.
@@ -18,7 +18,6 @@
 //! Must not know: the command line (only `main` parses it), the network's internals (only
 //! `policy::Policy::act`), how encounters are classified (only `encounters`).
 
-pub mod checkpoint;
 pub mod chrome;
 pub mod config;
 pub mod error;
@@ -33,8 +32,8 @@ use std::time::Instant;
 use candle_core::Device;
 use encounters::{EncounterClass, EncounterConfig};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use runtime::{LoadedPolicy, load_policy, newest_checkpoint};
 
-pub use checkpoint::{LoadedPolicy, load_policy, newest_checkpoint};
 pub use chrome::{CheckOutcome, check_report};
 pub use config::{AgentSpec, EvalConfig};
 pub use error::{EvalError, Result};
@@ -175,8 +174,7 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
                 for &seed in &seeds {
                     let eps = run::run_episodes(&data, count, seed, cfg.resample_people, &tcfg)?;
                     let sensor = if needs_images {
-                        let (s, choice) = render::create_sensor(cfg.backend, lp.config.camera)
-                            .map_err(|e| EvalError::Render(e.to_string()))?;
+                        let (s, choice) = render::create_sensor(cfg.backend, lp.config.camera)?;
                         let _ = choice;
                         Some(s)
                     } else {

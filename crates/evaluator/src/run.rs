@@ -1,20 +1,19 @@
-//! The evaluation loop: scripted agents episode-parallel over rayon, checkpoints batched over a
-//! `task::VecEnv` (with the renderer when the policy sees images); every episode logged in the
-//! trajectory schema of `encounters`.
+//! The evaluation loop: scripted agents episode-parallel over rayon, checkpoints through
+//! `runtime`'s batched step loop over a `task::VecEnv` (with the renderer when the policy sees
+//! images); every episode logged in the trajectory schema of `encounters`.
 
 use std::collections::{BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use candle_core::Tensor;
 use indicatif::ProgressBar;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
+use runtime::{Batch, LoadedPolicy, play_episodes};
 use scene::Scene;
 use task::{EpisodeList, EpisodeMetrics, EpisodeSpec, TaskConfig, VecEnv, episode_rng};
 
-use crate::checkpoint::LoadedPolicy;
 use crate::error::{EvalError, Result};
 
 /// The episodes of a split with their scenes, in split order.
@@ -38,32 +37,21 @@ pub fn load_episodes(
     split: &str,
     task: &TaskConfig,
 ) -> Result<EvalEpisodes> {
-    let abs = trainer::resolve_data_path(root);
-    let cfg = trainer::DatasetConfig {
+    let abs = runtime::resolve_data_path(root);
+    let cfg = runtime::DatasetConfig {
         root: abs.clone(),
         split: split.into(),
         scenes_dir: scenes_dir
-            .map(trainer::resolve_data_path)
+            .map(runtime::resolve_data_path)
             .unwrap_or_default(),
         max_scenes: 0,
         max_geodesic_m: 0.0,
         // the evaluator resamples people itself (`run_episodes`, per seed and episode)
-        people: trainer::PeopleMode::Stored,
+        people: runtime::PeopleMode::Stored,
     };
-    let data = trainer::load_dataset(&cfg, split, task).map_err(|e| {
-        // trainer says "dataset: ROOT: …"; we name the root once
-        let msg = e.to_string();
-        let msg = msg.strip_prefix("dataset: ").unwrap_or(&msg);
-        let root = format!("{}: ", abs.display());
-        EvalError::Dataset {
-            path: abs.clone(),
-            reason: msg.strip_prefix(&root).unwrap_or(msg).to_string(),
-        }
-    })?;
+    let data = runtime::load_dataset(&cfg, split, task)?;
     // every rejected episode once, with its reason (the report keeps the count)
-    for (id, why) in &data.rejections {
-        eprintln!("rejected episode {id} of split {split}: {why}");
-    }
+    runtime::dataset::report_rejections(split, &data);
     Ok(EvalEpisodes {
         scenes: data.scenes,
         episodes: data.episodes,
@@ -99,11 +87,9 @@ pub fn run_episodes(
                     &task.spawn,
                     &mut rng,
                 )
-                .map_err(|e| {
-                    EvalError::Config(format!(
-                        "resampling people of episode {}: {e}",
-                        spec.episode_id
-                    ))
+                .map_err(|source| task::TaskError::People {
+                    episode_id: spec.episode_id.clone(),
+                    source,
                 })?;
             }
             Ok(spec)
@@ -145,9 +131,9 @@ pub fn run_scripted(
                 let mut env = task::Env::new(cfg.clone(), scene, spec.clone())?;
                 let mut rng = episode_rng(seed, j, 0);
                 let m = task::run_episode(&mut env, agent.as_mut(), &mut rng)?;
-                let log = env.take_log().ok_or_else(|| {
-                    EvalError::Config(format!("episode {}: no trajectory log", spec.episode_id))
-                })?;
+                let log = env
+                    .take_log()
+                    .ok_or_else(|| EvalError::NoLog(spec.episode_id.clone()))?;
                 pb.inc(1);
                 Ok((m, convert_log(log, name, seed)))
             },
@@ -196,135 +182,38 @@ pub fn run_policy(
     let list = EpisodeList::new(scenes, episodes.to_vec(), &cfg)?;
     let needs_images = pcfg.rgb || pcfg.depth;
     let sensor = if needs_images { sensor } else { None };
-    if needs_images && sensor.is_none() {
-        return Err(EvalError::Render(format!(
-            "{} needs images but no sensor was created",
-            loaded.path.display()
-        )));
-    }
-    let mut venv = VecEnv::new(&cfg, n, Arc::new(list), seed, sensor)?;
-    let dev = policy
-        .initial_hidden(1)
-        .map_err(|e| EvalError::Policy(e.to_string()))?
-        .device()
-        .clone();
-    let quota: Vec<usize> = (0..n).map(|i| (total - i).div_ceil(n)).collect();
+    let venv = VecEnv::new(&cfg, n, Arc::new(list), seed, sensor)?;
+    let mut batch = Batch::new(venv, pcfg, cfg.proximity.compass_sectors)?;
+    let device = policy.initial_hidden(1)?.device().clone();
+    let quotas: Vec<usize> = (0..n).map(|i| (total - i).div_ceil(n)).collect();
     let mut done = vec![0usize; n];
     let mut results: Vec<Option<(EpisodeMetrics, encounters::EpisodeLog)>> = vec![None; total];
-    let mut hidden = policy
-        .initial_hidden(n)
-        .map_err(|e| EvalError::Policy(e.to_string()))?;
-    let mut masks = vec![0.0f32; n];
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(7);
-    let (h, w) = pcfg.image_size;
-    let mut rgb = vec![0.0f32; if pcfg.rgb { n * h * w * 3 } else { 0 }];
-    let mut depth = vec![0.0f32; if pcfg.depth { n * h * w } else { 0 }];
-    let mut goal = vec![0.0f32; n * 3];
-    let mut prev = vec![0.0f32; n * 2];
-    let mut actions = vec![[0.0f32; 2]; n];
     let agent_name = loaded.path.display().to_string();
-    let depth_scale = 1.0 / loaded.config.camera.max_depth_m.max(1e-6);
-    let perr = |e: candle_core::Error| EvalError::Policy(e.to_string());
-    while done.iter().zip(&quota).any(|(d, q)| d < q) {
-        for i in 0..n {
-            let o = venv.observation(i);
-            goal[i * 3..i * 3 + 3].copy_from_slice(&o.goal_input);
-            prev[i * 2..i * 2 + 2].copy_from_slice(&o.prev_action);
-        }
-        if let Some(frames) = venv.frames() {
-            pack_images(
-                frames,
-                pcfg.rgb,
-                pcfg.depth,
-                (h, w),
-                depth_scale,
-                &mut rgb,
-                &mut depth,
-            )
-            .map_err(EvalError::Render)?;
-        }
-        let input = policy::PolicyInput {
-            rgb: if pcfg.rgb {
-                Some(Tensor::from_slice(&rgb, (n, h, w, 3), &dev).map_err(perr)?)
-            } else {
-                None
-            },
-            depth: if pcfg.depth {
-                Some(Tensor::from_slice(&depth, (n, h, w, 1), &dev).map_err(perr)?)
-            } else {
-                None
-            },
-            goal: Tensor::from_slice(&goal, (n, 3), &dev).map_err(perr)?,
-            prev_action: Tensor::from_slice(&prev, (n, 2), &dev).map_err(perr)?,
-            masks: Tensor::from_slice(&masks, (n, 1), &dev).map_err(perr)?,
-        };
-        let out = policy
-            .act(&input, &hidden, deterministic, &mut rng)
-            .map_err(|e| EvalError::Policy(e.to_string()))?;
-        let acts = out.action.to_vec2::<f32>().map_err(perr)?;
-        for (a, v) in actions.iter_mut().zip(acts) {
-            *a = [v[0], v[1]];
-        }
-        venv.step(&actions)?;
-        for i in 0..n {
-            masks[i] = 1.0;
-            let Some(m) = venv.finished(i).cloned() else {
-                continue;
-            };
-            masks[i] = 0.0;
-            let log = venv.take_finished_log(i);
-            if done[i] < quota[i] {
-                let idx = i + n * done[i];
-                let log = log.ok_or_else(|| {
-                    EvalError::Config(format!("episode {}: no trajectory log", m.episode_id))
-                })?;
-                results[idx] = Some((m, convert_log(log, &agent_name, seed)));
-                pb.inc(1);
-            }
+    play_episodes(
+        &mut batch,
+        policy,
+        &quotas,
+        deterministic,
+        &mut rng,
+        &device,
+        |venv: &mut VecEnv, i, f: task::FinishedEpisode| -> Result<()> {
+            let log = venv
+                .take_finished_log(i)
+                .ok_or_else(|| EvalError::NoLog(f.metrics.episode_id.clone()))?;
+            results[i + n * done[i]] = Some((f.metrics, convert_log(log, &agent_name, seed)));
             done[i] += 1;
-        }
-        hidden = out.hidden;
-    }
+            pb.inc(1);
+            Ok(())
+        },
+    )?;
     let (metrics, logs) = results.into_iter().flatten().unzip();
     Ok(RunOutput {
         seed,
         metrics,
         logs,
     })
-}
-
-/// Frames → the policy's channels-last f32 images (RGB in [0, 1], depth · `depth_scale`
-/// clipped to [0, 1], as the trainer feeds them).
-fn pack_images(
-    frames: &[task::sensor::Frame],
-    use_rgb: bool,
-    use_depth: bool,
-    (h, w): (usize, usize),
-    depth_scale: f32,
-    rgb: &mut [f32],
-    depth: &mut [f32],
-) -> std::result::Result<(), String> {
-    let px = h * w;
-    for (i, f) in frames.iter().enumerate() {
-        if (f.height as usize, f.width as usize) != (h, w) {
-            return Err(format!(
-                "frames are {}×{} but the policy expects {h}×{w}",
-                f.height, f.width
-            ));
-        }
-        if use_rgb {
-            for (d, s) in rgb[i * px * 3..(i + 1) * px * 3].iter_mut().zip(&f.rgb) {
-                *d = f32::from(*s) * (1.0 / 255.0);
-            }
-        }
-        if use_depth {
-            for (d, s) in depth[i * px..(i + 1) * px].iter_mut().zip(&f.depth_m) {
-                *d = (s * depth_scale).clamp(0.0, 1.0);
-            }
-        }
-    }
-    Ok(())
 }
 
 /// A `task` trajectory log in `encounters`' types (the same JSON schema, field by field).

@@ -62,6 +62,17 @@ pub enum TaskError {
         /// Environments.
         expected: usize,
     },
+    /// Restoring a vector environment: replaying environment `env`'s saved actions ended its
+    /// episode before the last one (the saved state does not belong to this episode).
+    #[error("environment {env}: replayed episode ended at step {step} of {actions}")]
+    Replay {
+        /// Environment (within the vector environment).
+        env: usize,
+        /// The step that ended the episode.
+        step: usize,
+        /// Actions saved.
+        actions: usize,
+    },
     /// The episode source could not provide an episode.
     #[error("episode source: {0}")]
     Source(String),

@@ -38,4 +38,4 @@ pub use procedural::{ProceduralConfig, ProceduralEpisodes, procedural_episodes, 
 pub use source::{
     Episode, EpisodeList, EpisodeRequest, EpisodeSource, ProceduralSource, episode_rng,
 };
-pub use vec_env::VecEnv;
+pub use vec_env::{EnvRange, EnvState, FinishedEpisode, StepTiming, VecEnv};

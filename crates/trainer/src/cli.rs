@@ -1,4 +1,4 @@
-//! The command line of `trainer` (parsed by `main`, run here).
+//! The command line of `trainer` (a module of the binary only: the library knows no clap).
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -7,15 +7,15 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::Context;
 use clap::Parser;
 
-use crate::config::{ConfigSources, Preset, TrainConfig, resolve_config};
-use crate::run::{TrainOptions, train};
+use runtime::{ConfigSources, Preset, TrainConfig, resolve_config};
+use trainer::{TrainOptions, train};
 
 /// Train a SocialNav policy with PPO (+ the Proximity-Aware auxiliary tasks).
 ///
 /// With no arguments: the `quickstart` preset (CPU-sized) on the shipped dataset.
 #[derive(Debug, Clone, Parser)]
 #[command(name = "trainer", version)]
-pub struct Cli {
+pub(crate) struct Cli {
     /// TOML config file laid over the preset (any subset of the keys of a run's config.toml).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
@@ -113,10 +113,10 @@ fn config_of(cli: &Cli) -> anyhow::Result<(TrainConfig, PathBuf, bool)> {
 }
 
 /// Runs the command line: resolve the config, install the Ctrl-C / SIGTERM handler, train.
-pub fn run_cli(cli: Cli) -> anyhow::Result<()> {
+pub(crate) fn run_cli(cli: Cli) -> anyhow::Result<()> {
     if let Some(dir) = &cli.plot {
         let png = dir.join("curve.png");
-        crate::metrics::plot_curve(&dir.join("metrics.jsonl"), &png, None)?;
+        trainer::plot_curve(&dir.join("metrics.jsonl"), &png, None)?;
         println!("{}", png.display());
         return Ok(());
     }
@@ -159,4 +159,34 @@ pub fn run_cli(cli: Cli) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `Cli` parses the way README and docs/TRAINING.md use it.
+    #[test]
+    fn command_line_parses_resume_with_and_without_a_value() {
+        let parse = |args: &[&str]| {
+            Cli::try_parse_from(std::iter::once("trainer").chain(args.iter().copied()))
+        };
+        let c = parse(&["--resume"]).expect("--resume alone");
+        assert_eq!(c.resume, Some(None));
+        let c = parse(&["--resume", "--updates", "3"]).expect("--resume then a flag");
+        assert_eq!((c.resume, c.updates), (Some(None), Some(3)));
+        let c = parse(&["--resume", "runs/x"]).expect("--resume DIR");
+        assert_eq!(c.resume, Some(Some(PathBuf::from("runs/x"))));
+        let c = parse(&["--model", "aux", "--resume"]).expect("--resume last");
+        assert_eq!(c.resume, Some(None));
+        let c = parse(&[]).unwrap();
+        assert_eq!((c.resume, c.overwrite), (None, false));
+        assert!(parse(&["--overwrite"]).unwrap().overwrite);
+        let e = parse(&["--overwrite", "--resume"]).expect_err("contradictory");
+        assert!(e.to_string().contains("--overwrite"), "{e}");
+        assert!(
+            parse(&["--resume", "a", "b"]).is_err(),
+            "one run folder at most"
+        );
+    }
 }

@@ -1,63 +1,41 @@
-//! Library half of the `trainer` binary: the training run loop that composes `task` (the
-//! environments), `render` (their camera), `policy` (the network) and `ppo` (the learner).
+//! Library half of the `trainer` binary: the training run that composes `runtime` (the run
+//! configuration, datasets, the vectorised environments with their observation encoder, the
+//! batched step loop, checkpoints) with `ppo` (the learner).
 //!
-//! - [`TrainConfig`] (serde/TOML) with the `quickstart` and `paper` presets
-//!   ([`preset_config`]), resolved from a preset, a TOML file and `--set key=value`
-//!   overrides ([`resolve_config`]);
 //! - [`train`]: one run in `runs/NAME/` — `config.toml`, `metrics.jsonl` + `metrics.csv` per
 //!   update, `eval.jsonl`, `curve.png`, atomic checkpoints under `checkpoints/` with a
 //!   `latest` pointer, exact `--resume`, Ctrl-C → checkpoint, NaN/inf → one-line error with the
 //!   last good checkpoint left untouched; DD-PPO over MPI with the `distributed` feature;
-//! - [`evaluate`]: success / SPL / human-collision of a policy over the first episodes of a
-//!   split (the before/after numbers of a run);
-//! - [`Cli`] and [`run_cli`]: what `main` calls.
+//! - [`evaluate`]: success / SPL / human collision of a policy over the first episodes of a
+//!   split (the before/after numbers of a run), through `runtime::run_episodes`.
 //!
-//! Must not know: how images are rendered (only `render::create_sensor`), the network's
-//! internals (only `policy::Policy`'s acting / evaluation API), or PPO's maths (only `ppo`).
+//! Must not know: the command line (only `main` parses it), how images are rendered or
+//! observations encoded (only `runtime`), the network's internals (only `policy::Policy`'s
+//! acting / evaluation API), or PPO's maths (only `ppo`).
 
-mod cli;
-mod config;
-mod envs;
 mod metrics;
 mod model;
 mod rollout;
 mod run;
 mod run_files;
 
-pub use cli::{Cli, run_cli};
-pub use config::{
-    ConfigSources, DatasetConfig, EvalConfig, PeopleMode, Preset, RESUME_MAY_CHANGE, TrainConfig,
-    check_resume_config, parse_override, preset_config, resolve_config, resolve_data_path,
-    workspace_root,
-};
-pub use envs::{
-    Dataset, EnvPool, EnvState, Finished, OrderedEpisodes, SampledEpisodes, load_dataset,
-};
 pub use metrics::{EpisodeStats, MetricsLog, Window, plot_curve};
-pub use model::{PolicyAdapter, build_policy, named_vars, params_hash, verify_weights};
+pub use model::PolicyAdapter;
 pub use rollout::{RolloutTiming, group_ranges};
-pub use run::{RunSummary, TrainOptions, evaluate, latest_checkpoint, train};
+pub use run::{RunSummary, TrainOptions, evaluate, train};
 
 use std::path::PathBuf;
 
 /// Everything that can stop a run.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
-pub enum Error {
+pub enum TrainError {
+    /// Configuration, data, environments, the policy or checkpoints (`runtime`).
+    #[error(transparent)]
+    Runtime(#[from] runtime::RuntimeError),
     /// A configuration value is unusable (the message names the key).
     #[error("config: {0}")]
     Config(String),
-    /// The config file is missing or malformed.
-    #[error("config file {}: {reason}", path.display())]
-    ConfigFile { path: PathBuf, reason: String },
-    /// An override or file names a key the configuration does not have.
-    #[error("unknown config key `{key}` (from {origin})")]
-    UnknownKey { key: String, origin: String },
-    /// The dataset or a scene cannot be loaded.
-    #[error("dataset: {0}")]
-    Dataset(String),
-    #[error("render: {0}")]
-    Render(String),
     #[error(transparent)]
     Task(#[from] task::TaskError),
     #[error(transparent)]
@@ -78,6 +56,19 @@ pub enum Error {
     /// A checkpoint cannot be resumed from.
     #[error("resume: {0}")]
     Resume(String),
+    /// No checkpoint of the run folder verifies (each was tried, newest first).
+    #[error("no checkpoint of {} verifies ({tried} tried); the newest: {newest}", run_dir.display())]
+    NoCheckpointVerifies {
+        /// The run folder.
+        run_dir: PathBuf,
+        /// Checkpoints tried.
+        tried: usize,
+        /// Why the newest failed.
+        newest: Box<TrainError>,
+    },
+    /// The thread stepping half of the environments (overlapped rollout) panicked.
+    #[error("the environment worker thread panicked")]
+    WorkerPanicked,
     #[error("{}: {reason}", path.display())]
     Io { path: PathBuf, reason: String },
     #[error("plot: {0}")]
@@ -88,4 +79,4 @@ pub enum Error {
 }
 
 /// Result of this crate.
-pub type Result<T> = std::result::Result<T, Error>;
+pub type Result<T> = std::result::Result<T, TrainError>;

@@ -1,7 +1,9 @@
 //! `trainer`: train a SocialNav policy (see the library half for the run loop).
 
+mod cli;
+
 use clap::Parser;
 
 fn main() -> anyhow::Result<()> {
-    trainer::run_cli(trainer::Cli::parse())
+    cli::run_cli(cli::Cli::parse())
 }

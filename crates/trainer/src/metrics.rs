@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::envs::Finished;
-use crate::{Error, Result};
+use crate::{Result, TrainError};
+use task::FinishedEpisode as Finished;
 
 /// Means over a set of finished episodes.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -97,8 +97,8 @@ pub struct MetricsLog {
     header: Option<Vec<String>>,
 }
 
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
-    move |e| Error::Io {
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
+    move |e| TrainError::Io {
         path: path.to_path_buf(),
         reason: e.to_string(),
     }
@@ -273,7 +273,7 @@ fn panel<DB: DrawingBackend>(
     series: &[Series<'_>],
     baselines: &[(f64, RGBColor)],
 ) -> Result<()> {
-    let err = |e: String| Error::Plot(e);
+    let err = |e: String| TrainError::Plot(e);
     area.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let (w, h) = area.dim_in_pixel();
     let (l, r, t, b) = (70i32, 20i32, 40i32, 40i32);
@@ -378,6 +378,6 @@ pub fn plot_curve(jsonl: &Path, png: &Path, before: Option<(f64, f64)>) -> Resul
         &[],
     )?;
     root.present()
-        .map_err(|e| Error::Plot(format!("{}: {e}", png.display())))?;
+        .map_err(|e| TrainError::Plot(format!("{}: {e}", png.display())))?;
     Ok(())
 }

@@ -1,7 +1,7 @@
 //! Rollout collection with environment stepping and rendering overlapped with inference.
 //!
-//! The rank's `N` environments are split into two groups A (the first ⌈N/2⌉) and B, each with
-//! its own [`EnvPool`] and sensor. One step of the rollout is two phases:
+//! The rank's `N` environments are split into two groups A (the first ⌈N/2⌉) and B, each a
+//! `runtime::Batch` (a `task::VecEnv` with its own sensor, and its encoded observations). One step of the rollout is two phases:
 //!
 //! 1. a worker thread steps and renders A with the actions A was given, while the main thread
 //!    runs the policy on B;
@@ -19,16 +19,15 @@
 
 use std::time::Instant;
 
-use candle_core::{Device, Tensor};
+use candle_core::Device;
 use policy::Policy;
 use ppo::{BufferSpec, Communicator, PpoConfig, RolloutStorage, Step};
-use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use runtime::{Acted, Batch};
+use task::EnvState;
 
-use crate::envs::{EnvPool, EnvState, StepTiming};
 use crate::metrics::Window;
-use crate::model::step_input;
-use crate::{Error, Result};
+use crate::{Result, TrainError};
 
 /// Seconds spent per part of one rollout. With the overlap, `render + env + inference` exceeds
 /// `wall`: the environment parts run on the worker thread beside the inference.
@@ -44,30 +43,12 @@ pub struct RolloutTiming {
     pub wall: f64,
 }
 
-/// One group of environments and its current step's buffers.
+/// One group of environments: a batch and where it sits in the rank's environments.
 struct Group {
-    pool: EnvPool,
+    batch: Batch,
     /// First environment of the group within the rank.
     offset: usize,
     n: usize,
-    /// Current observations (for acting), one buffer of `n × len` per observation spec.
-    obs: Vec<Vec<f32>>,
-    /// Current auxiliary targets, per aux spec.
-    aux: Vec<Vec<f32>>,
-    /// Masks for acting (1 − done after the last step).
-    masks: Vec<f32>,
-    rewards: Vec<f32>,
-    /// Recurrent state to act from, `beliefs × n × H`.
-    hidden: Vec<f32>,
-}
-
-/// What one `act` on a group returned, as host buffers.
-#[derive(Debug, Default)]
-struct Acted {
-    actions: Vec<f32>,
-    log_probs: Vec<f32>,
-    values: Vec<f32>,
-    hidden: Vec<f32>,
 }
 
 /// The rank's environments as one or two groups, and the full-width step buffers the storage is
@@ -112,14 +93,12 @@ pub fn group_ranges(num_envs: usize, overlap: bool) -> Vec<(usize, usize)> {
 impl Collector {
     /// `pools` are the groups of [`group_ranges`]`(num_envs, overlap)`, in order.
     pub fn new(
-        pools: Vec<EnvPool>,
+        pools: Vec<Batch>,
         overlap: bool,
-        specs: &[BufferSpec],
-        aspecs: &[BufferSpec],
         num_beliefs: usize,
         hidden_size: usize,
     ) -> Result<Self> {
-        let num_envs: usize = pools.iter().map(EnvPool::num_envs).sum();
+        let num_envs: usize = pools.iter().map(Batch::num_envs).sum();
         let ranges = group_ranges(num_envs, overlap);
         if ranges.len() != pools.len()
             || ranges
@@ -127,26 +106,25 @@ impl Collector {
                 .zip(&pools)
                 .any(|((_, len), p)| *len != p.num_envs())
         {
-            return Err(Error::Config(format!(
+            return Err(TrainError::Config(format!(
                 "rollout groups: {} pools of sizes {:?} for {num_envs} environments, expected {:?}",
                 pools.len(),
-                pools.iter().map(EnvPool::num_envs).collect::<Vec<_>>(),
+                pools.iter().map(Batch::num_envs).collect::<Vec<_>>(),
                 ranges
             )));
         }
+        let specs = pools
+            .first()
+            .map(|b| b.encoder().obs_specs())
+            .unwrap_or_default();
+        let aspecs = pools
+            .first()
+            .map(|b| b.encoder().aux_specs())
+            .unwrap_or_default();
         let groups = pools
             .into_iter()
             .zip(&ranges)
-            .map(|(pool, &(offset, n))| Group {
-                pool,
-                offset,
-                n,
-                obs: specs.iter().map(|s| vec![0.0; n * s.len()]).collect(),
-                aux: aspecs.iter().map(|s| vec![0.0; n * s.len()]).collect(),
-                masks: vec![0.0; n],
-                rewards: vec![0.0; n],
-                hidden: vec![0.0; num_beliefs * n * hidden_size],
-            })
+            .map(|(batch, &(offset, n))| Group { batch, offset, n })
             .collect();
         let full = |s: &BufferSpec| vec![0.0; num_envs * s.len()];
         Ok(Self {
@@ -154,10 +132,10 @@ impl Collector {
             num_envs,
             num_beliefs,
             hidden_size,
-            specs: specs.to_vec(),
-            aspecs: aspecs.to_vec(),
             obs: specs.iter().map(full).collect(),
             aux: aspecs.iter().map(full).collect(),
+            specs,
+            aspecs,
             hidden: vec![0.0; num_beliefs * num_envs * hidden_size],
             actions: vec![0.0; num_envs * policy::ACTION_DIM],
             log_probs: vec![0.0; num_envs],
@@ -167,27 +145,27 @@ impl Collector {
         })
     }
 
-    /// Every environment's state in environment order (what [`EnvPool::restore`] takes).
+    /// Every environment's state in environment order (what `task::VecEnv::restore` takes).
     pub fn states(&self) -> Vec<EnvState> {
-        self.groups.iter().flat_map(|g| g.pool.states()).collect()
+        self.groups
+            .iter()
+            .flat_map(|g| g.batch.venv().states())
+            .collect()
     }
 
     /// The current observations and targets of all environments, environment order (row 0 of
     /// a fresh storage).
     pub fn first_rows(&mut self) -> (Vec<&[f32]>, Vec<&[f32]>) {
-        for g in &mut self.groups {
-            write_group_obs(g, &self.specs, &self.aspecs);
-        }
         for (i, s) in self.specs.iter().enumerate() {
             let w = s.len();
             for g in &self.groups {
-                self.obs[i][g.offset * w..(g.offset + g.n) * w].copy_from_slice(&g.obs[i]);
+                self.obs[i][g.offset * w..(g.offset + g.n) * w].copy_from_slice(&g.batch.obs()[i]);
             }
         }
         for (i, s) in self.aspecs.iter().enumerate() {
             let w = s.len();
             for g in &self.groups {
-                self.aux[i][g.offset * w..(g.offset + g.n) * w].copy_from_slice(&g.aux[i]);
+                self.aux[i][g.offset * w..(g.offset + g.n) * w].copy_from_slice(&g.batch.aux()[i]);
             }
         }
         (
@@ -214,14 +192,7 @@ impl Collector {
         let mut tm = RolloutTiming::default();
         self.load_from(storage);
         let k = self.groups.len();
-        let specs = self.specs.clone();
-        let ctx = ActCtx {
-            policy,
-            specs: &specs,
-            nb: self.num_beliefs,
-            hs: self.hidden_size,
-            dev,
-        };
+        let ctx = ActCtx { policy, dev };
         // acted[g]: the output of group g's last act (its actions for the step it is at)
         let mut acted: Vec<Acted> = (0..k).map(|_| Acted::default()).collect();
         let mut boot: Vec<Option<Vec<f32>>> = vec![None; k];
@@ -236,12 +207,7 @@ impl Collector {
             for gi in 0..k {
                 let next = (gi + 1) % k;
                 if k == 1 {
-                    let st = env_step(
-                        &mut self.groups[0],
-                        &acted[0].actions,
-                        &self.specs,
-                        &self.aspecs,
-                    )?;
+                    let st = self.groups[0].batch.step(&acted[0].actions)?;
                     tm.render += st.render_s;
                     tm.env += st.env_s;
                     this_step.push(std::mem::take(&mut acted[0]));
@@ -255,12 +221,11 @@ impl Collector {
                 // step group gi on a worker thread while acting on group `next`
                 let actions = std::mem::take(&mut acted[gi]);
                 let (stepping, acting) = pair_mut(&mut self.groups, gi, next);
-                let (specs, aspecs) = (&self.specs, &self.aspecs);
                 // group `next` acts for this step when it comes after gi, else for the next
                 // step (or, after the last step, its bootstrap value: no action drawn)
                 let bootstrap = next < gi && last;
                 let (st, out) = std::thread::scope(|s| {
-                    let worker = s.spawn(|| env_step(stepping, &actions.actions, specs, aspecs));
+                    let worker = s.spawn(|| stepping.batch.step(&actions.actions));
                     let t0 = Instant::now();
                     let out = if bootstrap {
                         ctx.value(acting).map(|values| Acted {
@@ -271,9 +236,10 @@ impl Collector {
                         ctx.act(acting, rng)
                     };
                     let dt = t0.elapsed().as_secs_f64();
-                    let st = worker.join().unwrap_or_else(|_| {
-                        Err(Error::Render("environment worker panicked".into()))
-                    });
+                    let st = match worker.join() {
+                        Ok(st) => st.map_err(TrainError::from),
+                        Err(_) => Err(TrainError::WorkerPanicked),
+                    };
                     (st, out.map(|o| (o, dt)))
                 });
                 let st = st?;
@@ -290,7 +256,7 @@ impl Collector {
             }
             self.insert(storage, &this_step)?;
             for g in &self.groups {
-                for (_, f) in g.pool.finished() {
+                for (_, f) in g.batch.venv().finished_episodes() {
                     window.push(f.clone());
                 }
             }
@@ -323,18 +289,23 @@ impl Collector {
     fn load_from(&mut self, storage: &RolloutStorage) {
         let (n, nb, hs) = (self.num_envs, self.num_beliefs, self.hidden_size);
         for g in &mut self.groups {
-            for (i, s) in self.specs.iter().enumerate() {
-                let w = s.len();
-                g.obs[i]
-                    .copy_from_slice(&storage.current_obs(i)[g.offset * w..(g.offset + g.n) * w]);
-            }
-            g.masks
-                .copy_from_slice(&storage.current_masks()[g.offset..g.offset + g.n]);
+            let obs: Vec<&[f32]> = self
+                .specs
+                .iter()
+                .enumerate()
+                .map(|(i, s)| {
+                    let w = s.len();
+                    &storage.current_obs(i)[g.offset * w..(g.offset + g.n) * w]
+                })
+                .collect();
+            let masks = &storage.current_masks()[g.offset..g.offset + g.n];
             let h = storage.current_hidden();
+            let mut hidden = vec![0.0; nb * g.n * hs];
             for b in 0..nb {
                 let src = (b * n + g.offset) * hs;
-                g.hidden[b * g.n * hs..(b + 1) * g.n * hs].copy_from_slice(&h[src..src + g.n * hs]);
+                hidden[b * g.n * hs..(b + 1) * g.n * hs].copy_from_slice(&h[src..src + g.n * hs]);
             }
+            g.batch.load(&obs, masks, &hidden);
         }
     }
 
@@ -346,11 +317,11 @@ impl Collector {
             let (o, m) = (g.offset, g.n);
             for (i, s) in self.specs.iter().enumerate() {
                 let w = s.len();
-                self.obs[i][o * w..(o + m) * w].copy_from_slice(&g.obs[i]);
+                self.obs[i][o * w..(o + m) * w].copy_from_slice(&g.batch.obs()[i]);
             }
             for (i, s) in self.aspecs.iter().enumerate() {
                 let w = s.len();
-                self.aux[i][o * w..(o + m) * w].copy_from_slice(&g.aux[i]);
+                self.aux[i][o * w..(o + m) * w].copy_from_slice(&g.batch.aux()[i]);
             }
             for b in 0..nb {
                 let dst = (b * n + o) * hs;
@@ -360,8 +331,8 @@ impl Collector {
             self.actions[o * ad..(o + m) * ad].copy_from_slice(&a.actions);
             self.log_probs[o..o + m].copy_from_slice(&a.log_probs);
             self.values[o..o + m].copy_from_slice(&a.values);
-            self.rewards[o..o + m].copy_from_slice(&g.rewards);
-            self.masks[o..o + m].copy_from_slice(&g.masks);
+            self.rewards[o..o + m].copy_from_slice(g.batch.rewards());
+            self.masks[o..o + m].copy_from_slice(g.batch.masks());
         }
         let o: Vec<&[f32]> = self.obs.iter().map(Vec::as_slice).collect();
         let x: Vec<&[f32]> = self.aux.iter().map(Vec::as_slice).collect();
@@ -379,43 +350,21 @@ impl Collector {
     }
 }
 
+/// What acting needs besides the group: the policy and its device.
 struct ActCtx<'a> {
     policy: &'a Policy,
-    specs: &'a [BufferSpec],
-    nb: usize,
-    hs: usize,
     dev: &'a Device,
 }
 
 impl ActCtx<'_> {
-    /// Acts on the group's current step, sampling the actions from `rng`; the group then
-    /// carries the returned recurrent state to its next act.
+    /// Acts on the group's current step, sampling the actions from `rng`.
     fn act(&self, g: &mut Group, rng: &mut ChaCha8Rng) -> Result<Acted> {
-        let out = self.run(g, false, rng)?;
-        g.hidden.copy_from_slice(&out.hidden);
-        Ok(out)
+        Ok(g.batch.act(self.policy, false, rng, self.dev)?)
     }
 
-    /// The value of the group's current observation (the bootstrap value): the Gaussian mean
-    /// act, no noise drawn, the group's state untouched.
+    /// The bootstrap value of the group's current observation.
     fn value(&self, g: &Group) -> Result<Vec<f32>> {
-        Ok(self.run(g, true, &mut ChaCha8Rng::seed_from_u64(0))?.values)
-    }
-
-    fn run(&self, g: &Group, deterministic: bool, rng: &mut ChaCha8Rng) -> Result<Acted> {
-        let rows: Vec<&[f32]> = g.obs.iter().map(Vec::as_slice).collect();
-        let input = step_input(self.specs, &rows, &g.masks, self.dev)?;
-        let hidden = Tensor::from_slice(&g.hidden, (self.nb, g.n, self.hs), self.dev)?;
-        // on a rayon worker, as the PPO update (run.rs): the policy's parallel loops start
-        // there instead of waking the pool from outside; `act` waits on nothing, so this cannot
-        // deadlock even with one thread and the overlapped rollout's stepping thread
-        let out = rayon::scope(|_| self.policy.act(&input, &hidden, deterministic, rng))?;
-        Ok(Acted {
-            actions: out.action.flatten_all()?.to_vec1::<f32>()?,
-            log_probs: out.log_prob.flatten_all()?.to_vec1::<f32>()?,
-            values: out.value.flatten_all()?.to_vec1::<f32>()?,
-            hidden: out.hidden.flatten_all()?.to_vec1::<f32>()?,
-        })
+        Ok(g.batch.value(self.policy, self.dev)?)
     }
 }
 
@@ -429,29 +378,4 @@ fn pair_mut(groups: &mut [Group], a: usize, b: usize) -> (&mut Group, &mut Group
         let (lo, hi) = groups.split_at_mut(a);
         (&mut hi[0], &mut lo[b])
     }
-}
-
-fn write_group_obs(g: &mut Group, specs: &[BufferSpec], aspecs: &[BufferSpec]) {
-    let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
-    let anames: Vec<&str> = aspecs.iter().map(|s| s.name.as_str()).collect();
-    let mut o: Vec<&mut [f32]> = g.obs.iter_mut().map(Vec::as_mut_slice).collect();
-    g.pool.write_obs(&names, &mut o);
-    let mut a: Vec<&mut [f32]> = g.aux.iter_mut().map(Vec::as_mut_slice).collect();
-    g.pool.write_obs(&anames, &mut a);
-}
-
-/// Steps a group with `actions` (n × 2), renders it and packs its new observations, targets,
-/// rewards and masks into its buffers.
-fn env_step(
-    g: &mut Group,
-    actions: &[f32],
-    specs: &[BufferSpec],
-    aspecs: &[BufferSpec],
-) -> Result<StepTiming> {
-    let acts: Vec<[f32; 2]> = actions.chunks_exact(2).map(|f| [f[0], f[1]]).collect();
-    let mut st = g.pool.step(&acts, &mut g.rewards, &mut g.masks)?;
-    let t = Instant::now();
-    write_group_obs(g, specs, aspecs);
-    st.env_s += t.elapsed().as_secs_f64();
-    Ok(st)
 }

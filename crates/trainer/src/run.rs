@@ -16,16 +16,17 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::config::TrainConfig;
-use crate::envs::{
-    Dataset, EnvPool, EnvState, Finished, OrderedEpisodes, SampledEpisodes, has_split, load_dataset,
+use runtime::checkpoint::{RankMeta, RunMeta, rank_file};
+use runtime::{
+    Batch, CHECKPOINT_FORMAT, Dataset, OrderedEpisodes, SampledEpisodes, TrainConfig, build_policy,
+    has_split, load_dataset, params_hash, play_episodes,
 };
-use crate::metrics::{EpisodeStats, MetricsLog, Row, Window, plot_curve};
-use crate::model::{PolicyAdapter, aux_specs, build_policy, obs_specs, params_hash, step_input};
-use crate::rollout::{Collector, group_ranges};
-use crate::{Error, Result};
+use task::{EnvRange, FinishedEpisode, VecEnv};
 
-const FORMAT: &str = "socnav-trainer-checkpoint-1";
+use crate::metrics::{EpisodeStats, MetricsLog, Row, Window, plot_curve};
+use crate::model::PolicyAdapter;
+use crate::rollout::{Collector, group_ranges};
+use crate::{Result, TrainError};
 
 /// How to run [`train`] (everything that is not the experiment itself).
 #[derive(Debug, Clone)]
@@ -84,83 +85,24 @@ pub struct RunSummary {
     pub world_size: usize,
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct MainMeta {
-    format: String,
-    update: u64,
-    env_steps: u64,
-    wall_s: f64,
-    world_size: usize,
-    params_hash: u64,
-    config: String,
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct RankMeta {
-    format: String,
-    update: u64,
-    rank: usize,
-    rng_act: RngState,
-    rng_update: RngState,
-    rng_aux: RngState,
-    envs: Vec<EnvState>,
-    window: Window,
-}
-
-/// The checkpoint `checkpoints/latest` of a run names, if any.
-pub fn latest_checkpoint(run_dir: &Path) -> Option<PathBuf> {
-    let dir = run_dir.join("checkpoints");
-    let stem = std::fs::read_to_string(dir.join("latest")).ok()?;
-    let p = dir.join(format!("{}.safetensors", stem.trim()));
-    p.is_file().then_some(p)
-}
-
-/// Loads `main_path` and this rank's file and checks them: formats, world size, the weights
-/// (finite, `params_hash`: [`crate::verify_weights`]), the optimizer state and carried rollout
-/// state finite, the rank file matching. Every failure names the file.
+/// Loads `main_path` and this rank's file and checks them (`runtime::checkpoint`: formats,
+/// finite values, the weights' `params_hash`, the rank file matching) and the world size.
+/// Every failure names the file.
 fn load_verified(
     main_path: &Path,
     rank: usize,
     world: usize,
-) -> Result<crate::run_files::Resumable<MainMeta, RankMeta>> {
+) -> Result<crate::run_files::Resumable<RunMeta, RankMeta<Window>>> {
     let dev = device();
-    let bad = |p: &Path, reason: String| Error::Resume(format!("{}: {reason}", p.display()));
-    let main: ppo::Checkpoint<MainMeta> = ppo::load_checkpoint(main_path, &dev)?;
-    if main.meta.format != FORMAT {
-        return Err(bad(
-            main_path,
-            format!("format {:?}, expected {FORMAT:?}", main.meta.format),
-        ));
-    }
+    let main = runtime::checkpoint::load_main(main_path, &dev)?;
     if main.meta.world_size != world {
-        return Err(bad(
-            main_path,
-            format!(
-                "saved by {} ranks, resumed with {world}",
-                main.meta.world_size
-            ),
-        ));
+        return Err(TrainError::Resume(format!(
+            "{}: saved by {} ranks, resumed with {world}",
+            main_path.display(),
+            main.meta.world_size
+        )));
     }
-    crate::model::verify_weights(
-        &main.tensors,
-        main.optimizer.as_ref(),
-        main.meta.params_hash,
-    )
-    .map_err(|r| bad(main_path, r))?;
-    let rp = rank_file(main_path, rank);
-    let rk: ppo::Checkpoint<RankMeta> = ppo::load_checkpoint(&rp, &dev)?;
-    if rk.meta.update != main.meta.update || rk.meta.rank != rank {
-        return Err(bad(
-            &rp,
-            format!(
-                "rank {} update {} does not match {}",
-                rk.meta.rank,
-                rk.meta.update,
-                main_path.display()
-            ),
-        ));
-    }
-    crate::model::check_finite(&rk.tensors).map_err(|r| bad(&rp, r))?;
+    let rk = runtime::checkpoint::load_rank(main_path, rank, main.meta.update, &dev)?;
     Ok(crate::run_files::Resumable {
         path: main_path.to_path_buf(),
         main,
@@ -168,16 +110,8 @@ fn load_verified(
     })
 }
 
-fn rank_file(main: &Path, rank: usize) -> PathBuf {
-    let stem = main
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    main.with_file_name(format!("{stem}.rank{rank}.safetensors"))
-}
-
-fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
-    move |e| Error::Io {
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
+    move |e| TrainError::Io {
         path: path.to_path_buf(),
         reason: e.to_string(),
     }
@@ -225,7 +159,7 @@ fn eval_dataset(cfg: &TrainConfig, say: &dyn Fn(String), quiet: bool) -> Result<
         ));
         cfg.dataset.split.clone()
     };
-    let dcfg = crate::config::DatasetConfig {
+    let dcfg = runtime::DatasetConfig {
         max_geodesic_m: cfg.eval.max_geodesic_m,
         people: cfg.eval.people,
         ..cfg.dataset.clone()
@@ -237,7 +171,7 @@ fn eval_dataset(cfg: &TrainConfig, say: &dyn Fn(String), quiet: bool) -> Result<
             data.rejected
         ));
         if !quiet {
-            crate::envs::report_rejections(&split, &data);
+            runtime::dataset::report_rejections(&split, &data);
         }
     }
     Ok(Arc::new(data))
@@ -260,52 +194,31 @@ pub fn evaluate(
     }
     let dev = policy.initial_hidden(1)?.device().clone();
     let n = cfg.num_envs.min(episodes);
-    let quota: Vec<usize> = (0..n).map(|i| (episodes - i).div_ceil(n)).collect();
+    let quotas: Vec<usize> = (0..n).map(|i| (episodes - i).div_ceil(n)).collect();
     let (sensor, _) =
-        render::create_sensor(cfg.backend, cfg.camera).map_err(|e| Error::Render(e.to_string()))?;
-    let mut pool = EnvPool::new(
+        render::create_sensor(cfg.backend, cfg.camera).map_err(runtime::RuntimeError::from)?;
+    let venv = VecEnv::new(
         &cfg.task,
         n,
         Arc::new(OrderedEpisodes(data)),
         seed,
-        0,
-        n,
-        sensor,
+        Some(sensor),
     )?;
-    let specs = obs_specs(policy.config());
-    let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
-    let mut bufs: Vec<Vec<f32>> = specs.iter().map(|s| vec![0.0; n * s.len()]).collect();
-    let mut hidden = policy.initial_hidden(n)?;
-    let mut masks = vec![0.0f32; n];
-    let mut rewards = vec![0.0f32; n];
-    let mut next_masks = vec![0.0f32; n];
-    let mut done = vec![0usize; n];
-    let mut results: Vec<Finished> = Vec::with_capacity(episodes);
+    let mut batch = Batch::new(venv, &cfg.policy, cfg.task.proximity.compass_sectors)?;
+    let mut results: Vec<FinishedEpisode> = Vec::with_capacity(episodes);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut actions = vec![[0.0f32; 2]; n];
-    while (0..n).any(|i| pool.is_active(i)) {
-        {
-            let mut refs: Vec<&mut [f32]> = bufs.iter_mut().map(Vec::as_mut_slice).collect();
-            pool.write_obs(&names, &mut refs);
-        }
-        let rows: Vec<&[f32]> = bufs.iter().map(Vec::as_slice).collect();
-        let input = step_input(&specs, &rows, &masks, &dev)?;
-        let out = policy.act(&input, &hidden, deterministic, &mut rng)?;
-        for (a, v) in actions.iter_mut().zip(out.action.to_vec2::<f32>()?) {
-            *a = [v[0], v[1]];
-        }
-        pool.step(&actions, &mut rewards, &mut next_masks)?;
-        let fin: Vec<(usize, Finished)> = pool.finished().map(|(i, f)| (i, f.clone())).collect();
-        for (i, f) in fin {
+    play_episodes(
+        &mut batch,
+        policy,
+        &quotas,
+        deterministic,
+        &mut rng,
+        &dev,
+        |_, _, f| -> Result<()> {
             results.push(f);
-            done[i] += 1;
-            if done[i] >= quota[i] {
-                pool.deactivate(i);
-            }
-        }
-        hidden = out.hidden;
-        masks.copy_from_slice(&next_masks);
-    }
+            Ok(())
+        },
+    )?;
     Ok(EpisodeStats::of(&results))
 }
 
@@ -367,7 +280,7 @@ fn check_in_sync(comm: &mut impl Communicator, adapter: &PolicyAdapter) -> Resul
     let mut flag = [differ as f64];
     comm.allreduce_sum_f64(&mut flag)?;
     if flag[0] > 0.0 {
-        return Err(Error::Distributed(format!(
+        return Err(TrainError::Distributed(format!(
             "parameters differ between ranks ({} values differ on rank {})",
             differ,
             comm.rank()
@@ -420,14 +333,14 @@ fn train_with<C: Communicator>(
         // before anything is written or renamed: a refused resume leaves the run as it was
         let stored = run_dir.join("config.toml");
         if stored.is_file() {
-            crate::config::check_resume_config(&stored, cfg)?;
+            runtime::check_resume_config(&stored, cfg)?;
         }
         Some(crate::run_files::resumable(run_dir, world, &|p: &Path| {
             load_verified(p, rank, world)
         })?)
     } else {
         if root && !opts.overwrite && crate::run_files::holds_a_run(run_dir) {
-            return Err(Error::Resume(format!(
+            return Err(TrainError::Resume(format!(
                 "{} already holds a run; pass --resume to continue it, --overwrite to start it \
                  again or --run-name for a new one",
                 run_dir.display()
@@ -460,7 +373,7 @@ fn train_with<C: Communicator>(
         data.rejected
     ));
     if root && !opts.quiet {
-        crate::envs::report_rejections(&cfg.dataset.split, &data);
+        runtime::dataset::report_rejections(&cfg.dataset.split, &data);
     }
     let dev = device();
     let (varmap, policy) = build_policy(&cfg.policy, cfg.seed, &dev)?;
@@ -481,8 +394,14 @@ fn train_with<C: Communicator>(
     ppo::broadcast_vars(comm, &vars)?;
     let mut opt = Adam::new(vars.clone(), AdamConfig::from(&cfg.ppo))?;
     let n = cfg.num_envs;
-    let specs = obs_specs(&cfg.policy);
-    let aspecs = aux_specs(cfg.task.proximity.compass_sectors);
+    let specs: Vec<ppo::BufferSpec> = runtime::obs_fields(&cfg.policy)
+        .into_iter()
+        .map(|(_, s)| s)
+        .collect();
+    let aspecs: Vec<ppo::BufferSpec> = runtime::aux_fields(cfg.task.proximity.compass_sectors)
+        .into_iter()
+        .map(|(_, s)| s)
+        .collect();
     let (nb, hs) = (adapter.policy.num_beliefs(), cfg.policy.hidden);
     let mut storage = RolloutStorage::new(StorageSpec {
         num_envs: n,
@@ -499,8 +418,8 @@ fn train_with<C: Communicator>(
     let ranges = group_ranges(n, cfg.overlap_rollout);
     let mut sensors = Vec::with_capacity(ranges.len());
     for _ in &ranges {
-        let (sensor, choice) = render::create_sensor(cfg.backend, cfg.camera)
-            .map_err(|e| Error::Render(e.to_string()))?;
+        let (sensor, choice) =
+            render::create_sensor(cfg.backend, cfg.camera).map_err(runtime::RuntimeError::from)?;
         if sensors.is_empty() {
             say(format!(
                 "render: {:?} ({}){}",
@@ -520,6 +439,31 @@ fn train_with<C: Communicator>(
         sensors.push(sensor);
     }
 
+    // the rollout groups' batches, each environment at its saved state (or a fresh one)
+    let batches = |states: &[task::EnvState], sensors: Vec<Box<dyn task::sensor::Sensor>>| {
+        ranges
+            .iter()
+            .zip(sensors)
+            .map(|(&(off, len), sensor)| -> Result<Batch> {
+                let venv = VecEnv::restore(
+                    &cfg.task,
+                    &states[off..off + len],
+                    source.clone(),
+                    cfg.seed,
+                    EnvRange {
+                        first: rank * n + off,
+                        total: world * n,
+                    },
+                    Some(sensor),
+                )?;
+                Ok(Batch::new(
+                    venv,
+                    &cfg.policy,
+                    cfg.task.proximity.compass_sectors,
+                )?)
+            })
+            .collect::<Result<Vec<_>>>()
+    };
     let mut update: u64 = 0;
     let mut env_steps: u64 = 0;
     let mut wall_before = 0.0f64;
@@ -532,7 +476,7 @@ fn train_with<C: Communicator>(
         }) => {
             ppo::assign_vars(&vars, &main.tensors)?;
             let st = main.optimizer.ok_or_else(|| {
-                Error::Resume(format!("{}: no optimizer state", main_path.display()))
+                TrainError::Resume(format!("{}: no optimizer state", main_path.display()))
             })?;
             opt.load_state(&st)?;
             let rp = rank_file(main_path, rank);
@@ -545,7 +489,7 @@ fn train_with<C: Communicator>(
             env_steps = main.meta.env_steps;
             wall_before = main.meta.wall_s;
             if rk.meta.envs.len() != n {
-                return Err(Error::Resume(format!(
+                return Err(TrainError::Resume(format!(
                     "{}: {} environments saved, config has {n}",
                     rp.display(),
                     rk.meta.envs.len()
@@ -555,41 +499,21 @@ fn train_with<C: Communicator>(
                 "resume: {} (update {update}, {env_steps} steps)",
                 main_path.display()
             ));
-            let pools = ranges
-                .iter()
-                .zip(sensors)
-                .map(|(&(off, len), sensor)| {
-                    EnvPool::restore(
-                        &cfg.task,
-                        &rk.meta.envs[off..off + len],
-                        source.clone(),
-                        cfg.seed,
-                        rank * n + off,
-                        world * n,
-                        sensor,
-                    )
-                })
-                .collect::<Result<Vec<_>>>()?;
-            Collector::new(pools, cfg.overlap_rollout, &specs, &aspecs, nb, hs)?
+            Collector::new(
+                batches(&rk.meta.envs, sensors)?,
+                cfg.overlap_rollout,
+                nb,
+                hs,
+            )?
         }
         None => {
-            let pools = ranges
-                .iter()
-                .zip(sensors)
-                .map(|(&(off, len), sensor)| {
-                    EnvPool::new(
-                        &cfg.task,
-                        len,
-                        source.clone(),
-                        cfg.seed,
-                        rank * n + off,
-                        world * n,
-                        sensor,
-                    )
-                })
-                .collect::<Result<Vec<_>>>()?;
-            let mut collector =
-                Collector::new(pools, cfg.overlap_rollout, &specs, &aspecs, nb, hs)?;
+            let fresh = task::EnvState {
+                episode_count: 0,
+                actions: Vec::new(),
+                ret: 0.0,
+            };
+            let pools = batches(&vec![fresh; n], sensors)?;
+            let mut collector = Collector::new(pools, cfg.overlap_rollout, nb, hs)?;
             let (o, a) = collector.first_rows();
             storage.set_first(&o, &a, &vec![0.0; nb * n * hs])?;
             collector
@@ -652,10 +576,9 @@ fn train_with<C: Communicator>(
                 opt: &Adam,
                 comm: &mut C|
      -> Result<PathBuf> {
-        let stem = format!("ckpt-{update:06}");
-        let main_path = ckpt_dir.join(format!("{stem}.safetensors"));
+        let (main_path, stem) = runtime::checkpoint::main_file(&ckpt_dir, update);
         let rmeta = RankMeta {
-            format: FORMAT.into(),
+            format: CHECKPOINT_FORMAT.into(),
             update,
             rank,
             rng_act: RngState::capture(rngs.0),
@@ -665,18 +588,17 @@ fn train_with<C: Communicator>(
             window: window.clone(),
         };
         std::fs::create_dir_all(&ckpt_dir).map_err(io_err(&ckpt_dir))?;
-        ppo::save_checkpoint(
+        runtime::checkpoint::save_rank(
             &rank_file(&main_path, rank),
             &storage.carry_tensors(&Device::Cpu)?,
-            None,
             &rmeta,
         )?;
         let mut barrier = [0.0f64];
         comm.allreduce_sum_f64(&mut barrier)?;
         if root {
             let vars = ppo::ActorCritic::named_vars(&adapter);
-            let meta = MainMeta {
-                format: FORMAT.into(),
+            let meta = RunMeta {
+                format: CHECKPOINT_FORMAT.into(),
                 update,
                 env_steps,
                 wall_s: wall,
@@ -684,10 +606,10 @@ fn train_with<C: Communicator>(
                 params_hash: params_hash(&vars)?,
                 config: cfg.to_toml()?,
             };
-            ppo::save_checkpoint(&main_path, &ppo::var_tensors(&vars), Some(opt), &meta)?;
-            ppo::write_atomic(&ckpt_dir.join("latest"), stem.as_bytes())?;
+            runtime::checkpoint::save_main(&main_path, &vars, opt, &meta)?;
+            runtime::checkpoint::write_latest(&ckpt_dir, &stem)?;
             if cfg.keep_checkpoints > 0 {
-                prune(&ckpt_dir, cfg.keep_checkpoints)?;
+                runtime::checkpoint::prune(&ckpt_dir, cfg.keep_checkpoints)?;
             }
         }
         Ok(main_path)
@@ -751,7 +673,7 @@ fn train_with<C: Communicator>(
             Ok(s) => s,
             Err(ppo::Error::NonFinite { what }) => {
                 pb.abandon();
-                return Err(Error::NonFinite {
+                return Err(TrainError::NonFinite {
                     what,
                     update: update + 1,
                     last_good: last_good(),
@@ -763,7 +685,7 @@ fn train_with<C: Communicator>(
             let s = v.as_tensor().sqr()?.sum_all()?.to_scalar::<f32>()?;
             if !s.is_finite() {
                 pb.abandon();
-                return Err(Error::NonFinite {
+                return Err(TrainError::NonFinite {
                     what: format!("parameter {name}"),
                     update: update + 1,
                     last_good: last_good(),
@@ -952,36 +874,4 @@ fn train_with<C: Communicator>(
         eval_end,
         world_size: world,
     })
-}
-
-/// Removes all but the `keep` newest checkpoints (and their rank files).
-fn prune(dir: &Path, keep: usize) -> Result<()> {
-    let mut stems: Vec<String> = std::fs::read_dir(dir)
-        .map_err(io_err(dir))?
-        .filter_map(|e| e.ok())
-        .filter_map(|e| e.file_name().to_str().map(str::to_string))
-        .filter_map(|n| {
-            n.strip_suffix(".safetensors")
-                .filter(|s| s.starts_with("ckpt-") && !s.contains(".rank"))
-                .map(str::to_string)
-        })
-        .collect();
-    stems.sort();
-    if stems.len() <= keep {
-        return Ok(());
-    }
-    for stem in &stems[..stems.len() - keep] {
-        for e in std::fs::read_dir(dir)
-            .map_err(io_err(dir))?
-            .filter_map(|e| e.ok())
-        {
-            let name = e.file_name().to_string_lossy().into_owned();
-            if name == format!("{stem}.safetensors")
-                || (name.starts_with(&format!("{stem}.rank")) && name.ends_with(".safetensors"))
-            {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
-    }
-    Ok(())
 }

@@ -8,8 +8,8 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::run::latest_checkpoint;
-use crate::{Error, Result};
+use crate::{Result, TrainError};
+use runtime::latest_checkpoint;
 
 /// A checkpoint that loaded and verified: the main file and this rank's file.
 pub(crate) struct Resumable<M, R> {
@@ -57,12 +57,12 @@ pub(crate) fn resumable<M, R>(
 ) -> Result<Resumable<M, R>> {
     let all = candidates(run_dir);
     if all.is_empty() {
-        return Err(Error::Resume(format!(
+        return Err(TrainError::Resume(format!(
             "{}: no checkpoint (checkpoints/ckpt-*.safetensors) to resume from",
             run_dir.display()
         )));
     }
-    let mut failed: Vec<(PathBuf, Error)> = Vec::new();
+    let mut failed: Vec<(PathBuf, TrainError)> = Vec::new();
     for path in all {
         match load(&path) {
             Ok(found) => {
@@ -96,17 +96,16 @@ pub(crate) fn resumable<M, R>(
         return Err(failed.remove(0).1);
     }
     let tried = failed.len();
-    let first = failed.remove(0).1.to_string();
-    // `first` names the newest file
-    Err(Error::Resume(format!(
-        "no checkpoint of {} verifies ({tried} tried); the newest: {}",
-        run_dir.display(),
-        first.strip_prefix("resume: ").unwrap_or(&first)
-    )))
+    Err(TrainError::NoCheckpointVerifies {
+        run_dir: run_dir.to_path_buf(),
+        tried,
+        // it names the newest file
+        newest: Box::new(failed.remove(0).1),
+    })
 }
 
 /// Renames the failed main files and their rank files to `NAME.corrupt` (best effort).
-fn set_aside(failed: &[(PathBuf, Error)]) {
+fn set_aside(failed: &[(PathBuf, TrainError)]) {
     for (main, _) in failed {
         let stem = main
             .file_stem()
@@ -141,7 +140,7 @@ pub(crate) fn holds_a_run(run_dir: &Path) -> bool {
 /// temporary files), nothing else in the folder.
 pub(crate) fn clear_run(run_dir: &Path) -> Result<()> {
     let rm = |p: &Path| match std::fs::remove_file(p) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(Error::Io {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(TrainError::Io {
             path: p.to_path_buf(),
             reason: format!("cannot remove it for --overwrite: {e}"),
         }),
@@ -163,7 +162,7 @@ pub(crate) fn clear_run(run_dir: &Path) -> Result<()> {
 /// Fails now, naming the folder, when a file cannot be created in `dir`.
 pub(crate) fn check_writable(dir: &Path) -> Result<()> {
     let probe = dir.join(format!(".write-test.tmp{}", std::process::id()));
-    std::fs::write(&probe, b"").map_err(|e| Error::Io {
+    std::fs::write(&probe, b"").map_err(|e| TrainError::Io {
         path: dir.to_path_buf(),
         reason: format!("checkpoint folder is not writable: {e}"),
     })?;

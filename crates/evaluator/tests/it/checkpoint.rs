@@ -63,7 +63,7 @@ fn a_failed_evaluation_leaves_the_previous_report_untouched() {
 #[test]
 fn a_trained_checkpoint_is_rebuilt_and_evaluated_with_images() {
     let dir = scratch("trained");
-    let mut c = trainer::preset_config(trainer::Preset::Quickstart, "proximity_aux").unwrap();
+    let mut c = runtime::preset_config(runtime::Preset::Quickstart, "proximity_aux").unwrap();
     c.num_envs = 2;
     c.policy.image_size = (36, 36);
     c.camera.width = 36;
@@ -88,8 +88,8 @@ fn a_trained_checkpoint_is_rebuilt_and_evaluated_with_images() {
     o.quiet = true;
     trainer::train(&c, &o).expect("one update trains");
     // the default agent is the newest checkpoint under runs/
-    let ck = evaluator::newest_checkpoint(&dir.join("runs")).expect("a checkpoint");
-    let loaded = evaluator::load_policy(&ck, &candle_core::Device::Cpu).expect("loads");
+    let ck = runtime::newest_checkpoint(&dir.join("runs")).expect("a checkpoint");
+    let loaded = runtime::load_policy(&ck, &candle_core::Device::Cpu).expect("loads");
     assert_eq!(loaded.config.model, "proximity_aux");
     let cfg = EvalConfig {
         agents: Vec::new(),
@@ -121,22 +121,22 @@ fn a_trained_checkpoint_is_rebuilt_and_evaluated_with_images() {
 fn corrupt_checkpoints_are_rejected_naming_the_file() {
     let dir = scratch("corrupt_ckpt");
     let dev = candle_core::Device::Cpu;
-    let mut cfg = trainer::preset_config(trainer::Preset::Quickstart, "baseline").unwrap();
+    let mut cfg = runtime::preset_config(runtime::Preset::Quickstart, "baseline").unwrap();
     cfg.policy.hidden = 16;
-    let (varmap, _) = trainer::build_policy(&cfg.policy, cfg.seed, &dev).unwrap();
-    let vars = trainer::named_vars(&varmap);
+    let (varmap, _) = runtime::build_policy(&cfg.policy, cfg.seed, &dev).unwrap();
+    let vars = runtime::named_vars(&varmap);
     let meta = serde_json::json!({
-        "format": evaluator::checkpoint::TRAINER_FORMAT,
+        "format": runtime::CHECKPOINT_FORMAT,
         "update": 1,
         "env_steps": 8,
         "wall_s": 1.0,
         "world_size": 1,
-        "params_hash": trainer::params_hash(&vars).unwrap(),
+        "params_hash": runtime::params_hash(&vars).unwrap(),
         "config": cfg.to_toml().unwrap(),
     });
     let ck = dir.join("ckpt-000001.safetensors");
     ppo::save_checkpoint(&ck, &ppo::var_tensors(&vars), None, &meta).unwrap();
-    evaluator::load_policy(&ck, &dev).expect("the good checkpoint loads");
+    runtime::load_policy(&ck, &dev).expect("the good checkpoint loads");
 
     // one mantissa bit of one weight: still finite, no longer the stored weights
     let mut bytes = std::fs::read(&ck).unwrap();
@@ -158,7 +158,7 @@ fn corrupt_checkpoints_are_rejected_naming_the_file() {
         .map(|(n, t)| (n, (t.ones_like().unwrap() * f64::NAN).unwrap()))
         .collect();
     ppo::save_checkpoint(&nan, &tensors, None, &meta).unwrap();
-    let e = evaluator::load_policy(&nan, &dev).unwrap_err().to_string();
+    let e = runtime::load_policy(&nan, &dev).unwrap_err().to_string();
     one_line_naming(&e, &nan);
     assert!(e.contains("non-finite"), "{e}");
 }

@@ -10,7 +10,7 @@ use crate::{dataset, scratch};
 
 /// A one-update run of a tiny depth-only policy with a 30-step training timeout.
 fn tiny_checkpoint(dir: &std::path::Path, seed: u64) -> PathBuf {
-    let mut c = trainer::preset_config(trainer::Preset::Quickstart, "baseline").unwrap();
+    let mut c = runtime::preset_config(runtime::Preset::Quickstart, "baseline").unwrap();
     c.seed = seed;
     c.num_envs = 2;
     c.policy.image_size = (36, 36);
@@ -32,7 +32,7 @@ fn tiny_checkpoint(dir: &std::path::Path, seed: u64) -> PathBuf {
     o.max_updates = Some(1);
     o.quiet = true;
     trainer::train(&c, &o).expect("one update trains");
-    evaluator::newest_checkpoint(dir).expect("a checkpoint")
+    runtime::newest_checkpoint(dir).expect("a checkpoint")
 }
 
 #[test]

@@ -2,7 +2,8 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use episodes::{DatasetConfig, EpisodeCounts, generate_dataset, procedural_jobs};
-use trainer::{Preset, TrainConfig, TrainOptions, preset_config};
+use runtime::{Preset, TrainConfig, preset_config};
+use trainer::TrainOptions;
 
 /// A tiny procedural dataset (one train house, one val house), generated once per test run.
 pub fn dataset() -> &'static Path {

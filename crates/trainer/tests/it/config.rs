@@ -1,6 +1,6 @@
 use std::path::PathBuf;
 
-use trainer::{ConfigSources, Preset, TrainConfig, resolve_config};
+use runtime::{ConfigSources, Preset, TrainConfig, resolve_config};
 
 fn sources(file: Option<PathBuf>, sets: &[&str]) -> ConfigSources {
     ConfigSources {

@@ -9,7 +9,8 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use episodes::{DatasetConfig, EpisodeCounts, generate_dataset, procedural_jobs};
-use trainer::{PeopleMode, Preset, preset_config, train};
+use runtime::{PeopleMode, Preset, preset_config};
+use trainer::train;
 
 use crate::common::{opts, run_dir};
 

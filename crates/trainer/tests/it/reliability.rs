@@ -3,10 +3,10 @@
 //! one, the checkpoint folder is checked at start, stray temporary files are removed, and
 //! the command line parses `--resume` with and without a value.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use clap::Parser;
-use trainer::{Cli, Error, latest_checkpoint, train};
+use runtime::latest_checkpoint;
+use trainer::{TrainError, train};
 
 use crate::common::{opts, run_dir, tiny_config};
 
@@ -77,7 +77,13 @@ fn a_checkpoint_with_nan_weights_or_flipped_bytes_is_rejected_naming_the_file() 
     let good = std::fs::read(&ck).unwrap();
     nan_weights(&ck);
     let e = train(&cfg, &opts(&dir, true, 1)).expect_err("NaN weights");
-    assert!(matches!(e, Error::Resume(_)), "{e:?}");
+    assert!(
+        matches!(
+            e,
+            TrainError::Runtime(runtime::RuntimeError::Checkpoint { .. })
+        ),
+        "{e:?}"
+    );
     one_line_naming(&e.to_string(), &ck, "non-finite");
     std::fs::write(&ck, &good).unwrap();
     flip_a_data_bit(&ck);
@@ -85,7 +91,7 @@ fn a_checkpoint_with_nan_weights_or_flipped_bytes_is_rejected_naming_the_file() 
     one_line_naming(&e.to_string(), &ck, "params_hash");
     // nothing was renamed: there was nothing to fall back to
     assert!(ck.is_file());
-    assert!(trainer::verify_weights(&Default::default(), None, 0).is_err());
+    assert!(runtime::verify_weights(&Default::default(), None, 0).is_err());
 }
 
 #[test]
@@ -222,30 +228,6 @@ fn sigterm_stops_the_trainer_with_a_checkpoint() {
     assert!(ck.is_file());
 }
 
-/// `Cli` parses the way README and docs/TRAINING.md use it.
-#[test]
-fn command_line_parses_resume_with_and_without_a_value() {
-    let parse =
-        |args: &[&str]| Cli::try_parse_from(std::iter::once("trainer").chain(args.iter().copied()));
-    let c = parse(&["--resume"]).expect("--resume alone");
-    assert_eq!(c.resume, Some(None));
-    let c = parse(&["--resume", "--updates", "3"]).expect("--resume then a flag");
-    assert_eq!((c.resume, c.updates), (Some(None), Some(3)));
-    let c = parse(&["--resume", "runs/x"]).expect("--resume DIR");
-    assert_eq!(c.resume, Some(Some(PathBuf::from("runs/x"))));
-    let c = parse(&["--model", "aux", "--resume"]).expect("--resume last");
-    assert_eq!(c.resume, Some(None));
-    let c = parse(&[]).unwrap();
-    assert_eq!((c.resume, c.overwrite), (None, false));
-    assert!(parse(&["--overwrite"]).unwrap().overwrite);
-    let e = parse(&["--overwrite", "--resume"]).expect_err("contradictory");
-    assert!(e.to_string().contains("--overwrite"), "{e}");
-    assert!(
-        parse(&["--resume", "a", "b"]).is_err(),
-        "one run folder at most"
-    );
-}
-
 /// Issue 16 part 4: `trainer --resume DIR --set num_envs=4` once rewrote `config.toml` before
 /// the checkpoint was checked and failed with a shape message, breaking every later resume.
 /// Now it is one line naming the key and the run's `config.toml`, which is left byte for byte,
@@ -295,7 +277,7 @@ fn a_failed_resume_with_a_changed_key_leaves_config_toml_untouched_and_the_run_r
     assert_eq!(summary.updates, 3);
 }
 
-/// Which keys a resume may change: [`trainer::RESUME_MAY_CHANGE`], nothing else.
+/// Which keys a resume may change: [`runtime::RESUME_MAY_CHANGE`], nothing else.
 #[test]
 fn resume_may_change_only_the_documented_keys() {
     let cfg = tiny_config();
@@ -303,10 +285,10 @@ fn resume_may_change_only_the_documented_keys() {
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("config.toml");
     std::fs::write(&file, cfg.to_toml().unwrap()).unwrap();
-    let check = |f: &dyn Fn(&mut trainer::TrainConfig)| {
+    let check = |f: &dyn Fn(&mut runtime::TrainConfig)| {
         let mut c = cfg.clone();
         f(&mut c);
-        trainer::check_resume_config(&file, &c).map_err(|e| e.to_string())
+        runtime::check_resume_config(&file, &c).map_err(|e| e.to_string())
     };
     check(&|_| {}).expect("unchanged");
     check(&|c| {
@@ -320,7 +302,7 @@ fn resume_may_change_only_the_documented_keys() {
         c.eval.split = "train".into();
     })
     .expect("all allowed");
-    type Change = fn(&mut trainer::TrainConfig);
+    type Change = fn(&mut runtime::TrainConfig);
     let refused: [(&str, Change); 5] = [
         ("`seed`", |c| c.seed += 1),
         ("`metrics_window`", |c| c.metrics_window += 1),
@@ -353,7 +335,7 @@ fn every_rejected_episode_is_listed_with_its_reason() {
     let mut cfg = tiny_config();
     cfg.dataset.root = root;
     cfg.dataset.scenes_dir = src.to_path_buf();
-    let data = trainer::load_dataset(&cfg.dataset, "train", &cfg.task).unwrap();
+    let data = runtime::load_dataset(&cfg.dataset, "train", &cfg.task).unwrap();
     assert_eq!(data.rejected, data.rejections.len());
     let find = |id: &str| {
         data.rejections

@@ -1,4 +1,5 @@
-use trainer::{Error, latest_checkpoint, train};
+use runtime::latest_checkpoint;
+use trainer::{TrainError, train};
 
 use crate::common::{opts, run_dir, tiny_config};
 
@@ -51,11 +52,11 @@ fn non_finite_loss_stops_and_keeps_the_last_good_checkpoint() {
     let ckpt = latest_checkpoint(&dir).expect("a checkpoint");
     let before = std::fs::read(&ckpt).unwrap();
     cfg.ppo.lr = 1e30;
-    // a resume may not change ppo.lr (trainer::RESUME_MAY_CHANGE): edit the run's config.toml
+    // a resume may not change ppo.lr (runtime::RESUME_MAY_CHANGE): edit the run's config.toml
     // by hand, the deliberate way to change a refused key
     std::fs::write(dir.join("config.toml"), cfg.to_toml().unwrap()).unwrap();
     let err = train(&cfg, &opts(&dir, true, 3)).expect_err("lr 1e30 must blow up");
-    assert!(matches!(err, Error::NonFinite { .. }), "{err}");
+    assert!(matches!(err, TrainError::NonFinite { .. }), "{err}");
     let msg = err.to_string();
     assert!(
         msg.contains("non-finite") && msg.contains(&ckpt.display().to_string()),
@@ -84,9 +85,9 @@ fn evaluation_runs_each_requested_episode_once_and_is_deterministic() {
     use std::sync::Arc;
     let mut cfg = tiny_config();
     cfg.task.max_steps = 30;
-    let data = Arc::new(trainer::load_dataset(&cfg.dataset, "val", &cfg.task).expect("val split"));
+    let data = Arc::new(runtime::load_dataset(&cfg.dataset, "val", &cfg.task).expect("val split"));
     let (_, policy) =
-        trainer::build_policy(&cfg.policy, 1, &candle_core::Device::Cpu).expect("policy");
+        runtime::build_policy(&cfg.policy, 1, &candle_core::Device::Cpu).expect("policy");
     let s = trainer::evaluate(&policy, &cfg, data.clone(), 5, true, 0).expect("eval");
     assert_eq!(s.episodes, 5);
     assert_eq!(

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use task::TaskConfig;
 use task::sensor::CameraConfig;
 
-use crate::{Error, Result};
+use crate::{Result, RuntimeError};
 
 /// A named starting point for a configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -153,7 +153,7 @@ pub struct TrainConfig {
 
 /// The preset configuration of `model`.
 pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
-    let named = PolicyConfig::named(model).map_err(|e| Error::Config(e.to_string()))?;
+    let named = PolicyConfig::named(model).map_err(|e| RuntimeError::Config(e.to_string()))?;
     let dataset = DatasetConfig {
         root: PathBuf::from("data/hm3ds"),
         split: "train".into(),
@@ -273,7 +273,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
 impl TrainConfig {
     /// Checks what the run cannot start with (each message names the key).
     pub fn validate(&self) -> Result<()> {
-        let bad = |key: &str, why: String| Err(Error::Config(format!("{key}: {why}")));
+        let bad = |key: &str, why: String| Err(RuntimeError::Config(format!("{key}: {why}")));
         if self.num_envs == 0 {
             return bad("num_envs", "must be at least 1".into());
         }
@@ -316,14 +316,14 @@ impl TrainConfig {
         }
         self.policy
             .validate()
-            .map_err(|e| Error::Config(format!("policy: {e}")))?;
+            .map_err(|e| RuntimeError::Config(format!("policy: {e}")))?;
         self.ppo
             .validate()
-            .map_err(|e| Error::Config(e.to_string()))?;
+            .map_err(|e| RuntimeError::Config(e.to_string()))?;
         // a task field's message starts with its path under `task`: say the key as written
         self.task.validate().map_err(|e| match e {
-            task::TaskError::Config(m) => Error::Config(format!("task.{m}")),
-            e => Error::Config(format!("task: {e}")),
+            task::TaskError::Config(m) => RuntimeError::Config(format!("task.{m}")),
+            e => RuntimeError::Config(format!("task: {e}")),
         })?;
         Ok(())
     }
@@ -345,7 +345,7 @@ impl TrainConfig {
     /// The configuration as TOML text (what `config.toml` holds).
     pub fn to_toml(&self) -> Result<String> {
         toml::to_string_pretty(self)
-            .map_err(|e| Error::Config(format!("cannot write the config as toml: {e}")))
+            .map_err(|e| RuntimeError::Config(format!("cannot write the config as toml: {e}")))
     }
 }
 
@@ -354,10 +354,12 @@ impl TrainConfig {
 pub fn parse_override(s: &str) -> Result<(String, toml::Value)> {
     let (key, value) = s
         .split_once('=')
-        .ok_or_else(|| Error::Config(format!("override `{s}` is not key=value")))?;
+        .ok_or_else(|| RuntimeError::Config(format!("override `{s}` is not key=value")))?;
     let key = key.trim();
     if key.is_empty() {
-        return Err(Error::Config(format!("override `{s}` has an empty key")));
+        return Err(RuntimeError::Config(format!(
+            "override `{s}` has an empty key"
+        )));
     }
     let value = value.trim();
     let parsed = toml::from_str::<toml::Table>(&format!("v = {value}"))
@@ -369,14 +371,15 @@ pub fn parse_override(s: &str) -> Result<(String, toml::Value)> {
 
 /// Reads a TOML config file as a value tree; errors name the file.
 pub fn read_config_file(path: &Path) -> Result<toml::Table> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::ConfigFile {
+    let text = std::fs::read_to_string(path).map_err(|e| RuntimeError::ConfigFile {
         path: path.to_path_buf(),
         reason: e.to_string(),
     })?;
-    text.parse::<toml::Table>().map_err(|e| Error::ConfigFile {
-        path: path.to_path_buf(),
-        reason: format!("malformed toml: {}", one_line(&e.to_string())),
-    })
+    text.parse::<toml::Table>()
+        .map_err(|e| RuntimeError::ConfigFile {
+            path: path.to_path_buf(),
+            reason: format!("malformed toml: {}", one_line(&e.to_string())),
+        })
 }
 
 fn one_line(s: &str) -> String {
@@ -393,7 +396,7 @@ fn merge(base: &mut toml::Table, over: &toml::Table, prefix: &str, origin: &str)
             format!("{prefix}.{k}")
         };
         let Some(slot) = base.get_mut(k) else {
-            return Err(Error::UnknownKey {
+            return Err(RuntimeError::UnknownKey {
                 key,
                 origin: origin.to_string(),
             });
@@ -407,7 +410,7 @@ fn merge(base: &mut toml::Table, over: &toml::Table, prefix: &str, origin: &str)
 }
 
 fn set_path(base: &mut toml::Table, key: &str, value: toml::Value) -> Result<()> {
-    let unknown = || Error::UnknownKey {
+    let unknown = || RuntimeError::UnknownKey {
         key: key.to_string(),
         origin: "--set".into(),
     };
@@ -450,7 +453,7 @@ pub fn resolve_config(src: &ConfigSources) -> Result<TrainConfig> {
     let str_of = |v: &toml::Value, what: &str| -> Result<String> {
         v.as_str()
             .map(str::to_string)
-            .ok_or_else(|| Error::Config(format!("{what} must be a string, got {v}")))
+            .ok_or_else(|| RuntimeError::Config(format!("{what} must be a string, got {v}")))
     };
     // the preset and the model decide the base tree, so read them first
     let mut preset = src.preset;
@@ -460,11 +463,11 @@ pub fn resolve_config(src: &ConfigSources) -> Result<TrainConfig> {
             model = Some(str_of(v, "model")?);
         }
         if k == "preset" && preset.is_none() {
-            preset = Some(str_of(v, "preset")?.parse().map_err(Error::Config)?);
+            preset = Some(str_of(v, "preset")?.parse().map_err(RuntimeError::Config)?);
         }
     }
     if let Some((path, t)) = &file {
-        let fe = |reason: String| Error::ConfigFile {
+        let fe = |reason: String| RuntimeError::ConfigFile {
             path: path.clone(),
             reason,
         };
@@ -488,10 +491,10 @@ pub fn resolve_config(src: &ConfigSources) -> Result<TrainConfig> {
     let model = model.unwrap_or_else(|| "proximity_aux".to_string());
     let base = preset_config(preset, &model)?;
     let mut tree = toml::Table::try_from(&base)
-        .map_err(|e| Error::Config(format!("preset does not serialise: {e}")))?;
+        .map_err(|e| RuntimeError::Config(format!("preset does not serialise: {e}")))?;
     if let Some((path, t)) = &file {
         merge(&mut tree, t, "", &path.display().to_string()).map_err(|e| match e {
-            Error::UnknownKey { key, .. } => Error::ConfigFile {
+            RuntimeError::UnknownKey { key, .. } => RuntimeError::ConfigFile {
                 path: path.clone(),
                 reason: format!("unknown key `{key}`"),
             },
@@ -504,7 +507,7 @@ pub fn resolve_config(src: &ConfigSources) -> Result<TrainConfig> {
     tree.insert("model".into(), toml::Value::String(model));
     tree.insert(
         "preset".into(),
-        toml::Value::try_from(preset).map_err(|e| Error::Config(e.to_string()))?,
+        toml::Value::try_from(preset).map_err(|e| RuntimeError::Config(e.to_string()))?,
     );
     let origin = match &src.file {
         Some(p) => p.display().to_string(),
@@ -513,7 +516,7 @@ pub fn resolve_config(src: &ConfigSources) -> Result<TrainConfig> {
     let cfg: TrainConfig = toml::Value::Table(tree)
         .try_into()
         .map_err(|e: toml::de::Error| {
-            Error::Config(format!("{origin}: {}", one_line(&e.to_string())))
+            RuntimeError::Config(format!("{origin}: {}", one_line(&e.to_string())))
         })?;
     cfg.validate()?;
     Ok(cfg)
@@ -605,7 +608,7 @@ pub fn check_resume_config(stored_file: &Path, cfg: &TrainConfig) -> Result<()> 
     })?;
     let table = |c: &TrainConfig| {
         toml::Table::try_from(c)
-            .map_err(|e| Error::Config(format!("config does not serialise: {e}")))
+            .map_err(|e| RuntimeError::Config(format!("config does not serialise: {e}")))
     };
     let (stored_tree, new_tree) = (table(&stored)?, table(cfg)?);
     let mut changed = Vec::new();
@@ -626,7 +629,7 @@ pub fn check_resume_config(stored_file: &Path, cfg: &TrainConfig) -> Result<()> 
         }
         v.map_or_else(|| "(absent)".to_string(), ToString::to_string)
     };
-    let list = refused
+    let changed = refused
         .iter()
         .map(|k| {
             format!(
@@ -635,12 +638,9 @@ pub fn check_resume_config(stored_file: &Path, cfg: &TrainConfig) -> Result<()> 
                 value_at(&new_tree, k)
             )
         })
-        .collect::<Vec<_>>()
-        .join(", ");
-    Err(Error::Resume(format!(
-        "{}: a resume cannot change {list}; it may change only {} (eval.*); start a new run \
-         (--run-name) to change the rest",
-        stored_file.display(),
-        RESUME_MAY_CHANGE.join(", ")
-    )))
+        .collect();
+    Err(RuntimeError::ResumeChanges {
+        path: stored_file.to_path_buf(),
+        changed,
+    })
 }

@@ -1,0 +1,195 @@
+//! Episodes of a dataset split with their scenes, validated against the task, and the two
+//! ways environments draw from them: sampled (training) and in split order (evaluation).
+
+use std::collections::{BTreeSet, HashMap};
+use std::path::Path;
+use std::sync::Arc;
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use scene::{Scene, SceneConfig};
+use task::{Episode, EpisodeRequest, EpisodeSource, EpisodeSpec, TaskConfig};
+
+use crate::config::{DatasetConfig, PeopleMode, resolve_data_path};
+use crate::{DatasetProblem, Result, RuntimeError};
+
+/// Validated episodes of one split and their scenes.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    pub scenes: HashMap<String, Arc<Scene>>,
+    pub episodes: Vec<EpisodeSpec>,
+    /// Episodes of the split dropped by validation against our navmesh.
+    pub rejected: usize,
+    /// Each dropped episode's id and why (its format or its validation against the navmesh),
+    /// in file order; `rejections.len() == rejected`.
+    pub rejections: Vec<(String, String)>,
+    /// Where each episode's people come from (the config's `people`).
+    pub people: PeopleMode,
+    /// Spawn rules for [`PeopleMode::Resample`] (the task's).
+    pub spawn: pedsim::SpawnConfig,
+}
+
+impl Dataset {
+    /// Episode `spec` as an environment plays it: its scene, and its people per
+    /// [`Dataset::people`] (resampled ones drawn from `rng`, the episode's own stream, so a
+    /// resumed run replays the same crowd).
+    fn episode(&self, mut spec: EpisodeSpec, rng: &mut ChaCha8Rng) -> task::Result<Episode> {
+        let scene = self.scenes[&spec.scene_id].clone();
+        if self.people == PeopleMode::Resample {
+            spec.people =
+                pedsim::spawn_people(&scene.navmesh, spec.start.position, &self.spawn, rng)
+                    .map_err(|source| task::TaskError::People {
+                        episode_id: spec.episode_id.clone(),
+                        source,
+                    })?;
+        }
+        Ok(Episode { scene, spec })
+    }
+}
+
+/// Loads `split` of the dataset: episodes (filtered by `max_geodesic_m`, limited to
+/// `max_scenes`), their scenes (in parallel), each episode validated against its scene.
+pub fn load_dataset(cfg: &DatasetConfig, split: &str, task: &TaskConfig) -> Result<Dataset> {
+    let root = resolve_data_path(&cfg.root);
+    let bad = |problem: DatasetProblem| RuntimeError::Dataset {
+        root: root.clone(),
+        split: split.to_string(),
+        problem,
+    };
+    let raw = episodes::load_split(&root, split).map_err(|e| bad(DatasetProblem::Split(e)))?;
+    let scenes_dir = if cfg.scenes_dir.as_os_str().is_empty() {
+        root.clone()
+    } else {
+        resolve_data_path(&cfg.scenes_dir)
+    };
+    let mut ids: Vec<String> = raw
+        .iter()
+        .map(|e| e.scene_id.clone())
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    if cfg.max_scenes > 0 {
+        ids.truncate(cfg.max_scenes);
+    }
+    let keep: BTreeSet<&str> = ids.iter().map(String::as_str).collect();
+    let mut specs = Vec::new();
+    let mut rejections: Vec<(String, String)> = Vec::new();
+    for e in &raw {
+        if !keep.contains(e.scene_id.as_str()) {
+            continue;
+        }
+        if cfg.max_geodesic_m > 0.0 && e.geodesic_distance_m() > cfg.max_geodesic_m {
+            continue;
+        }
+        if let Some(why) = e.format_problem() {
+            rejections.push((e.episode_id.clone(), why));
+            continue;
+        }
+        let goal = e
+            .goal_position()
+            .ok_or_else(|| bad(DatasetProblem::NoGoal(e.episode_id.clone())))?;
+        specs.push(EpisodeSpec {
+            episode_id: e.episode_id.clone(),
+            scene_id: e.scene_id.clone(),
+            start: e.start_pose(),
+            goal,
+            geodesic_distance_m: e.geodesic_distance_m(),
+            people: e.people_specs(),
+        });
+    }
+    if specs.is_empty() {
+        return Err(bad(DatasetProblem::NoneLeft {
+            max_geodesic_m: cfg.max_geodesic_m,
+            max_scenes: cfg.max_scenes,
+        }));
+    }
+    let used: BTreeSet<&str> = specs.iter().map(|s| s.scene_id.as_str()).collect();
+    let scene_cfg = SceneConfig::default();
+    let scenes = used
+        .into_par_iter()
+        .map(|id| {
+            let path = episodes::resolve_scene_path(&scenes_dir, id);
+            Scene::load(&path, &scene_cfg)
+                .map(|s| (id.to_string(), Arc::new(s)))
+                .map_err(|source| RuntimeError::Scene { path, source })
+        })
+        .collect::<Result<HashMap<_, _>>>()?;
+    let total = specs.len() + rejections.len();
+    let checked: Vec<(EpisodeSpec, Option<String>)> = specs
+        .into_par_iter()
+        .map(|s| {
+            let why = task::validate_episode(&scenes[&s.scene_id].navmesh, &s, task)
+                .err()
+                .map(|e| {
+                    let e = e.to_string();
+                    let prefix = format!("episode {}: ", s.episode_id);
+                    e.strip_prefix(&prefix).map_or(e.clone(), str::to_string)
+                });
+            (s, why)
+        })
+        .collect();
+    let mut episodes = Vec::with_capacity(checked.len());
+    for (s, why) in checked {
+        match why {
+            None => episodes.push(s),
+            Some(why) => rejections.push((s.episode_id, why)),
+        }
+    }
+    if episodes.is_empty() {
+        return Err(bad(DatasetProblem::AllRejected {
+            total,
+            first: rejections.first().cloned(),
+        }));
+    }
+    if cfg.people == PeopleMode::None {
+        for e in &mut episodes {
+            e.people.clear();
+        }
+    }
+    Ok(Dataset {
+        rejected: rejections.len(),
+        rejections,
+        scenes,
+        episodes,
+        people: cfg.people,
+        spawn: task.spawn,
+    })
+}
+
+/// Writes every rejected episode of `data` (split `split`) to stderr, one line each:
+/// `rejected episode ID of split SPLIT: REASON`.
+pub fn report_rejections(split: &str, data: &Dataset) {
+    for (id, why) in &data.rejections {
+        eprintln!("rejected episode {id} of split {split}: {why}");
+    }
+}
+
+/// Training source: every request draws an episode uniformly (with replacement) from the
+/// request's RNG, so environments do not march through the split in file order.
+#[derive(Debug, Clone)]
+pub struct SampledEpisodes(pub Arc<Dataset>);
+
+impl EpisodeSource for SampledEpisodes {
+    fn episode(&self, _req: &EpisodeRequest, rng: &mut ChaCha8Rng) -> task::Result<Episode> {
+        let spec = self.0.episodes[rng.random_range(0..self.0.episodes.len())].clone();
+        self.0.episode(spec, rng)
+    }
+}
+
+/// Evaluation source: environment `i` of `n` runs episodes `i, i + n, …` in split order.
+#[derive(Debug, Clone)]
+pub struct OrderedEpisodes(pub Arc<Dataset>);
+
+impl EpisodeSource for OrderedEpisodes {
+    fn episode(&self, req: &EpisodeRequest, rng: &mut ChaCha8Rng) -> task::Result<Episode> {
+        let k = req.env_index as u64 + req.num_envs as u64 * req.episode_count;
+        let spec = self.0.episodes[(k % self.0.episodes.len() as u64) as usize].clone();
+        self.0.episode(spec, rng)
+    }
+}
+
+/// Whether `path` looks like a dataset root holding `split`.
+pub fn has_split(root: &Path, split: &str) -> bool {
+    episodes::split_file_path(&resolve_data_path(root), split).is_file()
+}

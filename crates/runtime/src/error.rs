@@ -1,0 +1,150 @@
+//! The error type of `runtime`.
+
+use std::path::PathBuf;
+
+/// Why a dataset split cannot be used (inside [`RuntimeError::Dataset`], which names the root
+/// and the split).
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum DatasetProblem {
+    /// The split file cannot be read.
+    #[error(transparent)]
+    Split(episodes::Error),
+    /// An episode has no goal.
+    #[error("episode {0} has no goal")]
+    NoGoal(String),
+    /// The filters left nothing.
+    #[error("no episodes left (max_geodesic_m {max_geodesic_m}, max_scenes {max_scenes})")]
+    NoneLeft {
+        /// The geodesic filter.
+        max_geodesic_m: f32,
+        /// The scene limit.
+        max_scenes: usize,
+    },
+    /// Every episode failed validation against its navmesh.
+    #[error(
+        "all {total} episodes fail validation against the navmesh{}",
+        first.as_ref().map(|(id, why)| format!(" (first: episode {id}: {why})")).unwrap_or_default()
+    )]
+    AllRejected {
+        /// Episodes of the split.
+        total: usize,
+        /// The first rejected episode and why.
+        first: Option<(String, String)>,
+    },
+}
+
+/// Everything that can stop a run of the runtime: configuration, data, environments, the
+/// policy, checkpoints. Lower layers' errors are wrapped, never turned into strings.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RuntimeError {
+    /// A configuration value is unusable (the message names the key).
+    #[error("config: {0}")]
+    Config(String),
+    /// The config file is missing or malformed.
+    #[error("config file {}: {reason}", path.display())]
+    ConfigFile {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
+    /// An override or file names a key the configuration does not have.
+    #[error("unknown config key `{key}` (from {origin})")]
+    UnknownKey {
+        /// The dotted key.
+        key: String,
+        /// Where it came from (`--set`, a file).
+        origin: String,
+    },
+    /// A resume would change keys a resume may not change.
+    #[error(
+        "resume: {}: a resume cannot change {}; it may change only {} (eval.*); start a new run (--run-name) to change the rest",
+        path.display(), changed.join(", "), crate::config::RESUME_MAY_CHANGE.join(", ")
+    )]
+    ResumeChanges {
+        /// The run's stored config.toml.
+        path: PathBuf,
+        /// The keys that differ.
+        changed: Vec<String>,
+    },
+    /// A dataset split cannot be used.
+    #[error("dataset {}: split {split}: {problem}", root.display())]
+    Dataset {
+        /// The dataset root.
+        root: PathBuf,
+        /// The split.
+        split: String,
+        /// What is wrong.
+        problem: DatasetProblem,
+    },
+    /// A scene of the dataset cannot be loaded.
+    #[error("scene {}: {source}", path.display())]
+    Scene {
+        /// The scene file.
+        path: PathBuf,
+        /// The scene loader's error.
+        source: scene::Error,
+    },
+    /// The renderer could not be created.
+    #[error("render: {0}")]
+    Render(#[from] render::Error),
+    /// The simulator (or its sensor) refused an episode or a step.
+    #[error(transparent)]
+    Task(#[from] task::TaskError),
+    /// The policy failed.
+    #[error(transparent)]
+    Policy(#[from] policy::PolicyError),
+    /// PPO (storage, checkpoint files) failed.
+    #[error(transparent)]
+    Ppo(#[from] ppo::Error),
+    /// A tensor operation failed.
+    #[error(transparent)]
+    Candle(#[from] candle_core::Error),
+    /// The sensor's frames do not have the size the policy expects.
+    #[error(
+        "frames are {width}×{height} but the policy expects {}×{} (height × width: {h}×{w})",
+        w,
+        h
+    )]
+    FrameSize {
+        /// Frame width.
+        width: u32,
+        /// Frame height.
+        height: u32,
+        /// The policy's image height.
+        h: usize,
+        /// The policy's image width.
+        w: usize,
+    },
+    /// The policy sees images but its environments have no sensor.
+    #[error("the policy sees images but its environments have no sensor")]
+    NoSensor,
+    /// A checkpoint is missing, malformed or does not belong to this run.
+    #[error("checkpoint {}: {reason}", path.display())]
+    Checkpoint {
+        /// The file.
+        path: PathBuf,
+        /// Why it cannot be used.
+        reason: String,
+    },
+    /// Reading or writing a file failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+}
+
+/// Result of this crate.
+pub type Result<T> = std::result::Result<T, RuntimeError>;
+
+pub(crate) fn io_err(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> RuntimeError + '_ {
+    move |source| RuntimeError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}

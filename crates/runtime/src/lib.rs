@@ -1,0 +1,39 @@
+//! The road from environments to the policy that training and evaluation share, between the
+//! learning crates (`task`, `render`, `policy`, `ppo`, `episodes`) and the binaries
+//! (`trainer`, `evaluator`):
+//!
+//! - [`config`]: the run configuration ([`TrainConfig`] and its parts, presets, TOML files and
+//!   `--set` overrides, the keys a resume may change);
+//! - [`dataset`]: a split's validated episodes and scenes ([`load_dataset`]), drawn sampled
+//!   ([`SampledEpisodes`], training) or in split order ([`OrderedEpisodes`], evaluation);
+//! - [`encoder`]: the one observation encoder ([`ObsEncoder`]: observations and frames →
+//!   rollout rows → [`policy::PolicyInput`]);
+//! - [`batch`]: the one batched step loop ([`Batch`]: act, step, encode over a
+//!   [`task::VecEnv`]; [`play_episodes`] for evaluations);
+//! - [`checkpoint`]: the one checkpoint module (format, metadata, `latest`, save/load with
+//!   verification, [`load_policy`]).
+//!
+//! Must not know: the command line (no clap; only binaries parse it), how images are rendered
+//! (only `render::create_sensor` and `task`'s `Sensor`), PPO's maths (only `ppo`'s storage and
+//! checkpoint files) or the network's internals (only `policy::Policy`).
+
+pub mod batch;
+pub mod checkpoint;
+pub mod config;
+pub mod dataset;
+pub mod encoder;
+mod error;
+
+pub use batch::{Acted, Batch, play_episodes};
+pub use checkpoint::{
+    CHECKPOINT_FORMAT, LoadedPolicy, RankMeta, RunMeta, build_policy, latest_checkpoint,
+    load_policy, named_vars, newest_checkpoint, params_hash, verify_weights,
+};
+pub use config::{
+    ConfigSources, DatasetConfig, EvalConfig, PeopleMode, Preset, RESUME_MAY_CHANGE, TrainConfig,
+    check_resume_config, parse_override, preset_config, resolve_config, resolve_data_path,
+    workspace_root,
+};
+pub use dataset::{Dataset, OrderedEpisodes, SampledEpisodes, has_split, load_dataset};
+pub use encoder::{AuxField, ObsEncoder, ObsField, aux_fields, obs_fields};
+pub use error::{DatasetProblem, Result, RuntimeError};
