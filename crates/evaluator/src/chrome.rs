@@ -17,8 +17,12 @@ pub struct CheckOutcome {
     pub browser: PathBuf,
     /// Console messages (each a failure).
     pub console: Vec<String>,
-    /// The page's image self-check passed (`data-images="ok"` on `<body>`).
+    /// The page's image self-check passed (`data-images="ok"` on `<body>`: every image
+    /// decoded and every episode video has more than one frame).
     pub images_ok: bool,
+    /// Frames of each episode video, counted by the page in the browser
+    /// (`data-video-frames`), in report order.
+    pub video_frames: Vec<usize>,
     /// Bytes of the dumped DOM.
     pub dom_bytes: usize,
 }
@@ -130,10 +134,20 @@ pub fn check_report(
         .filter(|l| l.contains(":CONSOLE"))
         .map(|l| l.split_once("] ").map_or(l, |(_, m)| m).to_string())
         .collect();
+    let video_frames = dom
+        .split_once("data-video-frames=\"")
+        .and_then(|(_, rest)| rest.split_once('"'))
+        .map(|(list, _)| {
+            list.split(',')
+                .filter_map(|k| k.trim().parse().ok())
+                .collect()
+        })
+        .unwrap_or_default();
     Ok(CheckOutcome {
         browser,
         console,
         images_ok: dom.contains("data-images=\"ok\""),
+        video_frames,
         dom_bytes: dom.len(),
     })
 }

@@ -71,6 +71,9 @@ pub struct EvalConfig {
     pub out: PathBuf,
     /// Draw a progress bar on stderr.
     pub progress: bool,
+    /// Episode videos (animated GIF: RGB, depth, top-down map, captions) of each agent's
+    /// first this many episodes of its first run, embedded in the report (0 = none).
+    pub videos: usize,
     /// Top-down maps of sample encounters: at most this many per class.
     pub maps_per_class: usize,
 }
@@ -96,6 +99,7 @@ impl Default for EvalConfig {
             deterministic: true,
             out: PathBuf::from("report"),
             progress: false,
+            videos: 0,
             maps_per_class: 1,
         }
     }

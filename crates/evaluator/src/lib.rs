@@ -27,6 +27,7 @@ pub mod report;
 pub mod run;
 pub mod score;
 pub mod summary;
+pub mod video;
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -140,6 +141,8 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
         .progress_chars("=> "),
     );
 
+    // people redrawn for some agent: asked for, or its task resamples at every reset
+    let mut resampled = cfg.resample_people;
     let mut reports = Vec::with_capacity(agents.len());
     let mut all_runs: Vec<Vec<RunOutput>> = Vec::with_capacity(agents.len());
     let mut rows: Vec<Row> = Vec::with_capacity(agents.len());
@@ -152,6 +155,7 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
                 for &seed in &seeds {
                     let eps =
                         run::run_episodes(&data, count, seed, cfg.resample_people, &scripted_task)?;
+                    resampled |= scripted_task.resample_people_at_reset;
                     runs.push(run::run_scripted(
                         n,
                         &scripted_task,
@@ -176,6 +180,7 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
                 pb.set_message(label.clone());
                 for &seed in &seeds {
                     let eps = run::run_episodes(&data, count, seed, cfg.resample_people, &tcfg)?;
+                    resampled |= tcfg.resample_people_at_reset;
                     let sensor = if needs_images {
                         let (s, choice) = render::create_sensor(cfg.backend, lp.config.camera)?;
                         let _ = choice;
@@ -241,18 +246,21 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
         episodes_per_run: count,
         rejected_episodes: data.rejected,
         seeds: seeds.clone(),
-        resample_people: cfg.resample_people,
+        resample_people: resampled,
         psc_threshold_m: cfg.psc_threshold_m,
         encounter_config: cfg.encounter,
         agents: reports,
     };
-    let plots = make_plots(
+    let mut plots = make_plots(
         &report,
         &all_runs,
         &data,
         &cfg.encounter,
         cfg.maps_per_class,
     )?;
+    if cfg.videos > 0 {
+        plots.extend(make_videos(&report, &all_runs, &data, cfg)?);
+    }
     let mut logs = all_runs.iter().flatten().flat_map(|r| r.logs.iter());
     report::write_report(&cfg.out, &report, &plots, &mut logs)?;
     Ok(EvalOutcome {
@@ -352,7 +360,7 @@ pub fn make_plots(
             "Number of encounters of each class over all {} run(s) of each agent.",
             report.seeds.len()
         ),
-        png: plot::grouped_bars(
+        bytes: plot::grouped_bars(
             "encounter_counts.png",
             "Encounters per class (all runs)",
             "encounters",
@@ -376,7 +384,7 @@ pub fn make_plots(
         file: "encounter_esr.png".into(),
         title: "Encounter Survival Rate per class".into(),
         caption: "Share of encounters without a human collision (pooled over runs); n/a = no encounter of that class.".into(),
-        png: plot::grouped_bars(
+        bytes: plot::grouped_bars(
             "encounter_esr.png",
             "Encounter Survival Rate (ESR) per class, pooled over all runs",
             "ESR",
@@ -418,7 +426,7 @@ pub fn make_plots(
                     ""
                 }
             ),
-            png: plot::completion_curves(&file, class, &curves)?,
+            bytes: plot::completion_curves(&file, class, &curves)?,
             file,
         });
     }
@@ -447,7 +455,7 @@ pub fn make_plots(
                                  furniture), agent and person tracks coloured by time.",
                                 log.scene_id, r.seed
                             ),
-                            png: plot::encounter_map(&file, &walls, log, &e, label)?,
+                            bytes: plot::encounter_map(&file, &walls, log, &e, label)?,
                             file,
                         });
                         found += 1;
@@ -460,4 +468,55 @@ pub fn make_plots(
         }
     }
     Ok(plots)
+}
+
+/// The episode videos of the report: each agent's first `cfg.videos` episodes of its first
+/// run, rendered from their logs ([`video`]).
+pub fn make_videos(
+    report: &Report,
+    runs: &[Vec<RunOutput>],
+    data: &EvalEpisodes,
+    cfg: &EvalConfig,
+) -> Result<Vec<Plot>> {
+    let vcfg = video::VideoConfig::default();
+    let (mut sensor, _) = render::create_sensor(cfg.backend, vcfg.camera)?;
+    let mut out = Vec::new();
+    for (agent, agent_runs) in report.agents.iter().zip(runs) {
+        let Some(first) = agent_runs.first() else {
+            continue;
+        };
+        for (i, gif) in video::episode_videos(
+            sensor.as_mut(),
+            &data.scenes,
+            &first.logs,
+            cfg.videos,
+            &vcfg,
+        )? {
+            let log = &first.logs[i];
+            let outcome = if log.success {
+                "success"
+            } else if log.human_collision {
+                "human collision"
+            } else {
+                "failure"
+            };
+            out.push(Plot {
+                file: format!("video_{}.gif", out.len()),
+                title: format!(
+                    "Episode video: {} - {} ({outcome}, {} steps)",
+                    agent.name,
+                    plot::episode_label(log),
+                    log.steps.len().saturating_sub(1)
+                ),
+                caption: format!(
+                    "Seed {}: the agent's RGB and depth at each logged pose (rendered again), \
+                     and a top-down map with the walls, the agent's path so far (blue), the \
+                     people (orange; red at a collision) and the goal (green cross).",
+                    first.seed
+                ),
+                bytes: gif,
+            });
+        }
+    }
+    Ok(out)
 }

@@ -72,6 +72,10 @@ struct Args {
     /// Encounter maps per class.
     #[arg(long, default_value_t = 1)]
     maps_per_class: usize,
+    /// Episode videos per agent (animated GIF of RGB, depth and a top-down map), embedded in
+    /// the report.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    videos: usize,
     /// Report folder; an existing one is replaced only when it is empty or an earlier report
     /// (it carries the `.socnav-report` marker), anything else is refused.
     #[arg(long, value_name = "DIR", default_value = "report")]
@@ -151,6 +155,7 @@ fn main() -> anyhow::Result<()> {
         out: a.out,
         progress: !a.quiet,
         maps_per_class: a.maps_per_class,
+        videos: a.videos,
         ..EvalConfig::default()
     };
     let out = evaluator::evaluate(&cfg)?;

@@ -57,14 +57,14 @@ pub fn check_out_dir(out: &Path) -> Result<()> {
 /// One file of the report.
 #[derive(Debug, Clone)]
 pub struct Plot {
-    /// File name (`encounter_counts.png`, …).
+    /// File name (`encounter_counts.png`, `video_0.gif`, …); its extension sets the type.
     pub file: String,
     /// Heading in the HTML report.
     pub title: String,
     /// One-sentence caption.
     pub caption: String,
-    /// PNG bytes.
-    pub png: Vec<u8>,
+    /// The file's bytes (PNG, or GIF for episode videos).
+    pub bytes: Vec<u8>,
 }
 
 /// Standard base64 (RFC 4648, with padding).
@@ -197,13 +197,18 @@ pub fn index_html(report: &Report, table_md: &str, plots: &[Plot]) -> String {
     h.push_str(&md_to_html(table_md));
     h.push_str("<h2>Plots</h2>\n");
     for p in plots {
+        let (mime, class) = if p.file.ends_with(".gif") {
+            ("image/gif", " class=\"video\"")
+        } else {
+            ("image/png", "")
+        };
         let _ = writeln!(
             h,
-            "<figure><h3>{}</h3><img alt=\"{}\" src=\"data:image/png;base64,{}\"><figcaption>{} \
+            "<figure><h3>{}</h3><img{class} alt=\"{}\" src=\"data:{mime};base64,{}\"><figcaption>{} \
              (<code>{}</code>)</figcaption></figure>",
             esc(&p.title),
             esc(&p.title),
-            base64(&p.png),
+            base64(&p.bytes),
             esc(&p.caption),
             esc(&p.file)
         );
@@ -212,11 +217,30 @@ pub fn index_html(report: &Report, table_md: &str, plots: &[Plot]) -> String {
         "<p>Files: <code>metrics.json</code> (every number, per run and mean &plusmn; std), \
          <code>table.md</code>, <code>trajectories.jsonl</code> (the logs, schema in \
          docs/TRAJECTORY_SCHEMA.md).</p>\n\
-         <script>\nwindow.addEventListener('load', function () {\n\
-         var imgs = document.images, bad = 0;\n\
-         for (var i = 0; i < imgs.length; i++) { if (!imgs[i].complete || imgs[i].naturalWidth === 0) { bad++; } }\n\
+         <script>\n\
+         // frames of a base64 GIF, counted by walking its blocks (image descriptors 0x2C)\n\
+         function gifFrames(src) {\n\
+           var b = atob(src.slice(src.indexOf(',') + 1)), i = 13, n = 0;\n\
+           if (b.slice(0, 3) !== 'GIF') { return 0; }\n\
+           var f = b.charCodeAt(10); if (f & 128) { i += 3 << ((f & 7) + 1); }\n\
+           var skip = function () { while (i < b.length && b.charCodeAt(i) !== 0) { i += b.charCodeAt(i) + 1; } i++; };\n\
+           while (i < b.length) {\n\
+             var c = b.charCodeAt(i);\n\
+             if (c === 0x21) { i += 2; skip(); }\n\
+             else if (c === 0x2C) { n++; var g = b.charCodeAt(i + 9); i += 10; if (g & 128) { i += 3 << ((g & 7) + 1); } i++; skip(); }\n\
+             else { break; }\n\
+           }\n\
+           return n;\n\
+         }\n\
+         window.addEventListener('load', function () {\n\
+         var imgs = document.images, bad = 0, frames = [];\n\
+         for (var i = 0; i < imgs.length; i++) {\n\
+           if (!imgs[i].complete || imgs[i].naturalWidth === 0) { bad++; }\n\
+           if (imgs[i].className === 'video') { var k = gifFrames(imgs[i].src); frames.push(k); if (k < 2) { bad++; } }\n\
+         }\n\
+         document.body.setAttribute('data-video-frames', frames.join(','));\n\
          document.body.setAttribute('data-images', bad === 0 ? 'ok' : 'broken');\n\
-         if (bad > 0) { console.error(bad + ' report image(s) failed to decode'); }\n\
+         if (bad > 0) { console.error(bad + ' report image(s) failed to decode or to animate'); }\n\
          });\n</script>\n</body>\n</html>\n",
     );
     h
@@ -263,7 +287,7 @@ pub fn write_report(
         let table = markdown_table(report);
         put("table.md", table.as_bytes())?;
         for p in plots {
-            put(&p.file, &p.png)?;
+            put(&p.file, &p.bytes)?;
         }
         put("index.html", index_html(report, &table, plots).as_bytes())?;
         let tp = tmp.join("trajectories.jsonl");

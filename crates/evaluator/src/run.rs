@@ -61,8 +61,9 @@ pub fn load_episodes(
 }
 
 /// The episodes one run plays: the first `count` of the split (cycled when `count` exceeds
-/// it), with people redrawn from `(seed, index)` when `resample` is on. Repeated episodes get
-/// the id `ID~PASS`.
+/// it), with people redrawn from `(seed, index)` when `resample` is on or the task resamples
+/// people at every reset (`resample_people_at_reset`, the `reference` preset). Repeated
+/// episodes get the id `ID~PASS`.
 pub fn run_episodes(
     data: &EvalEpisodes,
     count: usize,
@@ -77,7 +78,7 @@ pub fn run_episodes(
             if j >= n {
                 spec.episode_id = format!("{}~{}", spec.episode_id, j / n);
             }
-            if resample {
+            if resample || task.resample_people_at_reset {
                 let scene = &data.scenes[&spec.scene_id];
                 // stream 1: the people; the agent's RNG uses episode_rng(seed, j, 0)
                 let mut rng = episode_rng(seed, j, 1);

@@ -28,6 +28,11 @@ pub enum Preset {
     Cpu,
     /// The paper's sizes: ResNet-18 on 224×224 RGB-D, rollouts of 128 steps (meant for a GPU).
     Paper,
+    /// The authors' reference code end to end (docs/PRESETS.md): the paper's sizes with the
+    /// `reference` task (end-of-step collision, success wins, people resampled at every reset),
+    /// the reference policy (dropout 0.1, their action head, regressor offset 0) and PPO
+    /// (`aux_loss_coef` 2.0, no advantage normalisation), 6 environments, 32 600 updates.
+    Reference,
 }
 
 impl std::str::FromStr for Preset {
@@ -37,8 +42,9 @@ impl std::str::FromStr for Preset {
             "quickstart" => Ok(Self::Quickstart),
             "cpu" => Ok(Self::Cpu),
             "paper" => Ok(Self::Paper),
+            "reference" => Ok(Self::Reference),
             other => Err(format!(
-                "unknown preset `{other}` (expected quickstart, cpu or paper)"
+                "unknown preset `{other}` (expected quickstart, cpu, paper or reference)"
             )),
         }
     }
@@ -163,6 +169,20 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
         people: PeopleMode::Stored,
     };
     Ok(match preset {
+        Preset::Reference => {
+            let p = preset_config(Preset::Paper, model)?;
+            // full.yaml: NUM_ENVIRONMENTS 6, NUM_UPDATES 32600 of 128 steps each
+            let num_envs = 6;
+            TrainConfig {
+                preset,
+                num_envs,
+                total_steps: 32_600 * 128 * num_envs as u64,
+                policy: p.policy.clone().reference(),
+                task: TaskConfig::reference(),
+                ppo: PpoConfig::reference(),
+                ..p
+            }
+        }
         Preset::Cpu => {
             // the quickstart trained 6x longer (docs/LEARNING.md: its 8 m curriculum and
             // 200-step training timeout kept; without the curriculum 80 k steps learn nothing);
@@ -335,6 +355,7 @@ impl TrainConfig {
                 Preset::Quickstart => "quickstart",
                 Preset::Cpu => "cpu",
                 Preset::Paper => "paper",
+                Preset::Reference => "reference",
             };
             format!("{}-{p}-seed{}", self.model, self.seed)
         } else {
@@ -436,10 +457,14 @@ pub struct ConfigSources {
     pub preset: Option<Preset>,
     pub file: Option<PathBuf>,
     pub model: Option<String>,
+    /// A task preset (`paper` or `reference`, [`TaskConfig::preset`]) that replaces the
+    /// preset's whole `task` before the file and `--set` apply.
+    pub task_preset: Option<String>,
     pub sets: Vec<String>,
 }
 
-/// Resolves preset → file → `--model` → `--set` into a validated [`TrainConfig`].
+/// Resolves preset → `--task-preset` → file → `--model` → `--set` into a validated
+/// [`TrainConfig`].
 pub fn resolve_config(src: &ConfigSources) -> Result<TrainConfig> {
     let file = match &src.file {
         Some(p) => Some((p.clone(), read_config_file(p)?)),
@@ -489,7 +514,11 @@ pub fn resolve_config(src: &ConfigSources) -> Result<TrainConfig> {
     }
     let preset = preset.unwrap_or_default();
     let model = model.unwrap_or_else(|| "proximity_aux".to_string());
-    let base = preset_config(preset, &model)?;
+    let mut base = preset_config(preset, &model)?;
+    if let Some(name) = &src.task_preset {
+        base.task = TaskConfig::preset(name)
+            .map_err(|e| RuntimeError::Config(format!("--task-preset: {e}")))?;
+    }
     let mut tree = toml::Table::try_from(&base)
         .map_err(|e| RuntimeError::Config(format!("preset does not serialise: {e}")))?;
     if let Some((path, t)) = &file {

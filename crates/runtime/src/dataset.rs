@@ -147,12 +147,18 @@ pub fn load_dataset(cfg: &DatasetConfig, split: &str, task: &TaskConfig) -> Resu
             e.people.clear();
         }
     }
+    // a task that resamples people at every reset (the `reference` preset, as the authors'
+    // `SocialNavigationTask.reset`) turns stored people into resampled ones; `none` stays none
+    let people = match cfg.people {
+        PeopleMode::Stored if task.resample_people_at_reset => PeopleMode::Resample,
+        other => other,
+    };
     Ok(Dataset {
         rejected: rejections.len(),
         rejections,
         scenes,
         episodes,
-        people: cfg.people,
+        people,
         spawn: task.spawn,
     })
 }

@@ -171,11 +171,11 @@ impl TaskConfig {
         if !self.resample_people_at_reset {
             return Ok(spec.people.clone());
         }
-        pedsim::spawn_people(navmesh, spec.start.position, &self.spawn, rng).map_err(|e| {
-            TaskError::Config(format!(
-                "resampling people of episode {}: {e}",
-                spec.episode_id
-            ))
+        pedsim::spawn_people(navmesh, spec.start.position, &self.spawn, rng).map_err(|source| {
+            TaskError::People {
+                episode_id: spec.episode_id.clone(),
+                source,
+            }
         })
     }
 

@@ -28,9 +28,15 @@ pub(crate) struct Cli {
     #[arg(long, value_name = "NAME")]
     pub model: Option<String>,
     /// Starting point: quickstart (CPU, default), cpu (the quickstart for 500 k steps, the CPU
-    /// Table-1 run) or paper (the paper's sizes, for a GPU).
+    /// Table-1 run), paper (the paper's sizes, for a GPU) or reference (the authors' code end
+    /// to end: task, policy and PPO, docs/PRESETS.md).
     #[arg(long, value_name = "NAME")]
     pub preset: Option<Preset>,
+    /// Task rules: paper or reference (end-of-step human collision, success wins a same-step
+    /// collision, people resampled at every reset, no reversing). Replaces the preset's whole
+    /// task (its timeout included) before --config and --set apply.
+    #[arg(long, value_name = "NAME")]
+    pub task_preset: Option<String>,
     /// Render backend: auto, wgpu or raycast.
     #[arg(long, value_name = "NAME")]
     pub backend: Option<render::Backend>,
@@ -85,10 +91,17 @@ fn config_of(cli: &Cli) -> anyhow::Result<(TrainConfig, PathBuf, bool)> {
                     dir.display()
                 );
             }
+            if cli.task_preset.is_some() {
+                anyhow::bail!(
+                    "--task-preset with --resume {}: a run keeps the task it started with",
+                    dir.display()
+                );
+            }
             let mut cfg = resolve_config(&ConfigSources {
                 preset: None,
                 file: Some(file),
                 model: None,
+                task_preset: None,
                 sets,
             })?;
             if let Some(t) = cli.total_steps {
@@ -101,6 +114,7 @@ fn config_of(cli: &Cli) -> anyhow::Result<(TrainConfig, PathBuf, bool)> {
                 preset: cli.preset,
                 file: cli.config.clone(),
                 model: cli.model.clone(),
+                task_preset: cli.task_preset.clone(),
                 sets,
             })?;
             if let Some(t) = cli.total_steps {

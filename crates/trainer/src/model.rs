@@ -10,8 +10,9 @@ use ppo::{ActorCritic, Evaluated, MiniBatch};
 use rand_chacha::ChaCha8Rng;
 use runtime::{AuxField, ObsField};
 
-/// The policy behind `ppo`'s [`ActorCritic`]: re-evaluates minibatches and adds the weighted
-/// auxiliary losses. The auxiliary subsample / negatives RNG lives here (its state is
+/// The policy behind `ppo`'s [`ActorCritic`]: re-evaluates minibatches (with the config's
+/// dropout) and adds the weighted auxiliary losses. The dropout / auxiliary subsample /
+/// negatives RNG lives here (its state is
 /// checkpointed through [`PolicyAdapter::rng_state`]).
 pub struct PolicyAdapter {
     pub policy: Policy,
@@ -67,9 +68,11 @@ impl ActorCritic for PolicyAdapter {
             prev_action: batch.obs(ObsField::PrevAction.name())?.clone(),
             masks: batch.masks.clone(),
         };
+        // the update pass is the network's training mode: the config's input/output dropout
+        // (the reference's 0.1; none in the paper preset, which then draws nothing from the RNG)
         let out = self
             .policy
-            .evaluate_actions(&input, &batch.hidden, &batch.actions)
+            .evaluate_actions_dropout(&input, &batch.hidden, &batch.actions, &mut self.rng())
             .map_err(ppo::Error::model)?;
         let (aux_loss, aux_terms) = if self.policy.config().aux.is_empty() {
             (None, Vec::new())

@@ -9,6 +9,7 @@ mod pooling;
 mod report_check;
 mod report_format;
 mod score;
+mod video;
 
 use std::path::{Path, PathBuf};
 

@@ -7,6 +7,7 @@ fn sources(file: Option<PathBuf>, sets: &[&str]) -> ConfigSources {
         preset: None,
         file,
         model: None,
+        task_preset: None,
         sets: sets.iter().map(|s| s.to_string()).collect(),
     }
 }
@@ -148,4 +149,95 @@ fn a_nan_or_out_of_range_task_value_is_an_error_naming_the_key() {
     // and the policy's init_std (already checked by the policy crate)
     let err = resolve_config(&sources(None, &["policy.init_std=nan"])).unwrap_err();
     assert!(err.to_string().contains("init_std"), "{err}");
+}
+
+/// Issue 18: `--preset reference` is the authors' code end to end (task, policy, PPO, sizes);
+/// `--task-preset reference` swaps only the task rules, and `--set` still wins over it.
+#[test]
+fn the_reference_presets_carry_the_authors_task_policy_and_ppo() {
+    let r = resolve_config(&ConfigSources {
+        preset: Some(Preset::Reference),
+        ..ConfigSources::default()
+    })
+    .unwrap();
+    assert_eq!(r.task, task::TaskConfig::reference());
+    assert_eq!(
+        (
+            r.policy.input_dropout,
+            r.policy.output_dropout,
+            r.policy.tanh_mean
+        ),
+        (0.1, 0.1, true)
+    );
+    assert_eq!(
+        (r.ppo.aux_loss_coef, r.ppo.use_normalized_advantage),
+        (2.0, false)
+    );
+    // full.yaml: 6 environments × 128 steps × 32 600 updates; the paper's 224×224 input
+    assert_eq!((r.num_envs, r.total_steps), (6, 25_036_800));
+    assert_eq!(r.policy.image_size, (224, 224));
+    assert_eq!(r.resolved_run_name(), "proximity_aux-reference-seed0");
+
+    let q = resolve_config(&ConfigSources {
+        task_preset: Some("reference".into()),
+        sets: vec!["task.max_steps=200".into()],
+        ..ConfigSources::default()
+    })
+    .unwrap();
+    assert!(!q.task.continuous_collision && q.task.success_beats_collision);
+    assert!(q.task.resample_people_at_reset && q.task.max_steps == 200);
+    // only the task: the quickstart's learner stays as it was
+    assert_eq!(
+        (q.preset, q.policy.input_dropout, q.ppo.aux_loss_coef),
+        (Preset::Quickstart, 0.0, 1.0)
+    );
+    let e = resolve_config(&ConfigSources {
+        task_preset: Some("nope".into()),
+        ..ConfigSources::default()
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("--task-preset") && e.contains("nope"), "{e}");
+}
+
+/// Issue 18: under the reference task the trainer's episodes get fresh people at every reset
+/// (stored people become resampled ones; each draw is the episode's own RNG stream).
+#[test]
+fn the_reference_task_resamples_the_trainers_people_at_every_reset() {
+    use rand::SeedableRng;
+    use task::{EpisodeRequest, EpisodeSource};
+    let cfg = resolve_config(&ConfigSources::default()).unwrap();
+    let dataset = runtime::DatasetConfig {
+        max_geodesic_m: 0.0,
+        ..cfg.dataset.clone()
+    };
+    let stored = runtime::load_dataset(&dataset, "test", &task::TaskConfig::paper()).unwrap();
+    let reference =
+        runtime::load_dataset(&dataset, "test", &task::TaskConfig::reference()).unwrap();
+    assert_eq!(stored.people, runtime::PeopleMode::Stored);
+    assert_eq!(reference.people, runtime::PeopleMode::Resample);
+    let src = runtime::OrderedEpisodes(std::sync::Arc::new(reference));
+    let req = |count| EpisodeRequest {
+        env_index: 0,
+        num_envs: 1,
+        episode_count: count,
+    };
+    let draw = |count: u64, seed: u64| {
+        src.episode(
+            &req(count),
+            &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed),
+        )
+        .unwrap()
+        .spec
+    };
+    // the same episode under two resets (two RNG streams), and the next episode
+    let (a, a_again, b) = (draw(0, 1), draw(0, 2), draw(1, 2));
+    assert_eq!(a.episode_id, stored.episodes[0].episode_id);
+    assert_ne!(
+        a.people, stored.episodes[0].people,
+        "reset draws new people"
+    );
+    assert_ne!(a.people, a_again.people, "each reset draws anew");
+    assert_eq!(a.people, draw(0, 1).people, "from the episode's own stream");
+    assert_eq!(b.episode_id, stored.episodes[1].episode_id);
 }

@@ -1,0 +1,304 @@
+//! Episode videos (`evaluator --videos N`): an animated GIF per episode with, side by side, the
+//! agent's RGB and depth (rendered at the logged poses) and a top-down map of the people, the
+//! agent's path so far and the goal, captioned with the step and any collision.
+//!
+//! A video is made from the episode's trajectory log after the run, so it needs no hook in the
+//! evaluation loop: the renderer draws the camera at each logged agent pose with the logged
+//! people, which is what the agent saw (the simulator renders the same views).
+
+use std::collections::HashMap;
+
+use encounters::EpisodeLog;
+use glam::Vec3;
+use image::codecs::gif::{GifEncoder, Repeat};
+use image::{Delay, RgbaImage};
+use plotters::prelude::*;
+use scene::{Pose, Scene};
+use task::sensor::{CameraConfig, Frame, SceneHandle, Sensor, View};
+
+use crate::error::{EvalError, Result};
+
+/// How videos are drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VideoConfig {
+    /// Camera of the RGB and depth panels (the top-down map is drawn at the same size).
+    pub camera: CameraConfig,
+    /// At most this many frames per video: longer episodes show every k-th step (and the
+    /// last), so a 500-step episode stays a small file.
+    pub max_frames: usize,
+    /// Display time of one frame, milliseconds.
+    pub frame_ms: u32,
+}
+
+impl Default for VideoConfig {
+    fn default() -> Self {
+        Self {
+            camera: CameraConfig {
+                width: 160,
+                height: 120,
+                ..CameraConfig::default()
+            },
+            max_frames: 120,
+            frame_ms: 150,
+        }
+    }
+}
+
+/// Height of the caption strip under the three panels, pixels.
+const CAPTION_PX: u32 = 22;
+
+fn verr(name: &str) -> impl Fn(String) -> EvalError + '_ {
+    move |reason| EvalError::Plot {
+        name: name.to_string(),
+        reason,
+    }
+}
+
+/// The steps a video shows: all of them up to `max_frames`, else every k-th and the last.
+pub fn frame_steps(steps: usize, max_frames: usize) -> Vec<usize> {
+    if steps == 0 {
+        return Vec::new();
+    }
+    let k = steps.div_ceil(max_frames.max(1)).max(1);
+    let mut out: Vec<usize> = (0..steps).step_by(k).collect();
+    if out.last() != Some(&(steps - 1)) {
+        out.push(steps - 1);
+    }
+    out
+}
+
+/// Renders the video of `log` (played in `scene`, registered with `sensor` as `handle`) and
+/// returns the GIF bytes; `name` labels errors.
+pub fn episode_gif(
+    name: &str,
+    sensor: &mut dyn Sensor,
+    handle: SceneHandle,
+    scene: &Scene,
+    log: &EpisodeLog,
+    cfg: &VideoConfig,
+) -> Result<Vec<u8>> {
+    let cam = *sensor.camera();
+    let (w, h) = (cam.width, cam.height);
+    let walls = scene.navmesh.boundary_edges();
+    let mut frame = vec![Frame::new(&cam)];
+    let mut gif = Vec::new();
+    {
+        let mut enc = GifEncoder::new_with_speed(&mut gif, 30);
+        enc.set_repeat(Repeat::Infinite)
+            .map_err(|e| verr(name)(e.to_string()))?;
+        let delay = Delay::from_numer_denom_ms(cfg.frame_ms, 1);
+        for t in frame_steps(log.steps.len(), cfg.max_frames) {
+            let st = &log.steps[t];
+            let pose = |p: [f32; 3], yaw: f32| Pose::new(Vec3::from_array(p), yaw);
+            let people: Vec<Pose> = st
+                .people
+                .iter()
+                .map(|p| pose(p.position, p.yaw_rad))
+                .collect();
+            let view = View {
+                scene: handle,
+                agent: pose(st.agent.position, st.agent.yaw_rad),
+                people: &people,
+            };
+            sensor
+                .render(&[view], &mut frame)
+                .map_err(|e| verr(name)(e.to_string()))?;
+            let img = compose(name, &frame[0], &cam, &walls, log, t, (w, h))?;
+            enc.encode_frame(image::Frame::from_parts(img, 0, 0, delay))
+                .map_err(|e| verr(name)(e.to_string()))?;
+        }
+    }
+    Ok(gif)
+}
+
+/// One video frame: RGB | depth | map, over a caption strip.
+fn compose(
+    name: &str,
+    f: &Frame,
+    cam: &CameraConfig,
+    walls: &[(Vec3, Vec3)],
+    log: &EpisodeLog,
+    t: usize,
+    (w, h): (u32, u32),
+) -> Result<RgbaImage> {
+    let (cw, ch) = (3 * w, h + CAPTION_PX);
+    let mut buf = vec![255u8; (cw * ch * 3) as usize];
+    let put = |buf: &mut [u8], x: u32, y: u32, rgb: [u8; 3]| {
+        let i = ((y * cw + x) * 3) as usize;
+        buf[i..i + 3].copy_from_slice(&rgb);
+    };
+    for y in 0..h {
+        for x in 0..w {
+            let i = (y * w + x) as usize;
+            put(
+                &mut buf,
+                x,
+                y,
+                [f.rgb[3 * i], f.rgb[3 * i + 1], f.rgb[3 * i + 2]],
+            );
+            // depth: near bright, far dark
+            let d = (f.depth_m[i] / cam.max_depth_m).clamp(0.0, 1.0);
+            let g = (255.0 * (1.0 - d)).round() as u8;
+            put(&mut buf, w + x, y, [g, g, g]);
+        }
+    }
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (cw, ch)).into_drawing_area();
+        let (_, map) = root.split_horizontally(2 * w);
+        let (map, _) = map.split_vertically(h);
+        draw_map(&map, walls, log, t).map_err(verr(name))?;
+        let st = &log.steps[t];
+        let hit = st.human_collision;
+        let caption = format!(
+            "step {t}/{}  {}{}",
+            log.steps.len().saturating_sub(1),
+            if hit { "HUMAN COLLISION" } else { "" },
+            if t + 1 == log.steps.len() && log.success {
+                "goal reached"
+            } else {
+                ""
+            }
+        );
+        let colour = if hit { RGBColor(200, 30, 30) } else { BLACK };
+        plotting::label(&root, &caption, (6, h as i32 + 4), 14, &colour).map_err(verr(name))?;
+        plotting::label(&root, "RGB", (4, 2), 12, &WHITE).map_err(verr(name))?;
+        plotting::label(
+            &root,
+            "depth",
+            (w as i32 + 4, 2),
+            12,
+            &RGBColor(255, 200, 0),
+        )
+        .map_err(verr(name))?;
+        root.present().map_err(|e| verr(name)(e.to_string()))?;
+    }
+    let rgb = image::RgbImage::from_raw(cw, ch, buf)
+        .ok_or_else(|| verr(name)("frame size mismatch".into()))?;
+    Ok(image::DynamicImage::ImageRgb8(rgb).to_rgba8())
+}
+
+/// The top-down map at step `t`: walls, the agent's path so far, the people, the goal.
+fn draw_map<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    walls: &[(Vec3, Vec3)],
+    log: &EpisodeLog,
+    t: usize,
+) -> std::result::Result<(), String> {
+    let s = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    area.fill(&RGBColor(245, 245, 240)).map_err(s)?;
+    let (mut lo, mut hi) = (
+        (f64::INFINITY, f64::INFINITY),
+        (f64::NEG_INFINITY, f64::NEG_INFINITY),
+    );
+    let mut grow = |x: f32, z: f32| {
+        lo = (lo.0.min(f64::from(x)), lo.1.min(f64::from(z)));
+        hi = (hi.0.max(f64::from(x)), hi.1.max(f64::from(z)));
+    };
+    for st in &log.steps {
+        grow(st.agent.position[0], st.agent.position[2]);
+        for p in &st.people {
+            grow(p.position[0], p.position[2]);
+        }
+    }
+    if let Some(g) = log.goal_position {
+        grow(g[0], g[2]);
+    }
+    // square extent around the episode, 1 m margin (walls far away are clipped)
+    let (cx, cz) = ((lo.0 + hi.0) / 2.0, (lo.1 + hi.1) / 2.0);
+    let (pw, ph) = area.dim_in_pixel();
+    let aspect = f64::from(pw) / f64::from(ph.max(1));
+    let half_z = ((hi.1 - lo.1) / 2.0).max((hi.0 - lo.0) / 2.0 / aspect) + 1.0;
+    let half_x = half_z * aspect;
+    let mut chart = ChartBuilder::on(area)
+        .margin(2)
+        .build_cartesian_2d((cx - half_x)..(cx + half_x), (cz + half_z)..(cz - half_z))
+        .map_err(s)?;
+    let p2 = |p: [f32; 3]| (f64::from(p[0]), f64::from(p[2]));
+    let v2 = |v: Vec3| (f64::from(v.x), f64::from(v.z));
+    chart
+        .draw_series(
+            walls
+                .iter()
+                .map(|(a, b)| PathElement::new(vec![v2(*a), v2(*b)], RGBColor(60, 60, 60))),
+        )
+        .map_err(s)?;
+    let path: Vec<(f64, f64)> = log.steps[..=t]
+        .iter()
+        .map(|st| p2(st.agent.position))
+        .collect();
+    chart
+        .draw_series(LineSeries::new(path, RGBColor(0, 114, 178).stroke_width(2)))
+        .map_err(s)?;
+    if let Some(g) = log.goal_position {
+        chart
+            .draw_series(std::iter::once(Cross::new(
+                p2(g),
+                5,
+                RGBColor(0, 140, 60).stroke_width(2),
+            )))
+            .map_err(s)?;
+    }
+    let st = &log.steps[t];
+    for p in &st.people {
+        let c = if p.collision {
+            RGBColor(200, 30, 30)
+        } else {
+            RGBColor(230, 120, 0)
+        };
+        chart
+            .draw_series(std::iter::once(Circle::new(p2(p.position), 4, c.filled())))
+            .map_err(s)?;
+    }
+    // the agent, with a heading tick
+    let a = p2(st.agent.position);
+    let yaw = f64::from(st.agent.yaw_rad);
+    let tip = (a.0 - 0.5 * yaw.sin(), a.1 - 0.5 * yaw.cos());
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            vec![a, tip],
+            RGBColor(0, 60, 120).stroke_width(2),
+        )))
+        .map_err(s)?;
+    chart
+        .draw_series(std::iter::once(Circle::new(
+            a,
+            4,
+            RGBColor(0, 60, 120).filled(),
+        )))
+        .map_err(s)?;
+    Ok(())
+}
+
+/// Videos of `logs` (at most `count`, in order) whose scenes are in `scenes`: `(log index,
+/// GIF bytes)`. One renderer serves them all; a scene is uploaded once.
+pub fn episode_videos(
+    sensor: &mut dyn Sensor,
+    scenes: &HashMap<String, std::sync::Arc<Scene>>,
+    logs: &[EpisodeLog],
+    count: usize,
+    cfg: &VideoConfig,
+) -> Result<Vec<(usize, Vec<u8>)>> {
+    let mut handles: HashMap<&str, SceneHandle> = HashMap::new();
+    let mut out = Vec::new();
+    for (i, log) in logs.iter().enumerate() {
+        if out.len() >= count {
+            break;
+        }
+        let Some(scene) = scenes.get(&log.scene_id) else {
+            continue;
+        };
+        let handle = match handles.get(log.scene_id.as_str()) {
+            Some(h) => *h,
+            None => {
+                let h = sensor
+                    .add_scene(&scene.mesh)
+                    .map_err(|e| verr("episode videos")(e.to_string()))?;
+                handles.insert(log.scene_id.as_str(), h);
+                h
+            }
+        };
+        let name = format!("video of episode {}", log.episode_id);
+        out.push((i, episode_gif(&name, sensor, handle, scene, log, cfg)?));
+    }
+    Ok(out)
+}
