@@ -12,7 +12,7 @@ fn long_episodes_show_every_kth_step_and_the_last() {
     assert_eq!(frame_steps(5, 120), vec![0, 1, 2, 3, 4]);
     assert_eq!(frame_steps(10, 4), vec![0, 3, 6, 9]);
     assert_eq!(frame_steps(11, 4), vec![0, 3, 6, 9, 10]);
-    assert_eq!(frame_steps(501, 120).len(), 126);
+    assert_eq!(frame_steps(501, 120).len(), 101);
     assert!(frame_steps(0, 10).is_empty());
 }
 
