@@ -27,20 +27,33 @@ const APT_PACKAGES: &[(&str, &str)] = &[
 ];
 
 /// Crates that must not depend on the named packages (the layering invariants of
-/// docs/ARCHITECTURE.md).
+/// docs/ARCHITECTURE.md), one row per workspace crate. Libraries know no `clap` (only
+/// binaries parse the command line), and no crate depends on a binary crate (`trainer`,
+/// `evaluator`, `xtask`): what both binaries need lives in `runtime`.
 const LAYERING: &[(&str, &[&str])] = &[
-    ("scene", &["wgpu", "candle-core", "pedsim", "task"]),
-    ("proximity", &["wgpu", "candle-core", "scene"]),
-    ("pedsim", &["wgpu", "candle-core", "task"]),
-    ("task", &["wgpu", "candle-core", "render", "encounters"]),
-    ("episodes", &["wgpu", "candle-core", "task"]),
+    ("scene", &["wgpu", "candle-core", "pedsim", "task", "clap"]),
+    ("proximity", &["wgpu", "candle-core", "scene", "clap"]),
+    ("pedsim", &["wgpu", "candle-core", "task", "clap"]),
+    (
+        "task",
+        &["wgpu", "candle-core", "render", "encounters", "clap"],
+    ),
+    ("episodes", &["wgpu", "candle-core", "task", "clap"]),
     (
         "encounters",
-        &["wgpu", "candle-core", "scene", "task", "pedsim"],
+        &["wgpu", "candle-core", "scene", "task", "pedsim", "clap"],
     ),
-    ("render", &["candle-core"]),
-    ("policy", &["wgpu", "scene", "task"]),
-    ("ppo", &["wgpu", "scene", "task", "policy"]),
+    ("render", &["candle-core", "clap"]),
+    ("policy", &["wgpu", "scene", "task", "clap"]),
+    ("ppo", &["wgpu", "scene", "task", "policy", "clap"]),
+    (
+        "runtime",
+        &["clap", "encounters", "trainer", "evaluator", "xtask"],
+    ),
+    ("trainer", &["evaluator", "xtask", "encounters"]),
+    ("evaluator", &["trainer", "xtask"]),
+    ("xtask", &["trainer", "evaluator", "candle-core"]),
+    ("socnav-tests", &["trainer", "evaluator", "xtask"]),
 ];
 
 pub(crate) fn workspace_root() -> PathBuf {

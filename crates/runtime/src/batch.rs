@@ -152,6 +152,12 @@ impl Batch {
             .values)
     }
 
+    /// The policy input of the current observations and masks (what [`Batch::act`] acts on).
+    pub fn input(&self, device: &Device) -> Result<policy::PolicyInput> {
+        let rows: Vec<&[f32]> = self.obs.iter().map(Vec::as_slice).collect();
+        self.encoder.input(&rows, &self.masks, device)
+    }
+
     fn run(
         &self,
         policy: &Policy,
@@ -159,8 +165,7 @@ impl Batch {
         rng: &mut ChaCha8Rng,
         device: &Device,
     ) -> Result<Acted> {
-        let rows: Vec<&[f32]> = self.obs.iter().map(Vec::as_slice).collect();
-        let input = self.encoder.input(&rows, &self.masks, device)?;
+        let input = self.input(device)?;
         let n = self.num_envs();
         let hidden = Tensor::from_slice(
             &self.hidden,

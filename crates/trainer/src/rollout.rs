@@ -379,3 +379,105 @@ fn pair_mut(groups: &mut [Group], a: usize, b: usize) -> (&mut Group, &mut Group
         (&mut hi[0], &mut lo[b])
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use candle_core::{Device, Tensor};
+    use policy::PolicyInput;
+    use ppo::{RolloutStorage, StorageSpec};
+    use runtime::{Batch, Preset, SampledEpisodes, load_dataset, preset_config};
+    use task::{Observation, VecEnv};
+
+    use super::Collector;
+
+    fn bits(t: &Tensor) -> (Vec<usize>, Vec<u32>) {
+        let v = t.flatten_all().and_then(|t| t.to_vec1::<f32>()).unwrap();
+        (t.dims().to_vec(), v.into_iter().map(f32::to_bits).collect())
+    }
+
+    fn same(a: &PolicyInput, b: &PolicyInput, what: &str) {
+        let opt = |t: &Option<Tensor>| t.as_ref().map(bits);
+        assert_eq!(opt(&a.rgb), opt(&b.rgb), "{what}: rgb");
+        assert_eq!(opt(&a.depth), opt(&b.depth), "{what}: depth");
+        assert_eq!(bits(&a.goal), bits(&b.goal), "{what}: goal");
+        assert_eq!(
+            bits(&a.prev_action),
+            bits(&b.prev_action),
+            "{what}: prev_action"
+        );
+        assert_eq!(bits(&a.masks), bits(&b.masks), "{what}: masks");
+    }
+
+    /// Issue 15: the observation that trains is the one that evaluates. The same environments
+    /// (same seed) give the same `PolicyInput` bit for bit through the training path (the
+    /// rollout's collector → the rollout storage's row → `ObsEncoder::input`), the evaluation
+    /// path (`Batch::input`, what `runtime::play_episodes` acts on in `trainer::evaluate` and
+    /// the evaluator) and the one-call `ObsEncoder::encode`, before and after a step.
+    #[test]
+    fn one_observation_gives_one_policy_input_for_training_and_evaluation() {
+        let mut cfg = preset_config(Preset::Quickstart, "proximity_aux").unwrap();
+        (cfg.policy.rgb, cfg.policy.depth) = (true, true);
+        cfg.policy.image_size = (24, 32);
+        (cfg.camera.width, cfg.camera.height) = (32, 24);
+        cfg.dataset.max_scenes = 1;
+        let data = Arc::new(load_dataset(&cfg.dataset, "train", &cfg.task).unwrap());
+        let sectors = cfg.task.proximity.compass_sectors;
+        let venv = || {
+            let sensor = render::RaycastRenderer::new(cfg.camera).unwrap();
+            let source = Arc::new(SampledEpisodes(data.clone()));
+            VecEnv::new(&cfg.task, 3, source, 11, Some(Box::new(sensor))).unwrap()
+        };
+        let dev = Device::Cpu;
+        let (nb, hs) = (cfg.policy.num_beliefs(), cfg.policy.hidden);
+
+        // training: the collector's rows into a rollout storage, read back as the PPO update
+        // and the next act read them
+        let train = Batch::new(venv(), &cfg.policy, sectors).unwrap();
+        let encoder = train.encoder().clone();
+        let mut collector = Collector::new(vec![train], false, nb, hs).unwrap();
+        let mut storage = RolloutStorage::new(StorageSpec {
+            num_envs: 3,
+            num_steps: 4,
+            obs: encoder.obs_specs(),
+            aux: encoder.aux_specs(),
+            action_dim: policy::ACTION_DIM,
+            num_beliefs: nb,
+            hidden_size: hs,
+        })
+        .unwrap();
+        let (o, a) = collector.first_rows();
+        storage.set_first(&o, &a, &vec![0.0; nb * 3 * hs]).unwrap();
+        let rows: Vec<&[f32]> = (0..encoder.obs_specs().len())
+            .map(|i| storage.current_obs(i))
+            .collect();
+        let trained = encoder.input(&rows, storage.current_masks(), &dev).unwrap();
+
+        // evaluation: the batch the evaluation loop acts on, and the one-call encoder
+        let mut eval = Batch::new(venv(), &cfg.policy, sectors).unwrap();
+        let evaluated = eval.input(&dev).unwrap();
+        let obs: Vec<&Observation> = (0..3).map(|i| eval.venv().observation(i)).collect();
+        let frames = eval.venv().frames().unwrap();
+        let encoded = encoder.encode(&obs, frames, &[0.0; 3], &dev).unwrap();
+        same(&trained, &evaluated, "storage row vs evaluation batch");
+        same(&evaluated, &encoded, "evaluation batch vs encode");
+        let rgb = trained.rgb.as_ref().unwrap();
+        let max = rgb.max_all().unwrap().to_scalar::<f32>().unwrap();
+        assert!(max > 0.0 && max <= 1.0, "rendered rgb in (0, 1]: {max}");
+
+        // after a step (a previous action, new frames, masks 1)
+        let actions = [0.5, 0.2, -0.3, 0.1, 1.0, -1.0];
+        eval.step(&actions).unwrap();
+        let mut again = Batch::new(venv(), &cfg.policy, sectors).unwrap();
+        again.step(&actions).unwrap();
+        let obs: Vec<&Observation> = (0..3).map(|i| again.venv().observation(i)).collect();
+        let encoded = encoder
+            .encode(&obs, again.venv().frames().unwrap(), again.masks(), &dev)
+            .unwrap();
+        let stepped = eval.input(&dev).unwrap();
+        same(&stepped, &encoded, "after a step");
+        let prev = bits(&stepped.prev_action).1;
+        assert!(prev.iter().any(|b| *b != 0), "the previous action is encoded");
+    }
+}
