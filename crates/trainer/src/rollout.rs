@@ -478,6 +478,9 @@ mod tests {
         let stepped = eval.input(&dev).unwrap();
         same(&stepped, &encoded, "after a step");
         let prev = bits(&stepped.prev_action).1;
-        assert!(prev.iter().any(|b| *b != 0), "the previous action is encoded");
+        assert!(
+            prev.iter().any(|b| *b != 0),
+            "the previous action is encoded"
+        );
     }
 }

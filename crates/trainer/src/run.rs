@@ -25,7 +25,7 @@ use task::{EnvRange, FinishedEpisode, VecEnv};
 
 use crate::metrics::{EpisodeStats, MetricsLog, Row, Window, plot_curve};
 use crate::model::PolicyAdapter;
-use crate::rollout::{Collector, group_ranges};
+use crate::rollout::{Collector, RolloutTiming, group_ranges};
 use crate::{Result, TrainError};
 
 /// How to run [`train`] (everything that is not the experiment itself).
@@ -289,261 +289,358 @@ fn check_in_sync(comm: &mut impl Communicator, adapter: &PolicyAdapter) -> Resul
     Ok(params_hash(&vars)?)
 }
 
-#[allow(clippy::too_many_lines)]
-fn train_with<C: Communicator>(
-    cfg: &TrainConfig,
-    opts: &TrainOptions,
-    comm: &mut C,
-) -> Result<RunSummary> {
-    cfg.validate()?;
-    let t_start = Instant::now();
-    let (rank, world) = (comm.rank(), comm.world_size());
-    let root = comm.is_root();
-    let pb = if root && opts.progress && !opts.quiet {
-        ProgressBar::with_draw_target(Some(cfg.total_steps), ProgressDrawTarget::stderr())
-    } else {
-        ProgressBar::hidden()
-    };
-    pb.set_style(
+/// One training run in progress: everything that lives from one update to the next. Built
+/// by [`Run::setup`]; [`Run::update_once`] collects a rollout and updates the policy,
+/// [`Run::metrics_row`] turns what it measured into a `metrics.jsonl` row, [`Run::save`]
+/// writes a checkpoint.
+struct Run<'a> {
+    cfg: &'a TrainConfig,
+    opts: &'a TrainOptions,
+    rank: usize,
+    world: usize,
+    root: bool,
+    pb: ProgressBar,
+    ckpt_dir: PathBuf,
+    dev: Device,
+    adapter: PolicyAdapter,
+    opt: Adam,
+    storage: RolloutStorage,
+    collector: Collector,
+    rng_act: ChaCha8Rng,
+    rng_update: ChaCha8Rng,
+    window: Window,
+    log: Option<MetricsLog>,
+    /// Environments of this rank.
+    n: usize,
+    update: u64,
+    env_steps: u64,
+    /// Training wall time before this call (a resumed run's), seconds.
+    wall_before: f64,
+    /// Start of this call's update loop.
+    t_loop: Instant,
+    resume_from: Option<PathBuf>,
+    last_ckpt: Option<PathBuf>,
+}
+
+/// What one [`Run::update_once`] measured.
+struct UpdateReport {
+    lr: f64,
+    stats: UpdateStats,
+    timing: RolloutTiming,
+    /// Seconds of the PPO update.
+    time_update_s: f64,
+    /// Seconds of the whole update (rollout included).
+    time_total_s: f64,
+    /// Environment steps of this update, all ranks.
+    steps: f64,
+    /// Some rank was asked to stop.
+    stop: bool,
+    /// The parameters' hash when the DD-PPO sync check ran.
+    sync_hash: Option<u64>,
+}
+
+/// Prints `s` when `loud`, beside the progress bar (a hidden bar, stderr not a terminal, e.g.
+/// under nohup, drops `println`).
+fn say_on(pb: &ProgressBar, loud: bool, s: String) {
+    if loud {
+        if pb.is_hidden() {
+            println!("{s}");
+        } else {
+            pb.println(s);
+        }
+    }
+}
+
+impl<'a> Run<'a> {
+    /// Everything before the first update: the run folder (resume, overwrite), data, sensors,
+    /// policy, optimizer, rollout storage and environments, restored exactly on resume.
+    fn setup<C: Communicator>(
+        cfg: &'a TrainConfig,
+        opts: &'a TrainOptions,
+        comm: &mut C,
+    ) -> Result<Self> {
+        cfg.validate()?;
+        let (rank, world) = (comm.rank(), comm.world_size());
+        let root = comm.is_root();
+        let pb = if root && opts.progress && !opts.quiet {
+            ProgressBar::with_draw_target(Some(cfg.total_steps), ProgressDrawTarget::stderr())
+        } else {
+            ProgressBar::hidden()
+        };
+        pb.set_style(
         ProgressStyle::with_template(
             "{elapsed_precise} [{bar:30}] {human_pos}/{human_len} steps {per_sec} eta {eta} {msg}",
         )
         .unwrap_or_else(|_| ProgressStyle::default_bar())
         .progress_chars("=> "),
     );
-    let say = |s: String| {
-        if root && !opts.quiet {
-            // a hidden bar (stderr not a terminal, e.g. under nohup) drops println
-            if pb.is_hidden() {
-                println!("{s}");
-            } else {
-                pb.println(s);
+        let say = |s: String| say_on(&pb, root && !opts.quiet, s);
+        let run_dir = &opts.run_dir;
+        let ckpt_dir = run_dir.join("checkpoints");
+        if cfg.threads > 0 {
+            // fails harmlessly when the global pool already exists (second run in one process)
+            let _ = rayon::ThreadPoolBuilder::new()
+                .num_threads(cfg.threads)
+                .build_global();
+        }
+        let resume = if opts.resume {
+            // before anything is written or renamed: a refused resume leaves the run as it was
+            let stored = run_dir.join("config.toml");
+            if stored.is_file() {
+                runtime::check_resume_config(&stored, cfg)?;
             }
-        }
-    };
-    let run_dir = &opts.run_dir;
-    let ckpt_dir = run_dir.join("checkpoints");
-    if cfg.threads > 0 {
-        // fails harmlessly when the global pool already exists (second run in one process)
-        let _ = rayon::ThreadPoolBuilder::new()
-            .num_threads(cfg.threads)
-            .build_global();
-    }
-    let resume = if opts.resume {
-        // before anything is written or renamed: a refused resume leaves the run as it was
-        let stored = run_dir.join("config.toml");
-        if stored.is_file() {
-            runtime::check_resume_config(&stored, cfg)?;
-        }
-        Some(crate::run_files::resumable(run_dir, world, &|p: &Path| {
-            load_verified(p, rank, world)
-        })?)
-    } else {
-        if root && !opts.overwrite && crate::run_files::holds_a_run(run_dir) {
-            return Err(TrainError::Resume(format!(
-                "{} already holds a run; pass --resume to continue it, --overwrite to start it \
-                 again or --run-name for a new one",
-                run_dir.display()
-            )));
-        }
-        if root && opts.overwrite {
-            crate::run_files::clear_run(run_dir)?;
-        }
-        None
-    };
-    let resume_from = resume.as_ref().map(|r| r.path.clone());
-    if root {
-        std::fs::create_dir_all(&ckpt_dir).map_err(io_err(&ckpt_dir))?;
-        // found now, not at the first save (after the whole run with checkpoint_interval 0)
-        crate::run_files::check_writable(&ckpt_dir)?;
-        crate::run_files::remove_stray_tmp(&ckpt_dir, &say);
-        crate::run_files::remove_stray_tmp(run_dir, &say);
-        let path = run_dir.join("config.toml");
-        ppo::write_atomic(&path, cfg.to_toml()?.as_bytes())?;
-    }
-
-    // --- data, sensor, policy, optimizer, storage
-    let data = Arc::new(load_dataset(&cfg.dataset, &cfg.dataset.split, &cfg.task)?);
-    say(format!(
-        "dataset: {} split {}: {} episodes over {} scenes ({} rejected by validation)",
-        cfg.dataset.root.display(),
-        cfg.dataset.split,
-        data.episodes.len(),
-        data.scenes.len(),
-        data.rejected
-    ));
-    if root && !opts.quiet {
-        runtime::dataset::report_rejections(&cfg.dataset.split, &data);
-    }
-    let dev = device();
-    let (varmap, policy) = build_policy(&cfg.policy, cfg.seed, &dev)?;
-    let n_params: usize = varmap.all_vars().iter().map(|v| v.elem_count()).sum();
-    say(format!(
-        "policy: {} ({n_params} parameters in {} tensors)",
-        cfg.model,
-        varmap.all_vars().len()
-    ));
-    let mut rng_act = ChaCha8Rng::seed_from_u64(cfg.seed);
-    rng_act.set_stream(1 + rank as u64);
-    let mut rng_update = ChaCha8Rng::seed_from_u64(cfg.seed);
-    rng_update.set_stream(1_000_001 + rank as u64);
-    let mut rng_aux = ChaCha8Rng::seed_from_u64(cfg.seed);
-    rng_aux.set_stream(2_000_001 + rank as u64);
-    let adapter = PolicyAdapter::new(policy, varmap, rng_aux);
-    let vars = ppo::ActorCritic::named_vars(&adapter);
-    ppo::broadcast_vars(comm, &vars)?;
-    let mut opt = Adam::new(vars.clone(), AdamConfig::from(&cfg.ppo))?;
-    let n = cfg.num_envs;
-    let specs: Vec<ppo::BufferSpec> = runtime::obs_fields(&cfg.policy)
-        .into_iter()
-        .map(|(_, s)| s)
-        .collect();
-    let aspecs: Vec<ppo::BufferSpec> = runtime::aux_fields(cfg.task.proximity.compass_sectors)
-        .into_iter()
-        .map(|(_, s)| s)
-        .collect();
-    let (nb, hs) = (adapter.policy.num_beliefs(), cfg.policy.hidden);
-    let mut storage = RolloutStorage::new(StorageSpec {
-        num_envs: n,
-        num_steps: cfg.ppo.num_steps,
-        obs: specs.clone(),
-        aux: aspecs.clone(),
-        action_dim: policy::ACTION_DIM,
-        num_beliefs: nb,
-        hidden_size: hs,
-    })?;
-    let source = Arc::new(SampledEpisodes(data.clone()));
-    // one environment pool (and sensor) per rollout group (rollout.rs: two groups overlap
-    // stepping and rendering with inference)
-    let ranges = group_ranges(n, cfg.overlap_rollout);
-    let mut sensors = Vec::with_capacity(ranges.len());
-    for _ in &ranges {
-        let (sensor, choice) =
-            render::create_sensor(cfg.backend, cfg.camera).map_err(runtime::RuntimeError::from)?;
-        if sensors.is_empty() {
-            say(format!(
-                "render: {:?} ({}){}",
-                choice.backend,
-                choice.reason,
-                if ranges.len() > 1 {
-                    format!(
-                        "; rollout overlapped in {} groups of {:?} environments",
-                        ranges.len(),
-                        ranges.iter().map(|r| r.1).collect::<Vec<_>>()
-                    )
-                } else {
-                    String::new()
-                }
-            ));
-        }
-        sensors.push(sensor);
-    }
-
-    // the rollout groups' batches, each environment at its saved state (or a fresh one)
-    let batches = |states: &[task::EnvState], sensors: Vec<Box<dyn task::sensor::Sensor>>| {
-        ranges
-            .iter()
-            .zip(sensors)
-            .map(|(&(off, len), sensor)| -> Result<Batch> {
-                let venv = VecEnv::restore(
-                    &cfg.task,
-                    &states[off..off + len],
-                    source.clone(),
-                    cfg.seed,
-                    EnvRange {
-                        first: rank * n + off,
-                        total: world * n,
-                    },
-                    Some(sensor),
-                )?;
-                Ok(Batch::new(
-                    venv,
-                    &cfg.policy,
-                    cfg.task.proximity.compass_sectors,
-                )?)
-            })
-            .collect::<Result<Vec<_>>>()
-    };
-    let mut update: u64 = 0;
-    let mut env_steps: u64 = 0;
-    let mut wall_before = 0.0f64;
-    let mut window = Window::new(cfg.metrics_window);
-    let mut collector = match resume {
-        Some(crate::run_files::Resumable {
-            path: ref main_path,
-            main,
-            rank: rk,
-        }) => {
-            ppo::assign_vars(&vars, &main.tensors)?;
-            let st = main.optimizer.ok_or_else(|| {
-                TrainError::Resume(format!("{}: no optimizer state", main_path.display()))
-            })?;
-            opt.load_state(&st)?;
-            let rp = rank_file(main_path, rank);
-            storage.load_carry(&rk.tensors)?;
-            rng_act = rk.meta.rng_act.restore()?;
-            rng_update = rk.meta.rng_update.restore()?;
-            adapter.set_rng(rk.meta.rng_aux.restore()?);
-            window = rk.meta.window;
-            update = main.meta.update;
-            env_steps = main.meta.env_steps;
-            wall_before = main.meta.wall_s;
-            if rk.meta.envs.len() != n {
+            Some(crate::run_files::resumable(run_dir, world, &|p: &Path| {
+                load_verified(p, rank, world)
+            })?)
+        } else {
+            if root && !opts.overwrite && crate::run_files::holds_a_run(run_dir) {
                 return Err(TrainError::Resume(format!(
-                    "{}: {} environments saved, config has {n}",
-                    rp.display(),
-                    rk.meta.envs.len()
+                    "{} already holds a run; pass --resume to continue it, --overwrite to start it \
+                 again or --run-name for a new one",
+                    run_dir.display()
                 )));
             }
-            say(format!(
-                "resume: {} (update {update}, {env_steps} steps)",
-                main_path.display()
-            ));
-            Collector::new(
-                batches(&rk.meta.envs, sensors)?,
-                cfg.overlap_rollout,
-                nb,
-                hs,
-            )?
+            if root && opts.overwrite {
+                crate::run_files::clear_run(run_dir)?;
+            }
+            None
+        };
+        let resume_from = resume.as_ref().map(|r| r.path.clone());
+        if root {
+            std::fs::create_dir_all(&ckpt_dir).map_err(io_err(&ckpt_dir))?;
+            // found now, not at the first save (after the whole run with checkpoint_interval 0)
+            crate::run_files::check_writable(&ckpt_dir)?;
+            crate::run_files::remove_stray_tmp(&ckpt_dir, &say);
+            crate::run_files::remove_stray_tmp(run_dir, &say);
+            let path = run_dir.join("config.toml");
+            ppo::write_atomic(&path, cfg.to_toml()?.as_bytes())?;
         }
-        None => {
-            let fresh = task::EnvState {
-                episode_count: 0,
-                actions: Vec::new(),
-                ret: 0.0,
-            };
-            let pools = batches(&vec![fresh; n], sensors)?;
-            let mut collector = Collector::new(pools, cfg.overlap_rollout, nb, hs)?;
-            let (o, a) = collector.first_rows();
-            storage.set_first(&o, &a, &vec![0.0; nb * n * hs])?;
-            collector
-        }
-    };
-    let mut log = if root {
-        Some(MetricsLog::open(
-            run_dir,
-            resume_from.as_ref().map(|_| update),
-        )?)
-    } else {
-        None
-    };
-    let mut last_ckpt: Option<PathBuf> = resume_from.clone();
 
-    // --- evaluation of the untrained policy
-    let mut eval_start = None;
-    if root && cfg.eval.episodes > 0 && cfg.eval.at_start && resume_from.is_none() {
+        // --- data, sensor, policy, optimizer, storage
+        let data = Arc::new(load_dataset(&cfg.dataset, &cfg.dataset.split, &cfg.task)?);
+        say(format!(
+            "dataset: {} split {}: {} episodes over {} scenes ({} rejected by validation)",
+            cfg.dataset.root.display(),
+            cfg.dataset.split,
+            data.episodes.len(),
+            data.scenes.len(),
+            data.rejected
+        ));
+        if root && !opts.quiet {
+            runtime::dataset::report_rejections(&cfg.dataset.split, &data);
+        }
+        let dev = device();
+        let (varmap, policy) = build_policy(&cfg.policy, cfg.seed, &dev)?;
+        let n_params: usize = varmap.all_vars().iter().map(|v| v.elem_count()).sum();
+        say(format!(
+            "policy: {} ({n_params} parameters in {} tensors)",
+            cfg.model,
+            varmap.all_vars().len()
+        ));
+        let mut rng_act = ChaCha8Rng::seed_from_u64(cfg.seed);
+        rng_act.set_stream(1 + rank as u64);
+        let mut rng_update = ChaCha8Rng::seed_from_u64(cfg.seed);
+        rng_update.set_stream(1_000_001 + rank as u64);
+        let mut rng_aux = ChaCha8Rng::seed_from_u64(cfg.seed);
+        rng_aux.set_stream(2_000_001 + rank as u64);
+        let adapter = PolicyAdapter::new(policy, varmap, rng_aux);
+        let vars = ppo::ActorCritic::named_vars(&adapter);
+        ppo::broadcast_vars(comm, &vars)?;
+        let mut opt = Adam::new(vars.clone(), AdamConfig::from(&cfg.ppo))?;
+        let n = cfg.num_envs;
+        let specs: Vec<ppo::BufferSpec> = runtime::obs_fields(&cfg.policy)
+            .into_iter()
+            .map(|(_, s)| s)
+            .collect();
+        let aspecs: Vec<ppo::BufferSpec> = runtime::aux_fields(cfg.task.proximity.compass_sectors)
+            .into_iter()
+            .map(|(_, s)| s)
+            .collect();
+        let (nb, hs) = (adapter.policy.num_beliefs(), cfg.policy.hidden);
+        let mut storage = RolloutStorage::new(StorageSpec {
+            num_envs: n,
+            num_steps: cfg.ppo.num_steps,
+            obs: specs.clone(),
+            aux: aspecs.clone(),
+            action_dim: policy::ACTION_DIM,
+            num_beliefs: nb,
+            hidden_size: hs,
+        })?;
+        let source = Arc::new(SampledEpisodes(data.clone()));
+        // one environment pool (and sensor) per rollout group (rollout.rs: two groups overlap
+        // stepping and rendering with inference)
+        let ranges = group_ranges(n, cfg.overlap_rollout);
+        let mut sensors = Vec::with_capacity(ranges.len());
+        for _ in &ranges {
+            let (sensor, choice) = render::create_sensor(cfg.backend, cfg.camera)
+                .map_err(runtime::RuntimeError::from)?;
+            if sensors.is_empty() {
+                say(format!(
+                    "render: {:?} ({}){}",
+                    choice.backend,
+                    choice.reason,
+                    if ranges.len() > 1 {
+                        format!(
+                            "; rollout overlapped in {} groups of {:?} environments",
+                            ranges.len(),
+                            ranges.iter().map(|r| r.1).collect::<Vec<_>>()
+                        )
+                    } else {
+                        String::new()
+                    }
+                ));
+            }
+            sensors.push(sensor);
+        }
+
+        // the rollout groups' batches, each environment at its saved state (or a fresh one)
+        let batches = |states: &[task::EnvState], sensors: Vec<Box<dyn task::sensor::Sensor>>| {
+            ranges
+                .iter()
+                .zip(sensors)
+                .map(|(&(off, len), sensor)| -> Result<Batch> {
+                    let venv = VecEnv::restore(
+                        &cfg.task,
+                        &states[off..off + len],
+                        source.clone(),
+                        cfg.seed,
+                        EnvRange {
+                            first: rank * n + off,
+                            total: world * n,
+                        },
+                        Some(sensor),
+                    )?;
+                    Ok(Batch::new(
+                        venv,
+                        &cfg.policy,
+                        cfg.task.proximity.compass_sectors,
+                    )?)
+                })
+                .collect::<Result<Vec<_>>>()
+        };
+        let mut update: u64 = 0;
+        let mut env_steps: u64 = 0;
+        let mut wall_before = 0.0f64;
+        let mut window = Window::new(cfg.metrics_window);
+        let collector = match resume {
+            Some(crate::run_files::Resumable {
+                path: ref main_path,
+                main,
+                rank: rk,
+            }) => {
+                ppo::assign_vars(&vars, &main.tensors)?;
+                let st = main.optimizer.ok_or_else(|| {
+                    TrainError::Resume(format!("{}: no optimizer state", main_path.display()))
+                })?;
+                opt.load_state(&st)?;
+                let rp = rank_file(main_path, rank);
+                storage.load_carry(&rk.tensors)?;
+                rng_act = rk.meta.rng_act.restore()?;
+                rng_update = rk.meta.rng_update.restore()?;
+                adapter.set_rng(rk.meta.rng_aux.restore()?);
+                window = rk.meta.window;
+                update = main.meta.update;
+                env_steps = main.meta.env_steps;
+                wall_before = main.meta.wall_s;
+                if rk.meta.envs.len() != n {
+                    return Err(TrainError::Resume(format!(
+                        "{}: {} environments saved, config has {n}",
+                        rp.display(),
+                        rk.meta.envs.len()
+                    )));
+                }
+                say(format!(
+                    "resume: {} (update {update}, {env_steps} steps)",
+                    main_path.display()
+                ));
+                Collector::new(
+                    batches(&rk.meta.envs, sensors)?,
+                    cfg.overlap_rollout,
+                    nb,
+                    hs,
+                )?
+            }
+            None => {
+                let fresh = task::EnvState {
+                    episode_count: 0,
+                    actions: Vec::new(),
+                    ret: 0.0,
+                };
+                let pools = batches(&vec![fresh; n], sensors)?;
+                let mut collector = Collector::new(pools, cfg.overlap_rollout, nb, hs)?;
+                let (o, a) = collector.first_rows();
+                storage.set_first(&o, &a, &vec![0.0; nb * n * hs])?;
+                collector
+            }
+        };
+        let log = if root {
+            Some(MetricsLog::open(
+                run_dir,
+                resume_from.as_ref().map(|_| update),
+            )?)
+        } else {
+            None
+        };
+        let last_ckpt: Option<PathBuf> = resume_from.clone();
+
+        Ok(Self {
+            cfg,
+            opts,
+            rank,
+            world,
+            root,
+            pb,
+            ckpt_dir,
+            dev,
+            adapter,
+            opt,
+            storage,
+            collector,
+            rng_act,
+            rng_update,
+            window,
+            log,
+            n,
+            update,
+            env_steps,
+            wall_before,
+            t_loop: Instant::now(),
+            resume_from,
+            last_ckpt,
+        })
+    }
+
+    fn say(&self, s: String) {
+        say_on(&self.pb, self.root && !self.opts.quiet, s);
+    }
+
+    /// Training wall time so far (this call's loop and the resumed run's), seconds.
+    fn wall_s(&self) -> f64 {
+        self.wall_before + self.t_loop.elapsed().as_secs_f64()
+    }
+
+    fn last_good(&self) -> String {
+        self.last_ckpt.as_ref().map_or_else(
+            || "none (no checkpoint written yet)".to_string(),
+            |p| p.display().to_string(),
+        )
+    }
+
+    /// Evaluates the current policy (root rank; `when` = `start` or `end` in `eval.jsonl`).
+    fn evaluate_now(&self, when: &str, label: &str) -> Result<EpisodeStats> {
+        let cfg = self.cfg;
         let t = Instant::now();
-        let ed = eval_dataset(cfg, &say, opts.quiet)?;
+        let ed = eval_dataset(cfg, &|s| self.say(s), self.opts.quiet)?;
         let s = evaluate(
-            &adapter.policy,
+            &self.adapter.policy,
             cfg,
             ed,
             cfg.eval.episodes,
             cfg.eval.deterministic,
             cfg.seed ^ 0xe7a1,
         )?;
-        say(format!(
-            "eval (untrained, {} episodes, {:.0} s): success {:.3} spl {:.3} human collision {:.3} timeout {:.3}",
+        self.say(format!(
+            "eval ({label}, {} episodes, {:.0} s): success {:.3} spl {:.3} human collision {:.3} timeout {:.3}",
             s.episodes,
             t.elapsed().as_secs_f64(),
             s.success,
@@ -551,217 +648,168 @@ fn train_with<C: Communicator>(
             s.human_collision,
             s.timeout
         ));
-        write_eval(run_dir, "start", update, env_steps, &s)?;
-        eval_start = Some(s);
+        write_eval(&self.opts.run_dir, when, self.update, self.env_steps, &s)?;
+        Ok(s)
     }
 
-    // --- the loop
-    let t_loop = Instant::now();
-    let steps_at_start = env_steps;
-    pb.set_position(env_steps.min(cfg.total_steps));
-    let mut updates_here = 0u64;
-    let mut stopped = false;
-    let mut saved_at = if resume_from.is_some() {
-        Some(update)
-    } else {
-        None
-    };
-    let save = |update: u64,
-                env_steps: u64,
-                wall: f64,
-                storage: &RolloutStorage,
-                collector: &Collector,
-                rngs: (&ChaCha8Rng, &ChaCha8Rng),
-                window: &Window,
-                opt: &Adam,
-                comm: &mut C|
-     -> Result<PathBuf> {
-        let (main_path, stem) = runtime::checkpoint::main_file(&ckpt_dir, update);
-        let rmeta = RankMeta {
-            format: CHECKPOINT_FORMAT.into(),
-            update,
-            rank,
-            rng_act: RngState::capture(rngs.0),
-            rng_update: RngState::capture(rngs.1),
-            rng_aux: adapter.rng_state(),
-            envs: collector.states(),
-            window: window.clone(),
-        };
-        std::fs::create_dir_all(&ckpt_dir).map_err(io_err(&ckpt_dir))?;
-        runtime::checkpoint::save_rank(
-            &rank_file(&main_path, rank),
-            &storage.carry_tensors(&Device::Cpu)?,
-            &rmeta,
-        )?;
-        let mut barrier = [0.0f64];
-        comm.allreduce_sum_f64(&mut barrier)?;
-        if root {
-            let vars = ppo::ActorCritic::named_vars(&adapter);
-            let meta = RunMeta {
-                format: CHECKPOINT_FORMAT.into(),
-                update,
-                env_steps,
-                wall_s: wall,
-                world_size: world,
-                params_hash: params_hash(&vars)?,
-                config: cfg.to_toml()?,
-            };
-            runtime::checkpoint::save_main(&main_path, &vars, opt, &meta)?;
-            runtime::checkpoint::write_latest(&ckpt_dir, &stem)?;
-            if cfg.keep_checkpoints > 0 {
-                runtime::checkpoint::prune(&ckpt_dir, cfg.keep_checkpoints)?;
-            }
-        }
-        Ok(main_path)
-    };
-
-    while env_steps < cfg.total_steps && opts.max_updates.is_none_or(|m| updates_here < m) {
+    /// One update: a rollout (rollout.rs), the bootstrap values, returns, the PPO update, the
+    /// finiteness checks and the step count over all ranks.
+    fn update_once<C: Communicator>(&mut self, comm: &mut C) -> Result<UpdateReport> {
+        let cfg = self.cfg;
         let t_upd = Instant::now();
-        // rollout (rollout.rs), then the bootstrap values
-        let (next_value, tm) = collector.collect(
-            &adapter.policy,
-            &mut storage,
-            &mut rng_act,
+        let (next_value, tm) = self.collector.collect(
+            &self.adapter.policy,
+            &mut self.storage,
+            &mut self.rng_act,
             comm,
             &cfg.ppo,
-            &mut window,
-            &dev,
+            &mut self.window,
+            &self.dev,
         )?;
         comm.finish_rollout()?;
 
-        // update
         let t0 = Instant::now();
-        storage.compute_returns(
+        self.storage.compute_returns(
             &next_value,
             cfg.ppo.use_gae,
             cfg.ppo.gamma,
             cfg.ppo.gae_lambda,
         )?;
-        let progress = env_steps as f64 / cfg.total_steps as f64;
+        let progress = self.env_steps as f64 / cfg.total_steps as f64;
         let (lr, clip) = cfg.ppo.schedule(progress);
-        opt.set_lr(lr);
+        self.opt.set_lr(lr);
         let pcfg = ppo::PpoConfig {
             clip_param: clip,
             ..cfg.ppo.clone()
         };
-        let last_good = || {
-            last_ckpt.as_ref().map_or_else(
-                || "none (no checkpoint written yet)".to_string(),
-                |p| p.display().to_string(),
-            )
-        };
-        let result = if world == 1 {
+        let result = if self.world == 1 {
             // On one process the update runs on a rayon worker: the fused ops' parallel loops
             // and the GEMMs then start on the calling worker instead of waking two sleeping
             // ones from outside the pool (quickstart PPO pass 173–204 ms vs 187–218 ms, 2
             // threads, docs/bench/policy.md). With one rank the allreduce is the identity, so
             // `SingleProcess` stands in for `comm` (whose MPI handle must stay on this thread).
-            rayon::scope(|_| {
-                ppo::ppo_update(
-                    &adapter,
-                    &mut opt,
-                    &storage,
-                    &pcfg,
-                    &mut SingleProcess,
-                    &mut rng_update,
-                )
-            })
+            let (adapter, opt, storage, rng) = (
+                &self.adapter,
+                &mut self.opt,
+                &self.storage,
+                &mut self.rng_update,
+            );
+            rayon::scope(|_| ppo::ppo_update(adapter, opt, storage, &pcfg, &mut SingleProcess, rng))
         } else {
-            ppo::ppo_update(&adapter, &mut opt, &storage, &pcfg, comm, &mut rng_update)
+            ppo::ppo_update(
+                &self.adapter,
+                &mut self.opt,
+                &self.storage,
+                &pcfg,
+                comm,
+                &mut self.rng_update,
+            )
         };
         let stats: UpdateStats = match result {
             Ok(s) => s,
             Err(ppo::Error::NonFinite { what }) => {
-                pb.abandon();
+                self.pb.abandon();
                 return Err(TrainError::NonFinite {
                     what,
-                    update: update + 1,
-                    last_good: last_good(),
+                    update: self.update + 1,
+                    last_good: self.last_good(),
                 });
             }
             Err(e) => return Err(e.into()),
         };
-        for (name, v) in &opt.vars().to_vec() {
+        for (name, v) in &self.opt.vars().to_vec() {
             let s = v.as_tensor().sqr()?.sum_all()?.to_scalar::<f32>()?;
             if !s.is_finite() {
-                pb.abandon();
+                self.pb.abandon();
                 return Err(TrainError::NonFinite {
                     what: format!("parameter {name}"),
-                    update: update + 1,
-                    last_good: last_good(),
+                    update: self.update + 1,
+                    last_good: self.last_good(),
                 });
             }
         }
-        let samples_local = storage.step() * n;
-        storage.after_update();
-        let time_update = t0.elapsed().as_secs_f64();
+        let samples_local = self.storage.step() * self.n;
+        self.storage.after_update();
+        let time_update_s = t0.elapsed().as_secs_f64();
         let mut sums = [
             samples_local as f64,
-            f64::from(u8::from(opts.stop.load(Ordering::SeqCst))),
+            f64::from(u8::from(self.opts.stop.load(Ordering::SeqCst))),
         ];
         comm.allreduce_sum_f64(&mut sums)?;
-        env_steps += sums[0] as u64;
-        update += 1;
-        updates_here += 1;
-        let sync_hash = if opts.check_sync {
-            Some(check_in_sync(comm, &adapter)?)
+        self.env_steps += sums[0] as u64;
+        self.update += 1;
+        let sync_hash = if self.opts.check_sync {
+            Some(check_in_sync(comm, &self.adapter)?)
         } else {
             None
         };
+        Ok(UpdateReport {
+            lr,
+            stats,
+            timing: tm,
+            time_update_s,
+            time_total_s: t_upd.elapsed().as_secs_f64(),
+            steps: sums[0],
+            stop: sums[1] > 0.0,
+            sync_hash,
+        })
+    }
 
-        // metrics (rank 0's episodes)
-        let dt = t_upd.elapsed().as_secs_f64();
-        let ws = window.stats();
-        if let Some(log) = log.as_mut() {
-            let mut row: Row = vec![
-                ("update".into(), update as f64),
-                ("env_steps".into(), env_steps as f64),
-                ("steps_per_s".into(), sums[0] / dt),
-                (
-                    "wall_s".into(),
-                    wall_before + t_loop.elapsed().as_secs_f64(),
-                ),
-                ("lr".into(), lr),
-            ];
-            row.extend(stats_row("", &ws));
-            row.extend([
-                ("total_loss".into(), f64::from(stats.total_loss)),
-                ("value_loss".into(), f64::from(stats.value_loss)),
-                ("action_loss".into(), f64::from(stats.action_loss)),
-                ("entropy".into(), f64::from(stats.entropy)),
-                ("aux_loss".into(), f64::from(stats.aux_loss)),
-            ]);
-            row.extend(
-                stats
-                    .aux_terms
-                    .iter()
-                    .map(|(k, v)| (format!("aux_{k}"), f64::from(*v))),
-            );
-            row.extend([
-                ("grad_norm".into(), f64::from(stats.grad_norm)),
-                ("clip_frac".into(), f64::from(stats.clip_frac)),
-                ("approx_kl".into(), f64::from(stats.approx_kl)),
-                ("time_render_s".into(), tm.render),
-                ("time_env_s".into(), tm.env),
-                ("time_inference_s".into(), tm.inference),
-                ("time_update_s".into(), time_update),
-                ("time_rollout_s".into(), tm.wall),
-                ("time_total_s".into(), dt),
-            ]);
-            log.write(&row)?;
-        }
-        pb.set_position(env_steps.min(cfg.total_steps));
-        pb.set_message(format!(
+    /// The `metrics.jsonl` / `metrics.csv` row of an update (rank 0's episodes).
+    fn metrics_row(&self, r: &UpdateReport) -> Row {
+        let (stats, tm) = (&r.stats, &r.timing);
+        let mut row: Row = vec![
+            ("update".into(), self.update as f64),
+            ("env_steps".into(), self.env_steps as f64),
+            ("steps_per_s".into(), r.steps / r.time_total_s),
+            ("wall_s".into(), self.wall_s()),
+            ("lr".into(), r.lr),
+        ];
+        row.extend(stats_row("", &self.window.stats()));
+        row.extend([
+            ("total_loss".into(), f64::from(stats.total_loss)),
+            ("value_loss".into(), f64::from(stats.value_loss)),
+            ("action_loss".into(), f64::from(stats.action_loss)),
+            ("entropy".into(), f64::from(stats.entropy)),
+            ("aux_loss".into(), f64::from(stats.aux_loss)),
+        ]);
+        row.extend(
+            stats
+                .aux_terms
+                .iter()
+                .map(|(k, v)| (format!("aux_{k}"), f64::from(*v))),
+        );
+        row.extend([
+            ("grad_norm".into(), f64::from(stats.grad_norm)),
+            ("clip_frac".into(), f64::from(stats.clip_frac)),
+            ("approx_kl".into(), f64::from(stats.approx_kl)),
+            ("time_render_s".into(), tm.render),
+            ("time_env_s".into(), tm.env),
+            ("time_inference_s".into(), tm.inference),
+            ("time_update_s".into(), r.time_update_s),
+            ("time_rollout_s".into(), tm.wall),
+            ("time_total_s".into(), r.time_total_s),
+        ]);
+        row
+    }
+
+    /// The progress bar's message and, every `log_interval` updates, the console line.
+    fn report(&self, r: &UpdateReport) {
+        let ws = self.window.stats();
+        let (update, env_steps) = (self.update, self.env_steps);
+        self.pb.set_position(env_steps.min(self.cfg.total_steps));
+        self.pb.set_message(format!(
             "succ {:.2} coll {:.2} ({} eps) upd {update}",
             ws.success, ws.human_collision, ws.episodes
         ));
-        if update.is_multiple_of(cfg.log_interval) || opts.check_sync {
-            let tot = tm.wall + time_update;
+        if update.is_multiple_of(self.cfg.log_interval) || self.opts.check_sync {
+            let (stats, tm) = (&r.stats, &r.timing);
+            let tot = tm.wall + r.time_update_s;
             let pc = |x: f64| 100.0 * x / tot.max(1e-9);
-            say(format!(
+            self.say(format!(
                 "update {update} | {env_steps}/{} steps | {:.0} steps/s | success {:.3} spl {:.3} coll {:.3} ret {:.2} ({} eps) | v {:.3} pi {:.4} ent {:.3} aux {:.4} | rollout {:.0}% (render {:.0}% env {:.0}% inf {:.0}%) upd {:.0}%{}",
-                cfg.total_steps,
-                sums[0] / dt,
+                self.cfg.total_steps,
+                r.steps / r.time_total_s,
                 ws.success,
                 ws.spl,
                 ws.human_collision,
@@ -775,103 +823,144 @@ fn train_with<C: Communicator>(
                 pc(tm.render),
                 pc(tm.env),
                 pc(tm.inference),
-                pc(time_update),
-                sync_hash.map_or(String::new(), |h| format!(
-                    " | params in sync on {world} ranks, hash {h:016x}"
+                pc(r.time_update_s),
+                r.sync_hash.map_or(String::new(), |h| format!(
+                    " | params in sync on {} ranks, hash {h:016x}",
+                    self.world
                 )),
             ));
         }
-        stopped = sums[1] > 0.0;
-        let due = cfg.checkpoint_interval > 0 && update.is_multiple_of(cfg.checkpoint_interval);
+    }
+
+    /// Writes the checkpoint of the current update: every rank its rank file, then (after a
+    /// barrier) rank 0 the main file, the `latest` pointer, and prunes old ones.
+    fn save<C: Communicator>(&mut self, comm: &mut C) -> Result<()> {
+        let cfg = self.cfg;
+        let (main_path, stem) = runtime::checkpoint::main_file(&self.ckpt_dir, self.update);
+        let rmeta = RankMeta {
+            format: CHECKPOINT_FORMAT.into(),
+            update: self.update,
+            rank: self.rank,
+            rng_act: RngState::capture(&self.rng_act),
+            rng_update: RngState::capture(&self.rng_update),
+            rng_aux: self.adapter.rng_state(),
+            envs: self.collector.states(),
+            window: self.window.clone(),
+        };
+        std::fs::create_dir_all(&self.ckpt_dir).map_err(io_err(&self.ckpt_dir))?;
+        runtime::checkpoint::save_rank(
+            &rank_file(&main_path, self.rank),
+            &self.storage.carry_tensors(&Device::Cpu)?,
+            &rmeta,
+        )?;
+        let mut barrier = [0.0f64];
+        comm.allreduce_sum_f64(&mut barrier)?;
+        if self.root {
+            let vars = ppo::ActorCritic::named_vars(&self.adapter);
+            let meta = RunMeta {
+                format: CHECKPOINT_FORMAT.into(),
+                update: self.update,
+                env_steps: self.env_steps,
+                wall_s: self.wall_s(),
+                world_size: self.world,
+                params_hash: params_hash(&vars)?,
+                config: cfg.to_toml()?,
+            };
+            runtime::checkpoint::save_main(&main_path, &vars, &self.opt, &meta)?;
+            runtime::checkpoint::write_latest(&self.ckpt_dir, &stem)?;
+            if cfg.keep_checkpoints > 0 {
+                runtime::checkpoint::prune(&self.ckpt_dir, cfg.keep_checkpoints)?;
+            }
+        }
+        self.last_ckpt = Some(main_path);
+        Ok(())
+    }
+}
+
+/// The run: [`Run::setup`], the evaluation of the untrained policy, updates until the step
+/// budget (or `max_updates`, or a stop signal) with metrics and checkpoints, a last
+/// checkpoint, the evaluation of the trained policy, the learning curve.
+fn train_with<C: Communicator>(
+    cfg: &TrainConfig,
+    opts: &TrainOptions,
+    comm: &mut C,
+) -> Result<RunSummary> {
+    let t_start = Instant::now();
+    let mut run = Run::setup(cfg, opts, comm)?;
+    let run_dir = &opts.run_dir;
+    let eval_start =
+        if run.root && cfg.eval.episodes > 0 && cfg.eval.at_start && run.resume_from.is_none() {
+            Some(run.evaluate_now("start", "untrained")?)
+        } else {
+            None
+        };
+
+    run.t_loop = Instant::now();
+    let steps_at_start = run.env_steps;
+    run.pb.set_position(run.env_steps.min(cfg.total_steps));
+    let mut updates_here = 0u64;
+    let mut stopped = false;
+    let mut saved_at = run.resume_from.as_ref().map(|_| run.update);
+    while run.env_steps < cfg.total_steps && opts.max_updates.is_none_or(|m| updates_here < m) {
+        let r = run.update_once(comm)?;
+        updates_here += 1;
+        if run.log.is_some() {
+            let row = run.metrics_row(&r);
+            if let Some(log) = run.log.as_mut() {
+                log.write(&row)?;
+            }
+        }
+        run.report(&r);
+        stopped = r.stop;
+        let due = cfg.checkpoint_interval > 0 && run.update.is_multiple_of(cfg.checkpoint_interval);
         if due || stopped {
-            let wall = wall_before + t_loop.elapsed().as_secs_f64();
-            last_ckpt = Some(save(
-                update,
-                env_steps,
-                wall,
-                &storage,
-                &collector,
-                (&rng_act, &rng_update),
-                &window,
-                &opt,
-                comm,
-            )?);
-            saved_at = Some(update);
+            run.save(comm)?;
+            saved_at = Some(run.update);
         }
         if stopped {
-            say(format!(
-                "stopped by Ctrl-C or SIGTERM after update {update}; checkpoint written"
+            run.say(format!(
+                "stopped by Ctrl-C or SIGTERM after update {}; checkpoint written",
+                run.update
             ));
             break;
         }
     }
-    if saved_at != Some(update) {
-        let wall = wall_before + t_loop.elapsed().as_secs_f64();
-        last_ckpt = Some(save(
-            update,
-            env_steps,
-            wall,
-            &storage,
-            &collector,
-            (&rng_act, &rng_update),
-            &window,
-            &opt,
-            comm,
-        )?);
+    if saved_at != Some(run.update) {
+        run.save(comm)?;
     }
-    pb.finish_and_clear();
-    let loop_s = t_loop.elapsed().as_secs_f64();
-    let steps_per_s = (env_steps - steps_at_start) as f64 / loop_s.max(1e-9);
-    let vars = ppo::ActorCritic::named_vars(&adapter);
-    let hash = params_hash(&vars)?;
-    let mut eval_end = None;
-    let finished = env_steps >= cfg.total_steps;
-    if root && finished && !stopped && cfg.eval.episodes > 0 && cfg.eval.at_end {
-        let t = Instant::now();
-        let ed = eval_dataset(cfg, &say, opts.quiet)?;
-        let s = evaluate(
-            &adapter.policy,
-            cfg,
-            ed,
-            cfg.eval.episodes,
-            cfg.eval.deterministic,
-            cfg.seed ^ 0xe7a1,
-        )?;
-        say(format!(
-            "eval (trained, {} episodes, {:.0} s): success {:.3} spl {:.3} human collision {:.3} timeout {:.3}",
-            s.episodes,
-            t.elapsed().as_secs_f64(),
-            s.success,
-            s.spl,
-            s.human_collision,
-            s.timeout
-        ));
-        write_eval(run_dir, "end", update, env_steps, &s)?;
-        eval_end = Some(s);
-    }
-    if root {
+    run.pb.finish_and_clear();
+    let loop_s = run.t_loop.elapsed().as_secs_f64();
+    let steps_per_s = (run.env_steps - steps_at_start) as f64 / loop_s.max(1e-9);
+    let hash = params_hash(&ppo::ActorCritic::named_vars(&run.adapter))?;
+    let finished = run.env_steps >= cfg.total_steps;
+    let eval_end = if run.root && finished && !stopped && cfg.eval.episodes > 0 && cfg.eval.at_end {
+        Some(run.evaluate_now("end", "trained")?)
+    } else {
+        None
+    };
+    if run.root {
         let png = run_dir.join("curve.png");
         if let Err(e) = plot_curve(&run_dir.join("metrics.jsonl"), &png, read_before(run_dir)) {
-            say(format!("warning: {e}"));
+            run.say(format!("warning: {e}"));
         }
-        say(format!(
+        run.say(format!(
             "done: {updates_here} updates, {} steps in {:.0} s ({steps_per_s:.0} steps/s); run folder {}",
-            env_steps - steps_at_start,
+            run.env_steps - steps_at_start,
             loop_s,
             run_dir.display()
         ));
     }
     Ok(RunSummary {
         run_dir: run_dir.clone(),
-        updates: update,
-        env_steps,
+        updates: run.update,
+        env_steps: run.env_steps,
         wall_s: t_start.elapsed().as_secs_f64(),
         steps_per_s,
-        last_checkpoint: last_ckpt,
+        last_checkpoint: run.last_ckpt,
         stopped_by_signal: stopped,
         params_hash: hash,
         eval_start,
         eval_end,
-        world_size: world,
+        world_size: run.world,
     })
 }
