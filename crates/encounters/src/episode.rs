@@ -8,13 +8,13 @@ use serde::{Deserialize, Serialize};
 /// Thresholds of the per-episode metrics.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
-pub struct EpisodeMetricsConfig {
+pub struct LogMetricsConfig {
     /// PSC counts steps with every person at least this far (Euclidean), metres (iGibson:
     /// 0.5; Falcon uses 1.0).
     pub psc_threshold_m: f32,
 }
 
-impl Default for EpisodeMetricsConfig {
+impl Default for LogMetricsConfig {
     fn default() -> Self {
         Self {
             psc_threshold_m: 0.5,
@@ -24,7 +24,7 @@ impl Default for EpisodeMetricsConfig {
 
 /// Metrics of one episode.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeMetrics {
+pub struct LogMetrics {
     /// Episode id.
     pub episode_id: String,
     /// Reached the goal.
@@ -44,8 +44,8 @@ pub struct EpisodeMetrics {
     pub steps: usize,
 }
 
-/// Computes the [`EpisodeMetrics`] of `log`.
-pub fn episode_metrics(log: &EpisodeLog, cfg: &EpisodeMetricsConfig) -> EpisodeMetrics {
+/// Computes the [`LogMetrics`] of `log`.
+pub fn episode_metrics(log: &EpisodeLog, cfg: &LogMetricsConfig) -> LogMetrics {
     let mut path = 0.0f64;
     for w in log.steps.windows(2) {
         let (a, b) = (w[0].agent.position, w[1].agent.position);
@@ -74,7 +74,7 @@ pub fn episode_metrics(log: &EpisodeLog, cfg: &EpisodeMetricsConfig) -> EpisodeM
             0.0
         }
     });
-    EpisodeMetrics {
+    LogMetrics {
         episode_id: log.episode_id.clone(),
         success: log.success,
         spl,

@@ -31,7 +31,7 @@ mod io;
 mod schema;
 mod stats;
 
-pub use episode::{EpisodeMetrics, EpisodeMetricsConfig, episode_metrics};
+pub use episode::{LogMetrics, LogMetricsConfig, episode_metrics};
 pub use error::{EncounterError, Result};
 pub use extract::{
     Encounter, EncounterClass, EncounterConfig, angle_between, classify, extract_encounters,

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 /// Messages are lower-case and name the file (or scene) and the reason.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
-pub enum Error {
+pub enum EpisodesError {
     /// A file or folder could not be read or written.
     #[error("{}: {source}", path.display())]
     Io {
@@ -57,7 +57,7 @@ pub enum Error {
     },
     /// A scene could not be loaded or built.
     #[error(transparent)]
-    Scene(#[from] scene::Error),
+    Scene(#[from] scene::SceneError),
     /// A configuration value is out of its valid range.
     #[error("invalid config: {0}")]
     InvalidConfig(String),
@@ -71,5 +71,9 @@ pub enum Error {
     },
 }
 
-/// `Result` with this crate's [`Error`].
-pub type Result<T> = std::result::Result<T, Error>;
+/// `Result` with this crate's [`EpisodesError`].
+pub type Result<T> = std::result::Result<T, EpisodesError>;
+
+// the crate's own modules say `Error` (short, and their code unchanged by the rename); the
+// public name follows the workspace rule `{Crate}Error`
+pub(crate) use self::EpisodesError as Error;

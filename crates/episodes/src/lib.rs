@@ -22,7 +22,8 @@ pub use dataset::{
     SkippedScene, Split, SplitList, discover_hm3d, generate_dataset, load_job_scene,
     procedural_jobs,
 };
-pub use error::{Error, Result};
+pub(crate) use error::Error;
+pub use error::{EpisodesError, Result};
 pub use format::{
     Episode, EpisodeInfo, GOAL_RADIUS_M, Goal, PersonJson, ShortestPathPoint, content_file_path,
     load_split, read_episodes_file, resolve_scene_path, split_file_path, write_episodes_file,

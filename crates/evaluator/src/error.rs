@@ -20,7 +20,7 @@ pub enum EvalError {
     Policy(#[from] policy::PolicyError),
     /// The renderer could not be created.
     #[error("render: {0}")]
-    Render(#[from] render::Error),
+    Render(#[from] render::RenderError),
     /// An episode finished without the trajectory log the evaluator asked for.
     #[error("episode {0}: no trajectory log")]
     NoLog(String),

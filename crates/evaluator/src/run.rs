@@ -38,7 +38,7 @@ pub fn load_episodes(
     task: &TaskConfig,
 ) -> Result<EvalEpisodes> {
     let abs = runtime::resolve_data_path(root);
-    let cfg = runtime::DatasetConfig {
+    let cfg = runtime::DatasetSource {
         root: abs.clone(),
         split: split.into(),
         scenes_dir: scenes_dir

@@ -21,7 +21,6 @@
 
 mod aux;
 mod backbone;
-mod checkpoint;
 mod config;
 mod conv;
 mod gemm;
@@ -32,7 +31,6 @@ mod net;
 pub(crate) mod testutil;
 
 pub use aux::{AuxTargets, future_validity};
-pub use checkpoint::{load_checkpoint, save_safetensors, summary};
 pub use config::{
     ACTION_DIM, AuxParams, AuxTask, Backbone, ConvImpl, GOAL_DIM, PolicyConfig, StdParam,
 };
@@ -53,19 +51,6 @@ pub enum PolicyError {
         expected: String,
         got: Vec<usize>,
     },
-    #[error("checkpoint {path}: tensor `{name}` expected shape {expected:?}, found {found:?}")]
-    ShapeMismatch {
-        path: String,
-        name: String,
-        expected: Vec<usize>,
-        found: Vec<usize>,
-    },
-    #[error("checkpoint {path}: tensor `{name}` is missing")]
-    MissingTensor { path: String, name: String },
-    #[error("checkpoint {path}: unexpected tensor `{name}` (saved by a different config?)")]
-    UnexpectedTensor { path: String, name: String },
-    #[error("checkpoint {path}: {reason}")]
-    Checkpoint { path: String, reason: String },
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
 }

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 /// Everything that can go wrong in `ppo`.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
-pub enum Error {
+pub enum PpoError {
     /// A tensor operation failed.
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
@@ -42,7 +42,7 @@ pub enum Error {
     Comm(String),
 }
 
-impl Error {
+impl PpoError {
     /// Wraps an error of the model implementation (e.g. `policy::Error`).
     pub fn model(e: impl std::error::Error + Send + Sync + 'static) -> Self {
         Self::Model(Box::new(e))
@@ -68,5 +68,9 @@ impl Error {
     }
 }
 
-/// `Result` with the crate's [`Error`].
-pub type Result<T> = std::result::Result<T, Error>;
+/// `Result` with the crate's [`PpoError`].
+pub type Result<T> = std::result::Result<T, PpoError>;
+
+// the crate's own modules say `Error` (short, and their code unchanged by the rename); the
+// public name follows the workspace rule `{Crate}Error`
+pub(crate) use self::PpoError as Error;

@@ -33,7 +33,8 @@ pub use checkpoint::{
 };
 pub use comm::{Communicator, SingleProcess, broadcast_vars, should_preempt};
 pub use config::PpoConfig;
-pub use error::{Error, Result};
+pub(crate) use error::Error;
+pub use error::{PpoError, Result};
 #[cfg(feature = "distributed")]
 pub use mpi_comm::MpiCommunicator;
 pub use storage::{BufferSpec, MiniBatch, RolloutStorage, Step, StorageSpec, discounted_returns};

@@ -59,7 +59,7 @@ pub use wgpu_backend::{WgpuRenderer, request_adapter};
 /// Errors of this crate.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
-pub enum Error {
+pub enum RenderError {
     /// No Vulkan adapter could be opened.
     #[error(
         "no usable gpu adapter for the wgpu backend ({reason}); install a vulkan driver: `apt-get install -y mesa-vulkan-drivers libvulkan1` (lavapipe, runs on the cpu) or a gpu driver, or use the raycast backend"
@@ -115,7 +115,10 @@ pub enum Error {
 }
 
 /// This crate's result type.
-pub type Result<T> = std::result::Result<T, Error>;
+pub type Result<T> = std::result::Result<T, RenderError>;
+
+// the crate's own code says `Error` (kept short; the public name is `RenderError`)
+pub(crate) use self::RenderError as Error;
 
 impl From<Error> for SensorError {
     fn from(e: Error) -> Self {

@@ -61,7 +61,7 @@ pub enum PeopleMode {
 /// Where the training (and evaluation) episodes come from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct DatasetConfig {
+pub struct DatasetSource {
     /// Dataset root holding `{split}/{split}.json.gz` (habitat PointNav-v1 layout). A relative
     /// path is taken relative to the workspace root (found from the executable or the current
     /// folder), so `cargo run -p trainer` works from anywhere in the repository.
@@ -84,7 +84,7 @@ pub struct DatasetConfig {
 /// The evaluation run before and after training (the "before / after" numbers).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct EvalConfig {
+pub struct TrainEvalConfig {
     /// Episodes per evaluation (0 = none).
     pub episodes: usize,
     /// Split to evaluate on (from the dataset root): its first `episodes` episodes (all of
@@ -147,14 +147,14 @@ pub struct TrainConfig {
     pub camera: CameraConfig,
     pub task: TaskConfig,
     pub ppo: PpoConfig,
-    pub dataset: DatasetConfig,
-    pub eval: EvalConfig,
+    pub dataset: DatasetSource,
+    pub eval: TrainEvalConfig,
 }
 
 /// The preset configuration of `model`.
 pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
     let named = PolicyConfig::named(model).map_err(|e| RuntimeError::Config(e.to_string()))?;
-    let dataset = DatasetConfig {
+    let dataset = DatasetSource {
         root: PathBuf::from("data/hm3ds"),
         split: "train".into(),
         scenes_dir: PathBuf::new(),
@@ -173,7 +173,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                 preset,
                 total_steps: 500_000,
                 checkpoint_interval: 50,
-                eval: EvalConfig {
+                eval: TrainEvalConfig {
                     at_start: false,
                     ..q.eval.clone()
                 },
@@ -218,11 +218,11 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                 policy,
                 task,
                 ppo,
-                dataset: DatasetConfig {
+                dataset: DatasetSource {
                     max_geodesic_m: 8.0,
                     ..dataset
                 },
-                eval: EvalConfig {
+                eval: TrainEvalConfig {
                     episodes: 50,
                     split: "val".into(),
                     max_geodesic_m: 0.0,
@@ -257,7 +257,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
             task: TaskConfig::paper(),
             ppo: PpoConfig::default(),
             dataset,
-            eval: EvalConfig {
+            eval: TrainEvalConfig {
                 episodes: 100,
                 split: "val".into(),
                 max_geodesic_m: 0.0,

@@ -9,9 +9,9 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use scene::{Scene, SceneConfig};
-use task::{Episode, EpisodeRequest, EpisodeSource, EpisodeSpec, TaskConfig};
+use task::{EpisodeRequest, EpisodeSource, EpisodeSpec, SceneEpisode, TaskConfig};
 
-use crate::config::{DatasetConfig, PeopleMode, resolve_data_path};
+use crate::config::{DatasetSource, PeopleMode, resolve_data_path};
 use crate::{DatasetProblem, Result, RuntimeError};
 
 /// Validated episodes of one split and their scenes.
@@ -34,7 +34,7 @@ impl Dataset {
     /// Episode `spec` as an environment plays it: its scene, and its people per
     /// [`Dataset::people`] (resampled ones drawn from `rng`, the episode's own stream, so a
     /// resumed run replays the same crowd).
-    fn episode(&self, mut spec: EpisodeSpec, rng: &mut ChaCha8Rng) -> task::Result<Episode> {
+    fn episode(&self, mut spec: EpisodeSpec, rng: &mut ChaCha8Rng) -> task::Result<SceneEpisode> {
         let scene = self.scenes[&spec.scene_id].clone();
         if self.people == PeopleMode::Resample {
             spec.people =
@@ -44,13 +44,13 @@ impl Dataset {
                         source,
                     })?;
         }
-        Ok(Episode { scene, spec })
+        Ok(SceneEpisode { scene, spec })
     }
 }
 
 /// Loads `split` of the dataset: episodes (filtered by `max_geodesic_m`, limited to
 /// `max_scenes`), their scenes (in parallel), each episode validated against its scene.
-pub fn load_dataset(cfg: &DatasetConfig, split: &str, task: &TaskConfig) -> Result<Dataset> {
+pub fn load_dataset(cfg: &DatasetSource, split: &str, task: &TaskConfig) -> Result<Dataset> {
     let root = resolve_data_path(&cfg.root);
     let bad = |problem: DatasetProblem| RuntimeError::Dataset {
         root: root.clone(),
@@ -171,7 +171,7 @@ pub fn report_rejections(split: &str, data: &Dataset) {
 pub struct SampledEpisodes(pub Arc<Dataset>);
 
 impl EpisodeSource for SampledEpisodes {
-    fn episode(&self, _req: &EpisodeRequest, rng: &mut ChaCha8Rng) -> task::Result<Episode> {
+    fn episode(&self, _req: &EpisodeRequest, rng: &mut ChaCha8Rng) -> task::Result<SceneEpisode> {
         let spec = self.0.episodes[rng.random_range(0..self.0.episodes.len())].clone();
         self.0.episode(spec, rng)
     }
@@ -182,7 +182,7 @@ impl EpisodeSource for SampledEpisodes {
 pub struct OrderedEpisodes(pub Arc<Dataset>);
 
 impl EpisodeSource for OrderedEpisodes {
-    fn episode(&self, req: &EpisodeRequest, rng: &mut ChaCha8Rng) -> task::Result<Episode> {
+    fn episode(&self, req: &EpisodeRequest, rng: &mut ChaCha8Rng) -> task::Result<SceneEpisode> {
         let k = req.env_index as u64 + req.num_envs as u64 * req.episode_count;
         let spec = self.0.episodes[(k % self.0.episodes.len() as u64) as usize].clone();
         self.0.episode(spec, rng)

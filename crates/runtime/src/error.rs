@@ -9,7 +9,7 @@ use std::path::PathBuf;
 pub enum DatasetProblem {
     /// The split file cannot be read.
     #[error(transparent)]
-    Split(episodes::Error),
+    Split(episodes::EpisodesError),
     /// An episode has no goal.
     #[error("episode {0} has no goal")]
     NoGoal(String),
@@ -85,11 +85,11 @@ pub enum RuntimeError {
         /// The scene file.
         path: PathBuf,
         /// The scene loader's error.
-        source: scene::Error,
+        source: scene::SceneError,
     },
     /// The renderer could not be created.
     #[error("render: {0}")]
-    Render(#[from] render::Error),
+    Render(#[from] render::RenderError),
     /// The simulator (or its sensor) refused an episode or a step.
     #[error(transparent)]
     Task(#[from] task::TaskError),
@@ -98,7 +98,7 @@ pub enum RuntimeError {
     Policy(#[from] policy::PolicyError),
     /// PPO (storage, checkpoint files) failed.
     #[error(transparent)]
-    Ppo(#[from] ppo::Error),
+    Ppo(#[from] ppo::PpoError),
     /// A tensor operation failed.
     #[error(transparent)]
     Candle(#[from] candle_core::Error),

@@ -30,9 +30,9 @@ pub use checkpoint::{
     load_policy, named_vars, newest_checkpoint, params_hash, verify_weights,
 };
 pub use config::{
-    ConfigSources, DatasetConfig, EvalConfig, PeopleMode, Preset, RESUME_MAY_CHANGE, TrainConfig,
-    check_resume_config, parse_override, preset_config, resolve_config, resolve_data_path,
-    workspace_root,
+    ConfigSources, DatasetSource, PeopleMode, Preset, RESUME_MAY_CHANGE, TrainConfig,
+    TrainEvalConfig, check_resume_config, parse_override, preset_config, resolve_config,
+    resolve_data_path, workspace_root,
 };
 pub use dataset::{Dataset, OrderedEpisodes, SampledEpisodes, has_split, load_dataset};
 pub use encoder::{AuxField, ObsEncoder, ObsField, aux_fields, obs_fields};

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 /// Messages are lower-case, name the file (or the scene) and the reason.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
-pub enum Error {
+pub enum SceneError {
     /// The file could not be read (missing, permissions, ...).
     #[error("cannot read {}: {source}", path.display())]
     Io {
@@ -77,15 +77,15 @@ pub enum Error {
     InvalidConfig(String),
 }
 
-impl Error {
+impl SceneError {
     /// Replaces the scene name of a navmesh error (e.g. `mesh` → the file path).
     pub fn with_scene(self, name: &str) -> Self {
         match self {
-            Error::NoWalkableFloor { reason, .. } => Error::NoWalkableFloor {
+            SceneError::NoWalkableFloor { reason, .. } => SceneError::NoWalkableFloor {
                 scene: name.to_string(),
                 reason,
             },
-            Error::Navmesh { reason, .. } => Error::Navmesh {
+            SceneError::Navmesh { reason, .. } => SceneError::Navmesh {
                 scene: name.to_string(),
                 reason,
             },
@@ -94,5 +94,9 @@ impl Error {
     }
 }
 
-/// `Result` with this crate's [`Error`].
-pub type Result<T> = std::result::Result<T, Error>;
+/// `Result` with this crate's [`SceneError`].
+pub type Result<T> = std::result::Result<T, SceneError>;
+
+// the crate's own modules say `Error` (short, and their code unchanged by the rename); the
+// public name follows the workspace rule `{Crate}Error`
+pub(crate) use self::SceneError as Error;

@@ -20,7 +20,7 @@ pub mod pose;
 pub mod procedural;
 mod scene;
 
-pub use error::{Error, Result};
+pub use error::{Result, SceneError};
 pub use gltf_write::{glb_bytes, mesh_hash, write_glb};
 pub use load::{LoadConfig, UpAxis, load_mesh};
 pub use mesh::{Material, SceneMesh, Texture};

@@ -47,7 +47,7 @@ pub enum TaskError {
     Spawn(#[from] pedsim::PedsimError),
     /// A scene could not be built or loaded.
     #[error("scene: {0}")]
-    Scene(#[from] scene::Error),
+    Scene(#[from] scene::SceneError),
     /// A configuration value is out of range.
     #[error("invalid task config: {0}")]
     Config(String),

@@ -36,6 +36,6 @@ pub use metrics::{EpisodeMetrics, MetricsSummary, mean_std, optimal_time_s};
 pub use pedsim::PersonSpec;
 pub use procedural::{ProceduralConfig, ProceduralEpisodes, procedural_episodes, sample_episode};
 pub use source::{
-    Episode, EpisodeList, EpisodeRequest, EpisodeSource, ProceduralSource, episode_rng,
+    EpisodeList, EpisodeRequest, EpisodeSource, ProceduralSource, SceneEpisode, episode_rng,
 };
 pub use vec_env::{EnvRange, EnvState, FinishedEpisode, StepTiming, VecEnv};

@@ -14,7 +14,7 @@ use crate::{Result, TaskConfig, TaskError};
 
 /// An episode ready to run: its scene and its spec.
 #[derive(Debug, Clone)]
-pub struct Episode {
+pub struct SceneEpisode {
     /// The scene (shared between environments).
     pub scene: Arc<Scene>,
     /// The episode.
@@ -37,7 +37,7 @@ pub struct EpisodeRequest {
 /// threads, so it must not keep mutable state.
 pub trait EpisodeSource: Send + Sync {
     /// The episode for `req`.
-    fn episode(&self, req: &EpisodeRequest, rng: &mut ChaCha8Rng) -> Result<Episode>;
+    fn episode(&self, req: &EpisodeRequest, rng: &mut ChaCha8Rng) -> Result<SceneEpisode>;
 }
 
 /// SplitMix64 finaliser: a bijective 64-bit mix.
@@ -116,10 +116,10 @@ impl EpisodeList {
 }
 
 impl EpisodeSource for EpisodeList {
-    fn episode(&self, req: &EpisodeRequest, _rng: &mut ChaCha8Rng) -> Result<Episode> {
+    fn episode(&self, req: &EpisodeRequest, _rng: &mut ChaCha8Rng) -> Result<SceneEpisode> {
         let spec = self.episodes[self.index_of(req)].clone();
         let scene = self.scenes[&spec.scene_id].clone();
-        Ok(Episode { scene, spec })
+        Ok(SceneEpisode { scene, spec })
     }
 }
 
@@ -142,11 +142,11 @@ impl ProceduralSource {
 }
 
 impl EpisodeSource for ProceduralSource {
-    fn episode(&self, req: &EpisodeRequest, rng: &mut ChaCha8Rng) -> Result<Episode> {
+    fn episode(&self, req: &EpisodeRequest, rng: &mut ChaCha8Rng) -> Result<SceneEpisode> {
         use rand::Rng;
         let scene = self.scenes[rng.random_range(0..self.scenes.len())].clone();
         let id = format!("env{}-ep{}", req.env_index, req.episode_count);
         let spec = sample_episode(&scene, &scene.name, id, &self.cfg, rng)?;
-        Ok(Episode { scene, spec })
+        Ok(SceneEpisode { scene, spec })
     }
 }

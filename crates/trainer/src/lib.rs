@@ -19,10 +19,10 @@ mod rollout;
 mod run;
 mod run_files;
 
-pub use metrics::{EpisodeStats, MetricsLog, Window, plot_curve};
+pub use metrics::{EpisodeMeans, MetricsLog, Window, plot_curve};
 pub use model::PolicyAdapter;
 pub use rollout::{RolloutTiming, group_ranges};
-pub use run::{RunSummary, TrainOptions, evaluate, train};
+pub use run::{TrainOptions, TrainSummary, evaluate, train};
 
 use std::path::PathBuf;
 
@@ -41,7 +41,7 @@ pub enum TrainError {
     #[error(transparent)]
     Policy(#[from] policy::PolicyError),
     #[error(transparent)]
-    Ppo(#[from] ppo::Error),
+    Ppo(#[from] ppo::PpoError),
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
     /// A NaN or inf appeared in a loss, gradient or parameter; the run stopped.

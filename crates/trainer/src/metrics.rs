@@ -16,7 +16,7 @@ use task::FinishedEpisode as Finished;
 
 /// Means over a set of finished episodes.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeStats {
+pub struct EpisodeMeans {
     pub episodes: usize,
     pub success: f64,
     pub spl: f64,
@@ -27,7 +27,7 @@ pub struct EpisodeStats {
     pub steps: f64,
 }
 
-impl EpisodeStats {
+impl EpisodeMeans {
     pub fn of<'a>(eps: impl IntoIterator<Item = &'a Finished>) -> Self {
         let mut s = Self::default();
         for f in eps {
@@ -81,8 +81,8 @@ impl Window {
         self.eps.push_back(f);
     }
 
-    pub fn stats(&self) -> EpisodeStats {
-        EpisodeStats::of(&self.eps)
+    pub fn stats(&self) -> EpisodeMeans {
+        EpisodeMeans::of(&self.eps)
     }
 }
 

@@ -70,7 +70,7 @@ impl ActorCritic for PolicyAdapter {
         let out = self
             .policy
             .evaluate_actions(&input, &batch.hidden, &batch.actions)
-            .map_err(ppo::Error::model)?;
+            .map_err(ppo::PpoError::model)?;
         let (aux_loss, aux_terms) = if self.policy.config().aux.is_empty() {
             (None, Vec::new())
         } else {
@@ -87,7 +87,7 @@ impl ActorCritic for PolicyAdapter {
                     &targets,
                     &mut self.rng(),
                 )
-                .map_err(ppo::Error::model)?;
+                .map_err(ppo::PpoError::model)?;
             let mut total: Option<Tensor> = None;
             let mut terms = Vec::with_capacity(losses.len());
             for (task, loss, coef) in losses {

@@ -23,7 +23,7 @@ use runtime::{
 };
 use task::{EnvRange, FinishedEpisode, VecEnv};
 
-use crate::metrics::{EpisodeStats, MetricsLog, Row, Window, plot_curve};
+use crate::metrics::{EpisodeMeans, MetricsLog, Row, Window, plot_curve};
 use crate::model::PolicyAdapter;
 use crate::rollout::{Collector, RolloutTiming, group_ranges};
 use crate::{Result, TrainError};
@@ -68,7 +68,7 @@ impl TrainOptions {
 
 /// What a finished (or stopped) run reports.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct RunSummary {
+pub struct TrainSummary {
     pub run_dir: PathBuf,
     pub updates: u64,
     pub env_steps: u64,
@@ -80,8 +80,8 @@ pub struct RunSummary {
     pub stopped_by_signal: bool,
     /// Hash of the final parameters' bits.
     pub params_hash: u64,
-    pub eval_start: Option<EpisodeStats>,
-    pub eval_end: Option<EpisodeStats>,
+    pub eval_start: Option<EpisodeMeans>,
+    pub eval_end: Option<EpisodeMeans>,
     pub world_size: usize,
 }
 
@@ -130,7 +130,7 @@ fn device() -> Device {
 
 /// Trains with `cfg` in `opts.run_dir`. Under `mpirun` with the `distributed` feature each
 /// rank runs this with its own environments; rank 0 writes logs and checkpoints.
-pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<RunSummary> {
+pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
     #[cfg(feature = "distributed")]
     {
         let launched = ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_RANK"]
@@ -159,7 +159,7 @@ fn eval_dataset(cfg: &TrainConfig, say: &dyn Fn(String), quiet: bool) -> Result<
         ));
         cfg.dataset.split.clone()
     };
-    let dcfg = runtime::DatasetConfig {
+    let dcfg = runtime::DatasetSource {
         max_geodesic_m: cfg.eval.max_geodesic_m,
         people: cfg.eval.people,
         ..cfg.dataset.clone()
@@ -187,10 +187,10 @@ pub fn evaluate(
     episodes: usize,
     deterministic: bool,
     seed: u64,
-) -> Result<EpisodeStats> {
+) -> Result<EpisodeMeans> {
     let episodes = episodes.min(data.episodes.len());
     if episodes == 0 {
-        return Ok(EpisodeStats::default());
+        return Ok(EpisodeMeans::default());
     }
     let dev = policy.initial_hidden(1)?.device().clone();
     let n = cfg.num_envs.min(episodes);
@@ -219,10 +219,10 @@ pub fn evaluate(
             Ok(())
         },
     )?;
-    Ok(EpisodeStats::of(&results))
+    Ok(EpisodeMeans::of(&results))
 }
 
-fn stats_row(prefix: &str, s: &EpisodeStats) -> Row {
+fn stats_row(prefix: &str, s: &EpisodeMeans) -> Row {
     vec![
         (format!("{prefix}episodes"), s.episodes as f64),
         (format!("{prefix}success"), s.success),
@@ -240,7 +240,7 @@ fn write_eval(
     when: &str,
     update: u64,
     env_steps: u64,
-    s: &EpisodeStats,
+    s: &EpisodeMeans,
 ) -> Result<()> {
     use std::io::Write;
     let path = run_dir.join("eval.jsonl");
@@ -627,7 +627,7 @@ impl<'a> Run<'a> {
     }
 
     /// Evaluates the current policy (root rank; `when` = `start` or `end` in `eval.jsonl`).
-    fn evaluate_now(&self, when: &str, label: &str) -> Result<EpisodeStats> {
+    fn evaluate_now(&self, when: &str, label: &str) -> Result<EpisodeMeans> {
         let cfg = self.cfg;
         let t = Instant::now();
         let ed = eval_dataset(cfg, &|s| self.say(s), self.opts.quiet)?;
@@ -707,7 +707,7 @@ impl<'a> Run<'a> {
         };
         let stats: UpdateStats = match result {
             Ok(s) => s,
-            Err(ppo::Error::NonFinite { what }) => {
+            Err(ppo::PpoError::NonFinite { what }) => {
                 self.pb.abandon();
                 return Err(TrainError::NonFinite {
                     what,
@@ -884,7 +884,7 @@ fn train_with<C: Communicator>(
     cfg: &TrainConfig,
     opts: &TrainOptions,
     comm: &mut C,
-) -> Result<RunSummary> {
+) -> Result<TrainSummary> {
     let t_start = Instant::now();
     let mut run = Run::setup(cfg, opts, comm)?;
     let run_dir = &opts.run_dir;
@@ -950,7 +950,7 @@ fn train_with<C: Communicator>(
             run_dir.display()
         ));
     }
-    Ok(RunSummary {
+    Ok(TrainSummary {
         run_dir: run_dir.clone(),
         updates: run.update,
         env_steps: run.env_steps,

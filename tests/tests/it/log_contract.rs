@@ -69,7 +69,7 @@ fn task_logs_read_back_through_encounters_with_the_same_steps_and_metrics() {
     std::fs::remove_file(&path).unwrap();
     assert_eq!(back.len(), runs.len(), "one episode per line");
 
-    let metrics_cfg = encounters::EpisodeMetricsConfig {
+    let metrics_cfg = encounters::LogMetricsConfig {
         psc_threshold_m: cfg.psc_distance_m,
     };
     let mut successes = 0;

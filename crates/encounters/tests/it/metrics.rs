@@ -3,7 +3,7 @@
 
 use crate::{Scenario, approx, build};
 use encounters::{
-    EncounterClass, EncounterConfig, EpisodeMetricsConfig, MeanStd, aggregate, analyse,
+    EncounterClass, EncounterConfig, LogMetricsConfig, MeanStd, aggregate, analyse,
     episode_metrics, extract_encounters,
 };
 use std::f32::consts::PI;
@@ -146,7 +146,7 @@ fn episode_metrics_from_the_log() {
     }
     log.success = true;
     log.start_goal_geodesic_m = Some(2.4);
-    let m = episode_metrics(&log, &EpisodeMetricsConfig::default());
+    let m = episode_metrics(&log, &LogMetricsConfig::default());
     assert_eq!(m.steps, 30);
     assert!(approx(m.path_length_m, 3.0));
     assert!(approx(m.spl.unwrap(), 2.4 / 3.0));
@@ -155,15 +155,15 @@ fn episode_metrics_from_the_log() {
     assert!(approx(m.min_person_distance_m.unwrap(), 0.4));
     log.success = false;
     assert_eq!(
-        episode_metrics(&log, &EpisodeMetricsConfig::default()).spl,
+        episode_metrics(&log, &LogMetricsConfig::default()).spl,
         Some(0.0)
     );
     log.start_goal_geodesic_m = None;
     assert_eq!(
-        episode_metrics(&log, &EpisodeMetricsConfig::default()).spl,
+        episode_metrics(&log, &LogMetricsConfig::default()).spl,
         None
     );
-    let lax = EpisodeMetricsConfig {
+    let lax = LogMetricsConfig {
         psc_threshold_m: 0.3,
     };
     assert!(approx(episode_metrics(&log, &lax).psc.unwrap(), 1.0));

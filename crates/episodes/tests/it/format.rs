@@ -4,7 +4,7 @@ use std::collections::BTreeSet;
 use std::path::Path;
 
 use episodes::{
-    Episode, EpisodeInfo, Error, Goal, PersonJson, ShortestPathPoint, load_split,
+    Episode, EpisodeInfo, EpisodesError as Error, Goal, PersonJson, ShortestPathPoint, load_split,
     read_episodes_file, resolve_scene_path, write_episodes_file,
 };
 use glam::Vec3;

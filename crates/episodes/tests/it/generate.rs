@@ -1,7 +1,7 @@
 //! The sampling rules, re-checked episode by episode against the navmesh.
 
 use episodes::{
-    EpisodeRules, Error, GeneratorConfig, check_episode, generate_scene_episodes,
+    EpisodeRules, EpisodesError as Error, GeneratorConfig, check_episode, generate_scene_episodes,
     ratio_sample_rate, scene_seed,
 };
 

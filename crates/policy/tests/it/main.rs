@@ -3,6 +3,5 @@
 mod action_head;
 mod attention;
 mod aux;
-mod checkpoint;
 mod common;
 mod shapes;

@@ -1,5 +1,5 @@
 use candle_core::{DType, Device, Tensor, Var};
-use ppo::{Adam, AdamConfig, Error, PpoConfig};
+use ppo::{Adam, AdamConfig, PpoConfig, PpoError as Error};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, PartialEq, Serialize, Deserialize)]

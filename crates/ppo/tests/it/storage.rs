@@ -1,7 +1,7 @@
 use std::collections::BTreeMap;
 
 use candle_core::Device;
-use ppo::{BufferSpec, Error, RolloutStorage, Step, StorageSpec};
+use ppo::{BufferSpec, PpoError as Error, RolloutStorage, Step, StorageSpec};
 use rand::SeedableRng;
 
 const N: usize = 4;

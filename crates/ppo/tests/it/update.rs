@@ -3,8 +3,8 @@ use std::cell::Cell;
 use candle_core::{DType, Device, Tensor, Var};
 use ppo::toy::point_mass_spec;
 use ppo::{
-    ActorCritic, Adam, AdamConfig, Error, Evaluated, MiniBatch, PpoConfig, RolloutStorage,
-    SingleProcess, Step,
+    ActorCritic, Adam, AdamConfig, Evaluated, MiniBatch, PpoConfig, PpoError as Error,
+    RolloutStorage, SingleProcess, Step,
 };
 use rand::{Rng, SeedableRng};
 

@@ -7,7 +7,8 @@ use std::time::{Duration, Instant};
 
 use glam::Vec3;
 use scene::{
-    Error, LoadConfig, NavMeshConfig, Scene, SceneConfig, SceneMesh, load_mesh, write_glb,
+    LoadConfig, NavMeshConfig, Scene, SceneConfig, SceneError as Error, SceneMesh, load_mesh,
+    write_glb,
 };
 
 use crate::support::{MeshBuilder, temp_dir};

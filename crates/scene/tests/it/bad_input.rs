@@ -1,6 +1,6 @@
 //! Bad input: each a clear error naming the file and the reason, never a panic.
 
-use scene::{Error, LoadConfig, Scene, SceneConfig, SceneMesh, load_mesh, write_glb};
+use scene::{LoadConfig, Scene, SceneConfig, SceneError as Error, SceneMesh, load_mesh, write_glb};
 
 use crate::support::{MeshBuilder, simple_room_path, temp_dir};
 

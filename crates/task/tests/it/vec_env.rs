@@ -126,7 +126,7 @@ fn a_failing_source_is_reported() {
             &self,
             _: &task::EpisodeRequest,
             _: &mut rand_chacha::ChaCha8Rng,
-        ) -> task::Result<task::Episode> {
+        ) -> task::Result<task::SceneEpisode> {
             Err(TaskError::Source("no episodes here".into()))
         }
     }
