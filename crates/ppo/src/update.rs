@@ -251,20 +251,23 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
         .to_dtype(DType::F32)?
         .mean_all()?;
     let approx_kl = (&old_lp - &new_lp)?.mean_all()?;
-    let scalars = Tensor::stack(
-        &[
-            &total,
-            &action_loss,
-            &value_loss,
-            &entropy,
-            &aux,
-            &clip_frac,
-            &approx_kl,
-        ],
-        0,
-    )?
-    .to_dtype(DType::F32)?
-    .to_vec1::<f32>()?;
+    // the step's scalars and the model's auxiliary terms, in one copy to the host
+    let mut stats = vec![
+        total.clone(),
+        action_loss,
+        value_loss,
+        entropy,
+        aux,
+        clip_frac,
+        approx_kl,
+    ];
+    for (_, t) in &eval.aux_terms {
+        stats.push(t.flatten_all()?.mean_all()?.to_dtype(DType::F32)?);
+    }
+    let host_stats = Tensor::stack(&stats, 0)?
+        .to_dtype(DType::F32)?
+        .to_vec1::<f32>()?;
+    let (scalars, term_values) = host_stats.split_at(7);
     let names = [
         "total loss",
         "action loss",
@@ -274,17 +277,12 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
     ];
     let mut bad: Vec<String> = names
         .iter()
-        .zip(&scalars)
+        .zip(scalars)
         .filter(|(_, v)| !v.is_finite())
         .map(|(n, _)| n.to_string())
         .collect();
     let mut aux_terms = Vec::with_capacity(eval.aux_terms.len());
-    for (name, t) in &eval.aux_terms {
-        let v = t
-            .flatten_all()?
-            .mean_all()?
-            .to_dtype(DType::F32)?
-            .to_scalar::<f32>()?;
+    for ((name, _), &v) in eval.aux_terms.iter().zip(term_values) {
         if !v.is_finite() {
             bad.push(format!("auxiliary term {name}"));
         }
@@ -292,8 +290,90 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
     }
     let local_bad = !bad.is_empty();
 
-    // gradients as host buffers in the optimizer's (sorted) order: the norm, the clipping and
-    // the fused Adam step (adam.rs) all run over them, with no per-variable candle ops
+    let norm = if comm.world_size() == 1 && opt.is_device_resident() {
+        if local_bad {
+            return Err(Error::NonFinite {
+                what: bad.join(", "),
+            });
+        }
+        device_clip_and_step(opt, &total, cfg)?
+    } else {
+        host_clip_and_step(opt, &total, local_bad, bad, cfg, comm)?
+    };
+    let mut values = [0.0f32; 8];
+    values[..7].copy_from_slice(scalars);
+    values[7] = norm as f32;
+    Ok(StepStats { values, aux_terms })
+}
+
+/// The error for a non-finite gradient norm, naming the variables whose squared norms are not
+/// finite (`sq[i]` of `vars[i]`).
+fn non_finite_gradient(vars: &[(String, Var)], sq: impl Iterator<Item = f64>) -> Error {
+    let which: Vec<String> = vars
+        .iter()
+        .zip(sq)
+        .filter(|(_, s)| !s.is_finite())
+        .map(|((name, _), _)| name.clone())
+        .collect();
+    Error::NonFinite {
+        what: format!(
+            "gradient of {}",
+            if which.is_empty() {
+                "the model (norm overflow)".to_string()
+            } else {
+                which.join(", ")
+            }
+        ),
+    }
+}
+
+/// `torch.nn.utils.clip_grad_norm_`'s coefficient: `max_norm / (norm + 1e-6)` when that is < 1.
+fn clip_scale(norm: f64, cfg: &PpoConfig) -> f32 {
+    let coef = f64::from(cfg.max_grad_norm) / (norm + 1e-6);
+    if coef < 1.0 { coef as f32 } else { 1.0 }
+}
+
+/// Backward, norm, clipping and the Adam step with every tensor on the optimizer's device
+/// (one process, device-resident moments): the only copy to the host is the vector of
+/// per-variable squared norms. Returns the gradient norm before clipping.
+fn device_clip_and_step(opt: &mut Adam, total: &Tensor, cfg: &PpoConfig) -> Result<f64> {
+    let store = total.backward()?;
+    let grads = opt
+        .vars()
+        .iter()
+        .map(|(_, v)| match store.get(v.as_tensor()) {
+            Some(g) => g.to_dtype(DType::F32),
+            None => v.as_tensor().zeros_like(),
+        })
+        .collect::<candle_core::Result<Vec<_>>>()?;
+    let sq = grads
+        .iter()
+        .map(|g| g.sqr()?.sum_all())
+        .collect::<candle_core::Result<Vec<_>>>()?;
+    let sq: Vec<f64> = Tensor::stack(&sq, 0)?
+        .to_vec1::<f32>()?
+        .into_iter()
+        .map(f64::from)
+        .collect();
+    let norm = sq.iter().sum::<f64>().sqrt();
+    if !norm.is_finite() {
+        return Err(non_finite_gradient(opt.vars(), sq.into_iter()));
+    }
+    opt.step_tensors(&grads, clip_scale(norm, cfg))?;
+    Ok(norm)
+}
+
+/// Backward, then the gradients as host buffers in the optimizer's (sorted) order: the
+/// averaging over ranks, the norm, the clipping and the fused host Adam step (adam.rs) all run
+/// over them, with no per-variable candle ops. Returns the gradient norm before clipping.
+fn host_clip_and_step(
+    opt: &mut Adam,
+    total: &Tensor,
+    local_bad: bool,
+    bad: Vec<String>,
+    cfg: &PpoConfig,
+    comm: &mut impl Communicator,
+) -> Result<f64> {
     let vars = opt.vars();
     let mut grads: Vec<Vec<f32>> = Vec::with_capacity(vars.len());
     if !local_bad {
@@ -352,30 +432,88 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
     };
     let norm = norm_sq.sqrt();
     if !norm.is_finite() {
-        let which: Vec<String> = vars
-            .iter()
-            .zip(&grads)
-            .filter(|(_, g)| !sq(g).is_finite())
-            .map(|((name, _), _)| name.clone())
-            .collect();
-        return Err(Error::NonFinite {
-            what: format!(
-                "gradient of {}",
-                if which.is_empty() {
-                    "the model (norm overflow)".to_string()
-                } else {
-                    which.join(", ")
-                }
-            ),
-        });
+        return Err(non_finite_gradient(vars, grads.iter().map(|g| sq(g))));
     }
-    // torch.nn.utils.clip_grad_norm_: scale by max_norm / (norm + 1e-6) when that is < 1
-    let coef = f64::from(cfg.max_grad_norm) / (norm + 1e-6);
-    let scale = if coef < 1.0 { coef as f32 } else { 1.0 };
     let slices: Vec<&[f32]> = grads.iter().map(Vec::as_slice).collect();
-    opt.step_host(&slices, scale)?;
-    let mut values = [0.0f32; 8];
-    values[..7].copy_from_slice(&scalars);
-    values[7] = norm as f32;
-    Ok(StepStats { values, aux_terms })
+    opt.step_host(&slices, clip_scale(norm, cfg))?;
+    Ok(norm)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::toy::{MlpActorCritic, PointMass, PointMassConfig, point_mass_spec};
+    use crate::{AdamConfig, SingleProcess};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// The update with device-resident optimizer state (the GPU's path: gradients, norm,
+    /// clipping and Adam as tensors, one copy of the squared norms to the host) matches the host
+    /// path on the CPU. The two differ only in how the gradient norm is summed (f32 per variable
+    /// vs f64 per element), which moves the clipping coefficient in its 7th digit.
+    #[test]
+    fn device_resident_update_matches_the_host_update() -> Result<()> {
+        let dev = Device::Cpu;
+        let cfg = PpoConfig {
+            num_steps: 16,
+            num_mini_batch: 2,
+            ppo_epoch: 2,
+            // low enough that clipping is active
+            max_grad_norm: 0.05,
+            ..PpoConfig::default()
+        };
+        let n = 4;
+        let model = |seed| MlpActorCritic::new("goal", 2, 2, 16, Some(("dist", 0.1)), seed, &dev);
+        let (host_model, device_model) = (model(3)?, model(3)?);
+        let mut host = Adam::new(host_model.named_vars(), AdamConfig::from(&cfg))?;
+        let mut device =
+            Adam::new_device_resident(device_model.named_vars(), AdamConfig::from(&cfg))?;
+        let mut env = PointMass::new(
+            PointMassConfig {
+                num_envs: n,
+                ..PointMassConfig::default()
+            },
+            4,
+        );
+        let mut storage = RolloutStorage::new(point_mass_spec(n, cfg.num_steps))?;
+        crate::toy::start(&env, &mut storage)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        crate::toy::collect(
+            &host_model,
+            &mut env,
+            &mut storage,
+            &cfg,
+            &mut SingleProcess,
+            &mut rng,
+        )?;
+        let run = |m: &MlpActorCritic, opt: &mut Adam| {
+            let mut rng = ChaCha8Rng::seed_from_u64(6);
+            ppo_update(m, opt, &storage, &cfg, &mut SingleProcess, &mut rng)
+        };
+        let a = run(&host_model, &mut host)?;
+        let b = run(&device_model, &mut device)?;
+        assert!(a.grad_norm > cfg.max_grad_norm, "clipping is exercised");
+        assert_eq!(a.minibatch_steps, b.minibatch_steps);
+        let close = |x: f32, y: f32| (x - y).abs() <= 1e-5 * x.abs().max(1.0);
+        for (name, x, y) in [
+            ("total loss", a.total_loss, b.total_loss),
+            ("grad norm", a.grad_norm, b.grad_norm),
+            ("approx kl", a.approx_kl, b.approx_kl),
+        ] {
+            assert!(close(x, y), "{name}: host {x}, device-resident {y}");
+        }
+        let pa = crate::checkpoint::flat_params(host.vars())?;
+        let pb = crate::checkpoint::flat_params(device.vars())?;
+        let worst = pa
+            .iter()
+            .zip(&pb)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0f32, f32::max);
+        assert!(worst <= 1e-5, "parameters differ by up to {worst}");
+        assert!(
+            pa != crate::checkpoint::flat_params(&model(3)?.named_vars())?,
+            "the update moved the parameters"
+        );
+        Ok(())
+    }
 }
