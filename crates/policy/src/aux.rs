@@ -197,7 +197,12 @@ impl Policy {
                 got: masks.dims().to_vec(),
             });
         }
-        let actions = actions.to_dtype(DType::F32)?.reshape((tn, ACTION_DIM))?;
+        // inputs move to the beliefs' device once (no-ops when they are there already)
+        let dev = out.beliefs.device();
+        let actions = actions
+            .to_device(dev)?
+            .to_dtype(DType::F32)?
+            .reshape((tn, ACTION_DIM))?;
         let visual = out.visual.reshape((tn, cfg.visual_features))?;
         let p = &cfg.aux_params;
         let mut losses = Vec::with_capacity(self.aux.len());
@@ -284,7 +289,10 @@ impl Policy {
                             got: tgt_all.dims().to_vec(),
                         });
                     }
-                    let tgt_all = tgt_all.to_dtype(DType::F32)?.reshape((tn, dim))?;
+                    let tgt_all = tgt_all
+                        .to_device(dev)?
+                        .to_dtype(DType::F32)?
+                        .reshape((tn, dim))?;
                     let acts = rows(&actions, &seq_idx(0))?; // k*M, 2
                     let gi = r
                         .gru

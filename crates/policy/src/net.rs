@@ -198,23 +198,16 @@ impl Policy {
         Ok((x.reshape((l, dims[nl], dims[nl + 1], dims[nl + 2]))?, chw))
     }
 
-    /// The sensors' images → one `L, H, W, C` f32 tensor in [0, 1] (RGB then depth channels;
-    /// `u8` is scaled by 1/255). On the CPU one parallel pass writes the channels-last result
-    /// (candle's strided `permute` + `to_dtype` + `cat` were 7 % of a ResNet acting step).
+    /// The sensors' images → one `L, H, W, C` f32 tensor in [0, 1] on the policy's device (RGB
+    /// then depth channels; `u8` is scaled by 1/255). On the CPU one parallel pass writes the
+    /// channels-last result (candle's strided `permute` + `to_dtype` + `cat` were 7 % of a
+    /// ResNet acting step); on another device the images move there as they are (`u8` RGB is a
+    /// quarter of its f32 size) and candle's ops convert them there.
     fn images(&self, parts: Vec<(Tensor, bool)>) -> Result<Tensor> {
-        if parts.iter().all(|(t, _)| t.device().is_cpu()) {
+        if self.device.is_cpu() && parts.iter().all(|(t, _)| t.device().is_cpu()) {
             return Ok(crate::conv::images_nhwc(&parts)?);
         }
-        let mut chans = Vec::with_capacity(parts.len());
-        for (x, chw) in parts {
-            let x = if chw { x.permute((0, 2, 3, 1))? } else { x };
-            chans.push(match x.dtype() {
-                DType::U8 => (x.to_dtype(DType::F32)? / 255.0)?,
-                DType::F32 => x,
-                _ => x.to_dtype(DType::F32)?,
-            });
-        }
-        Ok(Tensor::cat(&chans, 3)?)
+        Ok(crate::conv::images_nhwc_composed(&parts, &self.device)?)
     }
 
     fn check(&self, t: &Tensor, name: &'static str, lead: &[usize], last: usize) -> Result<Tensor> {
@@ -228,7 +221,10 @@ impl Policy {
             });
         }
         let l: usize = lead.iter().product();
-        Ok(t.to_dtype(DType::F32)?.reshape((l, last))?)
+        // moved to the policy's device once (a no-op when it is there already)
+        Ok(t.to_device(&self.device)?
+            .to_dtype(DType::F32)?
+            .reshape((l, last))?)
     }
 
     /// Encodes observations with leading dims `lead` → `(φ^v (L, V), φ^f (L, F), gru input (L, in))`.
@@ -316,6 +312,7 @@ impl Policy {
     ) -> Result<ActOutput> {
         let n = obs.goal.dim(0)?;
         self.check_hidden(hidden, n)?;
+        let hidden = hidden.to_device(&self.device)?;
         // acting never differentiates: the convolutions skip their autograd bookkeeping
         let (_, feat, gru_in) = self.encode(obs, &[n], false)?;
         let masks = self.check(&obs.masks, "masks", &[n], 1)?;
@@ -353,6 +350,7 @@ impl Policy {
     ) -> Result<EvalOutput> {
         let (t, n) = obs.goal.dims3().map(|(t, n, _)| (t, n))?;
         self.check_hidden(hidden0, n)?;
+        let hidden0 = &hidden0.to_device(&self.device)?;
         let actions = self.check(actions, "actions", &[t, n], ACTION_DIM)?;
         let (visual, feat, gru_in) = self.encode(obs, &[t, n], true)?;
         let masks = self

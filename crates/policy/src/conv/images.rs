@@ -90,12 +90,32 @@ pub(crate) fn images_nhwc(parts: &[(Tensor, bool)]) -> candle_core::Result<Tenso
     Tensor::from_vec(out, (l, h, w, ctot), &Device::Cpu)
 }
 
+/// [`images_nhwc`] as candle ops on `device` (the path of a non-CPU device; any device): each
+/// image moves there as it is, then permute, convert and concatenate.
+pub(crate) fn images_nhwc_composed(
+    parts: &[(Tensor, bool)],
+    device: &Device,
+) -> candle_core::Result<Tensor> {
+    let mut chans = Vec::with_capacity(parts.len());
+    for (x, chw) in parts {
+        let x = x.to_device(device)?;
+        let x = if *chw { x.permute((0, 2, 3, 1))? } else { x };
+        chans.push(match x.dtype() {
+            DType::U8 => (x.to_dtype(DType::F32)? / 255.0)?,
+            DType::F32 => x,
+            _ => x.to_dtype(DType::F32)?,
+        });
+    }
+    Tensor::cat(&chans, 3)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::testutil::max_abs_diff;
 
-    /// The one-pass image conversion equals candle's permute + to_dtype + cat, bit for bit.
+    /// The one-pass image conversion equals candle's permute + to_dtype + cat, bit for bit, and
+    /// so does the composed fallback.
     #[test]
     fn images_nhwc_matches_permute_convert_and_cat() -> candle_core::Result<()> {
         let dev = Device::Cpu;
@@ -112,9 +132,13 @@ mod tests {
             ],
             3,
         )?;
-        let got = images_nhwc(&[(rgb, true), (depth, false), (depth_chw, true)])?;
+        let parts = [(rgb, true), (depth, false), (depth_chw, true)];
+        let got = images_nhwc(&parts)?;
         assert_eq!(got.dims(), &[l, h, w, 6]);
         assert_eq!(max_abs_diff(&got, &want)?, 0.0);
+        // the non-CPU path's composition, run here on the CPU, gives the same bits
+        let composed = images_nhwc_composed(&parts, &dev)?;
+        assert_eq!(max_abs_diff(&composed, &got)?, 0.0);
         Ok(())
     }
 }

@@ -26,7 +26,7 @@ use candle_core::{CpuStorage, DType, Layout, Tensor};
 pub(crate) use elementwise::relu;
 pub(crate) use group_norm::GroupNormNhwc;
 pub(crate) use im2col::{Conv2d, ConvSpec};
-pub(crate) use images::images_nhwc;
+pub(crate) use images::{images_nhwc, images_nhwc_composed};
 pub(crate) use pool::{avg_pool_nhwc, max_pool_nhwc};
 
 /// The f32 values of a contiguous CPU tensor; `op` names the custom op in the error.

@@ -5,4 +5,5 @@ mod attention;
 mod aux;
 mod checkpoint;
 mod common;
+mod cuda;
 mod shapes;
