@@ -107,6 +107,8 @@ pub struct WgpuRenderer {
     runs: Vec<(u32, u32)>,
     draws: Vec<ViewDraws>,
     submitted_triangles: u64,
+    /// Host readbacks (buffer maps waited for) since the renderer was made: one per batch.
+    readbacks: u64,
 }
 
 /// Requests a Vulkan adapter; the error says how to get one.
@@ -264,6 +266,7 @@ impl WgpuRenderer {
             runs: Vec::new(),
             draws: Vec::new(),
             submitted_triangles: 0,
+            readbacks: 0,
         })
     }
 
@@ -275,6 +278,13 @@ impl WgpuRenderer {
     /// Triangles submitted (after culling) by the last `render` call, people included.
     pub fn last_submitted_triangles(&self) -> u64 {
         self.submitted_triangles
+    }
+
+    /// Readbacks from the GPU since the renderer was made: each `render` call of a non-empty
+    /// batch draws every view into one atlas in one pass, copies colour and depth into one
+    /// buffer and maps it once — one wait per batch, never one per environment.
+    pub fn readbacks(&self) -> u64 {
+        self.readbacks
     }
 
     /// Uploads a prepared scene.
@@ -594,6 +604,7 @@ impl WgpuRenderer {
         rx.recv()
             .map_err(|e| Error::Readback(e.to_string()))?
             .map_err(|e| Error::Readback(e.to_string()))?;
+        self.readbacks += 1;
         {
             let data = slice
                 .get_mapped_range()

@@ -8,4 +8,5 @@ mod agreement;
 mod common;
 mod depth_mask;
 mod golden;
+mod readback;
 mod sensor_api;
