@@ -41,8 +41,12 @@ say "gpu: $(nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
 say "cpu: $(nproc) cores"
 
 # CUDA 13 runtime libraries (cuBLAS, cuRAND, NVRTC, cudart): the image's PyTorch wheels hold them
-libdirs=$(find / -xdev \( -name 'libcublas.so.13' -o -name 'libcurand.so.10' -o -name 'libnvrtc.so.13' -o -name 'libcudart.so.13' -o -name 'libcublasLt.so.13' \) \
-    -not -path '/proc/*' 2>/dev/null | xargs -r -n1 dirname | sort -u | tr '\n' ':')
+libdirs=$(find /opt /usr/local /usr/lib /usr/lib64 \( -name 'libcublas.so.13' -o -name 'libcurand.so.10' -o -name 'libnvrtc.so.13' \
+    -o -name 'libcudart.so.13' -o -name 'libcublasLt.so.13' \) 2>/dev/null | xargs -r -n1 dirname | sort -u | tr '\n' ':')
+# the driver's own libcuda.so.1, where the image keeps it off the default path
+for d in /usr/local/nvidia/lib64 /usr/local/nvidia/lib; do
+    [ -e "$d/libcuda.so.1" ] && libdirs="$libdirs$d:"
+done
 export LD_LIBRARY_PATH="${libdirs}${LD_LIBRARY_PATH:-}"
 missing=$(ldd "$bin/trainer" 2>&1 | grep 'not found' || true)
 if [ -n "$missing" ]; then
