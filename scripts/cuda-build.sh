@@ -96,8 +96,10 @@ log "CUDA_COMPUTE_CAP=$CUDA_COMPUTE_CAP CARGO_TARGET_DIR=$CARGO_TARGET_DIR"
 # 3. the build
 if [ "$mode" = check ]; then
     # `cargo check` still runs candle-kernels' build script (nvcc), so this proves the toolkit
-    # and the feature's code; it links nothing.
-    nice -n "$nice_level" cargo check --locked -p policy -p ppo -p trainer -p evaluator --features cuda --all-targets
+    # and the feature's code; it links nothing. `--release`: the build scripts' outputs are
+    # shared with the release build, so after one full build nvcc does not run again.
+    nice -n "$nice_level" cargo check --locked --release -p policy -p ppo -p trainer -p evaluator \
+        --features cuda --all-targets
     log "ok: the cuda feature compiles"
     exit 0
 fi
