@@ -93,8 +93,11 @@ else
     say "  FAIL: see wgpu.log; its end:"
     tail -15 "$out/wgpu.log" | tee -a "$summary"
 fi
-if ! grep -qi nvidia "$out/wgpu.log"; then
-    say "  note: the adapter is not NVIDIA's (see the adapter line above)"
+render_backend=wgpu
+if ! grep -q '^adapter:.*NVIDIA' "$out/wgpu.log"; then
+    # the timings still come back, with the ray caster on the CPU cores
+    render_backend=raycast
+    say "  note: no NVIDIA Vulkan adapter (see wgpu.log); the CUDA timings use the ray caster"
 fi
 
 # --- 3. timings -----------------------------------------------------------------------------
@@ -140,8 +143,8 @@ train() {
 }
 # the baseline: the same binary with CUDA hidden (the policy on the CPU) and the ray caster
 train quickstart-cpu "$qs_updates" CUDA_VISIBLE_DEVICES= --preset quickstart --backend raycast
-train quickstart-cuda "$qs_updates" "" --preset quickstart --backend wgpu
-train paper-cuda "$paper_updates" "" --preset paper --backend wgpu
+train quickstart-cuda "$qs_updates" "" --preset quickstart --backend "$render_backend"
+train paper-cuda "$paper_updates" "" --preset paper --backend "$render_backend"
 
 kill $smi_pid 2>/dev/null
 say "gpu memory used at most: $(awk -F', ' '{gsub(/ MiB/, "", $3); if ($3 + 0 > m) m = $3 + 0} END {print m " MiB"}' "$out/nvidia-smi.csv" 2>/dev/null)"
