@@ -188,22 +188,6 @@ impl Adam {
 
     /// One Adam step; `grads[i]` is the gradient of `vars()[i]` (same shape).
     pub fn step(&mut self, grads: &[Tensor]) -> Result<()> {
-        if grads.len() != self.vars.len() {
-            return Err(Error::shape(
-                "gradients",
-                format!("{} tensors", self.vars.len()),
-                grads.len(),
-            ));
-        }
-        for ((name, var), g) in self.vars.iter().zip(grads) {
-            if g.dims() != var.dims() {
-                return Err(Error::shape(
-                    format!("gradient of {name:?}"),
-                    format!("{:?}", var.dims()),
-                    format!("{:?}", g.dims()),
-                ));
-            }
-        }
         self.step_tensors(grads, 1.0)
     }
 
