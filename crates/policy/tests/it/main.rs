@@ -4,4 +4,5 @@ mod action_head;
 mod attention;
 mod aux;
 mod common;
+mod cuda;
 mod shapes;
