@@ -79,6 +79,11 @@ const LAYERING: &[(&str, &[&str])] = &[
     ("evaluator", &["trainer", "xtask"]),
     ("xtask", &["trainer", "evaluator", "candle-core"]),
     ("socnav-tests", &["trainer", "evaluator", "xtask"]),
+    // the one plotting stack is a leaf: plotters, image and its embedded font only
+    (
+        "plotting",
+        &["wgpu", "candle-core", "scene", "task", "encounters", "clap"],
+    ),
 ];
 
 pub(crate) fn workspace_root() -> PathBuf {

@@ -10,7 +10,8 @@
 //!   configuration the trainer stores in them;
 //! - [`run`]: the evaluation loops ([`run::run_scripted`], [`run::run_policy`]);
 //! - [`summary`]: the numbers ([`Report`]); [`plot`]: the PNGs; [`report`]: the files;
-//! - [`check_report`]: loads an `index.html` in headless Chromium and fails on console errors.
+//! - [`check_report`]: loads an `index.html` in headless Chromium and fails on console errors;
+//! - [`score_logs`]: the same report from trajectory logs of any simulator (`evaluator score`).
 //!
 //! Visibility per step: from the renderer's person mask when the policy sees images, otherwise
 //! the task's line-of-sight + field-of-view test (scripted agents never render).
@@ -24,7 +25,9 @@ pub mod error;
 pub mod plot;
 pub mod report;
 pub mod run;
+pub mod score;
 pub mod summary;
+pub mod video;
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -39,6 +42,7 @@ pub use config::{AgentSpec, EvalConfig};
 pub use error::{EvalError, Result};
 pub use report::{Plot, REPORT_MARKER, check_out_dir};
 pub use run::{EvalEpisodes, RunOutput, load_episodes};
+pub use score::{ScoreConfig, score_logs};
 pub use summary::{AgentReport, Report};
 
 /// What [`evaluate`] hands back.
@@ -137,6 +141,8 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
         .progress_chars("=> "),
     );
 
+    // people redrawn for some agent: asked for, or its task resamples at every reset
+    let mut resampled = cfg.resample_people;
     let mut reports = Vec::with_capacity(agents.len());
     let mut all_runs: Vec<Vec<RunOutput>> = Vec::with_capacity(agents.len());
     let mut rows: Vec<Row> = Vec::with_capacity(agents.len());
@@ -149,6 +155,7 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
                 for &seed in &seeds {
                     let eps =
                         run::run_episodes(&data, count, seed, cfg.resample_people, &scripted_task)?;
+                    resampled |= scripted_task.resample_people_at_reset;
                     runs.push(run::run_scripted(
                         n,
                         &scripted_task,
@@ -173,6 +180,7 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
                 pb.set_message(label.clone());
                 for &seed in &seeds {
                     let eps = run::run_episodes(&data, count, seed, cfg.resample_people, &tcfg)?;
+                    resampled |= tcfg.resample_people_at_reset;
                     let sensor = if needs_images {
                         let (s, choice) = render::create_sensor(cfg.backend, lp.config.camera)?;
                         let _ = choice;
@@ -238,18 +246,21 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
         episodes_per_run: count,
         rejected_episodes: data.rejected,
         seeds: seeds.clone(),
-        resample_people: cfg.resample_people,
+        resample_people: resampled,
         psc_threshold_m: cfg.psc_threshold_m,
         encounter_config: cfg.encounter,
         agents: reports,
     };
-    let plots = make_plots(
+    let mut plots = make_plots(
         &report,
         &all_runs,
         &data,
         &cfg.encounter,
         cfg.maps_per_class,
     )?;
+    if cfg.videos > 0 {
+        plots.extend(make_videos(&report, &all_runs, &data, cfg)?);
+    }
     let mut logs = all_runs.iter().flatten().flat_map(|r| r.logs.iter());
     report::write_report(&cfg.out, &report, &plots, &mut logs)?;
     Ok(EvalOutcome {
@@ -349,7 +360,7 @@ pub fn make_plots(
             "Number of encounters of each class over all {} run(s) of each agent.",
             report.seeds.len()
         ),
-        png: plot::grouped_bars(
+        bytes: plot::grouped_bars(
             "encounter_counts.png",
             "Encounters per class (all runs)",
             "encounters",
@@ -373,13 +384,13 @@ pub fn make_plots(
         file: "encounter_esr.png".into(),
         title: "Encounter Survival Rate per class".into(),
         caption: "Share of encounters without a human collision (pooled over runs); n/a = no encounter of that class.".into(),
-        png: plot::grouped_bars(
+        bytes: plot::grouped_bars(
             "encounter_esr.png",
-            "Encounter Survival Rate (ESR) per class",
+            "Encounter Survival Rate (ESR) per class, pooled over all runs",
             "ESR",
             &cats,
             &esr,
-            Some(1.45),
+            Some(1.0),
         )?,
     });
     for class in MAIN_CLASSES {
@@ -415,7 +426,7 @@ pub fn make_plots(
                     ""
                 }
             ),
-            png: plot::completion_curves(&file, class, &curves)?,
+            bytes: plot::completion_curves(&file, class, &curves)?,
             file,
         });
     }
@@ -429,10 +440,12 @@ pub fn make_plots(
                         if e.class != class {
                             continue;
                         }
-                        let Some(scene) = data.scenes.get(&log.scene_id) else {
-                            continue;
-                        };
-                        let walls = scene.navmesh.boundary_edges();
+                        // logs scored without their scene (`evaluator score`) get no walls
+                        let walls = data
+                            .scenes
+                            .get(&log.scene_id)
+                            .map(|scene| scene.navmesh.boundary_edges())
+                            .unwrap_or_default();
                         let file = format!("map_{}_{}.png", class.name(), found);
                         let label = &report.agents[ai].name;
                         plots.push(Plot {
@@ -442,7 +455,7 @@ pub fn make_plots(
                                  furniture), agent and person tracks coloured by time.",
                                 log.scene_id, r.seed
                             ),
-                            png: plot::encounter_map(&file, &walls, log, &e, label)?,
+                            bytes: plot::encounter_map(&file, &walls, log, &e, label)?,
                             file,
                         });
                         found += 1;
@@ -455,4 +468,55 @@ pub fn make_plots(
         }
     }
     Ok(plots)
+}
+
+/// The episode videos of the report: each agent's first `cfg.videos` episodes of its first
+/// run, rendered from their logs ([`video`]).
+pub fn make_videos(
+    report: &Report,
+    runs: &[Vec<RunOutput>],
+    data: &EvalEpisodes,
+    cfg: &EvalConfig,
+) -> Result<Vec<Plot>> {
+    let vcfg = video::VideoConfig::default();
+    let (mut sensor, _) = render::create_sensor(cfg.backend, vcfg.camera)?;
+    let mut out = Vec::new();
+    for (agent, agent_runs) in report.agents.iter().zip(runs) {
+        let Some(first) = agent_runs.first() else {
+            continue;
+        };
+        for (i, gif) in video::episode_videos(
+            sensor.as_mut(),
+            &data.scenes,
+            &first.logs,
+            cfg.videos,
+            &vcfg,
+        )? {
+            let log = &first.logs[i];
+            let outcome = if log.success {
+                "success"
+            } else if log.human_collision {
+                "human collision"
+            } else {
+                "failure"
+            };
+            out.push(Plot {
+                file: format!("video_{}.gif", out.len()),
+                title: format!(
+                    "Episode video: {} - {} ({outcome}, {} steps)",
+                    agent.name,
+                    plot::episode_label(log),
+                    log.steps.len().saturating_sub(1)
+                ),
+                caption: format!(
+                    "Seed {}: the agent's RGB and depth at each logged pose (rendered again), \
+                     and a top-down map with the walls, the agent's path so far (blue), the \
+                     people (orange; red at a collision) and the goal (green cross).",
+                    first.seed
+                ),
+                bytes: gif,
+            });
+        }
+    }
+    Ok(out)
 }

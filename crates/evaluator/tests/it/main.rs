@@ -7,6 +7,9 @@ mod end_to_end;
 mod out_dir;
 mod pooling;
 mod report_check;
+mod report_format;
+mod score;
+mod video;
 
 use std::path::{Path, PathBuf};
 

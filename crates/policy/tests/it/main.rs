@@ -5,4 +5,5 @@ mod attention;
 mod aux;
 mod common;
 mod cuda;
+mod dropout;
 mod shapes;
