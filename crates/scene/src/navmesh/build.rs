@@ -1,0 +1,624 @@
+//! Building: Recast → our polygon soup → islands and the floor filter → the assembled mesh
+//! (polygons, neighbours, islands, the point grid, the polyanya mesh).
+
+use glam::{Vec2, Vec3, Vec3A, Vec3Swizzles};
+
+use super::{Grid, Island, NONE, NavMesh, NavMeshConfig, Poly, signed_area};
+use crate::error::{Error, Result};
+use crate::mesh::SceneMesh;
+
+/// Polygon soup straight out of Recast (world metres).
+struct RawPolys {
+    verts: Vec<Vec3>,
+    polys: Vec<Vec<u32>>,
+}
+
+impl NavMesh {
+    /// Builds the navmesh of `mesh`'s floor for the agent in `cfg`.
+    ///
+    /// Errors: [`Error::NoWalkableFloor`] when no polygon survives (no upward-facing triangle,
+    /// too little clearance, everything eroded away), [`Error::Navmesh`] when Recast fails.
+    /// The scene name in errors is `mesh`; [`crate::Scene::load`] replaces it with the path.
+    pub fn build(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<NavMesh> {
+        cfg.validate()?;
+        let raw = recast_polygons(mesh, cfg)?;
+        Self::from_polygons(raw.verts, raw.polys, cfg)
+    }
+
+    /// Builds a navmesh from convex polygons given directly (world metres, any winding,
+    /// vertices shared by index where polygons meet). Islands and the floor filter apply.
+    pub fn from_polygons(
+        verts: Vec<Vec3>,
+        polys: Vec<Vec<u32>>,
+        cfg: &NavMeshConfig,
+    ) -> Result<NavMesh> {
+        let no_floor = |reason: &str| Error::NoWalkableFloor {
+            scene: "mesh".into(),
+            reason: reason.into(),
+        };
+        // orient CCW seen from above (x, z as a right-handed 2D frame), drop degenerate ones
+        let mut polys: Vec<Vec<u32>> = polys
+            .into_iter()
+            .filter_map(|mut p| {
+                if p.len() < 3 || p.iter().any(|&i| i as usize >= verts.len()) {
+                    return None;
+                }
+                let a = signed_area(p.iter().map(|&i| verts[i as usize].xz()));
+                if a.abs() < 1e-8 {
+                    return None;
+                }
+                if a < 0.0 {
+                    p.reverse();
+                }
+                Some(p)
+            })
+            .collect();
+        if polys.is_empty() {
+            return Err(no_floor("no walkable polygon for the agent"));
+        }
+        // islands on the raw soup, keep the floor
+        let nei = neighbours(&polys, verts.len());
+        let (comp, ncomp) = components(&polys, &nei);
+        let mut comp_area = vec![0.0f32; ncomp];
+        let mut comp_y = vec![(f32::INFINITY, f32::NEG_INFINITY); ncomp];
+        for (pi, p) in polys.iter().enumerate() {
+            let c = comp[pi] as usize;
+            comp_area[c] += signed_area(p.iter().map(|&i| verts[i as usize].xz()));
+            for &i in p {
+                let y = verts[i as usize].y;
+                comp_y[c].0 = comp_y[c].0.min(y);
+                comp_y[c].1 = comp_y[c].1.max(y);
+            }
+        }
+        let mut order: Vec<usize> = (0..ncomp).collect();
+        order.sort_by(|&a, &b| comp_area[b].total_cmp(&comp_area[a]).then(a.cmp(&b)));
+        let floor = order[0];
+        let (fy0, fy1) = comp_y[floor];
+        let mut kept: Vec<usize> = (0..polys.len())
+            .filter(|&pi| comp[pi] as usize == floor)
+            .collect();
+        let others = if cfg.keep_all_floor_islands {
+            &order[1..]
+        } else {
+            &[][..]
+        };
+        for &c in others {
+            let (y0, y1) = comp_y[c];
+            if y0 < fy0 - cfg.floor_band_m || y1 > fy1 + cfg.floor_band_m {
+                continue;
+            }
+            let members: Vec<usize> = (0..polys.len())
+                .filter(|&pi| comp[pi] as usize == c)
+                .collect();
+            let overlaps = members.iter().any(|&a| {
+                kept.iter()
+                    .any(|&b| convex_overlap(&verts, &polys[a], &polys[b]))
+            });
+            if !overlaps {
+                kept.extend(members);
+            }
+        }
+        kept.sort_unstable();
+        // compact vertices
+        let mut remap = vec![NONE; verts.len()];
+        let mut new_verts = Vec::new();
+        let mut new_polys = Vec::with_capacity(kept.len());
+        for &pi in &kept {
+            let p: Vec<u32> = polys[pi]
+                .iter()
+                .map(|&i| {
+                    if remap[i as usize] == NONE {
+                        remap[i as usize] = new_verts.len() as u32;
+                        new_verts.push(verts[i as usize]);
+                    }
+                    remap[i as usize]
+                })
+                .collect();
+            new_polys.push(p);
+        }
+        polys = new_polys;
+        let verts = new_verts;
+        Self::assemble(verts, polys, cfg.clone())
+    }
+
+    fn assemble(verts: Vec<Vec3>, polys_in: Vec<Vec<u32>>, cfg: NavMeshConfig) -> Result<NavMesh> {
+        let nei = neighbours(&polys_in, verts.len());
+        let (comp, ncomp) = components(&polys_in, &nei);
+        let mut poly_verts = Vec::new();
+        let mut poly_nei = Vec::new();
+        let mut polys = Vec::with_capacity(polys_in.len());
+        for (pi, p) in polys_in.iter().enumerate() {
+            let first = poly_verts.len() as u32;
+            poly_verts.extend_from_slice(p);
+            poly_nei.extend_from_slice(&nei[pi]);
+            let pts = p.iter().map(|&i| verts[i as usize].xz());
+            let (min, max) = pts.clone().fold(
+                (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY)),
+                |(lo, hi), q| (lo.min(q), hi.max(q)),
+            );
+            polys.push(Poly {
+                first,
+                count: p.len() as u32,
+                island: comp[pi],
+                area: signed_area(pts),
+                min,
+                max,
+            });
+        }
+        // islands: area, polygon lists with cumulative areas, radius about the vertex centroid
+        let mut island_polys: Vec<u32> = (0..polys.len() as u32).collect();
+        island_polys.sort_by_key(|&p| (polys[p as usize].island, p));
+        let mut islands = Vec::with_capacity(ncomp);
+        let mut island_cum = Vec::with_capacity(polys.len());
+        let mut start = 0usize;
+        for c in 0..ncomp as u32 {
+            let mut end = start;
+            let mut acc = 0.0f32;
+            let mut centroid = Vec3::ZERO;
+            let mut nv = 0usize;
+            while end < island_polys.len() && polys[island_polys[end] as usize].island == c {
+                let p = &polys[island_polys[end] as usize];
+                acc += p.area;
+                island_cum.push(acc);
+                for k in 0..p.count {
+                    centroid += verts[poly_verts[(p.first + k) as usize] as usize];
+                    nv += 1;
+                }
+                end += 1;
+            }
+            centroid /= nv.max(1) as f32;
+            let mut radius = 0.0f32;
+            for &pi in &island_polys[start..end] {
+                let p = &polys[pi as usize];
+                for k in 0..p.count {
+                    let v = verts[poly_verts[(p.first + k) as usize] as usize];
+                    radius = radius.max(v.distance(centroid));
+                }
+            }
+            islands.push(Island {
+                area_m2: acc,
+                radius_m: radius,
+                first: start as u32,
+                count: (end - start) as u32,
+            });
+            start = end;
+        }
+        let largest = (0..islands.len())
+            .max_by(|&a, &b| {
+                islands[a]
+                    .area_m2
+                    .total_cmp(&islands[b].area_m2)
+                    .then(b.cmp(&a))
+            })
+            .unwrap_or(0);
+        let mut all_cum = Vec::with_capacity(polys.len());
+        let mut acc = 0.0;
+        for p in &polys {
+            acc += p.area;
+            all_cum.push(acc);
+        }
+        let grid = build_grid(&polys);
+        let pathfinder = build_polyanya(&verts, &polys_in)?;
+        let mut poly_nei_edge = vec![NONE; poly_nei.len()];
+        let mut vert_boundary = vec![false; verts.len()];
+        for (pi, p) in polys_in.iter().enumerate() {
+            let n = p.len();
+            for k in 0..n {
+                let slot = polys[pi].first as usize + k;
+                let q = poly_nei[slot];
+                if q == NONE {
+                    vert_boundary[p[k] as usize] = true;
+                    vert_boundary[p[(k + 1) % n] as usize] = true;
+                    continue;
+                }
+                let other = &polys_in[q as usize];
+                let m = other.len();
+                poly_nei_edge[slot] = (0..m)
+                    .find(|&e| other[e] == p[(k + 1) % n] && other[(e + 1) % m] == p[k])
+                    .map_or(NONE, |e| e as u32);
+            }
+        }
+        Ok(NavMesh {
+            cfg,
+            verts,
+            poly_verts,
+            poly_nei,
+            poly_nei_edge,
+            vert_boundary,
+            polys,
+            islands,
+            largest,
+            island_polys,
+            island_cum,
+            all_cum,
+            grid,
+            pathfinder,
+        })
+    }
+}
+
+/// Per polygon, per edge `i → i+1`: the neighbouring polygon sharing it, or `NONE`.
+fn neighbours(polys: &[Vec<u32>], nverts: usize) -> Vec<Vec<u32>> {
+    use std::collections::HashMap;
+    let mut edge: HashMap<(u32, u32), u32> = HashMap::with_capacity(polys.len() * 6);
+    for (pi, p) in polys.iter().enumerate() {
+        for k in 0..p.len() {
+            edge.insert((p[k], p[(k + 1) % p.len()]), pi as u32);
+        }
+    }
+    let _ = nverts;
+    polys
+        .iter()
+        .map(|p| {
+            (0..p.len())
+                .map(|k| {
+                    edge.get(&(p[(k + 1) % p.len()], p[k]))
+                        .copied()
+                        .unwrap_or(NONE)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn components(polys: &[Vec<u32>], nei: &[Vec<u32>]) -> (Vec<u32>, usize) {
+    let mut comp = vec![NONE; polys.len()];
+    let mut n = 0u32;
+    let mut stack = Vec::new();
+    for s in 0..polys.len() {
+        if comp[s] != NONE {
+            continue;
+        }
+        comp[s] = n;
+        stack.push(s);
+        while let Some(p) = stack.pop() {
+            for &q in &nei[p] {
+                if q != NONE && comp[q as usize] == NONE {
+                    comp[q as usize] = n;
+                    stack.push(q as usize);
+                }
+            }
+        }
+        n += 1;
+    }
+    (comp, n as usize)
+}
+
+/// Do two convex polygons overlap with positive area seen from above (separating axis test)?
+fn convex_overlap(verts: &[Vec3], a: &[u32], b: &[u32]) -> bool {
+    let pa: Vec<Vec2> = a.iter().map(|&i| verts[i as usize].xz()).collect();
+    let pb: Vec<Vec2> = b.iter().map(|&i| verts[i as usize].xz()).collect();
+    for (p, _) in [(&pa, &pb), (&pb, &pa)] {
+        for k in 0..p.len() {
+            let e = p[(k + 1) % p.len()] - p[k];
+            let axis = Vec2::new(-e.y, e.x);
+            let proj = |s: &Vec<Vec2>| {
+                s.iter()
+                    .map(|v| v.dot(axis))
+                    .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), d| {
+                        (lo.min(d), hi.max(d))
+                    })
+            };
+            let (a0, a1) = proj(&pa);
+            let (b0, b1) = proj(&pb);
+            let eps = 1e-4 * axis.length();
+            if a1 <= b0 + eps || b1 <= a0 + eps {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+fn build_grid(polys: &[Poly]) -> Grid {
+    let (lo, hi) = polys.iter().fold(
+        (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY)),
+        |(lo, hi), p| (lo.min(p.min), hi.max(p.max)),
+    );
+    let ext = (hi - lo).max(Vec2::splat(1e-3));
+    // about two polygons a cell, cells no smaller than 0.25 m
+    let target = ((ext.x * ext.y) / (polys.len().max(1) as f32 * 0.5)).sqrt();
+    let cell = target.clamp(0.25, 4.0);
+    let nx = ((ext.x / cell).ceil() as u32).max(1) + 1;
+    let nz = ((ext.y / cell).ceil() as u32).max(1) + 1;
+    let origin = lo - Vec2::splat(1e-3);
+    let ncell = (nx * nz) as usize;
+    let mut counts = vec![0u32; ncell + 1];
+    let range = |p: &Poly| {
+        let a = ((p.min - origin) / cell).floor().max(Vec2::ZERO);
+        let b = ((p.max - origin) / cell).floor();
+        (
+            a.x as u32,
+            a.y as u32,
+            (b.x as u32).min(nx - 1),
+            (b.y as u32).min(nz - 1),
+        )
+    };
+    for p in polys {
+        let (x0, z0, x1, z1) = range(p);
+        for z in z0..=z1 {
+            for x in x0..=x1 {
+                counts[(z * nx + x) as usize + 1] += 1;
+            }
+        }
+    }
+    for i in 0..ncell {
+        counts[i + 1] += counts[i];
+    }
+    let mut fill = counts.clone();
+    let mut items = vec![0u32; counts[ncell] as usize];
+    for (pi, p) in polys.iter().enumerate() {
+        let (x0, z0, x1, z1) = range(p);
+        for z in z0..=z1 {
+            for x in x0..=x1 {
+                let c = (z * nx + x) as usize;
+                items[fill[c] as usize] = pi as u32;
+                fill[c] += 1;
+            }
+        }
+    }
+    Grid {
+        origin,
+        cell,
+        nx,
+        nz,
+        starts: counts,
+        items,
+    }
+}
+
+fn build_polyanya(verts: &[Vec3], polys: &[Vec<u32>]) -> Result<polyanya::Mesh> {
+    let mut vert_polys: Vec<Vec<u32>> = vec![Vec::new(); verts.len()];
+    for (pi, p) in polys.iter().enumerate() {
+        for &v in p {
+            vert_polys[v as usize].push(pi as u32);
+        }
+    }
+    let vertices: Vec<polyanya::Vertex> = verts
+        .iter()
+        .zip(vert_polys)
+        .map(|(v, mut ps)| {
+            ps.push(u32::MAX);
+            polyanya::Vertex::new(v.xz(), ps)
+        })
+        .collect();
+    let polygons: Vec<polyanya::Polygon> = polys
+        .iter()
+        .map(|p| polyanya::Polygon::new(p.clone(), false))
+        .collect();
+    let mut mesh = polyanya::Mesh::new(vertices, polygons).map_err(|e| Error::Navmesh {
+        scene: "mesh".into(),
+        reason: format!("polyanya rejected the polygons: {e}"),
+    })?;
+    mesh.reorder_neighbors_ccw_and_fix_corners();
+    mesh.update_is_one_way();
+    mesh.merge_polygons();
+    mesh.bake();
+    Ok(mesh)
+}
+
+/// Recast: triangles → convex polygons in world metres.
+/// The limits of [`NavMeshConfig`] on a bounding box `lo..hi` (finite, extent, voxel columns
+/// and layers, margins included); the reason on failure.
+fn check_extent(lo: Vec3, hi: Vec3, cfg: &NavMeshConfig) -> std::result::Result<(), String> {
+    if !(lo.is_finite() && hi.is_finite()) {
+        return Err("vertex coordinates are not finite".into());
+    }
+    let ext = hi - lo;
+    let max = NavMeshConfig::MAX_EXTENT_M;
+    if ext.max_element() > max {
+        return Err(format!(
+            "scene extent {:.0} × {:.0} × {:.0} m (x × y × z) is beyond the limit of {max} m \
+             per axis (a stray far-away vertex?)",
+            ext.x, ext.y, ext.z
+        ));
+    }
+    let (cs, ch) = (f64::from(cfg.cell_size_m), f64::from(cfg.cell_height_m));
+    let nx = (f64::from(ext.x) / cs).ceil() + 5.0;
+    let nz = (f64::from(ext.z) / cs).ceil() + 5.0;
+    let cols = nx * nz;
+    if cols > NavMeshConfig::MAX_GRID_CELLS as f64 {
+        return Err(format!(
+            "floor of {:.0} × {:.0} m at cell size {} m is {cols:.3e} voxel columns, beyond \
+             the limit of {:.3e} (NavMeshConfig::MAX_GRID_CELLS; use a larger cell_size_m)",
+            ext.x,
+            ext.z,
+            cfg.cell_size_m,
+            NavMeshConfig::MAX_GRID_CELLS as f64
+        ));
+    }
+    let layers = ((f64::from(ext.y) + f64::from(cfg.agent_height_m)) / ch).ceil();
+    if layers > NavMeshConfig::MAX_HEIGHT_CELLS as f64 {
+        return Err(format!(
+            "scene height {:.1} m at cell height {} m is {layers:.0} voxel layers, beyond the \
+             limit of {} (NavMeshConfig::MAX_HEIGHT_CELLS)",
+            ext.y,
+            cfg.cell_height_m,
+            NavMeshConfig::MAX_HEIGHT_CELLS
+        ));
+    }
+    Ok(())
+}
+
+fn recast_polygons(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<RawPolys> {
+    let nav_err = |reason: String| Error::Navmesh {
+        scene: "mesh".into(),
+        reason,
+    };
+    let no_floor = |reason: &str| Error::NoWalkableFloor {
+        scene: "mesh".into(),
+        reason: reason.into(),
+    };
+    if mesh.indices.is_empty() {
+        return Err(no_floor("the mesh has no triangles"));
+    }
+    // Recast indexes out of bounds on a NaN vertex; loaders reject them naming the line or
+    // vertex, this covers meshes built in memory
+    if let Some((i, p)) = mesh
+        .positions
+        .iter()
+        .enumerate()
+        .find(|(_, p)| !p.is_finite())
+    {
+        return Err(nav_err(format!("vertex {i} is not finite ({p})")));
+    }
+    if let Some(t) = mesh
+        .indices
+        .iter()
+        .find(|t| t.iter().any(|&i| i as usize >= mesh.positions.len()))
+    {
+        return Err(nav_err(format!(
+            "triangle {t:?} indexes past the {} vertices",
+            mesh.positions.len()
+        )));
+    }
+    let mut tm = rerecast::TriMesh {
+        vertices: mesh.positions.iter().map(|p| Vec3A::from(*p)).collect(),
+        indices: mesh
+            .indices
+            .iter()
+            .map(|t| glam::UVec3::new(t[0], t[1], t[2]))
+            .collect(),
+        area_types: vec![rerecast::AreaType::NOT_WALKABLE; mesh.indices.len()],
+    };
+    tm.mark_walkable_triangles(cfg.max_slope_deg.to_radians());
+    if !tm.area_types.iter().any(|a| a.is_walkable()) {
+        return Err(no_floor(&format!(
+            "no upward-facing triangle within {}° of +Y",
+            cfg.max_slope_deg
+        )));
+    }
+    let Some(mut aabb) = tm.compute_aabb() else {
+        return Err(no_floor("the mesh has no vertices"));
+    };
+    let cs = cfg.cell_size_m;
+    let ch = cfg.cell_height_m;
+    check_extent(aabb.min, aabb.max, cfg).map_err(nav_err)?;
+    // a margin of 2 cells so that geometry on the bounds is rasterised whole
+    aabb.min -= glam::Vec3::new(2.0 * cs, 0.0, 2.0 * cs);
+    aabb.max += glam::Vec3::new(2.0 * cs, cfg.agent_height_m, 2.0 * cs);
+    let walkable_height = (cfg.agent_height_m / ch).ceil() as u16;
+    let walkable_climb = (cfg.max_climb_m / ch).floor() as u16;
+    let walkable_radius = (cfg.agent_radius_m / cs - 1e-3).ceil() as u16;
+    let mut hf = rerecast::HeightfieldBuilder {
+        aabb,
+        cell_size: cs,
+        cell_height: ch,
+    }
+    .build()
+    .map_err(|e| nav_err(e.to_string().to_lowercase()))?;
+    hf.rasterize_triangles(&tm, walkable_climb)
+        .map_err(|e| nav_err(e.to_string().to_lowercase()))?;
+    hf.filter_low_hanging_walkable_obstacles(walkable_climb);
+    hf.filter_ledge_spans(walkable_height, walkable_climb);
+    hf.filter_walkable_low_height_spans(walkable_height);
+    let mut chf = hf
+        .into_compact(walkable_height, walkable_climb)
+        .map_err(|e| nav_err(e.to_string().to_lowercase()))?;
+    chf.erode_walkable_area(walkable_radius);
+    chf.build_distance_field();
+    let cell_area = cs * cs;
+    let min_region = (cfg.min_region_area_m2 / cell_area).sqrt().round() as u16;
+    let merge_region = (cfg.merge_region_area_m2 / cell_area).sqrt().round() as u16;
+    chf.build_regions(
+        0,
+        min_region.saturating_mul(min_region),
+        merge_region.saturating_mul(merge_region),
+    )
+    .map_err(|e| nav_err(e.to_string().to_lowercase()))?;
+    let max_edge = if cfg.max_edge_len_m > 0.0 {
+        (cfg.max_edge_len_m / cs) as u16
+    } else {
+        0
+    };
+    let contours = chf.build_contours(
+        cfg.max_simplification_error_cells,
+        max_edge,
+        rerecast::BuildContoursFlags::DEFAULT,
+    );
+    if contours.contours.is_empty() {
+        return Err(no_floor(
+            "no area is wide and tall enough for the agent after erosion",
+        ));
+    }
+    let pm = contours
+        .into_polygon_mesh(6)
+        .map_err(|e| nav_err(e.to_string().to_lowercase()))?;
+    let verts: Vec<Vec3> = pm
+        .vertices
+        .iter()
+        .map(|v| {
+            Vec3::new(
+                pm.aabb.min.x + v.x as f32 * pm.cell_size,
+                pm.aabb.min.y + v.y as f32 * pm.cell_height,
+                pm.aabb.min.z + v.z as f32 * pm.cell_size,
+            )
+        })
+        .collect();
+    let polys: Vec<Vec<u32>> = pm
+        .polygons()
+        .map(|p| p.map(u32::from).collect::<Vec<u32>>())
+        .filter(|p| p.len() >= 3)
+        .collect();
+    if polys.is_empty() {
+        return Err(no_floor("no walkable polygon for the agent"));
+    }
+    Ok(RawPolys { verts, polys })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sq(x0: f32, z0: f32, s: f32, base: u32) -> (Vec<Vec3>, Vec<u32>) {
+        let v = vec![
+            Vec3::new(x0, 0.0, z0),
+            Vec3::new(x0 + s, 0.0, z0),
+            Vec3::new(x0 + s, 0.0, z0 + s),
+            Vec3::new(x0, 0.0, z0 + s),
+        ];
+        (v, (base..base + 4).collect())
+    }
+
+    #[test]
+    fn convex_overlap_separates_touching_and_disjoint_squares() {
+        let (mut v, a) = sq(0.0, 0.0, 1.0, 0);
+        for (x, want) in [(0.5, true), (1.0, false), (2.0, false), (-0.99, true)] {
+            let (w, b) = sq(x, 0.2, 1.0, 4);
+            v.truncate(4);
+            v.extend(w);
+            assert_eq!(convex_overlap(&v, &a, &b), want, "offset {x}");
+        }
+    }
+
+    #[test]
+    fn polygons_given_clockwise_are_reoriented_and_split_into_islands() {
+        let (mut v, a) = sq(0.0, 0.0, 2.0, 0);
+        let (w, mut b) = sq(5.0, 0.0, 1.0, 4);
+        v.extend(w);
+        b.reverse(); // clockwise
+        let cfg = NavMeshConfig {
+            keep_all_floor_islands: true,
+            ..NavMeshConfig::default()
+        };
+        let nav = NavMesh::from_polygons(v, vec![a, b], &cfg).unwrap();
+        assert_eq!(nav.island_count(), 2);
+        assert_eq!(
+            nav.largest_island(),
+            nav.island_of(Vec3::new(1.0, 0.0, 1.0)).unwrap()
+        );
+        assert!((nav.navigable_area_m2() - 5.0).abs() < 1e-5);
+        assert!(nav.is_navigable(Vec3::new(5.5, 0.0, 0.5)));
+        assert_eq!(
+            nav.geodesic_distance(Vec3::new(1.0, 0.0, 1.0), Vec3::new(5.5, 0.0, 0.5)),
+            f32::INFINITY
+        );
+        assert!(
+            (nav.geodesic_distance(Vec3::new(0.1, 0.0, 0.1), Vec3::new(1.9, 0.0, 1.9))
+                - 1.8 * 2f32.sqrt())
+            .abs()
+                < 1e-5
+        );
+        assert_eq!(nav.boundary_edges().len(), 8);
+    }
+}
