@@ -50,6 +50,9 @@ struct Poly {
     area: f32,
     min: Vec2,
     max: Vec2,
+    /// Range into `detail`: the triangles carrying the polygon's heights.
+    detail_first: u32,
+    detail_count: u32,
 }
 
 #[derive(Debug, Clone)]
@@ -100,6 +103,9 @@ pub struct NavMesh {
     /// Per vertex: it lies on the navmesh boundary (a corner a shortest path may bend at).
     vert_boundary: Vec<bool>,
     polys: Vec<Poly>,
+    /// Height triangles of every polygon (Recast's detail mesh; the polygon's own fan for
+    /// polygons given directly), world metres; they cover the polygon seen from above.
+    detail: Vec<[Vec3; 3]>,
     islands: Vec<Island>,
     largest: usize,
     island_polys: Vec<u32>,
@@ -170,12 +176,16 @@ impl NavMesh {
         true
     }
 
-    /// Height of polygon `p` at xz `q` (fan-triangle interpolation; `q` inside or on it).
+    /// Height of polygon `p` at xz `q` (`q` inside or on it): the detail triangle under `q`,
+    /// or, for a `q` just outside every one (rounding at edges), the least-outside triangle's
+    /// plane with clamped weights.
     fn height_at(&self, p: &Poly, q: Vec2) -> f32 {
-        let v0 = self.pv(p, 0);
-        for k in 1..p.count - 1 {
-            let (v1, v2) = (self.pv(p, k), self.pv(p, k + 1));
-            let (a, b, c) = (v0.xz(), v1.xz(), v2.xz());
+        let tris =
+            &self.detail[p.detail_first as usize..(p.detail_first + p.detail_count) as usize];
+        let mut best = None;
+        let mut best_out = f32::INFINITY;
+        for t in tris {
+            let (a, b, c) = (t[0].xz(), t[1].xz(), t[2].xz());
             let d = (b - a).perp_dot(c - a);
             if d.abs() < 1e-12 {
                 continue;
@@ -183,9 +193,19 @@ impl NavMesh {
             let l1 = (q - a).perp_dot(c - a) / d;
             let l2 = (b - a).perp_dot(q - a) / d;
             let l0 = 1.0 - l1 - l2;
-            if l0 >= -1e-4 && l1 >= -1e-4 && l2 >= -1e-4 {
-                return l0 * v0.y + l1 * v1.y + l2 * v2.y;
+            let out = -l0.min(l1).min(l2);
+            if out <= 1e-4 {
+                return l0 * t[0].y + l1 * t[1].y + l2 * t[2].y;
             }
+            if out < best_out {
+                best_out = out;
+                let w = Vec3::new(l0, l1, l2).max(Vec3::ZERO);
+                let w = w / w.element_sum();
+                best = Some(w.x * t[0].y + w.y * t[1].y + w.z * t[2].y);
+            }
+        }
+        if let Some(y) = best {
+            return y;
         }
         let mut s = 0.0;
         for k in 0..p.count {
@@ -377,7 +397,8 @@ impl NavMesh {
         let (r1, r2) = (rng.random::<f32>(), rng.random::<f32>());
         let s = r1.sqrt();
         let (a, b, c) = tri;
-        a * (1.0 - s) + b * (s * (1.0 - r2)) + c * (s * r2)
+        let q = (a * (1.0 - s) + b * (s * (1.0 - r2)) + c * (s * r2)).xz();
+        Vec3::new(q.x, self.height_at(p, q), q.y)
     }
     /// Boundary edges (edges with no neighbouring polygon), for top-down maps.
     pub fn boundary_edges(&self) -> Vec<(Vec3, Vec3)> {

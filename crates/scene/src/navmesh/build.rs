@@ -7,10 +7,11 @@ use super::{Grid, Island, NONE, NavMesh, NavMeshConfig, Poly, signed_area};
 use crate::error::{Error, Result};
 use crate::mesh::SceneMesh;
 
-/// Polygon soup straight out of Recast (world metres).
+/// Polygon soup straight out of Recast (world metres), with each polygon's detail triangles.
 struct RawPolys {
     verts: Vec<Vec3>,
     polys: Vec<Vec<u32>>,
+    detail: Vec<Vec<[Vec3; 3]>>,
 }
 
 impl NavMesh {
@@ -22,14 +23,26 @@ impl NavMesh {
     pub fn build(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<NavMesh> {
         cfg.validate()?;
         let raw = recast_polygons(mesh, cfg)?;
-        Self::from_polygons(raw.verts, raw.polys, cfg)
+        Self::from_parts(raw.verts, raw.polys, Some(raw.detail), cfg)
     }
 
     /// Builds a navmesh from convex polygons given directly (world metres, any winding,
     /// vertices shared by index where polygons meet). Islands and the floor filter apply.
+    /// Heights inside a polygon are interpolated from its corners.
     pub fn from_polygons(
         verts: Vec<Vec3>,
         polys: Vec<Vec<u32>>,
+        cfg: &NavMeshConfig,
+    ) -> Result<NavMesh> {
+        Self::from_parts(verts, polys, None, cfg)
+    }
+
+    /// [`NavMesh::from_polygons`] with optional height triangles per polygon (`None`: each
+    /// polygon's own fan).
+    fn from_parts(
+        verts: Vec<Vec3>,
+        polys: Vec<Vec<u32>>,
+        detail: Option<Vec<Vec<[Vec3; 3]>>>,
         cfg: &NavMeshConfig,
     ) -> Result<NavMesh> {
         let no_floor = |reason: &str| Error::NoWalkableFloor {
@@ -37,9 +50,11 @@ impl NavMesh {
             reason: reason.into(),
         };
         // orient CCW seen from above (x, z as a right-handed 2D frame), drop degenerate ones
-        let mut polys: Vec<Vec<u32>> = polys
+        let mut detail = detail.map(Vec::into_iter);
+        let (mut polys, mut detail): (Vec<Vec<u32>>, Vec<Vec<[Vec3; 3]>>) = polys
             .into_iter()
             .filter_map(|mut p| {
+                let tris = detail.as_mut().and_then(Iterator::next);
                 if p.len() < 3 || p.iter().any(|&i| i as usize >= verts.len()) {
                     return None;
                 }
@@ -50,9 +65,13 @@ impl NavMesh {
                 if a < 0.0 {
                     p.reverse();
                 }
-                Some(p)
+                let tris = tris.filter(|t| !t.is_empty()).unwrap_or_else(|| {
+                    let v = |k: usize| verts[p[k] as usize];
+                    (1..p.len() - 1).map(|k| [v(0), v(k), v(k + 1)]).collect()
+                });
+                Some((p, tris))
             })
-            .collect();
+            .unzip();
         if polys.is_empty() {
             return Err(no_floor("no walkable polygon for the agent"));
         }
@@ -103,7 +122,9 @@ impl NavMesh {
         let mut remap = vec![NONE; verts.len()];
         let mut new_verts = Vec::new();
         let mut new_polys = Vec::with_capacity(kept.len());
+        let mut new_detail = Vec::with_capacity(kept.len());
         for &pi in &kept {
+            new_detail.push(std::mem::take(&mut detail[pi]));
             let p: Vec<u32> = polys[pi]
                 .iter()
                 .map(|&i| {
@@ -118,16 +139,24 @@ impl NavMesh {
         }
         polys = new_polys;
         let verts = new_verts;
-        Self::assemble(verts, polys, cfg.clone())
+        Self::assemble(verts, polys, new_detail, cfg.clone())
     }
 
-    fn assemble(verts: Vec<Vec3>, polys_in: Vec<Vec<u32>>, cfg: NavMeshConfig) -> Result<NavMesh> {
+    fn assemble(
+        verts: Vec<Vec3>,
+        polys_in: Vec<Vec<u32>>,
+        detail_in: Vec<Vec<[Vec3; 3]>>,
+        cfg: NavMeshConfig,
+    ) -> Result<NavMesh> {
         let nei = neighbours(&polys_in, verts.len());
         let (comp, ncomp) = components(&polys_in, &nei);
         let mut poly_verts = Vec::new();
         let mut poly_nei = Vec::new();
         let mut polys = Vec::with_capacity(polys_in.len());
+        let mut detail = Vec::new();
         for (pi, p) in polys_in.iter().enumerate() {
+            let detail_first = detail.len() as u32;
+            detail.extend_from_slice(&detail_in[pi]);
             let first = poly_verts.len() as u32;
             poly_verts.extend_from_slice(p);
             poly_nei.extend_from_slice(&nei[pi]);
@@ -143,6 +172,8 @@ impl NavMesh {
                 area: signed_area(pts),
                 min,
                 max,
+                detail_first,
+                detail_count: detail_in[pi].len() as u32,
             });
         }
         // islands: area, polygon lists with cumulative areas, radius about the vertex centroid
@@ -226,6 +257,7 @@ impl NavMesh {
             poly_nei_edge,
             vert_boundary,
             polys,
+            detail,
             islands,
             largest,
             island_polys,
@@ -555,15 +587,41 @@ fn recast_polygons(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<RawPolys> {
             )
         })
         .collect();
-    let polys: Vec<Vec<u32>> = pm
+    // heights per polygon from the heightfield (Recast's detail mesh); Recast lifts its detail
+    // vertices one cell above the spans, we put them back on the spans as the polygon corners.
+    // No samples (0): no detail mesh (rerecast's would index an empty hull), the corners' fan.
+    let dm = if cfg.detail_sample_dist_m > 0.0 {
+        rerecast::DetailNavmesh::new(&pm, &chf, cfg.detail_sample_dist_m, cfg.detail_max_error_m)
+            .map_err(|e| nav_err(format!("detail mesh: {}", e.to_string().to_lowercase())))?
+    } else {
+        rerecast::DetailNavmesh::default()
+    };
+    let lift = Vec3::new(0.0, pm.cell_height, 0.0);
+    let (polys, detail): (Vec<Vec<u32>>, Vec<Vec<[Vec3; 3]>>) = pm
         .polygons()
-        .map(|p| p.map(u32::from).collect::<Vec<u32>>())
-        .filter(|p| p.len() >= 3)
-        .collect();
+        .enumerate()
+        .map(|(i, p)| {
+            // a polygon without triangles (none built, or Recast gave none) gets its fan later
+            let tris = dm.meshes.get(i).map_or_else(Vec::new, |sub| {
+                let dv =
+                    &dm.vertices[sub.base_vertex_index as usize..][..sub.vertex_count as usize];
+                dm.triangles[sub.base_triangle_index as usize..][..sub.triangle_count as usize]
+                    .iter()
+                    .map(|t| t.map(|k| dv[k as usize] - lift))
+                    .collect()
+            });
+            (p.map(u32::from).collect::<Vec<u32>>(), tris)
+        })
+        .filter(|(p, _)| p.len() >= 3)
+        .unzip();
     if polys.is_empty() {
         return Err(no_floor("no walkable polygon for the agent"));
     }
-    Ok(RawPolys { verts, polys })
+    Ok(RawPolys {
+        verts,
+        polys,
+        detail,
+    })
 }
 
 #[cfg(test)]

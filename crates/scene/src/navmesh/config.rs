@@ -36,6 +36,12 @@ pub struct NavMeshConfig {
     pub floor_band_m: f32,
     /// Point queries accept a point this far above / below the navmesh surface.
     pub max_y_delta_m: f32,
+    /// Spacing of the height samples inside each polygon (Recast's `detailSampleDist`, in
+    /// metres here; Recast and habitat use 6 cells). Below 0.9 cells only the edges are sampled.
+    pub detail_sample_dist_m: f32,
+    /// Most a polygon's height triangles may depart from the sampled floor before another
+    /// sample is added (Recast's `detailSampleMaxError`, metres here; habitat: 1 cell height).
+    pub detail_max_error_m: f32,
 }
 
 impl Default for NavMeshConfig {
@@ -54,6 +60,8 @@ impl Default for NavMeshConfig {
             keep_all_floor_islands: false,
             floor_band_m: 0.3,
             max_y_delta_m: 0.5,
+            detail_sample_dist_m: 0.15,
+            detail_max_error_m: 0.02,
         }
     }
 }
@@ -121,6 +129,8 @@ impl NavMeshConfig {
         non_neg(self.min_region_area_m2, "min_region_area_m2")?;
         non_neg(self.merge_region_area_m2, "merge_region_area_m2")?;
         non_neg(self.floor_band_m, "floor_band_m")?;
+        non_neg(self.detail_sample_dist_m, "detail_sample_dist_m")?;
+        non_neg(self.detail_max_error_m, "detail_max_error_m")?;
         pos(self.max_y_delta_m, "max_y_delta_m")?;
         if !(self.max_slope_deg > 0.0 && self.max_slope_deg < 90.0) {
             return Err(Error::InvalidConfig(format!(

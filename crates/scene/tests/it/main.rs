@@ -8,3 +8,4 @@ mod goal_field;
 mod procedural;
 mod simple_room;
 mod support;
+mod uneven;

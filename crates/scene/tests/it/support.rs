@@ -83,6 +83,31 @@ impl MeshBuilder {
     pub fn wall(&mut self, x0: f32, z0: f32, x1: f32, z1: f32) -> &mut Self {
         self.cuboid(Vec3::new(x0, 0.0, z0), Vec3::new(x1, 2.5, z1))
     }
+    /// Upward height field `y = h(x, z)` over the xz rectangle, one vertex every `step` metres.
+    pub fn terrain(
+        &mut self,
+        (x0, z0, x1, z1): (f32, f32, f32, f32),
+        step: f32,
+        h: impl Fn(f32, f32) -> f32,
+    ) -> &mut Self {
+        let (nx, nz) = (
+            ((x1 - x0) / step).round() as u32,
+            ((z1 - z0) / step).round() as u32,
+        );
+        let v = |i: u32, k: u32| {
+            let (x, z) = (x0 + i as f32 * step, z0 + k as f32 * step);
+            Vec3::new(x, h(x, z), z)
+        };
+        for k in 0..nz {
+            for i in 0..nx {
+                self.quad(
+                    [v(i, k), v(i + 1, k), v(i + 1, k + 1), v(i, k + 1)],
+                    Vec3::Y,
+                );
+            }
+        }
+        self
+    }
     pub fn build(&mut self) -> SceneMesh {
         let mut m = std::mem::take(&mut self.mesh);
         m.materials.push(Material::default());
