@@ -38,7 +38,8 @@ pub struct EpisodeMetrics {
     pub psc: Option<f64>,
     /// Smallest agent–person Euclidean distance over the episode; `None` with no people.
     pub min_person_distance_m: Option<f64>,
-    /// Agent path length `p` in the xz plane, metres.
+    /// Agent path length `p`: 3D distances between consecutive positions summed (habitat-lab),
+    /// metres.
     pub path_length_m: f64,
     /// Number of actions taken (records after the first).
     pub steps: usize,
@@ -49,7 +50,10 @@ pub fn episode_metrics(log: &EpisodeLog, cfg: &EpisodeMetricsConfig) -> EpisodeM
     let mut path = 0.0f64;
     for w in log.steps.windows(2) {
         let (a, b) = (w[0].agent.position, w[1].agent.position);
-        path += f64::from(((b[0] - a[0]).powi(2) + (b[2] - a[2]).powi(2)).sqrt());
+        // 3D, as habitat-lab's SPL and `task`'s path length
+        path += f64::from(
+            ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt(),
+        );
     }
     let mut compliant = 0usize;
     let mut min_d = f32::INFINITY;

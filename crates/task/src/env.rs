@@ -203,7 +203,8 @@ impl Env {
         let yaw_rate = -a[1] * cfg.max_ang_vel_deg_s.to_radians();
         self.pose = Pose::new(to, wrap_angle(self.pose.yaw_rad + yaw_rate * dt));
         self.velocity = (to - from) / dt;
-        let moved = planar_len(to - from);
+        // SPL's p sums 3D distances between positions, as habitat-lab (a climb counts)
+        let moved = (to - from).length();
 
         // People move over the same interval; in reactive mode they see the agent's motion.
         self.prev_people_pos.copy_from_slice(&self.people_pos);

@@ -16,7 +16,7 @@ pub struct EpisodeMetrics {
     pub scene_id: String,
     /// Reached the goal (geodesic < success distance) without a human collision.
     pub success: bool,
-    /// Success weighted by path length: `S · ℓ / max(p, ℓ)`.
+    /// Success weighted by path length: `S · ℓ / max(p, ℓ)`, `p` = [`Self::path_length_m`].
     pub spl: f32,
     /// Success weighted by time length: `S · t_opt / max(t, t_opt)` (see
     /// [`optimal_time_s`]).
@@ -32,7 +32,8 @@ pub struct EpisodeMetrics {
     pub min_person_distance_m: Option<f32>,
     /// Steps taken.
     pub steps: u32,
-    /// Distance walked (xz), metres.
+    /// Distance walked, metres: 3D distances between consecutive positions summed (habitat's
+    /// SPL path length; a climb counts).
     pub path_length_m: f32,
     /// ℓ: the episode's stored geodesic start → goal, metres.
     pub geodesic_distance_m: f32,

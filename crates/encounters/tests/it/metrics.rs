@@ -178,3 +178,27 @@ fn mean_std_over_runs() {
     assert_eq!((m.mean, m.std, m.n), (5.0, 0.0, 1));
     assert!(MeanStd::of([]).is_none());
 }
+
+/// habitat-lab's SPL sums 3D distances: a log that climbs 0.3 m while walking 3 m has
+/// p = 3 · √(1 + 0.1²) and not the horizontal 3 m.
+#[test]
+fn episode_metrics_path_length_counts_the_climb() {
+    let s = Scenario::new(
+        crate::line((0.0, 0.0), (0.0, -0.1), 30),
+        vec![vec![(2.0, 0.0); 31]],
+    );
+    let mut log = build(&s);
+    for (t, step) in log.steps.iter_mut().enumerate() {
+        step.agent.position[1] = 0.01 * t as f32;
+    }
+    log.success = true;
+    log.start_goal_geodesic_m = Some(2.4);
+    let m = episode_metrics(&log, &EpisodeMetricsConfig::default());
+    let p = 3.0 * (1.0f64 + 0.01).sqrt();
+    assert!(
+        (m.path_length_m - p).abs() < 1e-5,
+        "{} vs {p}",
+        m.path_length_m
+    );
+    assert!((m.spl.unwrap() - 2.4 / p).abs() < 1e-6);
+}

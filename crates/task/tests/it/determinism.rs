@@ -12,11 +12,10 @@ use task::{
 };
 
 /// The golden values; they change only when the simulation (scene generator, navmesh,
-/// kinematics, people, reward) changes on purpose. Last change: the goal distance comes from
-/// the exact per-goal field instead of polyanya (same values up to f32 rounding and polyanya's
-/// 1e-3 m boundary nudge, so the hashed reward bits moved), and `try_step` no longer
-/// overshoots at concave corners.
-const GOLDEN_EPISODE: (u32, u64) = (500, 3_869_732_463_237_908_520);
+/// kinematics, people, reward) changes on purpose. Last change: navmesh heights come from
+/// Recast's detail mesh instead of the polygons' corners (issue 17; on these flat houses only
+/// the hashed y bits moved: `GOLDEN_VEC`, which hashes x and z, is unchanged).
+const GOLDEN_EPISODE: (u32, u64) = (500, 10_126_302_551_298_540_707);
 const GOLDEN_VEC: u64 = 0x4f53_5d87_1cd5_bc20;
 
 fn episodes() -> task::ProceduralEpisodes {

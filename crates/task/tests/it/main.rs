@@ -1,6 +1,7 @@
 //! Integration tests of `task`.
 
 mod agents;
+mod climb;
 mod determinism;
 mod env;
 mod logs;
