@@ -108,3 +108,30 @@ fn corner_interpolated_heights_miss_the_pit_regression() {
     );
     assert!(off > 0);
 }
+
+/// On a flat floor the detail mesh adds nothing: heights equal the corner interpolation's
+/// (procedural house with furniture; within 1 mm).
+#[test]
+fn flat_floors_keep_their_heights() {
+    let cfg = scene::SceneConfig::default();
+    let house = scene::generate_house(5, &scene::HouseConfig::default());
+    let detail = NavMesh::build(&house.mesh, &cfg.navmesh).unwrap();
+    let corners = NavMesh::build(
+        &house.mesh,
+        &NavMeshConfig {
+            detail_sample_dist_m: 0.0,
+            ..cfg.navmesh.clone()
+        },
+    )
+    .unwrap();
+    assert_eq!(detail.polygon_count(), corners.polygon_count());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let mut worst = 0.0f32;
+    for _ in 0..2000 {
+        let p = detail.sample_navigable(&mut rng, true);
+        let q = corners.snap(p).unwrap();
+        assert!(q.x == p.x && q.z == p.z, "{p} vs {q}");
+        worst = worst.max((q.y - p.y).abs());
+    }
+    assert!(worst <= 1e-3, "flat floor heights moved by {worst} m");
+}
