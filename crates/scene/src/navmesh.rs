@@ -115,6 +115,9 @@ pub struct NavMesh {
     all_cum: Vec<f32>,
     grid: Grid,
     pathfinder: polyanya::Mesh,
+    /// Some polygons overlap seen from above (several floors): the polyanya mesh is left
+    /// unmerged (its polygon `i` is ours) and path queries name their polygons.
+    layered: bool,
 }
 
 impl std::fmt::Debug for NavMesh {
@@ -122,6 +125,7 @@ impl std::fmt::Debug for NavMesh {
         f.debug_struct("NavMesh")
             .field("polygons", &self.polys.len())
             .field("islands", &self.islands.len())
+            .field("layered", &self.layered)
             .field("navigable_area_m2", &self.navigable_area_m2())
             .finish()
     }
@@ -361,7 +365,6 @@ impl NavMesh {
         self.island_of(p).map_or(0.0, |i| self.islands[i].radius_m)
     }
 
-    /// Points for polyanya: the snapped points, nudged into their polygon if polyanya misses
     /// A uniformly random navigable point (area-weighted), on the largest island if asked.
     pub fn sample_navigable<R: rand::Rng + ?Sized>(
         &self,

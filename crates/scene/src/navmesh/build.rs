@@ -96,7 +96,10 @@ impl NavMesh {
         let mut kept: Vec<usize> = (0..polys.len())
             .filter(|&pi| comp[pi] as usize == floor)
             .collect();
-        let others = if cfg.keep_all_floor_islands {
+        if cfg.all_floors {
+            kept = (0..polys.len()).collect();
+        }
+        let others = if cfg.keep_all_floor_islands && !cfg.all_floors {
             &order[1..]
         } else {
             &[][..]
@@ -229,7 +232,8 @@ impl NavMesh {
             all_cum.push(acc);
         }
         let grid = build_grid(&polys);
-        let pathfinder = build_polyanya(&verts, &polys_in)?;
+        let layered = any_overlap(&verts, &polys_in, &polys, &grid);
+        let pathfinder = build_polyanya(&verts, &polys_in, !layered)?;
         let mut poly_nei_edge = vec![NONE; poly_nei.len()];
         let mut vert_boundary = vec![false; verts.len()];
         for (pi, p) in polys_in.iter().enumerate() {
@@ -265,6 +269,7 @@ impl NavMesh {
             all_cum,
             grid,
             pathfinder,
+            layered,
         })
     }
 }
@@ -399,7 +404,31 @@ fn build_grid(polys: &[Poly]) -> Grid {
     }
 }
 
-fn build_polyanya(verts: &[Vec3], polys: &[Vec<u32>]) -> Result<polyanya::Mesh> {
+/// Do any two polygons overlap with positive area seen from above (floors above each other)?
+fn any_overlap(verts: &[Vec3], polys: &[Vec<u32>], boxes: &[Poly], grid: &Grid) -> bool {
+    for z in 0..grid.nz {
+        for x in 0..grid.nx {
+            let items = grid.items(x, z);
+            for (k, &a) in items.iter().enumerate() {
+                for &b in &items[k + 1..] {
+                    let (pa, pb) = (&boxes[a as usize], &boxes[b as usize]);
+                    let apart = pa.max.x <= pb.min.x
+                        || pb.max.x <= pa.min.x
+                        || pa.max.y <= pb.min.y
+                        || pb.max.y <= pa.min.y;
+                    if !apart && convex_overlap(verts, &polys[a as usize], &polys[b as usize]) {
+                        return true;
+                    }
+                }
+            }
+        }
+    }
+    false
+}
+
+/// The polyanya mesh of our polygons; merged into larger convex polygons unless `merge` is off
+/// (overlapping floors: polygon indices must stay ours).
+fn build_polyanya(verts: &[Vec3], polys: &[Vec<u32>], merge: bool) -> Result<polyanya::Mesh> {
     let mut vert_polys: Vec<Vec<u32>> = vec![Vec::new(); verts.len()];
     for (pi, p) in polys.iter().enumerate() {
         for &v in p {
@@ -424,7 +453,9 @@ fn build_polyanya(verts: &[Vec3], polys: &[Vec<u32>]) -> Result<polyanya::Mesh> 
     })?;
     mesh.reorder_neighbors_ccw_and_fix_corners();
     mesh.update_is_one_way();
-    mesh.merge_polygons();
+    if merge {
+        mesh.merge_polygons();
+    }
     mesh.bake();
     Ok(mesh)
 }

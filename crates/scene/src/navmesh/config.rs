@@ -34,6 +34,12 @@ pub struct NavMeshConfig {
     /// of the floor island (and do not overlap it seen from above). 0.3 m: just above the
     /// climb, below sofa seats (0.45 m) and beds, so furniture tops are never "floor".
     pub floor_band_m: f32,
+    /// Keep every island on every floor, as habitat does: multi-floor scans, floors joined by
+    /// stairs, and also furniture tops and the insides of closed boxes (the episode generator's
+    /// island-radius rule and `largest_island_only: false` keep episodes off those). Off: one
+    /// floor, the largest island (plus `keep_all_floor_islands`); floors joined by walkable
+    /// stairs are one island and stay together either way.
+    pub all_floors: bool,
     /// Point queries accept a point this far above / below the navmesh surface.
     pub max_y_delta_m: f32,
     /// Spacing of the height samples inside each polygon (Recast's `detailSampleDist`, in
@@ -59,6 +65,7 @@ impl Default for NavMeshConfig {
             merge_region_area_m2: 0.5,
             keep_all_floor_islands: false,
             floor_band_m: 0.3,
+            all_floors: false,
             max_y_delta_m: 0.5,
             detail_sample_dist_m: 0.15,
             detail_max_error_m: 0.02,

@@ -3,6 +3,7 @@
 mod analytic;
 mod bad_geometry;
 mod bad_input;
+mod floors;
 mod gltf;
 mod goal_field;
 mod procedural;
