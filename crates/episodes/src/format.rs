@@ -35,12 +35,44 @@ pub struct PersonJson {
 
 /// `info` of an episode: habitat's geodesic distance plus our people.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(from = "InfoJson", into = "InfoJson")]
 pub struct EpisodeInfo {
     /// Geodesic start → goal distance, metres.
     pub geodesic_distance: f32,
-    /// People of the episode; absent in habitat's own files (read as empty).
-    #[serde(default)]
+    /// People of the episode; empty when the file stores none (see `people_stored`).
     pub people: Vec<PersonJson>,
+    /// The file has `info.people` (our generator always writes it, `[]` for an episode
+    /// without people). Habitat's own files and the authors' HM3D-S episodes have none: their
+    /// people are spawned at every reset, and readers must not take that for "nobody".
+    /// Written back only when true, so such a file round-trips unchanged.
+    pub people_stored: bool,
+}
+
+/// `info` as the JSON holds it: `people` may be absent.
+#[derive(Serialize, Deserialize)]
+struct InfoJson {
+    geodesic_distance: f32,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    people: Option<Vec<PersonJson>>,
+}
+
+impl From<InfoJson> for EpisodeInfo {
+    fn from(j: InfoJson) -> Self {
+        Self {
+            geodesic_distance: j.geodesic_distance,
+            people_stored: j.people.is_some(),
+            people: j.people.unwrap_or_default(),
+        }
+    }
+}
+
+impl From<EpisodeInfo> for InfoJson {
+    fn from(i: EpisodeInfo) -> Self {
+        Self {
+            geodesic_distance: i.geodesic_distance,
+            people: (i.people_stored || !i.people.is_empty()).then_some(i.people),
+        }
+    }
 }
 
 /// One goal (`NavigationGoal`).
@@ -115,6 +147,7 @@ impl Episode {
                         speed: p.speed_mps,
                     })
                     .collect(),
+                people_stored: true,
             },
             goals: vec![Goal {
                 position: goal.to_array(),
@@ -141,6 +174,12 @@ impl Episode {
     /// Geodesic start → goal distance, metres.
     pub fn geodesic_distance_m(&self) -> f32 {
         self.info.geodesic_distance
+    }
+
+    /// Does the episode store its people (`info.people` present, possibly empty)? Habitat's
+    /// own files and the authors' HM3D-S ones do not.
+    pub fn stores_people(&self) -> bool {
+        self.info.people_stored
     }
 
     /// The stored people as pedsim's spawn records (empty for habitat's own files).

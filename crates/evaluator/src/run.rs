@@ -28,6 +28,9 @@ pub struct EvalEpisodes {
     pub rejected: usize,
     /// The dataset root the split came from.
     pub root: PathBuf,
+    /// `(scene_id, episode_id)` of episodes that store no people: spawned at every run, as
+    /// with `resample` (`trainer::Dataset::people_at_reset`).
+    pub people_at_reset: std::collections::HashSet<(String, String)>,
 }
 
 /// Loads `split` of the dataset at `root` (relative: to the workspace root), validated
@@ -49,6 +52,7 @@ pub fn load_episodes(
         max_geodesic_m: 0.0,
         // the evaluator resamples people itself (`run_episodes`, per seed and episode)
         people: trainer::PeopleMode::Stored,
+        all_floors: false,
     };
     let data = trainer::load_dataset(&cfg, split, task).map_err(|e| {
         // trainer says "dataset: ROOT: …"; we name the root once
@@ -69,11 +73,13 @@ pub fn load_episodes(
         episodes: data.episodes,
         rejected: data.rejected,
         root: abs,
+        people_at_reset: data.people_at_reset,
     })
 }
 
 /// The episodes one run plays: the first `count` of the split (cycled when `count` exceeds
-/// it), with people redrawn from `(seed, index)` when `resample` is on. Repeated episodes get
+/// it), with people redrawn from `(seed, index)` when `resample` is on or the episode stores
+/// none. Repeated episodes get
 /// the id `ID~PASS`.
 pub fn run_episodes(
     data: &EvalEpisodes,
@@ -86,10 +92,14 @@ pub fn run_episodes(
     (0..count)
         .map(|j| {
             let mut spec = data.episodes[j % n].clone();
+            // an episode that stores no people gets them here, as with `resample`
+            let unstored = data
+                .people_at_reset
+                .contains(&(spec.scene_id.clone(), spec.episode_id.clone()));
             if j >= n {
                 spec.episode_id = format!("{}~{}", spec.episode_id, j / n);
             }
-            if resample {
+            if resample || unstored {
                 let scene = &data.scenes[&spec.scene_id];
                 // stream 1: the people; the agent's RNG uses episode_rng(seed, j, 0)
                 let mut rng = episode_rng(seed, j, 1);

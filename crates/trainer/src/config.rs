@@ -48,9 +48,14 @@ impl std::str::FromStr for Preset {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PeopleMode {
-    /// The people stored in each episode (`info.people`; reproducible, SPEC §3 **+**).
+    /// The people stored in each episode (`info.people`; reproducible, SPEC §3 **+**). An
+    /// episode that stores none (habitat's own files, the authors' HM3D-S) gets people spawned
+    /// at every reset with the task's spawn rules, as the authors' code does; the dataset
+    /// loader says so once per dataset.
     #[default]
     Stored,
+    /// As `stored`, but an episode without `info.people` is an error naming it.
+    RequireStored,
     /// No people at all: plain PointNav (the first rung of the sanity ladder).
     None,
     /// Fresh people at every reset, drawn with the task's spawn rules (`task.spawn`: count,
@@ -76,9 +81,13 @@ pub struct DatasetConfig {
     /// Keep only episodes whose geodesic start–goal distance is at most this (0 = all): a
     /// simple curriculum for short CPU runs.
     pub max_geodesic_m: f32,
-    /// Where the episodes' people come from: `stored`, `none` or `resample`.
+    /// Where the episodes' people come from: `stored`, `require_stored`, `none` or `resample`.
     #[serde(default)]
     pub people: PeopleMode,
+    /// Build the scenes' navmeshes on every floor (`scene::NavMeshConfig::all_floors`, as
+    /// habitat); must match how the episodes were generated (`gen-hm3ds --all-floors`).
+    #[serde(default)]
+    pub all_floors: bool,
 }
 
 /// The evaluation run before and after training (the "before / after" numbers).
@@ -161,6 +170,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
         max_scenes: 0,
         max_geodesic_m: 0.0,
         people: PeopleMode::Stored,
+        all_floors: false,
     };
     Ok(match preset {
         Preset::Cpu => {

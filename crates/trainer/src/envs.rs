@@ -3,7 +3,7 @@
 //! rollout's f32 rows, and an exact restore (replay of each environment's current episode) for
 //! `--resume`.
 
-use std::collections::{BTreeSet, HashMap};
+use std::collections::{BTreeSet, HashMap, HashSet};
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
@@ -37,6 +37,11 @@ pub struct Dataset {
     pub people: PeopleMode,
     /// Spawn rules for [`PeopleMode::Resample`] (the task's).
     pub spawn: pedsim::SpawnConfig,
+    /// `(scene_id, episode_id)` of the episodes that store no people (`info.people` absent):
+    /// under [`PeopleMode::Stored`] they get people spawned at every reset.
+    pub people_at_reset: HashSet<(String, String)>,
+    /// What the loader said about those episodes (once per dataset, also on stderr).
+    pub people_note: Option<String>,
 }
 
 impl Dataset {
@@ -45,7 +50,14 @@ impl Dataset {
     /// resumed run replays the same crowd).
     fn episode(&self, mut spec: EpisodeSpec, rng: &mut ChaCha8Rng) -> task::Result<Episode> {
         let scene = self.scenes[&spec.scene_id].clone();
-        if self.people == PeopleMode::Resample {
+        let spawn = match self.people {
+            PeopleMode::Resample => true,
+            PeopleMode::Stored => self
+                .people_at_reset
+                .contains(&(spec.scene_id.clone(), spec.episode_id.clone())),
+            PeopleMode::RequireStored | PeopleMode::None => false,
+        };
+        if spawn {
             spec.people =
                 pedsim::spawn_people(&scene.navmesh, spec.start.position, &self.spawn, rng)
                     .map_err(|e| {
@@ -82,12 +94,25 @@ pub fn load_dataset(cfg: &DatasetConfig, split: &str, task: &TaskConfig) -> Resu
     let keep: BTreeSet<&str> = ids.iter().map(String::as_str).collect();
     let mut specs = Vec::new();
     let mut rejections: Vec<(String, String)> = Vec::new();
+    let mut unstored = HashSet::new();
     for e in &raw {
         if !keep.contains(e.scene_id.as_str()) {
             continue;
         }
         if cfg.max_geodesic_m > 0.0 && e.geodesic_distance_m() > cfg.max_geodesic_m {
             continue;
+        }
+        if !e.stores_people() {
+            if cfg.people == PeopleMode::RequireStored {
+                return Err(Error::Dataset(format!(
+                    "{}: split {split}: episode {} of scene {} stores no people (info.people) \
+                     and dataset.people is require_stored",
+                    root.display(),
+                    e.episode_id,
+                    e.scene_id
+                )));
+            }
+            unstored.insert((e.scene_id.clone(), e.episode_id.clone()));
         }
         if let Some(why) = e.format_problem() {
             rejections.push((e.episode_id.clone(), why));
@@ -118,7 +143,8 @@ pub fn load_dataset(cfg: &DatasetConfig, split: &str, task: &TaskConfig) -> Resu
         )));
     }
     let used: BTreeSet<&str> = specs.iter().map(|s| s.scene_id.as_str()).collect();
-    let scene_cfg = SceneConfig::default();
+    let mut scene_cfg = SceneConfig::default();
+    scene_cfg.navmesh.all_floors = cfg.all_floors;
     let scenes = used
         .into_par_iter()
         .map(|id| {
@@ -164,6 +190,26 @@ pub fn load_dataset(cfg: &DatasetConfig, split: &str, task: &TaskConfig) -> Resu
             e.people.clear();
         }
     }
+    let people_at_reset: HashSet<(String, String)> = episodes
+        .iter()
+        .map(|e| (e.scene_id.clone(), e.episode_id.clone()))
+        .filter(|k| unstored.contains(k))
+        .collect();
+    let people_note =
+        (cfg.people == PeopleMode::Stored && !people_at_reset.is_empty()).then(|| {
+            format!(
+                "{}: split {split}: {} of {} episodes store no people (info.people); people are \
+             spawned at every reset with the task's spawn rules ({} per episode; \
+             dataset.people = \"require_stored\" refuses such episodes)",
+                root.display(),
+                people_at_reset.len(),
+                episodes.len(),
+                task.spawn.num_people
+            )
+        });
+    if let Some(note) = &people_note {
+        eprintln!("{note}");
+    }
     Ok(Dataset {
         rejected: rejections.len(),
         rejections,
@@ -171,6 +217,8 @@ pub fn load_dataset(cfg: &DatasetConfig, split: &str, task: &TaskConfig) -> Resu
         episodes,
         people: cfg.people,
         spawn: task.spawn,
+        people_at_reset,
+        people_note,
     })
 }
 

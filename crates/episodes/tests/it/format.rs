@@ -103,6 +103,7 @@ fn spec9_fixture_in_habitat_format_reads_correctly() {
                     speed: 0.45,
                 },
             ],
+            people_stored: true,
         },
         goals: vec![Goal {
             position: [4.5, 0.0, 1.75],
@@ -132,6 +133,10 @@ fn real_hm3ds_sample_loads_with_shortest_paths_and_no_people() {
     assert!((e.info.geodesic_distance - 5.640_23).abs() < 1e-5);
     assert_eq!(e.goals[0].radius, Some(0.2));
     assert!(eps.iter().all(|e| e.info.people.is_empty()));
+    // issue 17: "no people stored" is not "nobody": readers spawn people for these
+    assert!(eps.iter().all(|e| !e.stores_people()));
+    let json = String::from_utf8(episodes::format::to_json(&eps).unwrap()).unwrap();
+    assert!(!json.contains("people"), "written back with people: {json}");
     assert!(eps.iter().all(|e| e.shortest_paths == Some(vec![vec![]])));
     // habitat's scene resolution: scenes_dir joined with the id
     assert_eq!(
@@ -151,7 +156,7 @@ fn real_hm3ds_sample_loads_with_shortest_paths_and_no_people() {
 /// Keyword arguments habitat-lab's attrs classes accept (`NavigationEpisode(**episode)`,
 /// `NavigationGoal(**goal)`; habitat/core/dataset.py and habitat/tasks/nav/nav.py): an unknown
 /// key is a TypeError there, a missing required one fails `not_none_validator`.
-const HABITAT_EPISODE_KEYS: [&str; 11] = [
+pub(crate) const HABITAT_EPISODE_KEYS: [&str; 11] = [
     "episode_id",
     "scene_id",
     "scene_dataset_config",
@@ -164,7 +169,7 @@ const HABITAT_EPISODE_KEYS: [&str; 11] = [
     "shortest_paths",
     "reference_replay",
 ];
-const HABITAT_REQUIRED: [&str; 5] = [
+pub(crate) const HABITAT_REQUIRED: [&str; 5] = [
     "episode_id",
     "scene_id",
     "start_position",

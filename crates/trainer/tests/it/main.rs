@@ -3,6 +3,7 @@
 mod common;
 mod config;
 mod learning;
+mod people;
 mod reliability;
 mod resume;
 mod rollout;
