@@ -8,16 +8,18 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use clap::Parser;
 use episodes::{
-    DatasetConfig, EpisodeCounts, SceneReport, SceneStatus, Split, SplitList, discover_hm3d,
-    generate_dataset, procedural_jobs,
+    DatasetConfig, EpisodeCounts, SceneLayout, SceneReport, SceneStatus, Split, SplitList,
+    discover_scenes, generate_dataset, procedural_jobs,
 };
 
 /// HM3D-S episode datasets in habitat's PointNav-v1 layout.
 #[derive(Debug, Parser)]
 #[command(name = "xtask gen-hm3ds")]
 struct Args {
-    /// HM3D download folder (`{split}/{NNNNN-id}/{id}.basis.glb`); without it (or with
-    /// --procedural) the dataset is built over procedural houses.
+    /// Scenes folder, habitat's `data/scene_datasets/{dataset}`: HM3D
+    /// (`{split}/{NNNNN-id}/{id}.basis.glb`), MP3D (`{id}/{id}.glb`) or flat `.glb`/`.obj` files
+    /// (Gibson, habitat test scenes; optional `train/ val/ test/` folders); see
+    /// docs/REAL_SCENES.md. Without it (or with --procedural): procedural houses.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["procedural", "houses"])]
     scenes: Option<PathBuf>,
     /// Output dataset root (`{split}/{split}.json.gz`, `{split}/content/`, `procedural/`,
@@ -57,6 +59,10 @@ struct Args {
     /// Worker threads (default: all cores). Output does not depend on it.
     #[arg(long)]
     threads: Option<usize>,
+    /// Keep every floor of multi-floor scenes (every navmesh island, as habitat; episodes on
+    /// any island of radius >= 1.5 m). Train with `dataset.all_floors = true` to match.
+    #[arg(long)]
+    all_floors: bool,
     /// Skip the stats plots.
     #[arg(long)]
     no_plots: bool,
@@ -78,11 +84,15 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
         _ => pedsim::SpawnConfig::paper(),
     };
     cfg.generator.people.num_people = a.people;
+    if a.all_floors {
+        cfg.scene.navmesh.all_floors = true;
+        cfg.generator.rules.largest_island_only = false;
+    }
 
     let jobs = if let Some(dir) = &a.scenes {
         if !dir.is_dir() {
             bail!(
-                "{}: not a folder (expected an HM3D download)",
+                "{}: not a folder (expected a scenes folder: HM3D, MP3D, Gibson, …)",
                 dir.display()
             );
         }
@@ -96,23 +106,29 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
                 SplitList::default()
             }
         };
-        let (jobs, skipped) = discover_hm3d(dir, &splits, &counts)?;
-        for s in &skipped {
+        let found = discover_scenes(dir, &splits, &counts)?;
+        for s in &found.skipped {
             println!("skipped {}: {}", s.path.display(), s.reason);
         }
-        if jobs.is_empty() {
+        if found.jobs.is_empty() {
             bail!(
-                "{}: no HM3D scene folders (NNNNN-id/id.basis.glb) in any split",
+                "{}: no scenes in any split (HM3D NNNNN-id/id.basis.glb, MP3D id/id.glb, or \
+                 .glb/.gltf/.obj files, e.g. Gibson's or the habitat test scenes)",
                 dir.display()
             );
         }
+        let count = |l: SceneLayout| found.layouts.iter().filter(|&&x| x == l).count();
         println!(
-            "HM3D: {} scenes under {}; scene ids are relative to {}",
-            jobs.len(),
+            "{} scenes under {} ({} hm3d, {} mp3d, {} flat); scene ids are relative to {} \
+             (habitat's scenes_dir)",
+            found.jobs.len(),
             dir.display(),
+            count(SceneLayout::Hm3d),
+            count(SceneLayout::Mp3d),
+            count(SceneLayout::Flat),
             dir.parent().unwrap_or(Path::new(".")).display()
         );
-        jobs
+        found.jobs
     } else {
         let houses = match &a.houses {
             Some(s) => parse_houses(s)?,

@@ -6,22 +6,25 @@
 //!   [`resolve_scene_path`].
 //! - [`generate`]: habitat's PointNav sampling rules on a `scene::NavMesh`, people from `pedsim`,
 //!   one RNG per scene seeded from its id ([`scene_seed`]), and [`check_episode`].
-//! - [`dataset`]: HM3D discovery and split assignment, procedural-house jobs, parallel resumable
-//!   generation over scenes ([`generate_dataset`]).
+//! - [`discover`]: the scenes of a scenes folder in any layout (HM3D, MP3D, flat: Gibson, the
+//!   habitat test scenes) and their splits ([`discover_scenes`]).
+//! - [`dataset`]: split lists, procedural-house jobs, parallel resumable generation over scenes
+//!   ([`generate_dataset`]).
 //!
 //! Must not know: the task (`task::EpisodeSpec` is mapped by its users from [`Episode`]'s
 //! accessors), rendering, learning, or the command line.
 
 pub mod dataset;
+pub mod discover;
 pub mod error;
 pub mod format;
 pub mod generate;
 
 pub use dataset::{
     DatasetConfig, EpisodeCounts, EpisodeStats, SceneJob, SceneReport, SceneSource, SceneStatus,
-    SkippedScene, Split, SplitList, discover_hm3d, generate_dataset, load_job_scene,
-    procedural_jobs,
+    SkippedScene, Split, SplitList, generate_dataset, load_job_scene, procedural_jobs,
 };
+pub use discover::{FoundScenes, SceneLayout, discover_scenes};
 pub use error::{Error, Result};
 pub use format::{
     Episode, EpisodeInfo, GOAL_RADIUS_M, Goal, PersonJson, ShortestPathPoint, content_file_path,

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use episodes::{
     DatasetConfig, EpisodeCounts, SceneJob, SceneSource, SceneStatus, Split, SplitList,
-    discover_hm3d, generate_dataset, load_split, procedural_jobs, resolve_scene_path,
+    discover_scenes, generate_dataset, load_split, procedural_jobs, resolve_scene_path,
 };
 
 use crate::{scratch, shared_data, write_floor_obj};
@@ -260,7 +260,8 @@ fn hm3d_discovery_assigns_the_papers_splits() {
     mk("val/00800-TEEsavR23oF/TEEsavR23oF.basis.glb");
     mk("val/00960-late/late.glb");
     std::fs::create_dir_all(root.join("train/00003-empty")).unwrap();
-    let (jobs, skipped) = discover_hm3d(&root, &splits, &EpisodeCounts::default()).unwrap();
+    let found = discover_scenes(&root, &splits, &EpisodeCounts::default()).unwrap();
+    let (jobs, skipped) = (found.jobs, found.skipped);
     let got: Vec<(Split, &str, &str, usize)> = jobs
         .iter()
         .map(|j| (j.split, j.name.as_str(), j.scene_id.as_str(), j.episodes))

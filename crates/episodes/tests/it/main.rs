@@ -1,8 +1,10 @@
 //! Integration tests of the `episodes` crate (one test binary).
 
 mod dataset;
+mod floors;
 mod format;
 mod generate;
+mod layouts;
 
 use std::path::{Path, PathBuf};
 
