@@ -233,7 +233,7 @@ impl NavMesh {
         }
         let grid = build_grid(&polys);
         let layered = any_overlap(&verts, &polys_in, &polys, &grid);
-        let pathfinder = build_polyanya(&verts, &polys_in, !layered)?;
+        let pathfinder = build_polyanya(&verts, &polys_in, layered)?;
         let mut poly_nei_edge = vec![NONE; poly_nei.len()];
         let mut vert_boundary = vec![false; verts.len()];
         for (pi, p) in polys_in.iter().enumerate() {
@@ -426,9 +426,18 @@ fn any_overlap(verts: &[Vec3], polys: &[Vec<u32>], boxes: &[Poly], grid: &Grid) 
     false
 }
 
-/// The polyanya mesh of our polygons; merged into larger convex polygons unless `merge` is off
-/// (overlapping floors: polygon indices must stay ours).
-fn build_polyanya(verts: &[Vec3], polys: &[Vec<u32>], merge: bool) -> Result<polyanya::Mesh> {
+/// Shear of the polyanya mesh of overlapping floors: x and z move by this times the height.
+/// polyanya prunes search roots by their position seen from above, so two floors' corners at the
+/// same x, z (stacked walls) would hide the upper one's paths; 1e-5 m per metre of height makes
+/// them distinct (2.5e-5 m between floors 2.5 m apart, several float steps at 100 m) and moves
+/// lengths by far less than the 1% geodesics are held to.
+const LAYER_SHEAR: f32 = 1e-5;
+
+/// The polyanya mesh of our polygons. One floor: merged into larger convex polygons. Overlapping
+/// floors (`layered`): unmerged, so its polygon indices are ours, and sheared by
+/// [`LAYER_SHEAR`].
+fn build_polyanya(verts: &[Vec3], polys: &[Vec<u32>], layered: bool) -> Result<polyanya::Mesh> {
+    let shear = if layered { LAYER_SHEAR } else { 0.0 };
     let mut vert_polys: Vec<Vec<u32>> = vec![Vec::new(); verts.len()];
     for (pi, p) in polys.iter().enumerate() {
         for &v in p {
@@ -440,7 +449,7 @@ fn build_polyanya(verts: &[Vec3], polys: &[Vec<u32>], merge: bool) -> Result<pol
         .zip(vert_polys)
         .map(|(v, mut ps)| {
             ps.push(u32::MAX);
-            polyanya::Vertex::new(v.xz(), ps)
+            polyanya::Vertex::new(v.xz() + Vec2::splat(shear * v.y), ps)
         })
         .collect();
     let polygons: Vec<polyanya::Polygon> = polys
@@ -453,7 +462,7 @@ fn build_polyanya(verts: &[Vec3], polys: &[Vec<u32>], merge: bool) -> Result<pol
     })?;
     mesh.reorder_neighbors_ccw_and_fix_corners();
     mesh.update_is_one_way();
-    if merge {
+    if !layered {
         mesh.merge_polygons();
     }
     mesh.bake();

@@ -104,3 +104,38 @@ fn one_floor_mode_keeps_the_largest_island_and_all_floors_keeps_both() {
         "no stairs: no path"
     );
 }
+
+/// Both floors have the same wall (z ∈ [3, 3.1], x ∈ [6.8, 9]) with a 1 m gap at its east end,
+/// so their corners coincide seen from above. From the ground floor north of the wall to the
+/// upper floor north of it: round the ground-floor wall to the stairs, up, and through the
+/// upper floor's gap, whose corners the search already reached, cheaper, on the ground floor.
+/// Regression: polyanya, which prunes roots by position seen from above, found no path (∞) until
+/// the layered mesh was sheared by height.
+#[test]
+fn stacked_walls_with_coinciding_corners_do_not_hide_the_path_upstairs() {
+    let mut mesh = two_floors(true);
+    let mut b = MeshBuilder { mesh };
+    b.cuboid(Vec3::new(6.8, 0.0, 3.0), Vec3::new(9.0, 2.4, 3.1));
+    b.cuboid(
+        Vec3::new(6.8, UPPER_Y, 3.0),
+        Vec3::new(9.0, UPPER_Y + 2.4, 3.1),
+    );
+    mesh = b.build();
+    let nav = NavMesh::build(&mesh, &all_floors()).unwrap();
+    let (start, goal) = (Vec3::new(8.0, 0.0, 5.0), Vec3::new(8.0, UPPER_Y, 5.0));
+    let exact = nav.goal_field(goal).distance(&nav, start);
+    let d = nav.geodesic_distance(start, goal);
+    eprintln!("stacked walls: polyanya {d}, goal field {exact}");
+    assert!(exact.is_finite() && exact > 15.0, "field {exact}");
+    assert!(
+        (d - exact).abs() <= 1e-3 * exact,
+        "geodesic {d} vs exact {exact}"
+    );
+    let path = nav.shortest_path(start, goal).unwrap();
+    let len: f32 = path.windows(2).map(|w| w[0].xz().distance(w[1].xz())).sum();
+    assert!(
+        (len - exact).abs() <= 0.01 * exact,
+        "path {len} vs exact {exact}: {path:?}"
+    );
+    assert!((path.last().unwrap().y - UPPER_Y).abs() < 0.05);
+}
