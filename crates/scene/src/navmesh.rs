@@ -1,12 +1,15 @@
-//! The navmesh of one floor for the agent cylinder, with islands, geodesics and sliding steps.
+//! The navmesh of a scene's floors for the agent cylinder, with islands, geodesics and sliding
+//! steps.
 //!
 //! # Pipeline and why
 //! Triangles → `rerecast` (voxelise at `cell_size_m`, filter ledges / low ceilings, erode by the
-//! agent radius, watershed regions, contours, convex polygons) → our own polygon soup (world
-//! metres, CCW seen from above, welded vertices) → islands by shared edges → keep the floor
-//! (the largest island; optionally also the disjoint islands in its height band, never table
-//! tops that overlap the floor seen from above, since the path mesh is 2D) → a `polyanya` mesh
-//! for optimal any-angle paths.
+//! agent radius, watershed regions, contours, convex polygons, and the detail mesh: height
+//! triangles per polygon sampled from the voxels, so heights follow pits, bumps and ramps) → our
+//! own polygon soup (world metres, CCW seen from above, welded vertices) → islands by shared
+//! edges → keep the floor (the largest island; optionally also the disjoint islands in its
+//! height band, never table tops that overlap the floor seen from above) or, with `all_floors`,
+//! every island as habitat does → a `polyanya` mesh for optimal any-angle paths (left unmerged
+//! and sheared by height where floors overlap seen from above, so a search keeps to its floor).
 //!
 //! Recast rather than exact obstacle footprints (polyanya's `Triangulation` +
 //! `set_agent_radius`): real scenes (HM3D, Gibson) come as triangle soups with stairs, ramps,
@@ -18,6 +21,8 @@
 //! in the tests (`tests/it/navmesh.rs`) while a procedural house still builds in tens of ms.
 //!
 //! Point queries (`is_navigable`, `snap`, `try_step`, `island_of`) do not use polyanya: they run
+//! on our convex polygons through a uniform grid (the polygon nearest in height where floors
+//! overlap), allocation-free.
 //!
 //! # Code map
 //! - `config`: [`NavMeshConfig`] and its limits.
