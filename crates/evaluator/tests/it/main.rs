@@ -5,6 +5,7 @@
 mod checkpoint;
 mod end_to_end;
 mod out_dir;
+mod people;
 mod pooling;
 mod report_check;
 
