@@ -27,6 +27,9 @@ pub struct EvalEpisodes {
     pub rejected: usize,
     /// The dataset root the split came from.
     pub root: PathBuf,
+    /// `(scene_id, episode_id)` of episodes that store no people: spawned at every run, as
+    /// with `resample` (`runtime::Dataset::people_at_reset`).
+    pub people_at_reset: std::collections::HashSet<(String, String)>,
 }
 
 /// Loads `split` of the dataset at `root` (relative: to the workspace root), validated
@@ -48,6 +51,7 @@ pub fn load_episodes(
         max_geodesic_m: 0.0,
         // the evaluator resamples people itself (`run_episodes`, per seed and episode)
         people: runtime::PeopleMode::Stored,
+        all_floors: false,
     };
     let data = runtime::load_dataset(&cfg, split, task)?;
     // every rejected episode once, with its reason (the report keeps the count)
@@ -57,13 +61,14 @@ pub fn load_episodes(
         episodes: data.episodes,
         rejected: data.rejected,
         root: abs,
+        people_at_reset: data.people_at_reset,
     })
 }
 
 /// The episodes one run plays: the first `count` of the split (cycled when `count` exceeds
-/// it), with people redrawn from `(seed, index)` when `resample` is on or the task resamples
-/// people at every reset (`resample_people_at_reset`, the `reference` preset). Repeated
-/// episodes get the id `ID~PASS`.
+/// it), with people redrawn from `(seed, index)` when `resample` is on, the task resamples
+/// people at every reset (`resample_people_at_reset`, the `reference` preset) or the episode
+/// stores none. Repeated episodes get the id `ID~PASS`.
 pub fn run_episodes(
     data: &EvalEpisodes,
     count: usize,
@@ -75,10 +80,14 @@ pub fn run_episodes(
     (0..count)
         .map(|j| {
             let mut spec = data.episodes[j % n].clone();
+            // an episode that stores no people gets them here, as with `resample`
+            let unstored = data
+                .people_at_reset
+                .contains(&(spec.scene_id.clone(), spec.episode_id.clone()));
             if j >= n {
                 spec.episode_id = format!("{}~{}", spec.episode_id, j / n);
             }
-            if resample || task.resample_people_at_reset {
+            if resample || task.resample_people_at_reset || unstored {
                 let scene = &data.scenes[&spec.scene_id];
                 // stream 1: the people; the agent's RNG uses episode_rng(seed, j, 0)
                 let mut rng = episode_rng(seed, j, 1);

@@ -157,6 +157,7 @@ pub fn score_logs(cfg: &ScoreConfig) -> Result<EvalOutcome> {
         episodes: Vec::new(),
         rejected: 0,
         root: PathBuf::new(),
+        people_at_reset: Default::default(),
     };
     let plots = make_plots(
         &report,

@@ -1,7 +1,7 @@
 //! Episodes of a dataset split with their scenes, validated against the task, and the two
 //! ways environments draw from them: sampled (training) and in split order (evaluation).
 
-use std::collections::{BTreeSet, HashMap};
+use std::collections::{BTreeSet, HashMap, HashSet};
 use std::path::Path;
 use std::sync::Arc;
 
@@ -28,6 +28,11 @@ pub struct Dataset {
     pub people: PeopleMode,
     /// Spawn rules for [`PeopleMode::Resample`] (the task's).
     pub spawn: pedsim::SpawnConfig,
+    /// `(scene_id, episode_id)` of the episodes that store no people (`info.people` absent):
+    /// under [`PeopleMode::Stored`] they get people spawned at every reset.
+    pub people_at_reset: HashSet<(String, String)>,
+    /// What the loader said about those episodes (once per dataset, also on stderr).
+    pub people_note: Option<String>,
 }
 
 impl Dataset {
@@ -36,7 +41,14 @@ impl Dataset {
     /// resumed run replays the same crowd).
     fn episode(&self, mut spec: EpisodeSpec, rng: &mut ChaCha8Rng) -> task::Result<SceneEpisode> {
         let scene = self.scenes[&spec.scene_id].clone();
-        if self.people == PeopleMode::Resample {
+        let spawn = match self.people {
+            PeopleMode::Resample => true,
+            PeopleMode::Stored => self
+                .people_at_reset
+                .contains(&(spec.scene_id.clone(), spec.episode_id.clone())),
+            PeopleMode::RequireStored | PeopleMode::None => false,
+        };
+        if spawn {
             spec.people =
                 pedsim::spawn_people(&scene.navmesh, spec.start.position, &self.spawn, rng)
                     .map_err(|source| task::TaskError::People {
@@ -75,12 +87,22 @@ pub fn load_dataset(cfg: &DatasetSource, split: &str, task: &TaskConfig) -> Resu
     let keep: BTreeSet<&str> = ids.iter().map(String::as_str).collect();
     let mut specs = Vec::new();
     let mut rejections: Vec<(String, String)> = Vec::new();
+    let mut unstored = HashSet::new();
     for e in &raw {
         if !keep.contains(e.scene_id.as_str()) {
             continue;
         }
         if cfg.max_geodesic_m > 0.0 && e.geodesic_distance_m() > cfg.max_geodesic_m {
             continue;
+        }
+        if !e.stores_people() {
+            if cfg.people == PeopleMode::RequireStored {
+                return Err(bad(DatasetProblem::PeopleNotStored {
+                    episode_id: e.episode_id.clone(),
+                    scene_id: e.scene_id.clone(),
+                }));
+            }
+            unstored.insert((e.scene_id.clone(), e.episode_id.clone()));
         }
         if let Some(why) = e.format_problem() {
             rejections.push((e.episode_id.clone(), why));
@@ -105,7 +127,8 @@ pub fn load_dataset(cfg: &DatasetSource, split: &str, task: &TaskConfig) -> Resu
         }));
     }
     let used: BTreeSet<&str> = specs.iter().map(|s| s.scene_id.as_str()).collect();
-    let scene_cfg = SceneConfig::default();
+    let mut scene_cfg = SceneConfig::default();
+    scene_cfg.navmesh.all_floors = cfg.all_floors;
     let scenes = used
         .into_par_iter()
         .map(|id| {
@@ -150,9 +173,30 @@ pub fn load_dataset(cfg: &DatasetSource, split: &str, task: &TaskConfig) -> Resu
     // a task that resamples people at every reset (the `reference` preset, as the authors'
     // `SocialNavigationTask.reset`) turns stored people into resampled ones; `none` stays none
     let people = match cfg.people {
-        PeopleMode::Stored if task.resample_people_at_reset => PeopleMode::Resample,
+        PeopleMode::Stored | PeopleMode::RequireStored if task.resample_people_at_reset => {
+            PeopleMode::Resample
+        }
         other => other,
     };
+    let people_at_reset: HashSet<(String, String)> = episodes
+        .iter()
+        .map(|e| (e.scene_id.clone(), e.episode_id.clone()))
+        .filter(|k| unstored.contains(k))
+        .collect();
+    let people_note = (people == PeopleMode::Stored && !people_at_reset.is_empty()).then(|| {
+        format!(
+            "{}: split {split}: {} of {} episodes store no people (info.people); people are \
+             spawned at every reset with the task's spawn rules ({} per episode; \
+             dataset.people = \"require_stored\" refuses such episodes)",
+            root.display(),
+            people_at_reset.len(),
+            episodes.len(),
+            task.spawn.num_people
+        )
+    });
+    if let Some(note) = &people_note {
+        eprintln!("{note}");
+    }
     Ok(Dataset {
         rejected: rejections.len(),
         rejections,
@@ -160,6 +204,8 @@ pub fn load_dataset(cfg: &DatasetSource, split: &str, task: &TaskConfig) -> Resu
         episodes,
         people,
         spawn: task.spawn,
+        people_at_reset,
+        people_note,
     })
 }
 

@@ -13,6 +13,16 @@ pub enum DatasetProblem {
     /// An episode has no goal.
     #[error("episode {0} has no goal")]
     NoGoal(String),
+    /// An episode stores no people while `dataset.people` is `require_stored`.
+    #[error(
+        "episode {episode_id} of scene {scene_id} stores no people (info.people) and dataset.people is require_stored"
+    )]
+    PeopleNotStored {
+        /// The episode.
+        episode_id: String,
+        /// Its scene.
+        scene_id: String,
+    },
     /// The filters left nothing.
     #[error("no episodes left (max_geodesic_m {max_geodesic_m}, max_scenes {max_scenes})")]
     NoneLeft {

@@ -207,7 +207,7 @@ fn the_reference_task_resamples_the_trainers_people_at_every_reset() {
     use rand::SeedableRng;
     use task::{EpisodeRequest, EpisodeSource};
     let cfg = resolve_config(&ConfigSources::default()).unwrap();
-    let dataset = runtime::DatasetConfig {
+    let dataset = runtime::DatasetSource {
         max_geodesic_m: 0.0,
         ..cfg.dataset.clone()
     };
