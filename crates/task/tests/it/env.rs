@@ -379,6 +379,8 @@ fn spl_of_a_detour_is_ell_over_the_path() {
     }
     let m = env.metrics();
     assert!(m.success && m.steps == 12, "{m:?}");
-    assert!((m.path_length_m - 3.0).abs() < 1e-4, "{}", m.path_length_m);
-    assert!((m.spl - 2.0 / 3.0).abs() < 1e-4, "spl {}", m.spl);
+    // the path length is 3D (habitat's): the detail mesh's floor heights vary by millimetres,
+    // which adds ~2e-4 m over the 3 m
+    assert!((m.path_length_m - 3.0).abs() < 1e-3, "{}", m.path_length_m);
+    assert!((m.spl - 2.0 / 3.0).abs() < 2e-4, "spl {}", m.spl);
 }
