@@ -122,7 +122,7 @@ pub(crate) use self::RenderError as Error;
 
 impl From<Error> for SensorError {
     fn from(e: Error) -> Self {
-        SensorError(e.to_string())
+        SensorError(Box::new(e))
     }
 }
 

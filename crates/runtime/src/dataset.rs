@@ -121,11 +121,7 @@ pub fn load_dataset(cfg: &DatasetSource, split: &str, task: &TaskConfig) -> Resu
         .map(|s| {
             let why = task::validate_episode(&scenes[&s.scene_id].navmesh, &s, task)
                 .err()
-                .map(|e| {
-                    let e = e.to_string();
-                    let prefix = format!("episode {}: ", s.episode_id);
-                    e.strip_prefix(&prefix).map_or(e.clone(), str::to_string)
-                });
+                .map(|e| e.episode_problem().unwrap_or_else(|| e.to_string()));
             (s, why)
         })
         .collect();

@@ -87,5 +87,26 @@ pub enum TaskError {
     Json(#[from] serde_json::Error),
 }
 
+impl TaskError {
+    /// What is wrong with the episode an error is about, without the `episode ID: ` its
+    /// message starts with (a list of rejected episodes names each id once); `None` for an
+    /// error that is not about one episode.
+    pub fn episode_problem(&self) -> Option<String> {
+        match self {
+            TaskError::StartOffNavmesh {
+                start, distance_m, ..
+            } => Some(format!(
+                "start {start} is off the navmesh ({distance_m:.3} m from it)"
+            )),
+            TaskError::GoalUnreachable { start, goal, .. } => {
+                Some(format!("goal {goal} is unreachable from start {start}"))
+            }
+            TaskError::BadEpisode { reason, .. } => Some(reason.clone()),
+            TaskError::People { source, .. } => Some(format!("people: {source}")),
+            _ => None,
+        }
+    }
+}
+
 /// Result alias of this crate.
 pub type Result<T> = std::result::Result<T, TaskError>;

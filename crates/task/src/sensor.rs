@@ -75,10 +75,11 @@ impl Frame {
     }
 }
 
-/// Error from a sensor, carrying its message.
+/// Error from a sensor: the implementation's own error, kept typed (downcast it to the
+/// renderer's error type; `task` knows no renderer).
 #[derive(Debug, thiserror::Error)]
 #[error("sensor: {0}")]
-pub struct SensorError(pub String);
+pub struct SensorError(pub Box<dyn std::error::Error + Send + Sync>);
 
 /// A batch image renderer.
 pub trait Sensor: Send {

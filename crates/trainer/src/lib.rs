@@ -69,8 +69,13 @@ pub enum TrainError {
     /// The thread stepping half of the environments (overlapped rollout) panicked.
     #[error("the environment worker thread panicked")]
     WorkerPanicked,
-    #[error("{}: {reason}", path.display())]
-    Io { path: PathBuf, reason: String },
+    /// Reading or writing a run file failed; `doing` says what for (may be empty).
+    #[error("{}: {doing}{source}", path.display())]
+    Io {
+        path: PathBuf,
+        doing: &'static str,
+        source: std::io::Error,
+    },
     #[error("plot: {0}")]
     Plot(String),
     /// DD-PPO ranks disagree (e.g. parameters after the sync check).

@@ -100,7 +100,8 @@ pub struct MetricsLog {
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
     move |e| TrainError::Io {
         path: path.to_path_buf(),
-        reason: e.to_string(),
+        doing: "",
+        source: e,
     }
 }
 

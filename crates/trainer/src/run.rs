@@ -113,7 +113,8 @@ fn load_verified(
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
     move |e| TrainError::Io {
         path: path.to_path_buf(),
-        reason: e.to_string(),
+        doing: "",
+        source: e,
     }
 }
 

@@ -142,7 +142,8 @@ pub(crate) fn clear_run(run_dir: &Path) -> Result<()> {
     let rm = |p: &Path| match std::fs::remove_file(p) {
         Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(TrainError::Io {
             path: p.to_path_buf(),
-            reason: format!("cannot remove it for --overwrite: {e}"),
+            doing: "cannot remove it for --overwrite: ",
+            source: e,
         }),
         _ => Ok(()),
     };
@@ -164,7 +165,8 @@ pub(crate) fn check_writable(dir: &Path) -> Result<()> {
     let probe = dir.join(format!(".write-test.tmp{}", std::process::id()));
     std::fs::write(&probe, b"").map_err(|e| TrainError::Io {
         path: dir.to_path_buf(),
-        reason: format!("checkpoint folder is not writable: {e}"),
+        doing: "checkpoint folder is not writable: ",
+        source: e,
     })?;
     let _ = std::fs::remove_file(&probe);
     Ok(())
