@@ -80,7 +80,7 @@ impl std::fmt::Debug for Collector {
     }
 }
 
-/// How [`Collector::new`] splits `num_envs` environments: `(offset, len)` per group.
+/// How the rollout collector splits `num_envs` environments: `(offset, len)` per group.
 pub fn group_ranges(num_envs: usize, overlap: bool) -> Vec<(usize, usize)> {
     if overlap && num_envs >= 2 {
         let a = num_envs.div_ceil(2);
