@@ -352,6 +352,102 @@ fn say_on(pb: &ProgressBar, loud: bool, s: String) {
     }
 }
 
+/// The progress bar (drawn on rank 0 when asked and not quiet; hidden otherwise).
+fn progress_bar(cfg: &TrainConfig, opts: &TrainOptions, root: bool) -> ProgressBar {
+    let pb = if root && opts.progress && !opts.quiet {
+        ProgressBar::with_draw_target(Some(cfg.total_steps), ProgressDrawTarget::stderr())
+    } else {
+        ProgressBar::hidden()
+    };
+    let template =
+        "{elapsed_precise} [{bar:30}] {human_pos}/{human_len} steps {per_sec} eta {eta} {msg}";
+    pb.set_style(
+        ProgressStyle::with_template(template)
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    pb
+}
+
+/// The run folder before anything is trained: on resume the newest checkpoint that verifies
+/// (after checking the resumed config may change what it changes, before anything is written),
+/// else the folder refused when it holds a run (unless `--overwrite`, which clears it); then
+/// (rank 0) the checkpoint folder created and probed, stray temporary files removed and
+/// `config.toml` written.
+fn open_run_folder(
+    cfg: &TrainConfig,
+    opts: &TrainOptions,
+    (rank, world, root): (usize, usize, bool),
+    say: &dyn Fn(String),
+) -> Result<Option<crate::run_files::Resumable<RunMeta, RankMeta<Window>>>> {
+    let run_dir = &opts.run_dir;
+    let ckpt_dir = run_dir.join("checkpoints");
+    let resume = if opts.resume {
+        // before anything is written or renamed: a refused resume leaves the run as it was
+        let stored = run_dir.join("config.toml");
+        if stored.is_file() {
+            runtime::check_resume_config(&stored, cfg)?;
+        }
+        Some(crate::run_files::resumable(run_dir, world, &|p: &Path| {
+            load_verified(p, rank, world)
+        })?)
+    } else {
+        if root && !opts.overwrite && crate::run_files::holds_a_run(run_dir) {
+            return Err(TrainError::Resume(format!(
+                "{} already holds a run; pass --resume to continue it, --overwrite to start it \
+             again or --run-name for a new one",
+                run_dir.display()
+            )));
+        }
+        if root && opts.overwrite {
+            crate::run_files::clear_run(run_dir)?;
+        }
+        None
+    };
+    if root {
+        std::fs::create_dir_all(&ckpt_dir).map_err(io_err(&ckpt_dir))?;
+        // found now, not at the first save (after the whole run with checkpoint_interval 0)
+        crate::run_files::check_writable(&ckpt_dir)?;
+        crate::run_files::remove_stray_tmp(&ckpt_dir, say);
+        crate::run_files::remove_stray_tmp(run_dir, say);
+        let path = run_dir.join("config.toml");
+        ppo::write_atomic(&path, cfg.to_toml()?.as_bytes())?;
+    }
+    Ok(resume)
+}
+
+/// One sensor per rollout group (rollout.rs: two groups overlap stepping and rendering with
+/// inference); the first one's backend is said.
+fn rollout_sensors(
+    cfg: &TrainConfig,
+    ranges: &[(usize, usize)],
+    say: &dyn Fn(String),
+) -> Result<Vec<Box<dyn task::sensor::Sensor>>> {
+    let mut sensors = Vec::with_capacity(ranges.len());
+    for _ in ranges {
+        let (sensor, choice) =
+            render::create_sensor(cfg.backend, cfg.camera).map_err(runtime::RuntimeError::from)?;
+        if sensors.is_empty() {
+            say(format!(
+                "render: {:?} ({}){}",
+                choice.backend,
+                choice.reason,
+                if ranges.len() > 1 {
+                    format!(
+                        "; rollout overlapped in {} groups of {:?} environments",
+                        ranges.len(),
+                        ranges.iter().map(|r| r.1).collect::<Vec<_>>()
+                    )
+                } else {
+                    String::new()
+                }
+            ));
+        }
+        sensors.push(sensor);
+    }
+    Ok(sensors)
+}
+
 impl<'a> Run<'a> {
     /// Everything before the first update: the run folder (resume, overwrite), data, sensors,
     /// policy, optimizer, rollout storage and environments, restored exactly on resume.
@@ -363,18 +459,7 @@ impl<'a> Run<'a> {
         cfg.validate()?;
         let (rank, world) = (comm.rank(), comm.world_size());
         let root = comm.is_root();
-        let pb = if root && opts.progress && !opts.quiet {
-            ProgressBar::with_draw_target(Some(cfg.total_steps), ProgressDrawTarget::stderr())
-        } else {
-            ProgressBar::hidden()
-        };
-        pb.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {human_pos}/{human_len} steps {per_sec} eta {eta} {msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
+        let pb = progress_bar(cfg, opts, root);
         let say = |s: String| say_on(&pb, root && !opts.quiet, s);
         let run_dir = &opts.run_dir;
         let ckpt_dir = run_dir.join("checkpoints");
@@ -384,38 +469,8 @@ impl<'a> Run<'a> {
                 .num_threads(cfg.threads)
                 .build_global();
         }
-        let resume = if opts.resume {
-            // before anything is written or renamed: a refused resume leaves the run as it was
-            let stored = run_dir.join("config.toml");
-            if stored.is_file() {
-                runtime::check_resume_config(&stored, cfg)?;
-            }
-            Some(crate::run_files::resumable(run_dir, world, &|p: &Path| {
-                load_verified(p, rank, world)
-            })?)
-        } else {
-            if root && !opts.overwrite && crate::run_files::holds_a_run(run_dir) {
-                return Err(TrainError::Resume(format!(
-                    "{} already holds a run; pass --resume to continue it, --overwrite to start it \
-                 again or --run-name for a new one",
-                    run_dir.display()
-                )));
-            }
-            if root && opts.overwrite {
-                crate::run_files::clear_run(run_dir)?;
-            }
-            None
-        };
+        let resume = open_run_folder(cfg, opts, (rank, world, root), &say)?;
         let resume_from = resume.as_ref().map(|r| r.path.clone());
-        if root {
-            std::fs::create_dir_all(&ckpt_dir).map_err(io_err(&ckpt_dir))?;
-            // found now, not at the first save (after the whole run with checkpoint_interval 0)
-            crate::run_files::check_writable(&ckpt_dir)?;
-            crate::run_files::remove_stray_tmp(&ckpt_dir, &say);
-            crate::run_files::remove_stray_tmp(run_dir, &say);
-            let path = run_dir.join("config.toml");
-            ppo::write_atomic(&path, cfg.to_toml()?.as_bytes())?;
-        }
 
         // --- data, sensor, policy, optimizer, storage
         let data = Arc::new(load_dataset(&cfg.dataset, &cfg.dataset.split, &cfg.task)?);
@@ -471,28 +526,7 @@ impl<'a> Run<'a> {
         // one environment pool (and sensor) per rollout group (rollout.rs: two groups overlap
         // stepping and rendering with inference)
         let ranges = group_ranges(n, cfg.overlap_rollout);
-        let mut sensors = Vec::with_capacity(ranges.len());
-        for _ in &ranges {
-            let (sensor, choice) = render::create_sensor(cfg.backend, cfg.camera)
-                .map_err(runtime::RuntimeError::from)?;
-            if sensors.is_empty() {
-                say(format!(
-                    "render: {:?} ({}){}",
-                    choice.backend,
-                    choice.reason,
-                    if ranges.len() > 1 {
-                        format!(
-                            "; rollout overlapped in {} groups of {:?} environments",
-                            ranges.len(),
-                            ranges.iter().map(|r| r.1).collect::<Vec<_>>()
-                        )
-                    } else {
-                        String::new()
-                    }
-                ));
-            }
-            sensors.push(sensor);
-        }
+        let sensors = rollout_sensors(cfg, &ranges, &say)?;
 
         // the rollout groups' batches, each environment at its saved state (or a fresh one)
         let batches = |states: &[task::EnvState], sensors: Vec<Box<dyn task::sensor::Sensor>>| {
