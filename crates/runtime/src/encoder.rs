@@ -2,9 +2,11 @@
 //!
 //! Training packs observations into the rollout storage's f32 rows ([`ObsEncoder::write_obs`],
 //! [`ObsEncoder::write_aux`]) and builds each acting step's [`PolicyInput`] from those rows
-//! ([`ObsEncoder::input`]); evaluation does both at once ([`ObsEncoder::encode`]). Either way
+//! ([`ObsEncoder::input`]); [`ObsEncoder::encode`] does both at once. Either way
 //! the same code scales RGB by 1/255 and depth by the sensor camera's `max_depth_m` (clamped
 //! to [0, 1]), with shapes from the [`PolicyConfig`].
+
+use std::borrow::Borrow;
 
 use candle_core::{DType, Device, Tensor};
 use policy::{PolicyConfig, PolicyInput};
@@ -168,7 +170,12 @@ impl ObsEncoder {
     /// Writes the observations of `obs` (one per environment) and their `frames` (one per
     /// environment; empty when the policy sees no images) into `rows` ([`Self::obs_rows`]):
     /// images channels-last in [0, 1], goal `(rho, cos, sin)`, previous action.
-    pub fn write_obs(&self, obs: &[&Observation], frames: &[Frame], rows: &mut [Vec<f32>]) {
+    pub fn write_obs<O: Borrow<Observation> + Sync>(
+        &self,
+        obs: &[O],
+        frames: &[Frame],
+        rows: &mut [Vec<f32>],
+    ) {
         let scale = self.depth_scale;
         for ((field, spec), buf) in self.obs.iter().zip(rows.iter_mut()) {
             buf.par_chunks_mut(spec.len())
@@ -184,22 +191,22 @@ impl ObsEncoder {
                             *d = (s * scale).clamp(0.0, 1.0);
                         }
                     }
-                    ObsField::Goal => dst.copy_from_slice(&obs[i].goal_input),
-                    ObsField::PrevAction => dst.copy_from_slice(&obs[i].prev_action),
+                    ObsField::Goal => dst.copy_from_slice(&obs[i].borrow().goal_input),
+                    ObsField::PrevAction => dst.copy_from_slice(&obs[i].borrow().prev_action),
                 });
         }
     }
 
     /// Writes the auxiliary targets of `obs` into `rows` ([`Self::aux_rows`]); compass sectors
     /// beyond the observation's are 0.
-    pub fn write_aux(&self, obs: &[&Observation], rows: &mut [Vec<f32>]) {
+    pub fn write_aux<O: Borrow<Observation> + Sync>(&self, obs: &[O], rows: &mut [Vec<f32>]) {
         for ((field, spec), buf) in self.aux.iter().zip(rows.iter_mut()) {
             buf.par_chunks_mut(spec.len())
                 .enumerate()
                 .for_each(|(i, dst)| match field {
-                    AuxField::Risk => dst[0] = obs[i].proximity.risk,
+                    AuxField::Risk => dst[0] = obs[i].borrow().proximity.risk,
                     AuxField::Compass => {
-                        let c = &obs[i].proximity.compass;
+                        let c = &obs[i].borrow().proximity.compass;
                         let k = dst.len().min(c.len());
                         dst[..k].copy_from_slice(&c[..k]);
                         dst[k..].fill(0.0);
@@ -233,10 +240,11 @@ impl ObsEncoder {
         Ok(input)
     }
 
-    /// `(observations, frames) → PolicyInput` in one call (the evaluation path).
-    pub fn encode(
+    /// `(observations, frames) → PolicyInput` in one call (`obs`: `Observation`s or references
+    /// to them, one per environment).
+    pub fn encode<O: Borrow<Observation> + Sync>(
         &self,
-        obs: &[&Observation],
+        obs: &[O],
         frames: &[Frame],
         masks: &[f32],
         device: &Device,
