@@ -464,7 +464,11 @@ mod tests {
         let encoded_owned = encoder.encode(&owned, frames, &[0.0; 3], &dev).unwrap();
         same(&trained, &evaluated, "storage row vs evaluation batch");
         same(&evaluated, &encoded, "evaluation batch vs encode");
-        same(&encoded, &encoded_owned, "encode of references vs of observations");
+        same(
+            &encoded,
+            &encoded_owned,
+            "encode of references vs of observations",
+        );
         let rgb = trained.rgb.as_ref().unwrap();
         let max = rgb.max_all().unwrap().to_scalar::<f32>().unwrap();
         assert!(max > 0.0 && max <= 1.0, "rendered rgb in (0, 1]: {max}");
