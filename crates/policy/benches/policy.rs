@@ -208,7 +208,7 @@ fn case(c: &mut Criterion, label: &str, cfg: &PolicyConfig, train: bool) {
     g.finish();
 }
 
-/// The trainer's quickstart (`crates/trainer/src/config.rs`): `proximity_aux` on the CPU preset
+/// The trainer's quickstart (`crates/runtime/src/config.rs`): `proximity_aux` on the CPU preset
 /// (small CNN, 64×64 RGB-D) with hidden = visual features = 64; rollouts of 64 steps × 8 envs,
 /// 2 minibatches, so one PPO minibatch pass is `evaluate_actions` over 64 × 4 + the five aux
 /// losses + PPO-like loss + backward. `act8` is one acting step of the 8 envs.
