@@ -213,6 +213,149 @@ pub fn load_rank<W: serde::de::DeserializeOwned>(
     Ok(rk)
 }
 
+/// Whether `name` is a checkpoint file of a run (main or rank file, or one set aside).
+pub fn is_checkpoint_file(name: &str) -> bool {
+    name.starts_with("ckpt-") && name.contains(".safetensors")
+}
+
+/// A checkpoint that loaded and verified: the main file and this rank's file.
+pub struct Resumable<W> {
+    /// The main checkpoint file.
+    pub path: PathBuf,
+    /// The main file (weights, optimizer, [`RunMeta`]).
+    pub main: ppo::Checkpoint<RunMeta>,
+    /// This rank's file.
+    pub rank: ppo::Checkpoint<RankMeta<W>>,
+}
+
+/// Suffix given to a checkpoint that failed verification when an older one was resumed instead
+/// (kept for inspection; never listed again, never pruned).
+pub const CORRUPT_SUFFIX: &str = ".corrupt";
+
+/// Main checkpoint files of `run_dir` to try, best first: the one `checkpoints/latest` names,
+/// then every `ckpt-*.safetensors` (rank files aside) from the newest update down.
+pub fn resume_candidates(run_dir: &Path) -> Vec<PathBuf> {
+    let dir = run_dir.join("checkpoints");
+    let mut out: Vec<PathBuf> = latest_checkpoint(run_dir).into_iter().collect();
+    let mut names: Vec<String> = std::fs::read_dir(&dir)
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok()?.file_name().into_string().ok())
+        .filter(|n| is_checkpoint_file(n) && n.ends_with(".safetensors") && !n.contains(".rank"))
+        .collect();
+    names.sort_unstable_by(|a, b| b.cmp(a));
+    for n in names {
+        let p = dir.join(n);
+        if !out.contains(&p) {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// The newest checkpoint of `run_dir` that verifies ([`load_main`], the world size, this
+/// rank's file: [`load_rank`]). When the newest fails (corrupt
+/// bytes, NaN weights, a lost rank file) each failure is said on stderr, naming the file, and
+/// the next older one is tried; once one verifies, the failed newer ones are renamed aside
+/// (`NAME.corrupt`, with their rank files) and `checkpoints/latest` names the one resumed.
+/// With several ranks there is no fallback (the ranks would have to agree on it): the newest
+/// must verify.
+pub fn newest_verified<W: serde::de::DeserializeOwned>(
+    run_dir: &Path,
+    rank: usize,
+    world: usize,
+    device: &Device,
+) -> Result<Resumable<W>> {
+    let load = |main_path: &Path| -> Result<Resumable<W>> {
+        let main = load_main(main_path, device)?;
+        if main.meta.world_size != world {
+            return Err(RuntimeError::Checkpoint {
+                path: main_path.to_path_buf(),
+                reason: format!(
+                    "saved by {} ranks, resumed with {world}",
+                    main.meta.world_size
+                ),
+            });
+        }
+        let rank = load_rank(main_path, rank, main.meta.update, device)?;
+        Ok(Resumable {
+            path: main_path.to_path_buf(),
+            main,
+            rank,
+        })
+    };
+    let all = resume_candidates(run_dir);
+    if all.is_empty() {
+        return Err(RuntimeError::NoCheckpoint {
+            run_dir: run_dir.to_path_buf(),
+        });
+    }
+    let mut failed: Vec<(PathBuf, RuntimeError)> = Vec::new();
+    for path in all {
+        match load(&path) {
+            Ok(found) => {
+                if !failed.is_empty() {
+                    set_aside(&failed);
+                    let stem = path
+                        .file_stem()
+                        .map(|s| s.to_string_lossy().into_owned())
+                        .unwrap_or_default();
+                    ppo::write_atomic(&run_dir.join("checkpoints/latest"), stem.as_bytes())?;
+                    eprintln!(
+                        "resume: falling back to {}, the newest checkpoint that verifies \
+                         ({} newer one(s) renamed *{CORRUPT_SUFFIX})",
+                        path.display(),
+                        failed.len()
+                    );
+                }
+                return Ok(found);
+            }
+            Err(e) => {
+                let msg = e.to_string();
+                if world > 1 {
+                    return Err(e);
+                }
+                eprintln!("resume: {msg}; trying an older checkpoint");
+                failed.push((path, e));
+            }
+        }
+    }
+    if failed.len() == 1 {
+        return Err(failed.remove(0).1);
+    }
+    let tried = failed.len();
+    Err(RuntimeError::NoCheckpointVerifies {
+        run_dir: run_dir.to_path_buf(),
+        tried,
+        // it names the newest file
+        newest: Box::new(failed.remove(0).1),
+    })
+}
+
+/// Renames the failed main files and their rank files to `NAME.corrupt` (best effort).
+fn set_aside(failed: &[(PathBuf, RuntimeError)]) {
+    for (main, _) in failed {
+        let stem = main
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let Some(dir) = main.parent() else { continue };
+        let own = |name: &str| {
+            name == format!("{stem}.safetensors")
+                || (name.starts_with(&format!("{stem}.rank")) && name.ends_with(".safetensors"))
+        };
+        for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if own(&name) {
+                let to = dir.join(format!("{name}{CORRUPT_SUFFIX}"));
+                if let Err(err) = std::fs::rename(e.path(), &to) {
+                    eprintln!("resume: cannot rename {}: {err}", e.path().display());
+                }
+            }
+        }
+    }
+}
+
 /// A policy rebuilt from a run's main checkpoint, with the configuration it was trained under.
 pub struct LoadedPolicy {
     /// The checkpoint file.

@@ -129,6 +129,22 @@ pub enum RuntimeError {
         /// Why it cannot be used.
         reason: String,
     },
+    /// A resume found no checkpoint in the run folder.
+    #[error("resume: {}: no checkpoint (checkpoints/ckpt-*.safetensors) to resume from", run_dir.display())]
+    NoCheckpoint {
+        /// The run folder.
+        run_dir: PathBuf,
+    },
+    /// No checkpoint of the run folder verifies (each was tried, newest first).
+    #[error("no checkpoint of {} verifies ({tried} tried); the newest: {newest}", run_dir.display())]
+    NoCheckpointVerifies {
+        /// The run folder.
+        run_dir: PathBuf,
+        /// Checkpoints tried.
+        tried: usize,
+        /// Why the newest failed.
+        newest: Box<RuntimeError>,
+    },
     /// Reading or writing a file failed.
     #[error("{}: {source}", path.display())]
     Io {

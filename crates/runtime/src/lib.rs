@@ -11,7 +11,8 @@
 //! - [`batch`]: the one batched step loop ([`Batch`]: act, step, encode over a
 //!   [`task::VecEnv`]; [`play_episodes`] for evaluations);
 //! - [`checkpoint`]: the one checkpoint module (format, metadata, `latest`, save/load with
-//!   verification, [`load_policy`]).
+//!   verification, the newest checkpoint that verifies for a resume with corrupt ones set
+//!   aside, [`load_policy`]).
 //!
 //! Must not know: the command line (no clap; only binaries parse it), how images are rendered
 //! (only `render::create_sensor` and `task`'s `Sensor`), PPO's maths (only `ppo`'s storage and

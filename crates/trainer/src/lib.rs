@@ -56,16 +56,6 @@ pub enum TrainError {
     /// A checkpoint cannot be resumed from.
     #[error("resume: {0}")]
     Resume(String),
-    /// No checkpoint of the run folder verifies (each was tried, newest first).
-    #[error("no checkpoint of {} verifies ({tried} tried); the newest: {newest}", run_dir.display())]
-    NoCheckpointVerifies {
-        /// The run folder.
-        run_dir: PathBuf,
-        /// Checkpoints tried.
-        tried: usize,
-        /// Why the newest failed.
-        newest: Box<TrainError>,
-    },
     /// The thread stepping half of the environments (overlapped rollout) panicked.
     #[error("the environment worker thread panicked")]
     WorkerPanicked,

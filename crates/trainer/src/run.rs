@@ -85,31 +85,6 @@ pub struct TrainSummary {
     pub world_size: usize,
 }
 
-/// Loads `main_path` and this rank's file and checks them (`runtime::checkpoint`: formats,
-/// finite values, the weights' `params_hash`, the rank file matching) and the world size.
-/// Every failure names the file.
-fn load_verified(
-    main_path: &Path,
-    rank: usize,
-    world: usize,
-) -> Result<crate::run_files::Resumable<RunMeta, RankMeta<Window>>> {
-    let dev = device();
-    let main = runtime::checkpoint::load_main(main_path, &dev)?;
-    if main.meta.world_size != world {
-        return Err(TrainError::Resume(format!(
-            "{}: saved by {} ranks, resumed with {world}",
-            main_path.display(),
-            main.meta.world_size
-        )));
-    }
-    let rk = runtime::checkpoint::load_rank(main_path, rank, main.meta.update, &dev)?;
-    Ok(crate::run_files::Resumable {
-        path: main_path.to_path_buf(),
-        main,
-        rank: rk,
-    })
-}
-
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
     move |e| TrainError::Io {
         path: path.to_path_buf(),
@@ -379,7 +354,7 @@ fn open_run_folder(
     opts: &TrainOptions,
     (rank, world, root): (usize, usize, bool),
     say: &dyn Fn(String),
-) -> Result<Option<crate::run_files::Resumable<RunMeta, RankMeta<Window>>>> {
+) -> Result<Option<runtime::checkpoint::Resumable<Window>>> {
     let run_dir = &opts.run_dir;
     let ckpt_dir = run_dir.join("checkpoints");
     let resume = if opts.resume {
@@ -388,9 +363,12 @@ fn open_run_folder(
         if stored.is_file() {
             runtime::check_resume_config(&stored, cfg)?;
         }
-        Some(crate::run_files::resumable(run_dir, world, &|p: &Path| {
-            load_verified(p, rank, world)
-        })?)
+        Some(runtime::checkpoint::newest_verified(
+            run_dir,
+            rank,
+            world,
+            &device(),
+        )?)
     } else {
         if root && !opts.overwrite && crate::run_files::holds_a_run(run_dir) {
             return Err(TrainError::Resume(format!(
@@ -558,7 +536,7 @@ impl<'a> Run<'a> {
         let mut wall_before = 0.0f64;
         let mut window = Window::new(cfg.metrics_window);
         let collector = match resume {
-            Some(crate::run_files::Resumable {
+            Some(runtime::checkpoint::Resumable {
                 path: ref main_path,
                 main,
                 rank: rk,

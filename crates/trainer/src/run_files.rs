@@ -1,139 +1,22 @@
-//! The run folder's files as a stop or a crash leaves them: which checkpoint to resume from
-//! (the newest that verifies, setting corrupt ones aside), whether a folder already holds a
+//! The run folder's files as a stop or a crash leaves them: whether a folder already holds a
 //! run, clearing one for `--overwrite`, the checkpoint folder's writability, stray temporary
-//! files of interrupted atomic writes.
+//! files of interrupted atomic writes. (Which checkpoint to resume from, setting corrupt ones
+//! aside, is `runtime::checkpoint::newest_verified`.)
 //!
 //! What a checkpoint holds and how it is verified is the run loop's (`run.rs`); this module only
 //! walks the files.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use crate::{Result, TrainError};
-use runtime::latest_checkpoint;
-
-/// A checkpoint that loaded and verified: the main file and this rank's file.
-pub(crate) struct Resumable<M, R> {
-    /// The main checkpoint file.
-    pub path: PathBuf,
-    pub main: ppo::Checkpoint<M>,
-    pub rank: ppo::Checkpoint<R>,
-}
-
-/// Suffix given to a checkpoint that failed verification when an older one was resumed instead
-/// (kept for inspection; never listed again, never pruned).
-pub(crate) const CORRUPT_SUFFIX: &str = ".corrupt";
-
-/// Main checkpoint files of `run_dir` to try, best first: the one `checkpoints/latest` names,
-/// then every `ckpt-*.safetensors` (rank files aside) from the newest update down.
-pub(crate) fn candidates(run_dir: &Path) -> Vec<PathBuf> {
-    let dir = run_dir.join("checkpoints");
-    let mut out: Vec<PathBuf> = latest_checkpoint(run_dir).into_iter().collect();
-    let mut names: Vec<String> = std::fs::read_dir(&dir)
-        .into_iter()
-        .flatten()
-        .filter_map(|e| e.ok()?.file_name().into_string().ok())
-        .filter(|n| n.starts_with("ckpt-") && n.ends_with(".safetensors") && !n.contains(".rank"))
-        .collect();
-    names.sort_unstable_by(|a, b| b.cmp(a));
-    for n in names {
-        let p = dir.join(n);
-        if !out.contains(&p) {
-            out.push(p);
-        }
-    }
-    out
-}
-
-/// The newest checkpoint of `run_dir` that `load` accepts. When the newest fails (corrupt
-/// bytes, NaN weights, a lost rank file) each failure is said on stderr, naming the file, and
-/// the next older one is tried; once one verifies, the failed newer ones are renamed aside
-/// (`NAME.corrupt`, with their rank files) and `checkpoints/latest` names the one resumed.
-/// With several ranks there is no fallback (the ranks would have to agree on it): the newest
-/// must verify.
-pub(crate) fn resumable<M, R>(
-    run_dir: &Path,
-    world: usize,
-    load: &dyn Fn(&Path) -> Result<Resumable<M, R>>,
-) -> Result<Resumable<M, R>> {
-    let all = candidates(run_dir);
-    if all.is_empty() {
-        return Err(TrainError::Resume(format!(
-            "{}: no checkpoint (checkpoints/ckpt-*.safetensors) to resume from",
-            run_dir.display()
-        )));
-    }
-    let mut failed: Vec<(PathBuf, TrainError)> = Vec::new();
-    for path in all {
-        match load(&path) {
-            Ok(found) => {
-                if !failed.is_empty() {
-                    set_aside(&failed);
-                    let stem = path
-                        .file_stem()
-                        .map(|s| s.to_string_lossy().into_owned())
-                        .unwrap_or_default();
-                    ppo::write_atomic(&run_dir.join("checkpoints/latest"), stem.as_bytes())?;
-                    eprintln!(
-                        "resume: falling back to {}, the newest checkpoint that verifies \
-                         ({} newer one(s) renamed *{CORRUPT_SUFFIX})",
-                        path.display(),
-                        failed.len()
-                    );
-                }
-                return Ok(found);
-            }
-            Err(e) => {
-                let msg = e.to_string();
-                if world > 1 {
-                    return Err(e);
-                }
-                eprintln!("resume: {msg}; trying an older checkpoint");
-                failed.push((path, e));
-            }
-        }
-    }
-    if failed.len() == 1 {
-        return Err(failed.remove(0).1);
-    }
-    let tried = failed.len();
-    Err(TrainError::NoCheckpointVerifies {
-        run_dir: run_dir.to_path_buf(),
-        tried,
-        // it names the newest file
-        newest: Box::new(failed.remove(0).1),
-    })
-}
-
-/// Renames the failed main files and their rank files to `NAME.corrupt` (best effort).
-fn set_aside(failed: &[(PathBuf, TrainError)]) {
-    for (main, _) in failed {
-        let stem = main
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let Some(dir) = main.parent() else { continue };
-        let own = |name: &str| {
-            name == format!("{stem}.safetensors")
-                || (name.starts_with(&format!("{stem}.rank")) && name.ends_with(".safetensors"))
-        };
-        for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
-            let name = e.file_name().to_string_lossy().into_owned();
-            if own(&name) {
-                let to = dir.join(format!("{name}{CORRUPT_SUFFIX}"));
-                if let Err(err) = std::fs::rename(e.path(), &to) {
-                    eprintln!("resume: cannot rename {}: {err}", e.path().display());
-                }
-            }
-        }
-    }
-}
 
 /// Files a run writes in its folder (besides `config.toml` and `checkpoints/`).
 const RUN_FILES: [&str; 4] = ["metrics.jsonl", "metrics.csv", "eval.jsonl", "curve.png"];
 
 /// Does `run_dir` hold (part of) a run: a checkpoint or a metrics log?
 pub(crate) fn holds_a_run(run_dir: &Path) -> bool {
-    !candidates(run_dir).is_empty() || run_dir.join("metrics.jsonl").is_file()
+    !runtime::checkpoint::resume_candidates(run_dir).is_empty()
+        || run_dir.join("metrics.jsonl").is_file()
 }
 
 /// `--overwrite`: removes the files a run writes (logs, curve, checkpoints and `latest`, stray
@@ -153,7 +36,7 @@ pub(crate) fn clear_run(run_dir: &Path) -> Result<()> {
     let dir = run_dir.join("checkpoints");
     for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
-        if name == "latest" || (name.starts_with("ckpt-") && name.contains(".safetensors")) {
+        if name == "latest" || runtime::checkpoint::is_checkpoint_file(&name) {
             rm(&e.path())?;
         }
     }
