@@ -8,13 +8,13 @@ use serde::{Deserialize, Serialize};
 /// Thresholds of the per-episode metrics.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
-pub struct EpisodeMetricsConfig {
+pub struct LogMetricsConfig {
     /// PSC counts steps with every person at least this far (Euclidean), metres (iGibson:
     /// 0.5; Falcon uses 1.0).
     pub psc_threshold_m: f32,
 }
 
-impl Default for EpisodeMetricsConfig {
+impl Default for LogMetricsConfig {
     fn default() -> Self {
         Self {
             psc_threshold_m: 0.5,
@@ -24,7 +24,7 @@ impl Default for EpisodeMetricsConfig {
 
 /// Metrics of one episode.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeMetrics {
+pub struct LogMetrics {
     /// Episode id.
     pub episode_id: String,
     /// Reached the goal.
@@ -38,18 +38,22 @@ pub struct EpisodeMetrics {
     pub psc: Option<f64>,
     /// Smallest agent–person Euclidean distance over the episode; `None` with no people.
     pub min_person_distance_m: Option<f64>,
-    /// Agent path length `p` in the xz plane, metres.
+    /// Agent path length `p`: 3D distances between consecutive positions summed (habitat-lab),
+    /// metres.
     pub path_length_m: f64,
     /// Number of actions taken (records after the first).
     pub steps: usize,
 }
 
-/// Computes the [`EpisodeMetrics`] of `log`.
-pub fn episode_metrics(log: &EpisodeLog, cfg: &EpisodeMetricsConfig) -> EpisodeMetrics {
+/// Computes the [`LogMetrics`] of `log`.
+pub fn episode_metrics(log: &EpisodeLog, cfg: &LogMetricsConfig) -> LogMetrics {
     let mut path = 0.0f64;
     for w in log.steps.windows(2) {
         let (a, b) = (w[0].agent.position, w[1].agent.position);
-        path += f64::from(((b[0] - a[0]).powi(2) + (b[2] - a[2]).powi(2)).sqrt());
+        // 3D, as habitat-lab's SPL and `task`'s path length
+        path += f64::from(
+            ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt(),
+        );
     }
     let mut compliant = 0usize;
     let mut min_d = f32::INFINITY;
@@ -74,7 +78,7 @@ pub fn episode_metrics(log: &EpisodeLog, cfg: &EpisodeMetricsConfig) -> EpisodeM
             0.0
         }
     });
-    EpisodeMetrics {
+    LogMetrics {
         episode_id: log.episode_id.clone(),
         success: log.success,
         spl,

@@ -171,8 +171,8 @@ pub fn summarise_logged_run(
     psc_threshold_m: f32,
     cfg: &EncounterConfig,
 ) -> RunSummary {
-    let mcfg = encounters::EpisodeMetricsConfig { psc_threshold_m };
-    let m: Vec<encounters::EpisodeMetrics> = logs
+    let mcfg = encounters::LogMetricsConfig { psc_threshold_m };
+    let m: Vec<encounters::LogMetrics> = logs
         .iter()
         .map(|l| encounters::episode_metrics(l, &mcfg))
         .collect();

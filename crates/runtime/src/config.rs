@@ -54,9 +54,14 @@ impl std::str::FromStr for Preset {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PeopleMode {
-    /// The people stored in each episode (`info.people`; reproducible, SPEC §3 **+**).
+    /// The people stored in each episode (`info.people`; reproducible, SPEC §3 **+**). An
+    /// episode that stores none (habitat's own files, the authors' HM3D-S) gets people spawned
+    /// at every reset with the task's spawn rules, as the authors' code does; the dataset
+    /// loader says so once per dataset.
     #[default]
     Stored,
+    /// As `stored`, but an episode without `info.people` is an error naming it.
+    RequireStored,
     /// No people at all: plain PointNav (the first rung of the sanity ladder).
     None,
     /// Fresh people at every reset, drawn with the task's spawn rules (`task.spawn`: count,
@@ -67,7 +72,7 @@ pub enum PeopleMode {
 /// Where the training (and evaluation) episodes come from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct DatasetConfig {
+pub struct DatasetSource {
     /// Dataset root holding `{split}/{split}.json.gz` (habitat PointNav-v1 layout). A relative
     /// path is taken relative to the workspace root (found from the executable or the current
     /// folder), so `cargo run -p trainer` works from anywhere in the repository.
@@ -82,15 +87,19 @@ pub struct DatasetConfig {
     /// Keep only episodes whose geodesic start–goal distance is at most this (0 = all): a
     /// simple curriculum for short CPU runs.
     pub max_geodesic_m: f32,
-    /// Where the episodes' people come from: `stored`, `none` or `resample`.
+    /// Where the episodes' people come from: `stored`, `require_stored`, `none` or `resample`.
     #[serde(default)]
     pub people: PeopleMode,
+    /// Build the scenes' navmeshes on every floor (`scene::NavMeshConfig::all_floors`, as
+    /// habitat); must match how the episodes were generated (`gen-hm3ds --all-floors`).
+    #[serde(default)]
+    pub all_floors: bool,
 }
 
 /// The evaluation run before and after training (the "before / after" numbers).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct EvalConfig {
+pub struct TrainEvalConfig {
     /// Episodes per evaluation (0 = none).
     pub episodes: usize,
     /// Split to evaluate on (from the dataset root): its first `episodes` episodes (all of
@@ -153,20 +162,21 @@ pub struct TrainConfig {
     pub camera: CameraConfig,
     pub task: TaskConfig,
     pub ppo: PpoConfig,
-    pub dataset: DatasetConfig,
-    pub eval: EvalConfig,
+    pub dataset: DatasetSource,
+    pub eval: TrainEvalConfig,
 }
 
 /// The preset configuration of `model`.
 pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
     let named = PolicyConfig::named(model).map_err(|e| RuntimeError::Config(e.to_string()))?;
-    let dataset = DatasetConfig {
+    let dataset = DatasetSource {
         root: PathBuf::from("data/hm3ds"),
         split: "train".into(),
         scenes_dir: PathBuf::new(),
         max_scenes: 0,
         max_geodesic_m: 0.0,
         people: PeopleMode::Stored,
+        all_floors: false,
     };
     Ok(match preset {
         Preset::Reference => {
@@ -193,7 +203,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                 preset,
                 total_steps: 500_000,
                 checkpoint_interval: 50,
-                eval: EvalConfig {
+                eval: TrainEvalConfig {
                     at_start: false,
                     ..q.eval.clone()
                 },
@@ -238,11 +248,11 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                 policy,
                 task,
                 ppo,
-                dataset: DatasetConfig {
+                dataset: DatasetSource {
                     max_geodesic_m: 8.0,
                     ..dataset
                 },
-                eval: EvalConfig {
+                eval: TrainEvalConfig {
                     episodes: 50,
                     split: "val".into(),
                     max_geodesic_m: 0.0,
@@ -277,7 +287,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
             task: TaskConfig::paper(),
             ppo: PpoConfig::default(),
             dataset,
-            eval: EvalConfig {
+            eval: TrainEvalConfig {
                 episodes: 100,
                 split: "val".into(),
                 max_geodesic_m: 0.0,

@@ -9,10 +9,20 @@ use std::path::PathBuf;
 pub enum DatasetProblem {
     /// The split file cannot be read.
     #[error(transparent)]
-    Split(episodes::Error),
+    Split(episodes::EpisodesError),
     /// An episode has no goal.
     #[error("episode {0} has no goal")]
     NoGoal(String),
+    /// An episode stores no people while `dataset.people` is `require_stored`.
+    #[error(
+        "episode {episode_id} of scene {scene_id} stores no people (info.people) and dataset.people is require_stored"
+    )]
+    PeopleNotStored {
+        /// The episode.
+        episode_id: String,
+        /// Its scene.
+        scene_id: String,
+    },
     /// The filters left nothing.
     #[error("no episodes left (max_geodesic_m {max_geodesic_m}, max_scenes {max_scenes})")]
     NoneLeft {
@@ -85,11 +95,11 @@ pub enum RuntimeError {
         /// The scene file.
         path: PathBuf,
         /// The scene loader's error.
-        source: scene::Error,
+        source: scene::SceneError,
     },
     /// The renderer could not be created.
     #[error("render: {0}")]
-    Render(#[from] render::Error),
+    Render(#[from] render::RenderError),
     /// The simulator (or its sensor) refused an episode or a step.
     #[error(transparent)]
     Task(#[from] task::TaskError),
@@ -98,7 +108,7 @@ pub enum RuntimeError {
     Policy(#[from] policy::PolicyError),
     /// PPO (storage, checkpoint files) failed.
     #[error(transparent)]
-    Ppo(#[from] ppo::Error),
+    Ppo(#[from] ppo::PpoError),
     /// A tensor operation failed.
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
@@ -128,6 +138,22 @@ pub enum RuntimeError {
         path: PathBuf,
         /// Why it cannot be used.
         reason: String,
+    },
+    /// A resume found no checkpoint in the run folder.
+    #[error("resume: {}: no checkpoint (checkpoints/ckpt-*.safetensors) to resume from", run_dir.display())]
+    NoCheckpoint {
+        /// The run folder.
+        run_dir: PathBuf,
+    },
+    /// No checkpoint of the run folder verifies (each was tried, newest first).
+    #[error("no checkpoint of {} verifies ({tried} tried); the newest: {newest}", run_dir.display())]
+    NoCheckpointVerifies {
+        /// The run folder.
+        run_dir: PathBuf,
+        /// Checkpoints tried.
+        tried: usize,
+        /// Why the newest failed.
+        newest: Box<RuntimeError>,
     },
     /// Reading or writing a file failed.
     #[error("{}: {source}", path.display())]

@@ -11,7 +11,8 @@
 //! - [`batch`]: the one batched step loop ([`Batch`]: act, step, encode over a
 //!   [`task::VecEnv`]; [`play_episodes`] for evaluations);
 //! - [`checkpoint`]: the one checkpoint module (format, metadata, `latest`, save/load with
-//!   verification, [`load_policy`]).
+//!   verification, the newest checkpoint that verifies for a resume with corrupt ones set
+//!   aside, [`load_policy`]).
 //!
 //! Must not know: the command line (no clap; only binaries parse it), how images are rendered
 //! (only `render::create_sensor` and `task`'s `Sensor`), PPO's maths (only `ppo`'s storage and
@@ -30,9 +31,9 @@ pub use checkpoint::{
     load_policy, named_vars, newest_checkpoint, params_hash, verify_weights,
 };
 pub use config::{
-    ConfigSources, DatasetConfig, EvalConfig, PeopleMode, Preset, RESUME_MAY_CHANGE, TrainConfig,
-    check_resume_config, parse_override, preset_config, resolve_config, resolve_data_path,
-    workspace_root,
+    ConfigSources, DatasetSource, PeopleMode, Preset, RESUME_MAY_CHANGE, TrainConfig,
+    TrainEvalConfig, check_resume_config, parse_override, preset_config, resolve_config,
+    resolve_data_path, workspace_root,
 };
 pub use dataset::{Dataset, OrderedEpisodes, SampledEpisodes, has_split, load_dataset};
 pub use encoder::{AuxField, ObsEncoder, ObsField, aux_fields, obs_fields};

@@ -19,10 +19,10 @@ mod rollout;
 mod run;
 mod run_files;
 
-pub use metrics::{EpisodeStats, MetricsLog, Window, plot_curve};
+pub use metrics::{EpisodeMeans, MetricsLog, Window, plot_curve};
 pub use model::PolicyAdapter;
 pub use rollout::{RolloutTiming, group_ranges};
-pub use run::{RunSummary, TrainOptions, evaluate, train};
+pub use run::{TrainOptions, TrainSummary, evaluate, train};
 
 use std::path::PathBuf;
 
@@ -41,7 +41,7 @@ pub enum TrainError {
     #[error(transparent)]
     Policy(#[from] policy::PolicyError),
     #[error(transparent)]
-    Ppo(#[from] ppo::Error),
+    Ppo(#[from] ppo::PpoError),
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
     /// A NaN or inf appeared in a loss, gradient or parameter; the run stopped.
@@ -56,21 +56,16 @@ pub enum TrainError {
     /// A checkpoint cannot be resumed from.
     #[error("resume: {0}")]
     Resume(String),
-    /// No checkpoint of the run folder verifies (each was tried, newest first).
-    #[error("no checkpoint of {} verifies ({tried} tried); the newest: {newest}", run_dir.display())]
-    NoCheckpointVerifies {
-        /// The run folder.
-        run_dir: PathBuf,
-        /// Checkpoints tried.
-        tried: usize,
-        /// Why the newest failed.
-        newest: Box<TrainError>,
-    },
     /// The thread stepping half of the environments (overlapped rollout) panicked.
     #[error("the environment worker thread panicked")]
     WorkerPanicked,
-    #[error("{}: {reason}", path.display())]
-    Io { path: PathBuf, reason: String },
+    /// Reading or writing a run file failed; `doing` says what for (may be empty).
+    #[error("{}: {doing}{source}", path.display())]
+    Io {
+        path: PathBuf,
+        doing: &'static str,
+        source: std::io::Error,
+    },
     #[error("plot: {0}")]
     Plot(String),
     /// DD-PPO ranks disagree (e.g. parameters after the sync check).

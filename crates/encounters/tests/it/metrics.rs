@@ -3,7 +3,7 @@
 
 use crate::{Scenario, approx, build};
 use encounters::{
-    EncounterClass, EncounterConfig, EpisodeMetricsConfig, MeanStd, aggregate, analyse,
+    EncounterClass, EncounterConfig, LogMetricsConfig, MeanStd, aggregate, analyse,
     episode_metrics, extract_encounters,
 };
 use std::f32::consts::PI;
@@ -154,7 +154,7 @@ fn episode_metrics_from_the_log() {
     }
     log.success = true;
     log.start_goal_geodesic_m = Some(2.4);
-    let m = episode_metrics(&log, &EpisodeMetricsConfig::default());
+    let m = episode_metrics(&log, &LogMetricsConfig::default());
     assert_eq!(m.steps, 30);
     assert!(approx(m.path_length_m, 3.0));
     assert!(approx(m.spl.unwrap(), 2.4 / 3.0));
@@ -163,15 +163,15 @@ fn episode_metrics_from_the_log() {
     assert!(approx(m.min_person_distance_m.unwrap(), 0.4));
     log.success = false;
     assert_eq!(
-        episode_metrics(&log, &EpisodeMetricsConfig::default()).spl,
+        episode_metrics(&log, &LogMetricsConfig::default()).spl,
         Some(0.0)
     );
     log.start_goal_geodesic_m = None;
     assert_eq!(
-        episode_metrics(&log, &EpisodeMetricsConfig::default()).spl,
+        episode_metrics(&log, &LogMetricsConfig::default()).spl,
         None
     );
-    let lax = EpisodeMetricsConfig {
+    let lax = LogMetricsConfig {
         psc_threshold_m: 0.3,
     };
     assert!(approx(episode_metrics(&log, &lax).psc.unwrap(), 1.0));
@@ -185,4 +185,28 @@ fn mean_std_over_runs() {
     let m = MeanStd::of([5.0, f64::NAN]).unwrap();
     assert_eq!((m.mean, m.std, m.n), (5.0, 0.0, 1));
     assert!(MeanStd::of([]).is_none());
+}
+
+/// habitat-lab's SPL sums 3D distances: a log that climbs 0.3 m while walking 3 m has
+/// p = 3 · √(1 + 0.1²) and not the horizontal 3 m.
+#[test]
+fn episode_metrics_path_length_counts_the_climb() {
+    let s = Scenario::new(
+        crate::line((0.0, 0.0), (0.0, -0.1), 30),
+        vec![vec![(2.0, 0.0); 31]],
+    );
+    let mut log = build(&s);
+    for (t, step) in log.steps.iter_mut().enumerate() {
+        step.agent.position[1] = 0.01 * t as f32;
+    }
+    log.success = true;
+    log.start_goal_geodesic_m = Some(2.4);
+    let m = episode_metrics(&log, &LogMetricsConfig::default());
+    let p = 3.0 * (1.0f64 + 0.01).sqrt();
+    assert!(
+        (m.path_length_m - p).abs() < 1e-5,
+        "{} vs {p}",
+        m.path_length_m
+    );
+    assert!((m.spl.unwrap() - 2.4 / p).abs() < 1e-6);
 }

@@ -3,7 +3,7 @@
 mod action_head;
 mod attention;
 mod aux;
-mod checkpoint;
 mod common;
+mod cuda;
 mod dropout;
 mod shapes;
