@@ -20,7 +20,7 @@ fn bench(c: &mut Criterion) {
         .expect("rayon pool");
     let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/hm3ds"));
     let task = task::TaskConfig::paper();
-    let data = load_episodes(root, None, "test", &task).expect("shipped test split");
+    let data = load_episodes(root, None, false, "test", &task).expect("shipped test split");
     let n = 8.min(data.episodes.len());
     let eps = run_episodes(&data, n, 0, false, &task).expect("episodes");
     let steps: u64 = {

@@ -35,6 +35,9 @@ pub struct EvalConfig {
     pub dataset: PathBuf,
     /// Folder the episodes' scene ids resolve against; `None` = the dataset root.
     pub scenes_dir: Option<PathBuf>,
+    /// Build the scenes' navmeshes on every floor (`scene::NavMeshConfig::all_floors`), for a
+    /// dataset generated with `gen-hm3ds --all-floors` (docs/REAL_SCENES.md).
+    pub all_floors: bool,
     /// Split to evaluate on.
     pub split: String,
     /// Evaluate the first this many episodes of the split (`None` = all). More than the split
@@ -85,6 +88,7 @@ impl Default for EvalConfig {
             runs_dir: PathBuf::from("runs"),
             dataset: PathBuf::from("data/hm3ds"),
             scenes_dir: None,
+            all_floors: false,
             split: "test".into(),
             episodes: None,
             seeds: 3,

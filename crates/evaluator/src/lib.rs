@@ -110,6 +110,7 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
     let data = load_episodes(
         &cfg.dataset,
         cfg.scenes_dir.as_deref(),
+        cfg.all_floors,
         &cfg.split,
         &scripted_task,
     )?;

@@ -41,6 +41,9 @@ struct Args {
     /// Folder the episodes' scene ids resolve against (default: the dataset root).
     #[arg(long, value_name = "DIR")]
     scenes_dir: Option<PathBuf>,
+    /// Build navmeshes on every floor, for a dataset generated with `gen-hm3ds --all-floors`.
+    #[arg(long)]
+    all_floors: bool,
     /// Folder of training runs searched when no agent is given.
     #[arg(long, value_name = "DIR", default_value = "runs")]
     runs_dir: PathBuf,
@@ -141,6 +144,7 @@ fn main() -> anyhow::Result<()> {
         runs_dir: a.runs_dir,
         dataset: a.dataset,
         scenes_dir: a.scenes_dir,
+        all_floors: a.all_floors,
         split: a.split,
         episodes: a.episodes,
         seeds: a.seeds,

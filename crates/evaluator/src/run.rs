@@ -37,6 +37,7 @@ pub struct EvalEpisodes {
 pub fn load_episodes(
     root: &Path,
     scenes_dir: Option<&Path>,
+    all_floors: bool,
     split: &str,
     task: &TaskConfig,
 ) -> Result<EvalEpisodes> {
@@ -51,7 +52,7 @@ pub fn load_episodes(
         max_geodesic_m: 0.0,
         // the evaluator resamples people itself (`run_episodes`, per seed and episode)
         people: runtime::PeopleMode::Stored,
-        all_floors: false,
+        all_floors,
     };
     let data = runtime::load_dataset(&cfg, split, task)?;
     // every rejected episode once, with its reason (the report keeps the count)

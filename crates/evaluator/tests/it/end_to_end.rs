@@ -147,7 +147,8 @@ fn more_episodes_than_the_split_needs_resampled_people() {
 #[test]
 fn resampled_people_differ_between_seeds_and_repeat_with_the_seed() {
     let data =
-        evaluator::load_episodes(&dataset(), None, "test", &task::TaskConfig::paper()).unwrap();
+        evaluator::load_episodes(&dataset(), None, false, "test", &task::TaskConfig::paper())
+            .unwrap();
     let cfg = task::TaskConfig::paper();
     let a = evaluator::run::run_episodes(&data, 3, 1, true, &cfg).unwrap();
     let b = evaluator::run::run_episodes(&data, 3, 1, true, &cfg).unwrap();

@@ -4,6 +4,7 @@
 
 mod checkpoint;
 mod end_to_end;
+mod floors;
 mod out_dir;
 mod people;
 mod pooling;

@@ -13,7 +13,7 @@ fn episodes_without_stored_people_are_played_with_spawned_people() {
     let root = scratch("peopleless");
     episodes::write_episodes_file(&root.join("test/test.json.gz"), &eps).unwrap();
     let task = task::TaskConfig::paper();
-    let data = evaluator::load_episodes(&root, Some(&dataset()), "test", &task).unwrap();
+    let data = evaluator::load_episodes(&root, Some(&dataset()), false, "test", &task).unwrap();
     assert_eq!(data.people_at_reset.len(), data.episodes.len());
     let a = evaluator::run::run_episodes(&data, 3, 1, false, &task).unwrap();
     let b = evaluator::run::run_episodes(&data, 3, 1, false, &task).unwrap();
