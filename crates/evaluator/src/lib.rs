@@ -32,7 +32,6 @@ pub mod video;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use candle_core::Device;
 use encounters::{EncounterClass, EncounterConfig};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use runtime::{LoadedPolicy, load_policy, newest_checkpoint};
@@ -89,7 +88,8 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
     } else {
         cfg.agents.clone()
     };
-    let device = Device::Cpu;
+    // a checkpoint runs on the GPU when built with `cuda` and one is visible
+    let device = runtime::compute_device();
     let mut agents = Vec::with_capacity(specs.len());
     for s in &specs {
         agents.push(match s {

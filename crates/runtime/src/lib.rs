@@ -38,3 +38,23 @@ pub use config::{
 pub use dataset::{Dataset, OrderedEpisodes, SampledEpisodes, has_split, load_dataset};
 pub use encoder::{AuxField, ObsEncoder, ObsField, aux_fields, obs_fields};
 pub use error::{DatasetProblem, Result, RuntimeError};
+
+/// The device the policy and PPO run on: the first CUDA GPU when built with `cuda` and one is
+/// visible, else the CPU. Made once per process and shared: candle treats two handles to one
+/// GPU as two devices, so every caller (training, its evaluations, the evaluator) must get
+/// this one.
+pub fn compute_device() -> candle_core::Device {
+    #[cfg(feature = "cuda")]
+    {
+        static DEVICE: std::sync::OnceLock<candle_core::Device> = std::sync::OnceLock::new();
+        DEVICE
+            .get_or_init(|| {
+                candle_core::Device::cuda_if_available(0).unwrap_or(candle_core::Device::Cpu)
+            })
+            .clone()
+    }
+    #[cfg(not(feature = "cuda"))]
+    {
+        candle_core::Device::Cpu
+    }
+}

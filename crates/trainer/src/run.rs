@@ -93,17 +93,6 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
     }
 }
 
-fn device() -> Device {
-    #[cfg(feature = "cuda")]
-    {
-        Device::cuda_if_available(0).unwrap_or(Device::Cpu)
-    }
-    #[cfg(not(feature = "cuda"))]
-    {
-        Device::Cpu
-    }
-}
-
 /// Trains with `cfg` in `opts.run_dir`. Under `mpirun` with the `distributed` feature each
 /// rank runs this with its own environments; rank 0 writes logs and checkpoints.
 pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
@@ -367,7 +356,7 @@ fn open_run_folder(
             run_dir,
             rank,
             world,
-            &device(),
+            &runtime::compute_device(),
         )?)
     } else {
         if root && !opts.overwrite && crate::run_files::holds_a_run(run_dir) {
@@ -463,7 +452,7 @@ impl<'a> Run<'a> {
         if root && !opts.quiet {
             runtime::dataset::report_rejections(&cfg.dataset.split, &data);
         }
-        let dev = device();
+        let dev = runtime::compute_device();
         let (varmap, policy) = build_policy(&cfg.policy, cfg.seed, &dev)?;
         let n_params: usize = varmap.all_vars().iter().map(|v| v.elem_count()).sum();
         say(format!(
