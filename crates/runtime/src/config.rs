@@ -187,6 +187,13 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                 preset,
                 num_envs,
                 total_steps: 32_600 * 128 * num_envs as u64,
+                // hm3d.yaml's 640x480 RGB-D sensors, resized to the policy's 224x224 by the
+                // encoder (full.yaml: `ResizeSquare`, `RESIZE_SQUARE.SIZE 224`)
+                camera: CameraConfig {
+                    width: 640,
+                    height: 480,
+                    ..p.camera
+                },
                 policy: p.policy.clone().reference(),
                 task: TaskConfig::reference(),
                 ppo: PpoConfig::reference(),
@@ -325,12 +332,13 @@ impl TrainConfig {
         if self.log_interval == 0 {
             return bad("log_interval", "must be at least 1".into());
         }
-        let (h, w) = self.policy.image_size;
-        if (self.camera.height as usize, self.camera.width as usize) != (h, w) {
+        // a camera of another size than policy.image_size is area-resized to it by the
+        // observation encoder (the reference preset's 640x480 render into 224x224)
+        if self.camera.width == 0 || self.camera.height == 0 {
             return bad(
                 "camera",
                 format!(
-                    "{}x{} (width x height) differs from policy.image_size {h}x{w} (height, width)",
+                    "{}x{} (width x height) has no pixels",
                     self.camera.width, self.camera.height
                 ),
             );

@@ -4,7 +4,11 @@
 //! [`ObsEncoder::write_aux`]) and builds each acting step's [`PolicyInput`] from those rows
 //! ([`ObsEncoder::input`]); [`ObsEncoder::encode`] does both at once. Either way
 //! the same code scales RGB by 1/255 and depth by the sensor camera's `max_depth_m` (clamped
-//! to [0, 1]), with shapes from the [`PolicyConfig`].
+//! to [0, 1]), with shapes from the [`PolicyConfig`]. A camera of another size than the
+//! policy's input is resized to it by area averaging, as the authors' `ResizeSquare`
+//! observation transform does (`torch.nn.functional.interpolate(mode="area")`: RGB averaged
+//! and truncated back to 8 bits, depth averaged after its clamp), e.g. the `reference`
+//! preset's 640×480 render into the 224×224 input.
 
 use std::borrow::Borrow;
 
@@ -106,22 +110,80 @@ pub struct ObsEncoder {
     aux: Vec<(AuxField, BufferSpec)>,
     /// `1 / max_depth_m` of the sensor's camera (the one source of the depth range).
     depth_scale: f32,
+    /// The area resize from the camera's size to the policy's, when they differ.
+    resize: Option<AreaResize>,
+}
+
+/// Area resampling of `src_h × src_w` images to `h × w` (torch's `interpolate(mode="area")`,
+/// i.e. adaptive average pooling): output pixel `(y, x)` averages the source rows
+/// `floor(y·src_h/h) .. ceil((y+1)·src_h/h)` and the columns likewise.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AreaResize {
+    src_w: usize,
+    /// Source row range of each output row.
+    rows: Vec<(usize, usize)>,
+    /// Source column range of each output column.
+    cols: Vec<(usize, usize)>,
+}
+
+impl AreaResize {
+    /// The resize of `(src_h, src_w)` images to `(h, w)` (all non-zero).
+    pub fn new((src_h, src_w): (usize, usize), (h, w): (usize, usize)) -> Self {
+        let ranges = |src: usize, out: usize| -> Vec<(usize, usize)> {
+            (0..out)
+                .map(|i| ((i * src) / out, ((i + 1) * src).div_ceil(out)))
+                .collect()
+        };
+        Self {
+            src_w,
+            rows: ranges(src_h, h),
+            cols: ranges(src_w, w),
+        }
+    }
+
+    /// Writes channel-last `src` (`channels` values per pixel, each mapped by `value` first)
+    /// averaged into `dst` (`h × w × channels`).
+    fn resample<T: Copy>(
+        &self,
+        src: &[T],
+        channels: usize,
+        value: impl Fn(T) -> f32,
+        dst: &mut [f32],
+    ) {
+        let w = self.cols.len();
+        for (y, &(r0, r1)) in self.rows.iter().enumerate() {
+            for (x, &(c0, c1)) in self.cols.iter().enumerate() {
+                let n = ((r1 - r0) * (c1 - c0)) as f32;
+                for c in 0..channels {
+                    let mut sum = 0.0f32;
+                    for r in r0..r1 {
+                        let row = &src[(r * self.src_w + c0) * channels..];
+                        for k in 0..c1 - c0 {
+                            sum += value(row[k * channels + c]);
+                        }
+                    }
+                    dst[(y * w + x) * channels + c] = sum / n;
+                }
+            }
+        }
+    }
 }
 
 impl ObsEncoder {
     /// The encoder of `policy` fed by a sensor with `camera` (`None`: environments without a
     /// sensor, allowed only for a policy that sees no images). A camera whose size is not
-    /// the policy's `image_size` is [`RuntimeError::FrameSize`].
+    /// the policy's `image_size` is resized to it ([`AreaResize`]).
     pub fn new(
         policy: &PolicyConfig,
         compass_sectors: usize,
         camera: Option<&CameraConfig>,
     ) -> Result<Self> {
         let sees_images = policy.rgb || policy.depth;
-        let depth_scale = match camera {
+        let (depth_scale, resize) = match camera {
             Some(c) => {
                 let (h, w) = policy.image_size;
-                if sees_images && (c.height as usize, c.width as usize) != (h, w) {
+                let src = (c.height as usize, c.width as usize);
+                if sees_images && (src.0 == 0 || src.1 == 0) {
                     return Err(RuntimeError::FrameSize {
                         width: c.width,
                         height: c.height,
@@ -129,15 +191,17 @@ impl ObsEncoder {
                         w,
                     });
                 }
-                1.0 / c.max_depth_m
+                let resize = (sees_images && src != (h, w)).then(|| AreaResize::new(src, (h, w)));
+                (1.0 / c.max_depth_m, resize)
             }
             None if sees_images => return Err(RuntimeError::NoSensor),
-            None => 1.0,
+            None => (1.0, None),
         };
         Ok(Self {
             obs: obs_fields(policy),
             aux: aux_fields(compass_sectors),
             depth_scale,
+            resize,
         })
     }
 
@@ -180,19 +244,31 @@ impl ObsEncoder {
         for ((field, spec), buf) in self.obs.iter().zip(rows.iter_mut()) {
             buf.par_chunks_mut(spec.len())
                 .enumerate()
-                .for_each(|(i, dst)| match field {
-                    ObsField::Rgb => {
+                .for_each(|(i, dst)| match (field, &self.resize) {
+                    (ObsField::Rgb, None) => {
                         for (d, s) in dst.iter_mut().zip(&frames[i].rgb) {
                             *d = f32::from(*s) * (1.0 / 255.0);
                         }
                     }
-                    ObsField::Depth => {
+                    (ObsField::Rgb, Some(r)) => {
+                        r.resample(&frames[i].rgb, 3, f32::from, dst);
+                        // back to 8 bits as torch's `.to(dtype=uint8)` does (truncation)
+                        for d in dst.iter_mut() {
+                            *d = d.trunc() * (1.0 / 255.0);
+                        }
+                    }
+                    (ObsField::Depth, None) => {
                         for (d, s) in dst.iter_mut().zip(&frames[i].depth_m) {
                             *d = (s * scale).clamp(0.0, 1.0);
                         }
                     }
-                    ObsField::Goal => dst.copy_from_slice(&obs[i].borrow().goal_input),
-                    ObsField::PrevAction => dst.copy_from_slice(&obs[i].borrow().prev_action),
+                    (ObsField::Depth, Some(r)) => {
+                        r.resample(&frames[i].depth_m, 1, |s| (s * scale).clamp(0.0, 1.0), dst);
+                    }
+                    (ObsField::Goal, _) => dst.copy_from_slice(&obs[i].borrow().goal_input),
+                    (ObsField::PrevAction, _) => {
+                        dst.copy_from_slice(&obs[i].borrow().prev_action);
+                    }
                 });
         }
     }
@@ -253,5 +329,97 @@ impl ObsEncoder {
         self.write_obs(obs, frames, &mut rows);
         let rows: Vec<&[f32]> = rows.iter().map(Vec::as_slice).collect();
         self.input(&rows, masks, device)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn encoder(camera: (u32, u32), policy_hw: (usize, usize)) -> ObsEncoder {
+        let policy = PolicyConfig {
+            image_size: policy_hw,
+            rgb: true,
+            depth: true,
+            ..PolicyConfig::default()
+        };
+        let cam = CameraConfig {
+            width: camera.0,
+            height: camera.1,
+            max_depth_m: 10.0,
+            ..CameraConfig::default()
+        };
+        ObsEncoder::new(&policy, 8, Some(&cam)).unwrap()
+    }
+
+    fn rows_of(enc: &ObsEncoder, frame: Frame) -> (Vec<f32>, Vec<f32>) {
+        let mut rows = enc.obs_rows(1);
+        enc.write_obs(&[Observation::default()], &[frame], &mut rows);
+        let field = |f: ObsField| {
+            let i = enc.obs.iter().position(|(g, _)| *g == f).unwrap();
+            rows[i].clone()
+        };
+        (field(ObsField::Rgb), field(ObsField::Depth))
+    }
+
+    /// A 6×4 (width × height) camera into a 3×2 input: every output pixel averages a 2×2
+    /// block, worked by hand; RGB truncates back to 8 bits, depth is clamped before averaging.
+    #[test]
+    fn a_larger_camera_is_area_averaged_into_the_policy_input() {
+        let enc = encoder((6, 4), (2, 3));
+        let (w, h) = (6usize, 4usize);
+        // red = 10·x + y, green = 0, blue = 255 − x; depth = x metres, 15 m on the last row
+        let mut rgb = Vec::new();
+        let mut depth = Vec::new();
+        for y in 0..h {
+            for x in 0..w {
+                rgb.extend([(10 * x + y) as u8, 0, (255 - x) as u8]);
+                depth.push(if y == 3 { 15.0 } else { x as f32 });
+            }
+        }
+        let frame = Frame {
+            width: w as u32,
+            height: h as u32,
+            rgb,
+            depth_m: depth,
+            mask: vec![0; w * h],
+        };
+        let (rgb, depth) = rows_of(&enc, frame);
+        assert_eq!(rgb.len(), 2 * 3 * 3);
+        // output (0, 0): source x 0..2, y 0..2: red (0 + 1 + 10 + 11) / 4 = 5.5 → 5
+        assert_eq!(rgb[0], 5.0 * (1.0 / 255.0));
+        // blue (255 + 254 + 255 + 254) / 4 = 254.5 → 254
+        assert_eq!(rgb[2], 254.0 * (1.0 / 255.0));
+        // output (1, 2): x 4..6, y 2..4: red (42 + 52 + 43 + 53) / 4 = 47.5 → 47
+        assert_eq!(rgb[(3 + 2) * 3], 47.0 * (1.0 / 255.0));
+        // depth (0, 1): x 2..4, y 0..2: (2 + 3 + 2 + 3) / 4 / 10 m
+        assert!((depth[1] - 0.25).abs() < 1e-6, "{}", depth[1]);
+        // depth (1, 0): x 0..2, y 2..4: (0 + 1 + 15→10 + 15→10) / 4 / 10 = 0.525
+        assert!((depth[3] - 0.525).abs() < 1e-6, "{}", depth[3]);
+    }
+
+    /// Sizes that do not divide: 5 → 3 takes the overlapping ranges 0..2, 1..4, 3..5 (torch's
+    /// adaptive pooling), and a camera of the policy's own size is copied untouched.
+    #[test]
+    fn uneven_ratios_overlap_and_equal_sizes_pass_through() {
+        let r = AreaResize::new((1, 5), (1, 3));
+        assert_eq!(r.cols, vec![(0, 2), (1, 4), (3, 5)]);
+        let src = [0.0f32, 3.0, 6.0, 9.0, 12.0];
+        let mut dst = [0.0; 3];
+        r.resample(&src, 1, |v| v, &mut dst);
+        assert_eq!(dst, [1.5, 6.0, 10.5]);
+
+        let enc = encoder((3, 2), (2, 3));
+        assert!(enc.resize.is_none());
+        let frame = Frame {
+            width: 3,
+            height: 2,
+            rgb: (0..18).map(|v| v as u8 * 7).collect(),
+            depth_m: vec![4.0; 6],
+            mask: vec![0; 6],
+        };
+        let (rgb, depth) = rows_of(&enc, frame);
+        assert_eq!(rgb[5], 35.0 * (1.0 / 255.0));
+        assert!(depth.iter().all(|&d| (d - 0.4).abs() < 1e-7));
     }
 }

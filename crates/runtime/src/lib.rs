@@ -36,7 +36,7 @@ pub use config::{
     resolve_data_path, workspace_root,
 };
 pub use dataset::{Dataset, OrderedEpisodes, SampledEpisodes, has_split, load_dataset};
-pub use encoder::{AuxField, ObsEncoder, ObsField, aux_fields, obs_fields};
+pub use encoder::{AreaResize, AuxField, ObsEncoder, ObsField, aux_fields, obs_fields};
 pub use error::{DatasetProblem, Result, RuntimeError};
 
 /// The device the policy and PPO run on: the first CUDA GPU when built with `cuda` and one is
