@@ -196,7 +196,7 @@ pub fn run_policy(
     let venv = VecEnv::new(&cfg, n, Arc::new(list), seed, sensor)?;
     let mut batch = Batch::new(venv, pcfg, cfg.proximity.compass_sectors)?;
     let device = policy.initial_hidden(1)?.device().clone();
-    let quotas: Vec<usize> = (0..n).map(|i| (total - i).div_ceil(n)).collect();
+    let quotas = runtime::split_quotas(total, n);
     let mut done = vec![0usize; n];
     let mut results: Vec<Option<(EpisodeMetrics, encounters::EpisodeLog)>> = vec![None; total];
     let mut rng = ChaCha8Rng::seed_from_u64(seed);

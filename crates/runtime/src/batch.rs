@@ -198,6 +198,13 @@ impl Batch {
     }
 }
 
+/// The [`play_episodes`] quotas of `n` environments (`1 ≤ n ≤ total`) sharing `total`
+/// episodes in split order, environment `i` playing episodes `i, i + n, …`: the first
+/// `total % n` environments play one more.
+pub fn split_quotas(total: usize, n: usize) -> Vec<usize> {
+    (0..n).map(|i| (total - i).div_ceil(n)).collect()
+}
+
 /// Runs `policy` on `batch` until environment `i` has finished `quotas[i]` episodes (then it
 /// is deactivated), acting with the Gaussian mean when `deterministic`, else sampling from
 /// `rng`. Every finished episode of an active environment is handed to `on_finished` with the

@@ -25,7 +25,7 @@ pub mod dataset;
 pub mod encoder;
 mod error;
 
-pub use batch::{Acted, Batch, play_episodes};
+pub use batch::{Acted, Batch, play_episodes, split_quotas};
 pub use checkpoint::{
     CHECKPOINT_FORMAT, LoadedPolicy, RankMeta, RunMeta, build_policy, latest_checkpoint,
     load_policy, named_vars, newest_checkpoint, params_hash, verify_weights,

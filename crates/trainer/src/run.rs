@@ -159,7 +159,7 @@ pub fn evaluate(
     }
     let dev = policy.initial_hidden(1)?.device().clone();
     let n = cfg.num_envs.min(episodes);
-    let quotas: Vec<usize> = (0..n).map(|i| (episodes - i).div_ceil(n)).collect();
+    let quotas = runtime::split_quotas(episodes, n);
     let (sensor, _) =
         render::create_sensor(cfg.backend, cfg.camera).map_err(runtime::RuntimeError::from)?;
     let venv = VecEnv::new(
