@@ -27,7 +27,6 @@ pub mod report;
 pub mod run;
 pub mod score;
 pub mod summary;
-pub mod video;
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -472,24 +471,25 @@ pub fn make_plots(
 }
 
 /// The episode videos of the report: each agent's first `cfg.videos` episodes of its first
-/// run, rendered from their logs ([`video`]).
+/// run, rendered from their logs ([`render::video`]).
 pub fn make_videos(
     report: &Report,
     runs: &[Vec<RunOutput>],
     data: &EvalEpisodes,
     cfg: &EvalConfig,
 ) -> Result<Vec<Plot>> {
-    let vcfg = video::VideoConfig::default();
+    let vcfg = render::video::VideoConfig::default();
     let (mut sensor, _) = render::create_sensor(cfg.backend, vcfg.camera)?;
     let mut out = Vec::new();
     for (agent, agent_runs) in report.agents.iter().zip(runs) {
         let Some(first) = agent_runs.first() else {
             continue;
         };
-        for (i, gif) in video::episode_videos(
+        let tracks: Vec<render::video::EpisodeTrack> = first.logs.iter().map(video_track).collect();
+        for (i, gif) in render::video::episode_videos(
             sensor.as_mut(),
             &data.scenes,
-            &first.logs,
+            &tracks,
             cfg.videos,
             &vcfg,
         )? {
@@ -520,4 +520,31 @@ pub fn make_videos(
         }
     }
     Ok(out)
+}
+
+/// What a video shows of an `encounters` log (its poses and collisions).
+pub fn video_track(log: &encounters::EpisodeLog) -> render::video::EpisodeTrack {
+    let pose = |p: [f32; 3], yaw: f32| scene::Pose::new(glam::Vec3::from_array(p), yaw);
+    render::video::EpisodeTrack {
+        scene_id: log.scene_id.clone(),
+        episode_id: log.episode_id.clone(),
+        goal: log.goal_position.map(glam::Vec3::from_array),
+        success: log.success,
+        steps: log
+            .steps
+            .iter()
+            .map(|st| render::video::TrackStep {
+                agent: pose(st.agent.position, st.agent.yaw_rad),
+                people: st
+                    .people
+                    .iter()
+                    .map(|p| render::video::TrackPerson {
+                        pose: pose(p.position, p.yaw_rad),
+                        collision: p.collision,
+                    })
+                    .collect(),
+                human_collision: st.human_collision,
+            })
+            .collect(),
+    }
 }

@@ -13,8 +13,11 @@
 //! (along the optical axis) in metres, drawn from 0.05 m to `max_depth_m`, and pixels that hit
 //! nothing within it read `max_depth_m` (and black RGB); mask 0 = no person, `i + 1` = person `i`.
 //!
-//! Must not know: candle, the task's episodes or rewards (only its sensor boundary), people's
-//! motion (only their poses).
+//! [`video`] draws episode videos (RGB | depth | top-down map GIFs) from the poses of an
+//! [`video::EpisodeTrack`], through any backend.
+//!
+//! Must not know: candle, the task's episodes, rewards or trajectory logs (only its sensor
+//! boundary; a video's track is poses and flags), people's motion (only their poses).
 
 /// `Sensor` for a backend with a `camera` field and inherent `add_prepared` / `render_batch`
 /// (the crate's error type): scenes are prepared with the default chunk size, errors converted.
@@ -49,6 +52,7 @@ pub mod camera;
 pub mod humanoid;
 pub mod prep;
 mod raycast;
+pub mod video;
 pub mod viz;
 mod wgpu_backend;
 
@@ -112,6 +116,14 @@ pub enum RenderError {
     /// Mapping the readback buffer failed.
     #[error("readback: {0}")]
     Readback(String),
+    /// Drawing or encoding an episode video failed.
+    #[error("{name}: {reason}")]
+    Video {
+        /// Which video (`video of episode …`).
+        name: String,
+        /// Why.
+        reason: String,
+    },
 }
 
 /// This crate's result type.

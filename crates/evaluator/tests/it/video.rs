@@ -1,20 +1,11 @@
 //! Episode videos (issue 18 part 3): an animated GIF per episode in the report folder and
 //! inlined in `index.html`, decoded here frame by frame.
 
-use evaluator::video::frame_steps;
 use evaluator::{AgentSpec, EvalConfig, evaluate};
 use image::AnimationDecoder;
+use render::video::frame_steps;
 
 use crate::{dataset, scratch};
-
-#[test]
-fn long_episodes_show_every_kth_step_and_the_last() {
-    assert_eq!(frame_steps(5, 120), vec![0, 1, 2, 3, 4]);
-    assert_eq!(frame_steps(10, 4), vec![0, 3, 6, 9]);
-    assert_eq!(frame_steps(11, 4), vec![0, 3, 6, 9, 10]);
-    assert_eq!(frame_steps(501, 120).len(), 101);
-    assert!(frame_steps(0, 10).is_empty());
-}
 
 #[test]
 fn the_report_embeds_an_animated_video_of_the_episode() {

@@ -10,3 +10,4 @@ mod depth_mask;
 mod golden;
 mod readback;
 mod sensor_api;
+mod video;

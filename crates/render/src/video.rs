@@ -1,14 +1,17 @@
-//! Episode videos (`evaluator --videos N`): an animated GIF per episode with, side by side, the
-//! agent's RGB and depth (rendered at the logged poses) and a top-down map of the people, the
-//! agent's path so far and the goal, captioned with the step and any collision.
+//! Episode videos (`evaluator --videos N`, the trainer's `eval.videos`): an animated GIF per
+//! episode with, side by side, the agent's RGB and depth (rendered at the logged poses) and a
+//! top-down map of the people, the agent's path so far and the goal, captioned with the step
+//! and any collision.
 //!
-//! A video is made from the episode's trajectory log after the run, so it needs no hook in the
-//! evaluation loop: the renderer draws the camera at each logged agent pose with the logged
-//! people, which is what the agent saw (the simulator renders the same views).
+//! A video is made from an [`EpisodeTrack`] after the episode, so it needs no hook in any
+//! step loop: the renderer draws the camera at each logged agent pose with the logged people,
+//! which is what the agent saw (the simulator renders the same views). A track holds only
+//! what a video shows (poses, collisions, the goal); each caller builds it from its own log
+//! type (`task`'s trajectory log in the trainer, `encounters`' in the evaluator).
 
 use std::collections::HashMap;
+use std::sync::Arc;
 
-use encounters::EpisodeLog;
 use glam::Vec3;
 use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, RgbaImage};
@@ -16,7 +19,42 @@ use plotters::prelude::*;
 use scene::{Pose, Scene};
 use task::sensor::{CameraConfig, Frame, SceneHandle, Sensor, View};
 
-use crate::error::{EvalError, Result};
+use crate::{Error, Result};
+
+/// One person at one step of a track.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackPerson {
+    /// Floor pose.
+    pub pose: Pose,
+    /// This is the person the agent hit during the move into this step.
+    pub collision: bool,
+}
+
+/// One step of a track (step 0: the state after the reset).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackStep {
+    /// The agent's floor pose after the step.
+    pub agent: Pose,
+    /// The people after the step.
+    pub people: Vec<TrackPerson>,
+    /// A human collision happened during the step.
+    pub human_collision: bool,
+}
+
+/// What a video shows of one episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeTrack {
+    /// Scene id (the key of the scenes given to [`episode_videos`]).
+    pub scene_id: String,
+    /// Episode id.
+    pub episode_id: String,
+    /// Goal position, when known.
+    pub goal: Option<Vec3>,
+    /// The episode ended in success.
+    pub success: bool,
+    /// Steps from the reset to the end.
+    pub steps: Vec<TrackStep>,
+}
 
 /// How videos are drawn.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -47,8 +85,8 @@ impl Default for VideoConfig {
 /// Height of the caption strip under the three panels, pixels.
 const CAPTION_PX: u32 = 22;
 
-fn verr(name: &str) -> impl Fn(String) -> EvalError + '_ {
-    move |reason| EvalError::Plot {
+fn verr(name: &str) -> impl Fn(String) -> Error + '_ {
+    move |reason| Error::Video {
         name: name.to_string(),
         reason,
     }
@@ -68,13 +106,14 @@ pub fn frame_steps(steps: usize, max_frames: usize) -> Vec<usize> {
 }
 
 /// Renders the video of `log` (played in `scene`, registered with `sensor` as `handle`) and
-/// returns the GIF bytes; `name` labels errors.
+/// returns the GIF bytes; `name` labels errors. The frames are `3 × width` by
+/// `height + 22` pixels for `sensor`'s camera.
 pub fn episode_gif(
     name: &str,
     sensor: &mut dyn Sensor,
     handle: SceneHandle,
     scene: &Scene,
-    log: &EpisodeLog,
+    log: &EpisodeTrack,
     cfg: &VideoConfig,
 ) -> Result<Vec<u8>> {
     let cam = *sensor.camera();
@@ -89,15 +128,10 @@ pub fn episode_gif(
         let delay = Delay::from_numer_denom_ms(cfg.frame_ms, 1);
         for t in frame_steps(log.steps.len(), cfg.max_frames) {
             let st = &log.steps[t];
-            let pose = |p: [f32; 3], yaw: f32| Pose::new(Vec3::from_array(p), yaw);
-            let people: Vec<Pose> = st
-                .people
-                .iter()
-                .map(|p| pose(p.position, p.yaw_rad))
-                .collect();
+            let people: Vec<Pose> = st.people.iter().map(|p| p.pose).collect();
             let view = View {
                 scene: handle,
-                agent: pose(st.agent.position, st.agent.yaw_rad),
+                agent: st.agent,
                 people: &people,
             };
             sensor
@@ -117,7 +151,7 @@ fn compose(
     f: &Frame,
     cam: &CameraConfig,
     walls: &[(Vec3, Vec3)],
-    log: &EpisodeLog,
+    log: &EpisodeTrack,
     t: usize,
     (w, h): (u32, u32),
 ) -> Result<RgbaImage> {
@@ -181,7 +215,7 @@ fn compose(
 fn draw_map<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     walls: &[(Vec3, Vec3)],
-    log: &EpisodeLog,
+    log: &EpisodeTrack,
     t: usize,
 ) -> std::result::Result<(), String> {
     let s = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
@@ -195,13 +229,13 @@ fn draw_map<DB: DrawingBackend>(
         hi = (hi.0.max(f64::from(x)), hi.1.max(f64::from(z)));
     };
     for st in &log.steps {
-        grow(st.agent.position[0], st.agent.position[2]);
+        grow(st.agent.position.x, st.agent.position.z);
         for p in &st.people {
-            grow(p.position[0], p.position[2]);
+            grow(p.pose.position.x, p.pose.position.z);
         }
     }
-    if let Some(g) = log.goal_position {
-        grow(g[0], g[2]);
+    if let Some(g) = log.goal {
+        grow(g.x, g.z);
     }
     // square extent around the episode, 1 m margin (walls far away are clipped)
     let (cx, cz) = ((lo.0 + hi.0) / 2.0, (lo.1 + hi.1) / 2.0);
@@ -213,7 +247,6 @@ fn draw_map<DB: DrawingBackend>(
         .margin(2)
         .build_cartesian_2d((cx - half_x)..(cx + half_x), (cz + half_z)..(cz - half_z))
         .map_err(s)?;
-    let p2 = |p: [f32; 3]| (f64::from(p[0]), f64::from(p[2]));
     let v2 = |v: Vec3| (f64::from(v.x), f64::from(v.z));
     chart
         .draw_series(
@@ -224,15 +257,15 @@ fn draw_map<DB: DrawingBackend>(
         .map_err(s)?;
     let path: Vec<(f64, f64)> = log.steps[..=t]
         .iter()
-        .map(|st| p2(st.agent.position))
+        .map(|st| v2(st.agent.position))
         .collect();
     chart
         .draw_series(LineSeries::new(path, RGBColor(0, 114, 178).stroke_width(2)))
         .map_err(s)?;
-    if let Some(g) = log.goal_position {
+    if let Some(g) = log.goal {
         chart
             .draw_series(std::iter::once(Cross::new(
-                p2(g),
+                v2(g),
                 5,
                 RGBColor(0, 140, 60).stroke_width(2),
             )))
@@ -246,11 +279,15 @@ fn draw_map<DB: DrawingBackend>(
             RGBColor(230, 120, 0)
         };
         chart
-            .draw_series(std::iter::once(Circle::new(p2(p.position), 4, c.filled())))
+            .draw_series(std::iter::once(Circle::new(
+                v2(p.pose.position),
+                4,
+                c.filled(),
+            )))
             .map_err(s)?;
     }
     // the agent, with a heading tick
-    let a = p2(st.agent.position);
+    let a = v2(st.agent.position);
     let yaw = f64::from(st.agent.yaw_rad);
     let tip = (a.0 - 0.5 * yaw.sin(), a.1 - 0.5 * yaw.cos());
     chart
@@ -269,12 +306,12 @@ fn draw_map<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Videos of `logs` (at most `count`, in order) whose scenes are in `scenes`: `(log index,
-/// GIF bytes)`. One renderer serves them all; a scene is uploaded once.
+/// Videos of `logs` (at most `count`, in order) whose scenes are in `scenes` and that have a
+/// step: `(log index, GIF bytes)`. One renderer serves them all; a scene is uploaded once.
 pub fn episode_videos(
     sensor: &mut dyn Sensor,
-    scenes: &HashMap<String, std::sync::Arc<Scene>>,
-    logs: &[EpisodeLog],
+    scenes: &HashMap<String, Arc<Scene>>,
+    logs: &[EpisodeTrack],
     count: usize,
     cfg: &VideoConfig,
 ) -> Result<Vec<(usize, Vec<u8>)>> {
@@ -287,6 +324,9 @@ pub fn episode_videos(
         let Some(scene) = scenes.get(&log.scene_id) else {
             continue;
         };
+        if log.steps.is_empty() {
+            continue;
+        }
         let handle = match handles.get(log.scene_id.as_str()) {
             Some(h) => *h,
             None => {
