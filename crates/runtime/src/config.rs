@@ -118,6 +118,11 @@ pub struct TrainEvalConfig {
     /// run can train on resampled crowds and still be scored on the stored ones).
     #[serde(default)]
     pub people: PeopleMode,
+    /// Episode videos of the final evaluation: `eval_end/video_K.gif` in the run folder for
+    /// its first `videos` episodes (split order), with every episode's trajectory log in
+    /// `eval_end/trajectories.jsonl` (for `evaluator score`). 0 = neither.
+    #[serde(default)]
+    pub videos: usize,
 }
 
 /// Everything a training run needs; written to `runs/NAME/config.toml` resolved.
@@ -267,6 +272,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                     at_end: true,
                     deterministic: true,
                     people: PeopleMode::Stored,
+                    videos: 2,
                 },
             }
         }
@@ -302,6 +308,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                 at_end: true,
                 deterministic: true,
                 people: PeopleMode::Stored,
+                videos: 2,
             },
         },
     })

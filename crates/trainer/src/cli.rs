@@ -53,6 +53,11 @@ pub(crate) struct Cli {
     /// Run folder name under runs_dir (default `{model}-{preset}-seed{seed}`).
     #[arg(long, value_name = "NAME")]
     pub run_name: Option<String>,
+    /// Episode videos of the final evaluation (`eval.videos`): RUN_DIR/eval_end/video_K.gif
+    /// for its first N episodes, with every episode's log in eval_end/trajectories.jsonl;
+    /// 0 = none.
+    #[arg(long, value_name = "N")]
+    pub videos: Option<usize>,
     /// Total environment steps (also extends a resumed run).
     #[arg(long, value_name = "N")]
     pub total_steps: Option<u64>,
@@ -78,6 +83,9 @@ fn config_of(cli: &Cli) -> anyhow::Result<(TrainConfig, PathBuf, bool)> {
     let mut sets = cli.sets.clone();
     if let Some(b) = cli.backend {
         sets.push(format!("backend={}", toml::Value::try_from(b)?));
+    }
+    if let Some(n) = cli.videos {
+        sets.push(format!("eval.videos={n}"));
     }
     if let Some(n) = &cli.run_name {
         sets.push(format!("run_name={}", toml::Value::String(n.clone())));

@@ -3,7 +3,8 @@
 //! batched step loop, checkpoints) with `ppo` (the learner).
 //!
 //! - [`train`]: one run in `runs/NAME/` — `config.toml`, `metrics.jsonl` + `metrics.csv` per
-//!   update, `eval.jsonl`, `curve.png`, atomic checkpoints under `checkpoints/` with a
+//!   update, `eval.jsonl`, `curve.png`, the final evaluation's trajectory log and episode
+//!   videos in `eval_end/` ([`final_eval`], with `eval.videos`), atomic checkpoints under `checkpoints/` with a
 //!   `latest` pointer, exact `--resume`, Ctrl-C → checkpoint, NaN/inf → one-line error with the
 //!   last good checkpoint left untouched; DD-PPO over MPI with the `distributed` feature;
 //! - [`evaluate`]: success / SPL / human collision of a policy over the first episodes of a
@@ -13,6 +14,7 @@
 //! observations encoded (only `runtime`), the network's internals (only `policy::Policy`'s
 //! acting / evaluation API), or PPO's maths (only `ppo`).
 
+pub mod final_eval;
 mod metrics;
 mod model;
 mod rollout;
@@ -22,7 +24,7 @@ mod run_files;
 pub use metrics::{EpisodeMeans, MetricsLog, Window, plot_curve};
 pub use model::PolicyAdapter;
 pub use rollout::{RolloutTiming, group_ranges};
-pub use run::{TrainOptions, TrainSummary, evaluate, train};
+pub use run::{TrainOptions, TrainSummary, evaluate, evaluate_logged, train};
 
 use std::path::PathBuf;
 

@@ -153,17 +153,35 @@ pub fn evaluate(
     deterministic: bool,
     seed: u64,
 ) -> Result<EpisodeMeans> {
+    Ok(evaluate_logged(policy, cfg, data, episodes, deterministic, seed, false)?.0)
+}
+
+/// [`evaluate`], and with `record_logs` the episodes' trajectory logs too, in split order
+/// (empty without). Logging changes no result: the logs only read the environments.
+pub fn evaluate_logged(
+    policy: &Policy,
+    cfg: &TrainConfig,
+    data: Arc<Dataset>,
+    episodes: usize,
+    deterministic: bool,
+    seed: u64,
+    record_logs: bool,
+) -> Result<(EpisodeMeans, Vec<task::EpisodeLog>)> {
     let episodes = episodes.min(data.episodes.len());
     if episodes == 0 {
-        return Ok(EpisodeMeans::default());
+        return Ok((EpisodeMeans::default(), Vec::new()));
     }
     let dev = policy.initial_hidden(1)?.device().clone();
     let n = cfg.num_envs.min(episodes);
     let quotas = runtime::split_quotas(episodes, n);
     let (sensor, _) =
         render::create_sensor(cfg.backend, cfg.camera).map_err(runtime::RuntimeError::from)?;
+    let task = task::TaskConfig {
+        record_log: record_logs,
+        ..cfg.task.clone()
+    };
     let venv = VecEnv::new(
-        &cfg.task,
+        &task,
         n,
         Arc::new(OrderedEpisodes(data)),
         seed,
@@ -171,6 +189,9 @@ pub fn evaluate(
     )?;
     let mut batch = Batch::new(venv, &cfg.policy, cfg.task.proximity.compass_sectors)?;
     let mut results: Vec<FinishedEpisode> = Vec::with_capacity(episodes);
+    // environment i plays split episodes i, i + n, …: its k-th finished one is i + k·n
+    let mut played = vec![0usize; n];
+    let mut logs: Vec<(usize, task::EpisodeLog)> = Vec::new();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     play_episodes(
         &mut batch,
@@ -179,12 +200,20 @@ pub fn evaluate(
         deterministic,
         &mut rng,
         &dev,
-        |_, _, f| -> Result<()> {
+        |venv, i, f| -> Result<()> {
             results.push(f);
+            if let Some(log) = venv.take_finished_log(i) {
+                logs.push((i + played[i] * n, log));
+            }
+            played[i] += 1;
             Ok(())
         },
     )?;
-    Ok(EpisodeMeans::of(&results))
+    logs.sort_by_key(|(k, _)| *k);
+    Ok((
+        EpisodeMeans::of(&results),
+        logs.into_iter().map(|(_, l)| l).collect(),
+    ))
 }
 
 fn stats_row(prefix: &str, s: &EpisodeMeans) -> Row {
@@ -629,18 +658,35 @@ impl<'a> Run<'a> {
     }
 
     /// Evaluates the current policy (root rank; `when` = `start` or `end` in `eval.jsonl`).
+    /// The final evaluation (`end`) with `eval.videos` > 0 also writes its trajectory log and
+    /// videos to `eval_end/` ([`crate::final_eval`]).
     fn evaluate_now(&self, when: &str, label: &str) -> Result<EpisodeMeans> {
         let cfg = self.cfg;
         let t = Instant::now();
         let ed = eval_dataset(cfg, &|s| self.say(s), self.opts.quiet)?;
-        let s = evaluate(
+        let seed = cfg.seed ^ 0xe7a1;
+        let videos = if when == "end" { cfg.eval.videos } else { 0 };
+        let (s, logs) = evaluate_logged(
             &self.adapter.policy,
             cfg,
-            ed,
+            ed.clone(),
             cfg.eval.episodes,
             cfg.eval.deterministic,
-            cfg.seed ^ 0xe7a1,
+            seed,
+            videos > 0,
         )?;
+        if videos > 0 {
+            let agent = format!("trainer run {}", self.opts.run_dir.display());
+            crate::final_eval::write(
+                &self.opts.run_dir.join("eval_end"),
+                logs,
+                &ed.scenes,
+                cfg.backend,
+                videos,
+                (&agent, seed),
+                &|m| self.say(m),
+            )?;
+        }
         self.say(format!(
             "eval ({label}, {} episodes, {:.0} s): success {:.3} spl {:.3} human collision {:.3} timeout {:.3}",
             s.episodes,

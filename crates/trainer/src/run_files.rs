@@ -20,7 +20,7 @@ pub(crate) fn holds_a_run(run_dir: &Path) -> bool {
 }
 
 /// `--overwrite`: removes the files a run writes (logs, curve, checkpoints and `latest`, stray
-/// temporary files), nothing else in the folder.
+/// temporary files, the final evaluation's `eval_end/`), nothing else in the folder.
 pub(crate) fn clear_run(run_dir: &Path) -> Result<()> {
     let rm = |p: &Path| match std::fs::remove_file(p) {
         Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(TrainError::Io {
@@ -32,6 +32,18 @@ pub(crate) fn clear_run(run_dir: &Path) -> Result<()> {
     };
     for f in RUN_FILES {
         rm(&run_dir.join(f))?;
+    }
+    // the final evaluation's logs and videos: a folder only the run writes
+    let end = run_dir.join("eval_end");
+    match std::fs::remove_dir_all(&end) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            return Err(TrainError::Io {
+                path: end,
+                doing: "cannot remove it for --overwrite: ",
+                source: e,
+            });
+        }
+        _ => {}
     }
     let dir = run_dir.join("checkpoints");
     for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {

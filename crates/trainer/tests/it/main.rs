@@ -7,3 +7,4 @@ mod people;
 mod reliability;
 mod resume;
 mod rollout;
+mod videos;

@@ -1,0 +1,99 @@
+//! The final evaluation's episode videos and trajectory log (`eval.videos`, issue 18 part 3):
+//! `eval_end/video_K.gif` for the first episodes in split order, every episode's log in
+//! `eval_end/trajectories.jsonl`, and the same numbers as an evaluation without them.
+
+use std::sync::Arc;
+
+use image::AnimationDecoder;
+use render::video::frame_steps;
+use trainer::train;
+
+use crate::common::{opts, run_dir, tiny_config};
+
+fn gif_frames(path: &std::path::Path) -> usize {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    image::codecs::gif::GifDecoder::new(std::io::Cursor::new(bytes))
+        .expect("a GIF")
+        .into_frames()
+        .collect_frames()
+        .expect("the GIF decodes")
+        .len()
+}
+
+#[test]
+fn the_final_evaluation_writes_videos_of_its_first_episodes_and_every_log() {
+    let mut cfg = tiny_config();
+    cfg.task.max_steps = 25;
+    // one update of 2 envs × 8 steps finishes the run, so the final evaluation runs
+    cfg.total_steps = 16;
+    cfg.eval.episodes = 3;
+    cfg.eval.at_start = false;
+    cfg.eval.at_end = true;
+    cfg.eval.videos = 2;
+    let dir = run_dir("videos");
+    // a video of an earlier final evaluation in the folder is not left beside the new ones
+    std::fs::create_dir_all(dir.join("eval_end")).unwrap();
+    std::fs::write(dir.join("eval_end/video_5.gif"), b"old").unwrap();
+    let mut o = opts(&dir, false, u64::MAX);
+    o.max_updates = None;
+    let s = train(&cfg, &o).expect("the run and its final evaluation");
+    let end = s.eval_end.expect("final evaluation");
+    assert_eq!(end.episodes, 3);
+
+    let out = dir.join("eval_end");
+    let text = std::fs::read_to_string(out.join("trajectories.jsonl")).expect("the logs");
+    let logs: Vec<task::EpisodeLog> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a schema line"))
+        .collect();
+    // every evaluated episode, in split order: the val split's first three
+    let data = runtime::load_dataset(&cfg.dataset, "val", &cfg.task).unwrap();
+    let ids: Vec<&str> = logs.iter().map(|l| l.episode_id.as_str()).collect();
+    let want: Vec<&str> = data.episodes[..3]
+        .iter()
+        .map(|e| e.episode_id.as_str())
+        .collect();
+    assert_eq!(ids, want);
+    // the logs tell the numbers eval.jsonl has
+    let success = logs.iter().filter(|l| l.success).count() as f64 / 3.0;
+    let hit = logs.iter().filter(|l| l.human_collision).count() as f64 / 3.0;
+    assert_eq!((success, hit), (end.success, end.human_collision));
+    for l in &logs {
+        assert_eq!(l.seed, Some(cfg.seed ^ 0xe7a1));
+        assert!(l.agent.as_deref().is_some_and(|a| a.contains("videos")));
+    }
+    // one video per asked-for episode, one frame per logged step (capped), animated
+    for (k, log) in logs[..2].iter().enumerate() {
+        let n = gif_frames(&out.join(format!("video_{k}.gif")));
+        assert_eq!(n, frame_steps(log.steps.len(), 120).len(), "video_{k}");
+        assert!(n > 1, "video_{k}: {n} frame(s)");
+    }
+    assert!(!out.join("video_2.gif").exists(), "two videos asked for");
+    assert!(
+        !out.join("video_5.gif").exists(),
+        "the earlier video is removed"
+    );
+
+    // --overwrite clears the folder with the rest of the run
+    let mut o = opts(&dir, false, u64::MAX);
+    o.overwrite = true;
+    o.max_updates = Some(0);
+    train(&cfg, &o).expect("overwrite, no update");
+    assert!(!out.exists(), "eval_end/ removed by --overwrite");
+}
+
+#[test]
+fn recording_logs_changes_no_evaluation_number() {
+    let mut cfg = tiny_config();
+    cfg.task.max_steps = 30;
+    let data = Arc::new(runtime::load_dataset(&cfg.dataset, "val", &cfg.task).expect("val"));
+    let (_, policy) =
+        runtime::build_policy(&cfg.policy, 1, &candle_core::Device::Cpu).expect("policy");
+    let plain = trainer::evaluate(&policy, &cfg, data.clone(), 5, false, 3).expect("eval");
+    let (logged, logs) =
+        trainer::evaluate_logged(&policy, &cfg, data.clone(), 5, false, 3, true).expect("eval");
+    assert_eq!(plain, logged);
+    assert_eq!(logs.len(), 5);
+    let (_, none) = trainer::evaluate_logged(&policy, &cfg, data, 5, false, 3, false).unwrap();
+    assert!(none.is_empty());
+}
