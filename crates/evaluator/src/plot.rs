@@ -323,6 +323,22 @@ pub fn completion_curves(
 /// (walls and furniture), the agent's and the person's whole tracks faintly, their tracks
 /// during the encounter coloured by time, start (circle) and end (square) of the encounter,
 /// and the goal (cross).
+/// The ranges `x` and `z`, the one of them with more pixels per metre widened about its centre,
+/// so that a plotting area of `(w, h)` pixels shows both at the same scale.
+pub fn equal_scale(x: (f64, f64), z: (f64, f64), (w, h): (u32, u32)) -> ((f64, f64), (f64, f64)) {
+    let (dx, dz) = ((x.1 - x.0).max(1e-9), (z.1 - z.0).max(1e-9));
+    let (w, h) = (f64::from(w.max(1)), f64::from(h.max(1)));
+    let widen = |(a, b): (f64, f64), len: f64| {
+        let c = 0.5 * (a + b);
+        (c - 0.5 * len, c + 0.5 * len)
+    };
+    if w / dx > h / dz {
+        (widen(x, dz * w / h), z)
+    } else {
+        (x, widen(z, dx * h / w))
+    }
+}
+
 pub fn encounter_map(
     name: &str,
     walls: &[(Vec3, Vec3)],
@@ -372,13 +388,20 @@ pub fn encounter_map(
             span + 1,
             if e.collided { ", collision" } else { "" }
         );
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, (FAMILY, 16))
-            .margin(10)
-            .x_label_area_size(30)
-            .y_label_area_size(44)
-            .build_cartesian_2d(x0..x1, z1..z0)
-            .map_err(s)?;
+        let build = |(x0, x1): (f64, f64), (z0, z1): (f64, f64)| {
+            ChartBuilder::on(root)
+                .caption(&title, (FAMILY, 16))
+                .margin(10)
+                .x_label_area_size(30)
+                .y_label_area_size(44)
+                .build_cartesian_2d(x0..x1, z1..z0)
+                .map_err(s)
+        };
+        // one metre is as many pixels across as down (the canvas height is clamped, so the
+        // extent is widened to the plotting area's own aspect): squares stay square
+        let px = build((x0, x1), (z0, z1))?.plotting_area().dim_in_pixel();
+        let (xs, zs) = equal_scale((x0, x1), (z0, z1), px);
+        let mut chart = build(xs, zs)?;
         chart
             .configure_mesh()
             .disable_mesh()
@@ -508,4 +531,28 @@ pub fn encounter_map(
         .map_err(s)?;
         Ok(())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::equal_scale;
+
+    #[test]
+    fn equal_scale_widens_the_axis_with_more_pixels_per_metre() {
+        // 50 px/m across, 250 px/m down: z widens to 10 m about its centre 1
+        assert_eq!(
+            equal_scale((0.0, 10.0), (0.0, 2.0), (500, 500)),
+            ((0.0, 10.0), (-4.0, 6.0))
+        );
+        // 400 px/m across, 40 px/m down: x widens to 20 m about its centre 1
+        assert_eq!(
+            equal_scale((0.0, 2.0), (0.0, 10.0), (800, 400)),
+            ((-9.0, 11.0), (0.0, 10.0))
+        );
+        // already 100 px/m both ways: unchanged
+        assert_eq!(
+            equal_scale((0.0, 4.0), (-1.0, 1.0), (400, 200)),
+            ((0.0, 4.0), (-1.0, 1.0))
+        );
+    }
 }

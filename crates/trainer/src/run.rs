@@ -675,18 +675,6 @@ impl<'a> Run<'a> {
             seed,
             videos > 0,
         )?;
-        if videos > 0 {
-            let agent = format!("trainer run {}", self.opts.run_dir.display());
-            crate::final_eval::write(
-                &self.opts.run_dir.join("eval_end"),
-                logs,
-                &ed.scenes,
-                cfg.backend,
-                videos,
-                (&agent, seed),
-                &|m| self.say(m),
-            )?;
-        }
         self.say(format!(
             "eval ({label}, {} episodes, {:.0} s): success {:.3} spl {:.3} human collision {:.3} timeout {:.3}",
             s.episodes,
@@ -696,7 +684,23 @@ impl<'a> Run<'a> {
             s.human_collision,
             s.timeout
         ));
+        // the numbers are saved before the videos are drawn, and a video that cannot be
+        // written is a warning (as the curve): the finished run and its numbers stand
         write_eval(&self.opts.run_dir, when, self.update, self.env_steps, &s)?;
+        if videos > 0 {
+            let agent = format!("trainer run {}", self.opts.run_dir.display());
+            if let Err(e) = crate::final_eval::write(
+                &self.opts.run_dir.join("eval_end"),
+                logs,
+                &ed.scenes,
+                cfg.backend,
+                videos,
+                (&agent, seed),
+                &|m| self.say(m),
+            ) {
+                self.say(format!("warning: final evaluation's logs and videos: {e}"));
+            }
+        }
         Ok(s)
     }
 

@@ -97,3 +97,26 @@ fn recording_logs_changes_no_evaluation_number() {
     let (_, none) = trainer::evaluate_logged(&policy, &cfg, data, 5, false, 3, false).unwrap();
     assert!(none.is_empty());
 }
+
+#[test]
+fn a_video_that_cannot_be_written_loses_neither_the_run_nor_its_numbers() {
+    let mut cfg = tiny_config();
+    cfg.task.max_steps = 20;
+    cfg.total_steps = 16;
+    cfg.eval.episodes = 2;
+    cfg.eval.at_start = false;
+    cfg.eval.at_end = true;
+    cfg.eval.videos = 1;
+    let dir = run_dir("videos-unwritable");
+    std::fs::create_dir_all(&dir).unwrap();
+    // a file where the folder should go: eval_end/ cannot be created
+    std::fs::write(dir.join("eval_end"), b"in the way").unwrap();
+    let mut o = opts(&dir, false, u64::MAX);
+    o.max_updates = None;
+    let s = train(&cfg, &o).expect("the run finishes");
+    assert_eq!(s.eval_end.expect("final evaluation").episodes, 2);
+    let eval = std::fs::read_to_string(dir.join("eval.jsonl")).unwrap();
+    assert!(eval.contains("\"when\":\"end\""), "{eval}");
+    assert!(s.last_checkpoint.is_some_and(|p| p.is_file()));
+    assert_eq!(std::fs::read(dir.join("eval_end")).unwrap(), b"in the way");
+}
