@@ -17,8 +17,9 @@ use evaluator::{AgentSpec, EvalConfig, ScoreConfig};
 struct Args {
     #[command(subcommand)]
     command: Option<Command>,
-    /// Trainer checkpoint to evaluate (repeatable).
-    #[arg(long, value_name = "FILE")]
+    /// Trainer checkpoint to evaluate (repeatable): a `ckpt-NNNNNN.safetensors` file, or a run
+    /// folder (`runs/NAME`: the checkpoint its `checkpoints/latest` names).
+    #[arg(long, value_name = "FILE|RUN_DIR")]
     checkpoint: Vec<PathBuf>,
     /// Scripted agent to evaluate (repeatable): oracle, oracle_yield or random.
     #[arg(long, value_name = "NAME")]

@@ -380,10 +380,19 @@ impl std::fmt::Debug for LoadedPolicy {
     }
 }
 
-/// Loads `path` (a run's main checkpoint, `ckpt-NNNNNN.safetensors`; a rank file is refused),
-/// rebuilds the network of its stored configuration and assigns the weights, after
-/// [`load_main`]'s checks. Every failure names the file.
+/// Loads `path` (a run's main checkpoint, `ckpt-NNNNNN.safetensors`, or a run folder: the
+/// checkpoint its `checkpoints/latest` names; a rank file is refused), rebuilds the network of
+/// its stored configuration and assigns the weights, after [`load_main`]'s checks. Every
+/// failure names the file (or the folder).
 pub fn load_policy(path: &Path, device: &Device) -> Result<LoadedPolicy> {
+    if path.is_dir() {
+        let file = latest_checkpoint(path).ok_or_else(|| RuntimeError::Checkpoint {
+            path: path.to_path_buf(),
+            reason: "a folder without checkpoints/latest naming a checkpoint (not a run folder)"
+                .into(),
+        })?;
+        return load_policy(&file, device);
+    }
     let bad = |reason: String| RuntimeError::Checkpoint {
         path: path.to_path_buf(),
         reason,

@@ -91,6 +91,14 @@ fn a_trained_checkpoint_is_rebuilt_and_evaluated_with_images() {
     let ck = runtime::newest_checkpoint(&dir.join("runs")).expect("a checkpoint");
     let loaded = runtime::load_policy(&ck, &candle_core::Device::Cpu).expect("loads");
     assert_eq!(loaded.config.model, "proximity_aux");
+    // the run folder stands for the checkpoint its `latest` names
+    let by_run = runtime::load_policy(&run, &candle_core::Device::Cpu).expect("run folder");
+    assert_eq!(by_run.path, ck);
+    let e = runtime::load_policy(&dir, &candle_core::Device::Cpu)
+        .unwrap_err()
+        .to_string();
+    one_line_naming(&e, &dir);
+    assert!(e.contains("not a run folder"), "{e}");
     let cfg = EvalConfig {
         agents: Vec::new(),
         runs_dir: dir.join("runs"),
