@@ -494,13 +494,7 @@ pub fn make_videos(
             &vcfg,
         )? {
             let log = &first.logs[i];
-            let outcome = if log.success {
-                "success"
-            } else if log.human_collision {
-                "human collision"
-            } else {
-                "failure"
-            };
+            let outcome = tracks[i].outcome();
             out.push(Plot {
                 file: format!("video_{}.gif", out.len()),
                 title: format!(
@@ -530,6 +524,7 @@ pub fn video_track(log: &encounters::EpisodeLog) -> render::video::EpisodeTrack 
         episode_id: log.episode_id.clone(),
         goal: log.goal_position.map(glam::Vec3::from_array),
         success: log.success,
+        human_collision: log.human_collision,
         steps: log
             .steps
             .iter()

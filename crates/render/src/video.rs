@@ -52,8 +52,24 @@ pub struct EpisodeTrack {
     pub goal: Option<Vec3>,
     /// The episode ended in success.
     pub success: bool,
+    /// The episode ended by a human collision.
+    pub human_collision: bool,
     /// Steps from the reset to the end.
     pub steps: Vec<TrackStep>,
+}
+
+impl EpisodeTrack {
+    /// How the episode ended, for captions and titles: `success`, `human collision` or
+    /// `failure` (a timeout, or a stop short of the goal).
+    pub fn outcome(&self) -> &'static str {
+        if self.success {
+            "success"
+        } else if self.human_collision {
+            "human collision"
+        } else {
+            "failure"
+        }
+    }
 }
 
 /// How videos are drawn.

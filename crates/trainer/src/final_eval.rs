@@ -26,6 +26,7 @@ pub fn track_of(log: &task::EpisodeLog) -> EpisodeTrack {
         episode_id: log.episode_id.clone(),
         goal: log.goal_position,
         success: log.success,
+        human_collision: log.human_collision,
         steps: log
             .steps
             .iter()
@@ -95,13 +96,7 @@ pub fn write(
         .map_err(runtime::RuntimeError::from)?;
     for (k, (i, gif)) in made.iter().enumerate() {
         let log = &logs[*i];
-        let outcome = if log.success {
-            "success"
-        } else if log.human_collision {
-            "human collision"
-        } else {
-            "failure"
-        };
+        let outcome = tracks[*i].outcome();
         let file = dir.join(format!("video_{k}.gif"));
         ppo::write_atomic(&file, gif)?;
         say(format!(

@@ -44,6 +44,7 @@ fn track() -> EpisodeTrack {
         episode_id: "7".into(),
         goal: Some(Vec3::new(-3.0, 0.0, -2.0)),
         success: false,
+        human_collision: true,
         steps,
     }
 }

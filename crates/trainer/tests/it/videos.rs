@@ -20,16 +20,22 @@ fn gif_frames(path: &std::path::Path) -> usize {
         .len()
 }
 
-#[test]
-fn the_final_evaluation_writes_videos_of_its_first_episodes_and_every_log() {
+/// The tiny run, finished by one update of 2 envs × 8 steps (so its final evaluation runs), then
+/// evaluated on `episodes` val episodes of at most `max_steps` with `videos` videos.
+fn one_update_then(max_steps: u32, episodes: usize, videos: usize) -> runtime::TrainConfig {
     let mut cfg = tiny_config();
-    cfg.task.max_steps = 25;
-    // one update of 2 envs × 8 steps finishes the run, so the final evaluation runs
+    cfg.task.max_steps = max_steps;
     cfg.total_steps = 16;
-    cfg.eval.episodes = 3;
+    cfg.eval.episodes = episodes;
     cfg.eval.at_start = false;
     cfg.eval.at_end = true;
-    cfg.eval.videos = 2;
+    cfg.eval.videos = videos;
+    cfg
+}
+
+#[test]
+fn the_final_evaluation_writes_videos_of_its_first_episodes_and_every_log() {
+    let cfg = one_update_then(25, 3, 2);
     let dir = run_dir("videos");
     // a video of an earlier final evaluation in the folder is not left beside the new ones
     std::fs::create_dir_all(dir.join("eval_end")).unwrap();
@@ -100,13 +106,7 @@ fn recording_logs_changes_no_evaluation_number() {
 
 #[test]
 fn a_video_that_cannot_be_written_loses_neither_the_run_nor_its_numbers() {
-    let mut cfg = tiny_config();
-    cfg.task.max_steps = 20;
-    cfg.total_steps = 16;
-    cfg.eval.episodes = 2;
-    cfg.eval.at_start = false;
-    cfg.eval.at_end = true;
-    cfg.eval.videos = 1;
+    let cfg = one_update_then(20, 2, 1);
     let dir = run_dir("videos-unwritable");
     std::fs::create_dir_all(&dir).unwrap();
     // a file where the folder should go: eval_end/ cannot be created
