@@ -259,7 +259,13 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
         cfg.maps_per_class,
     )?;
     if cfg.videos > 0 {
-        plots.extend(make_videos(&report, &all_runs, &data, cfg)?);
+        plots.extend(make_videos(
+            &report,
+            &all_runs,
+            &data,
+            cfg.backend,
+            cfg.videos,
+        )?);
     }
     let mut logs = all_runs.iter().flatten().flat_map(|r| r.logs.iter());
     report::write_report(&cfg.out, &report, &plots, &mut logs)?;
@@ -470,29 +476,26 @@ pub fn make_plots(
     Ok(plots)
 }
 
-/// The episode videos of the report: each agent's first `cfg.videos` episodes of its first
-/// run, rendered from their logs ([`render::video`]).
+/// The episode videos of the report: each agent's first `count` episodes of its first run
+/// whose scenes `data` holds, rendered from their logs with `backend` ([`render::video`]).
 pub fn make_videos(
     report: &Report,
     runs: &[Vec<RunOutput>],
     data: &EvalEpisodes,
-    cfg: &EvalConfig,
+    backend: render::Backend,
+    count: usize,
 ) -> Result<Vec<Plot>> {
     let vcfg = render::video::VideoConfig::default();
-    let (mut sensor, _) = render::create_sensor(cfg.backend, vcfg.camera)?;
+    let (mut sensor, _) = render::create_sensor(backend, vcfg.camera)?;
     let mut out = Vec::new();
     for (agent, agent_runs) in report.agents.iter().zip(runs) {
         let Some(first) = agent_runs.first() else {
             continue;
         };
         let tracks: Vec<render::video::EpisodeTrack> = first.logs.iter().map(video_track).collect();
-        for (i, gif) in render::video::episode_videos(
-            sensor.as_mut(),
-            &data.scenes,
-            &tracks,
-            cfg.videos,
-            &vcfg,
-        )? {
+        for (i, gif) in
+            render::video::episode_videos(sensor.as_mut(), &data.scenes, &tracks, count, &vcfg)?
+        {
             let log = &first.logs[i];
             let outcome = tracks[i].outcome();
             out.push(Plot {

@@ -106,6 +106,16 @@ enum Command {
         /// Encounter maps per class.
         #[arg(long, default_value_t = 1)]
         maps_per_class: usize,
+        /// Where the logs' scenes are (for a procedural dataset its root, e.g. data/hm3ds;
+        /// habitat's scene-id rule): walls on the maps, and videos.
+        #[arg(long, value_name = "DIR")]
+        scenes_dir: Option<PathBuf>,
+        /// Episode videos per agent (needs --scenes-dir).
+        #[arg(long, value_name = "N", default_value_t = 0)]
+        videos: usize,
+        /// Renderer of the videos: auto, wgpu or raycast.
+        #[arg(long, value_name = "NAME", default_value = "auto")]
+        backend: render::Backend,
     },
 }
 
@@ -116,6 +126,9 @@ fn main() -> anyhow::Result<()> {
         out,
         psc_threshold,
         maps_per_class,
+        scenes_dir,
+        videos,
+        backend,
     }) = a.command
     {
         let out = evaluator::score_logs(&ScoreConfig {
@@ -123,6 +136,9 @@ fn main() -> anyhow::Result<()> {
             out,
             psc_threshold_m: psc_threshold,
             maps_per_class,
+            scenes_dir,
+            videos,
+            backend,
             ..ScoreConfig::default()
         })?;
         println!("{}", out.table_md);

@@ -5,7 +5,8 @@
 //! into runs by `seed` (0 when absent); per-episode numbers come from the log
 //! ([`crate::summary::summarise_logged_run`]), encounters from `encounters`, plots and files
 //! from the same code as [`crate::evaluate`]. Without the simulator there is no STL and no
-//! timeout flag (`–` in the table), and the maps have no walls unless the scene is loaded.
+//! timeout flag (`–` in the table), and the maps have no walls unless the scenes are loaded
+//! (`scenes_dir`), which also makes episode videos possible (`videos`).
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
@@ -16,7 +17,7 @@ use encounters::{EncounterConfig, EpisodeLog};
 use crate::error::{EvalError, Result};
 use crate::run::{EvalEpisodes, RunOutput};
 use crate::summary::{self, AgentInfo, Report};
-use crate::{EvalOutcome, make_plots, report};
+use crate::{EvalOutcome, make_plots, make_videos, report};
 
 /// What to score and where the report goes.
 #[derive(Debug, Clone, PartialEq)]
@@ -31,6 +32,14 @@ pub struct ScoreConfig {
     pub encounter: EncounterConfig,
     /// Top-down maps of sample encounters: at most this many per class.
     pub maps_per_class: usize,
+    /// Where the logs' scenes are (habitat's rule, `episodes::resolve_scene_path`; for a
+    /// procedural dataset its root, e.g. `data/hm3ds`): every scene a log names is loaded, for
+    /// walls on the maps and for `videos`. `None`: no scene, no walls, no videos.
+    pub scenes_dir: Option<PathBuf>,
+    /// Episode videos per agent (needs `scenes_dir`), as [`crate::EvalConfig::videos`].
+    pub videos: usize,
+    /// Renderer of the videos.
+    pub backend: render::Backend,
 }
 
 impl Default for ScoreConfig {
@@ -41,6 +50,9 @@ impl Default for ScoreConfig {
             psc_threshold_m: 0.5,
             encounter: EncounterConfig::default(),
             maps_per_class: 1,
+            scenes_dir: None,
+            videos: 0,
+            backend: render::Backend::Auto,
         }
     }
 }
@@ -60,6 +72,12 @@ pub fn score_logs(cfg: &ScoreConfig) -> Result<EvalOutcome> {
             "psc threshold {} m is not a non-negative number",
             cfg.psc_threshold_m
         )));
+    }
+    if cfg.videos > 0 && cfg.scenes_dir.is_none() {
+        return Err(EvalError::Config(
+            "score: --videos needs --scenes-dir (the folder the logs' scene ids resolve against)"
+                .into(),
+        ));
     }
     report::check_out_dir(&cfg.out)?;
     // agent → seed → logs, agents in order of first appearance
@@ -152,20 +170,40 @@ pub fn score_logs(cfg: &ScoreConfig) -> Result<EvalOutcome> {
         encounter_config: cfg.encounter,
         agents: reports,
     };
-    let no_scenes = EvalEpisodes {
-        scenes: HashMap::new(),
+    let scenes = match &cfg.scenes_dir {
+        Some(dir) => runtime::dataset::load_scenes(
+            &runtime::resolve_data_path(dir),
+            all_runs
+                .iter()
+                .flatten()
+                .flat_map(|r| r.logs.iter().map(|l| l.scene_id.as_str())),
+            false,
+        )?,
+        None => HashMap::new(),
+    };
+    let data = EvalEpisodes {
+        scenes,
         episodes: Vec::new(),
         rejected: 0,
         root: PathBuf::new(),
         people_at_reset: Default::default(),
     };
-    let plots = make_plots(
+    let mut plots = make_plots(
         &report,
         &all_runs,
-        &no_scenes,
+        &data,
         &cfg.encounter,
         cfg.maps_per_class,
     )?;
+    if cfg.videos > 0 {
+        plots.extend(make_videos(
+            &report,
+            &all_runs,
+            &data,
+            cfg.backend,
+            cfg.videos,
+        )?);
+    }
     let mut logs = all_runs.iter().flatten().flat_map(|r| r.logs.iter());
     report::write_report(&cfg.out, &report, &plots, &mut logs)?;
     let episodes = all_runs.iter().flatten().map(|r| r.logs.len()).sum();

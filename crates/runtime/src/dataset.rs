@@ -60,6 +60,27 @@ impl Dataset {
     }
 }
 
+/// Loads the scenes `ids` name (habitat's rule, [`episodes::resolve_scene_path`] against
+/// `scenes_dir`), in parallel, with every floor's navmesh when `all_floors`; keyed by id. A
+/// scene that does not load is an error naming its file.
+pub fn load_scenes<'a>(
+    scenes_dir: &Path,
+    ids: impl IntoIterator<Item = &'a str>,
+    all_floors: bool,
+) -> Result<HashMap<String, Arc<Scene>>> {
+    let ids: BTreeSet<&str> = ids.into_iter().collect();
+    let mut scene_cfg = SceneConfig::default();
+    scene_cfg.navmesh.all_floors = all_floors;
+    ids.into_par_iter()
+        .map(|id| {
+            let path = episodes::resolve_scene_path(scenes_dir, id);
+            Scene::load(&path, &scene_cfg)
+                .map(|s| (id.to_string(), Arc::new(s)))
+                .map_err(|source| RuntimeError::Scene { path, source })
+        })
+        .collect()
+}
+
 /// Loads `split` of the dataset: episodes (filtered by `max_geodesic_m`, limited to
 /// `max_scenes`), their scenes (in parallel), each episode validated against its scene.
 pub fn load_dataset(cfg: &DatasetSource, split: &str, task: &TaskConfig) -> Result<Dataset> {
@@ -127,17 +148,7 @@ pub fn load_dataset(cfg: &DatasetSource, split: &str, task: &TaskConfig) -> Resu
         }));
     }
     let used: BTreeSet<&str> = specs.iter().map(|s| s.scene_id.as_str()).collect();
-    let mut scene_cfg = SceneConfig::default();
-    scene_cfg.navmesh.all_floors = cfg.all_floors;
-    let scenes = used
-        .into_par_iter()
-        .map(|id| {
-            let path = episodes::resolve_scene_path(&scenes_dir, id);
-            Scene::load(&path, &scene_cfg)
-                .map(|s| (id.to_string(), Arc::new(s)))
-                .map_err(|source| RuntimeError::Scene { path, source })
-        })
-        .collect::<Result<HashMap<_, _>>>()?;
+    let scenes = load_scenes(&scenes_dir, used, cfg.all_floors)?;
     let total = specs.len() + rejections.len();
     let checked: Vec<(EpisodeSpec, Option<String>)> = specs
         .into_par_iter()

@@ -49,3 +49,65 @@ fn the_report_embeds_an_animated_video_of_the_episode() {
     assert!(html.contains("Episode video: oracle"));
     assert_eq!(got.report.agents.len(), 1);
 }
+
+/// `evaluator score --scenes-dir --videos`: logs scored with their scenes get the same videos
+/// and walled maps as the evaluation that wrote them, byte for byte; without the scenes the
+/// maps have no walls, and videos are refused.
+#[test]
+fn scored_logs_with_their_scenes_get_the_evaluations_videos_and_maps() {
+    let dir = scratch("score_videos");
+    let run = dir.join("run");
+    evaluate(&EvalConfig {
+        agents: vec![AgentSpec::Scripted("oracle".into())],
+        dataset: dataset(),
+        episodes: Some(30),
+        seeds: 1,
+        videos: 1,
+        backend: render::Backend::Raycast,
+        out: run.clone(),
+        ..EvalConfig::default()
+    })
+    .expect("evaluation");
+    let logs = vec![run.join("trajectories.jsonl")];
+    let scored = dir.join("scored");
+    evaluator::score_logs(&evaluator::ScoreConfig {
+        logs: logs.clone(),
+        out: scored.clone(),
+        scenes_dir: Some(dataset()),
+        videos: 1,
+        backend: render::Backend::Raycast,
+        ..evaluator::ScoreConfig::default()
+    })
+    .expect("scored with scenes");
+    let read = |d: &std::path::Path, f: &str| std::fs::read(d.join(f)).unwrap();
+    assert_eq!(read(&run, "video_0.gif"), read(&scored, "video_0.gif"));
+    let maps: Vec<String> = std::fs::read_dir(&run)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("map_"))
+        .collect();
+    assert!(!maps.is_empty(), "the oracle meets people in the 30 val episodes");
+    for m in &maps {
+        assert_eq!(read(&run, m), read(&scored, m), "{m}");
+    }
+    // without the scenes: no walls (another picture), and no videos
+    let bare = dir.join("bare");
+    evaluator::score_logs(&evaluator::ScoreConfig {
+        logs: logs.clone(),
+        out: bare.clone(),
+        ..evaluator::ScoreConfig::default()
+    })
+    .expect("scored without scenes");
+    assert_ne!(read(&run, &maps[0]), read(&bare, &maps[0]));
+    assert!(!bare.join("video_0.gif").exists());
+    let e = evaluator::score_logs(&evaluator::ScoreConfig {
+        logs,
+        out: dir.join("refused"),
+        videos: 1,
+        ..evaluator::ScoreConfig::default()
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("--scenes-dir") && !e.contains('\n'), "{e}");
+    assert!(!dir.join("refused").exists());
+}
