@@ -86,7 +86,10 @@ fn scored_logs_with_their_scenes_get_the_evaluations_videos_and_maps() {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .filter(|n| n.starts_with("map_"))
         .collect();
-    assert!(!maps.is_empty(), "the oracle meets people in the 30 val episodes");
+    assert!(
+        !maps.is_empty(),
+        "the oracle meets people in the 30 val episodes"
+    );
     for m in &maps {
         assert_eq!(read(&run, m), read(&scored, m), "{m}");
     }
