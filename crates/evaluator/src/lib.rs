@@ -251,24 +251,18 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
         encounter_config: cfg.encounter,
         agents: reports,
     };
-    let mut plots = make_plots(
+    write_drawn_report(
+        &cfg.out,
         &report,
         &all_runs,
         &data,
-        &cfg.encounter,
-        cfg.maps_per_class,
+        &Figures {
+            encounter: &cfg.encounter,
+            maps_per_class: cfg.maps_per_class,
+            videos: cfg.videos,
+            backend: cfg.backend,
+        },
     )?;
-    if cfg.videos > 0 {
-        plots.extend(make_videos(
-            &report,
-            &all_runs,
-            &data,
-            cfg.backend,
-            cfg.videos,
-        )?);
-    }
-    let mut logs = all_runs.iter().flatten().flat_map(|r| r.logs.iter());
-    report::write_report(&cfg.out, &report, &plots, &mut logs)?;
     Ok(EvalOutcome {
         out: cfg.out.clone(),
         table_md: summary::markdown_table(&report),
@@ -337,6 +331,37 @@ const MAIN_CLASSES: [EncounterClass; 4] = [
     EncounterClass::Frontal,
     EncounterClass::PersonFollowing,
 ];
+
+/// What a report draws besides its tables.
+#[derive(Debug, Clone, Copy)]
+pub struct Figures<'a> {
+    /// Encounter-protocol thresholds (the curves and maps).
+    pub encounter: &'a EncounterConfig,
+    /// Top-down maps of sample encounters per class.
+    pub maps_per_class: usize,
+    /// Episode videos per agent (0 = none).
+    pub videos: usize,
+    /// Renderer of the videos.
+    pub backend: render::Backend,
+}
+
+/// Draws the plots, maps and videos of `runs` ([`make_plots`], [`make_videos`]) and writes the
+/// report folder `out` with them and every log (atomically): the end of an evaluation and of
+/// `score`.
+pub fn write_drawn_report(
+    out: &std::path::Path,
+    report: &Report,
+    runs: &[Vec<RunOutput>],
+    data: &EvalEpisodes,
+    fig: &Figures<'_>,
+) -> Result<()> {
+    let mut plots = make_plots(report, runs, data, fig.encounter, fig.maps_per_class)?;
+    if fig.videos > 0 {
+        plots.extend(make_videos(report, runs, data, fig.backend, fig.videos)?);
+    }
+    let mut logs = runs.iter().flatten().flat_map(|r| r.logs.iter());
+    report::write_report(out, report, &plots, &mut logs)
+}
 
 /// Every plot of the report.
 pub fn make_plots(

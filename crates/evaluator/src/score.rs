@@ -17,7 +17,7 @@ use encounters::{EncounterConfig, EpisodeLog};
 use crate::error::{EvalError, Result};
 use crate::run::{EvalEpisodes, RunOutput};
 use crate::summary::{self, AgentInfo, Report};
-use crate::{EvalOutcome, make_plots, make_videos, report};
+use crate::{EvalOutcome, Figures, report, write_drawn_report};
 
 /// What to score and where the report goes.
 #[derive(Debug, Clone, PartialEq)]
@@ -188,24 +188,18 @@ pub fn score_logs(cfg: &ScoreConfig) -> Result<EvalOutcome> {
         root: PathBuf::new(),
         people_at_reset: Default::default(),
     };
-    let mut plots = make_plots(
+    write_drawn_report(
+        &cfg.out,
         &report,
         &all_runs,
         &data,
-        &cfg.encounter,
-        cfg.maps_per_class,
+        &Figures {
+            encounter: &cfg.encounter,
+            maps_per_class: cfg.maps_per_class,
+            videos: cfg.videos,
+            backend: cfg.backend,
+        },
     )?;
-    if cfg.videos > 0 {
-        plots.extend(make_videos(
-            &report,
-            &all_runs,
-            &data,
-            cfg.backend,
-            cfg.videos,
-        )?);
-    }
-    let mut logs = all_runs.iter().flatten().flat_map(|r| r.logs.iter());
-    report::write_report(&cfg.out, &report, &plots, &mut logs)?;
     let episodes = all_runs.iter().flatten().map(|r| r.logs.len()).sum();
     Ok(EvalOutcome {
         out: cfg.out.clone(),
