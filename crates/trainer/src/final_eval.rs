@@ -46,14 +46,6 @@ pub fn track_of(log: &task::EpisodeLog) -> EpisodeTrack {
     }
 }
 
-fn io<'a>(path: &'a Path, doing: &'static str) -> impl FnOnce(std::io::Error) -> TrainError + 'a {
-    move |source| TrainError::Io {
-        path: path.to_path_buf(),
-        doing,
-        source,
-    }
-}
-
 /// Is `name` one of this module's videos (`video_K.gif`)?
 fn is_video(name: &str) -> bool {
     name.strip_prefix("video_")
@@ -72,11 +64,12 @@ pub fn write(
     (agent, seed): (&str, u64),
     say: &dyn Fn(String),
 ) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(io(dir, "cannot create the folder: "))?;
+    std::fs::create_dir_all(dir).map_err(TrainError::io(dir, "cannot create the folder: "))?;
     for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
         if is_video(&e.file_name().to_string_lossy()) {
             let p = e.path();
-            std::fs::remove_file(&p).map_err(io(&p, "cannot remove an earlier video: "))?;
+            std::fs::remove_file(&p)
+                .map_err(TrainError::io(&p, "cannot remove an earlier video: "))?;
         }
     }
     let mut jsonl = Vec::new();

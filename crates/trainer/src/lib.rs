@@ -75,5 +75,20 @@ pub enum TrainError {
     Distributed(String),
 }
 
+impl TrainError {
+    /// The I/O error on `path` while `doing` (a prefix such as `"cannot remove it: "`, or
+    /// empty), for `map_err`.
+    pub(crate) fn io<'a>(
+        path: &'a std::path::Path,
+        doing: &'static str,
+    ) -> impl FnOnce(std::io::Error) -> Self + 'a {
+        move |source| Self::Io {
+            path: path.to_path_buf(),
+            doing,
+            source,
+        }
+    }
+}
+
 /// Result of this crate.
 pub type Result<T> = std::result::Result<T, TrainError>;

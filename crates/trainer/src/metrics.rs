@@ -97,14 +97,6 @@ pub struct MetricsLog {
     header: Option<Vec<String>>,
 }
 
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
-    move |e| TrainError::Io {
-        path: path.to_path_buf(),
-        doing: "",
-        source: e,
-    }
-}
-
 impl MetricsLog {
     /// Opens the logs in `dir`. With `keep_through = Some(u)` (resume), rows of updates after
     /// `u` — written after the checkpoint being resumed — are dropped first, the files rewritten
@@ -116,8 +108,8 @@ impl MetricsLog {
         let mut header = None;
         match keep_through {
             None => {
-                std::fs::write(&jsonl, b"").map_err(io(&jsonl))?;
-                std::fs::write(&csv, b"").map_err(io(&csv))?;
+                std::fs::write(&jsonl, b"").map_err(TrainError::io(&jsonl, ""))?;
+                std::fs::write(&csv, b"").map_err(TrainError::io(&csv, ""))?;
             }
             Some(u) => {
                 let keep = |line: &str| -> bool {
@@ -168,18 +160,19 @@ impl MetricsLog {
             .append(true)
             .create(true)
             .open(&self.jsonl)
-            .map_err(io(&self.jsonl))?;
-        writeln!(f, "{}", serde_json::Value::Object(obj)).map_err(io(&self.jsonl))?;
+            .map_err(TrainError::io(&self.jsonl, ""))?;
+        writeln!(f, "{}", serde_json::Value::Object(obj))
+            .map_err(TrainError::io(&self.jsonl, ""))?;
         let mut c = std::fs::OpenOptions::new()
             .append(true)
             .create(true)
             .open(&self.csv)
-            .map_err(io(&self.csv))?;
+            .map_err(TrainError::io(&self.csv, ""))?;
         let header = match &self.header {
             Some(h) => h.clone(),
             None => {
                 let h: Vec<String> = row.iter().map(|(k, _)| k.clone()).collect();
-                writeln!(c, "{}", h.join(",")).map_err(io(&self.csv))?;
+                writeln!(c, "{}", h.join(",")).map_err(TrainError::io(&self.csv, ""))?;
                 self.header = Some(h.clone());
                 h
             }
@@ -193,14 +186,14 @@ impl MetricsLog {
                     .unwrap_or_default()
             })
             .collect();
-        writeln!(c, "{}", vals.join(",")).map_err(io(&self.csv))?;
+        writeln!(c, "{}", vals.join(",")).map_err(TrainError::io(&self.csv, ""))?;
         Ok(())
     }
 }
 
 /// Reads `(env_steps, key)` series from a `metrics.jsonl`.
 pub fn read_series(jsonl: &Path, keys: &[&str]) -> Result<Vec<Vec<(f64, f64)>>> {
-    let text = std::fs::read_to_string(jsonl).map_err(io(jsonl))?;
+    let text = std::fs::read_to_string(jsonl).map_err(TrainError::io(jsonl, ""))?;
     let mut out = vec![Vec::new(); keys.len()];
     for line in text.lines() {
         let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {

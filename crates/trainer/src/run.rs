@@ -85,14 +85,6 @@ pub struct TrainSummary {
     pub world_size: usize,
 }
 
-fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
-    move |e| TrainError::Io {
-        path: path.to_path_buf(),
-        doing: "",
-        source: e,
-    }
-}
-
 /// Trains with `cfg` in `opts.run_dir`. Under `mpirun` with the `distributed` feature each
 /// rank runs this with its own environments; rank 0 writes logs and checkpoints.
 pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
@@ -248,8 +240,8 @@ fn write_eval(
         .append(true)
         .create(true)
         .open(&path)
-        .map_err(io_err(&path))?;
-    writeln!(f, "{obj}").map_err(io_err(&path))
+        .map_err(TrainError::io(&path, ""))?;
+    writeln!(f, "{obj}").map_err(TrainError::io(&path, ""))
 }
 
 fn read_before(run_dir: &Path) -> Option<(f64, f64)> {
@@ -401,7 +393,7 @@ fn open_run_folder(
         None
     };
     if root {
-        std::fs::create_dir_all(&ckpt_dir).map_err(io_err(&ckpt_dir))?;
+        std::fs::create_dir_all(&ckpt_dir).map_err(TrainError::io(&ckpt_dir, ""))?;
         // found now, not at the first save (after the whole run with checkpoint_interval 0)
         crate::run_files::check_writable(&ckpt_dir)?;
         crate::run_files::remove_stray_tmp(&ckpt_dir, say);
@@ -899,7 +891,7 @@ impl<'a> Run<'a> {
             envs: self.collector.states(),
             window: self.window.clone(),
         };
-        std::fs::create_dir_all(&self.ckpt_dir).map_err(io_err(&self.ckpt_dir))?;
+        std::fs::create_dir_all(&self.ckpt_dir).map_err(TrainError::io(&self.ckpt_dir, ""))?;
         runtime::checkpoint::save_rank(
             &rank_file(&main_path, self.rank),
             &self.storage.carry_tensors(&Device::Cpu)?,

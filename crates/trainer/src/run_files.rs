@@ -22,29 +22,20 @@ pub(crate) fn holds_a_run(run_dir: &Path) -> bool {
 /// `--overwrite`: removes the files a run writes (logs, curve, checkpoints and `latest`, stray
 /// temporary files, the final evaluation's `eval_end/`), nothing else in the folder.
 pub(crate) fn clear_run(run_dir: &Path) -> Result<()> {
-    let rm = |p: &Path| match std::fs::remove_file(p) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(TrainError::Io {
-            path: p.to_path_buf(),
-            doing: "cannot remove it for --overwrite: ",
-            source: e,
-        }),
+    // removed, or already absent
+    let gone = |p: &Path, removed: std::io::Result<()>| match removed {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            Err(TrainError::io(p, "cannot remove it for --overwrite: ")(e))
+        }
         _ => Ok(()),
     };
+    let rm = |p: &Path| gone(p, std::fs::remove_file(p));
     for f in RUN_FILES {
         rm(&run_dir.join(f))?;
     }
     // the final evaluation's logs and videos: a folder only the run writes
     let end = run_dir.join("eval_end");
-    match std::fs::remove_dir_all(&end) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-            return Err(TrainError::Io {
-                path: end,
-                doing: "cannot remove it for --overwrite: ",
-                source: e,
-            });
-        }
-        _ => {}
-    }
+    gone(&end, std::fs::remove_dir_all(&end))?;
     let dir = run_dir.join("checkpoints");
     for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
@@ -58,11 +49,8 @@ pub(crate) fn clear_run(run_dir: &Path) -> Result<()> {
 /// Fails now, naming the folder, when a file cannot be created in `dir`.
 pub(crate) fn check_writable(dir: &Path) -> Result<()> {
     let probe = dir.join(format!(".write-test.tmp{}", std::process::id()));
-    std::fs::write(&probe, b"").map_err(|e| TrainError::Io {
-        path: dir.to_path_buf(),
-        doing: "checkpoint folder is not writable: ",
-        source: e,
-    })?;
+    std::fs::write(&probe, b"")
+        .map_err(TrainError::io(dir, "checkpoint folder is not writable: "))?;
     let _ = std::fs::remove_file(&probe);
     Ok(())
 }
