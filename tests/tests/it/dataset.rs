@@ -32,7 +32,7 @@ fn to_spec(e: &episodes::Episode) -> EpisodeSpec {
 fn the_shipped_test_split_is_valid_for_the_task_and_the_oracle_solves_it() {
     let root = Path::new(crate::DATASET_ROOT);
     let raw = episodes::load_split(root, "test").unwrap();
-    assert_eq!(raw.len(), 30, "data/README.md: 3 test houses x 10 episodes");
+    assert_eq!(raw.len(), 300, "data/README.md: 20 test houses x 15 episodes");
     let specs: Vec<EpisodeSpec> = raw.iter().map(to_spec).collect();
     let mut scenes: BTreeMap<String, Arc<Scene>> = BTreeMap::new();
     for s in &specs {
@@ -43,7 +43,7 @@ fn the_shipped_test_split_is_valid_for_the_task_and_the_oracle_solves_it() {
             scenes.insert(s.scene_id.clone(), Arc::new(scene));
         }
     }
-    assert_eq!(scenes.len(), 3);
+    assert_eq!(scenes.len(), 20);
 
     let cfg = TaskConfig::paper();
     for s in &specs {
@@ -72,7 +72,7 @@ fn the_shipped_test_split_is_valid_for_the_task_and_the_oracle_solves_it() {
             firsts.push(s);
         }
     }
-    assert_eq!(firsts.len(), 3);
+    assert_eq!(firsts.len(), 20);
     for s in firsts {
         let spec = EpisodeSpec {
             people: Vec::new(),
@@ -96,5 +96,45 @@ fn the_shipped_test_split_is_valid_for_the_task_and_the_oracle_solves_it() {
         assert!(m.spl > 0.9, "{}: oracle spl {}", s.episode_id, m.spl);
         assert_eq!(m.psc, 1.0, "no people: every step complies");
         assert_eq!(m.min_person_distance_m, None);
+    }
+}
+
+/// Issue 24: held-out splits large enough to tell settings apart. The shipped dataset has
+/// 48 train houses × 30 episodes and 20 val / 20 test houses × 15 episodes (data/README.md),
+/// no house in two splits, and goal distances spread over every bin the reports use
+/// (geodesic ≤ 4, 4–8, 8–12, > 12 m), with the counts data/README.md documents.
+#[test]
+fn the_shipped_splits_are_large_disjoint_and_cover_every_distance_bin() {
+    let root = Path::new(crate::DATASET_ROOT);
+    let mut houses_of: BTreeMap<&str, std::collections::BTreeSet<String>> = BTreeMap::new();
+    let expected = [
+        ("train", 1440, 48, [125, 556, 511, 248]),
+        ("val", 300, 20, [21, 102, 100, 77]),
+        ("test", 300, 20, [22, 106, 109, 63]),
+    ];
+    for (split, episodes, houses, bins) in expected {
+        let raw = episodes::load_split(root, split).unwrap();
+        assert_eq!(raw.len(), episodes, "{split}: episodes");
+        let scenes: std::collections::BTreeSet<String> =
+            raw.iter().map(|e| e.scene_id.clone()).collect();
+        assert_eq!(scenes.len(), houses, "{split}: houses");
+        let mut got = [0usize; 4];
+        for e in &raw {
+            let d = e.geodesic_distance_m();
+            assert!(d > 1.0 && d < 25.0, "{split} {}: {d} m", e.episode_id);
+            let bin = match d {
+                d if d <= 4.0 => 0,
+                d if d <= 8.0 => 1,
+                d if d <= 12.0 => 2,
+                _ => 3,
+            };
+            got[bin] += 1;
+        }
+        assert_eq!(got, bins, "{split}: episodes per distance bin");
+        houses_of.insert(split, scenes);
+    }
+    for (a, b) in [("train", "val"), ("train", "test"), ("val", "test")] {
+        let shared: Vec<_> = houses_of[a].intersection(&houses_of[b]).collect();
+        assert!(shared.is_empty(), "{a} and {b} share houses {shared:?}");
     }
 }

@@ -212,7 +212,7 @@ fn mutated_obj_text_never_panics_the_loader_or_the_navmesh() {
 #[test]
 fn mutated_episode_files_never_panic_the_reader_or_the_validation() {
     let root = Path::new(crate::DATASET_ROOT);
-    let file = episodes::content_file_path(root, "val", "house_0008");
+    let file = episodes::content_file_path(root, "val", "house_0048");
     let eps = episodes::read_episodes_file(&file).expect("shipped episodes");
     let eps = &eps[..eps.len().min(3)];
     let scene = scene::Scene::load(
