@@ -121,6 +121,35 @@ pub enum StdParam {
     LogStd,
 }
 
+/// How the goal's distance ρ enters the network (the goal input is `(ρ', cos φ, sin φ)`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GoalEncoding {
+    /// `ρ' = ρ` in metres, unbounded (the paper and the authors' code): goals farther than
+    /// any training goal give inputs the goal embedding never saw.
+    #[default]
+    Raw,
+    /// `ρ' = ρ / (ρ + 4 m)`, in `[0, 1)`: 0.2 at 1 m, 0.5 at 4 m, 0.67 at 8 m, 0.83 at 20 m,
+    /// so long goals stay in the range short ones span.
+    Bounded,
+}
+
+impl GoalEncoding {
+    /// The half-value distance of [`GoalEncoding::Bounded`], metres.
+    pub const BOUNDED_HALF_M: f32 = 4.0;
+
+    /// `ρ'` of a goal `rho_m` metres away.
+    pub fn rho(self, rho_m: f32) -> f32 {
+        match self {
+            GoalEncoding::Raw => rho_m,
+            GoalEncoding::Bounded => {
+                let r = rho_m.max(0.0);
+                r / (r + Self::BOUNDED_HALF_M)
+            }
+        }
+    }
+}
+
 /// Everything that fixes the network's shape.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PolicyConfig {
@@ -169,6 +198,10 @@ pub struct PolicyConfig {
     /// CPU convolution implementation (does not change the weights or the outputs).
     #[serde(default)]
     pub conv: ConvImpl,
+    /// How the goal distance is fed (applied by the observation encoder). A config without
+    /// this field reads as `raw`, the input it was trained with.
+    #[serde(default)]
+    pub goal_encoding: GoalEncoding,
 }
 
 fn default_true() -> bool {
@@ -223,6 +256,7 @@ impl Default for PolicyConfig {
             ],
             aux_params: AuxParams::default(),
             conv: ConvImpl::default(),
+            goal_encoding: GoalEncoding::Raw,
         }
     }
 }

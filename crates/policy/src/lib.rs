@@ -32,7 +32,8 @@ pub(crate) mod testutil;
 
 pub use aux::{AuxTargets, future_validity};
 pub use config::{
-    ACTION_DIM, AuxParams, AuxTask, Backbone, ConvImpl, GOAL_DIM, PolicyConfig, StdParam,
+    ACTION_DIM, AuxParams, AuxTask, Backbone, ConvImpl, GOAL_DIM, GoalEncoding, PolicyConfig,
+    StdParam,
 };
 pub use init::build_seeded;
 pub use net::{ActOutput, EvalOutput, Policy, PolicyInput, dropout, state_attention};

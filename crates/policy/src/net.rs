@@ -57,6 +57,9 @@ pub struct EvalOutput {
     pub visual: Tensor,
     /// Final beliefs `B, N, H` (to carry into the next segment).
     pub hidden: Tensor,
+    /// The Gaussian mean of each step, `T, N, 2` (the imitation loss's target is compared
+    /// with it).
+    pub mean: Tensor,
 }
 
 /// State attention without its output layer: with beliefs `h (M, B, H)` and a key
@@ -417,6 +420,7 @@ impl Policy {
             beliefs,
             visual: visual.reshape((t, n, self.cfg.visual_features))?,
             hidden: h,
+            mean: mean.reshape((t, n, ACTION_DIM))?,
         })
     }
 }

@@ -38,4 +38,6 @@ pub use error::{PpoError, Result};
 #[cfg(feature = "distributed")]
 pub use mpi_comm::MpiCommunicator;
 pub use storage::{BufferSpec, MiniBatch, RolloutStorage, Step, StorageSpec, discounted_returns};
-pub use update::{ActorCritic, Evaluated, UpdateStats, normalized_advantages, ppo_update};
+pub use update::{
+    ActorCritic, Evaluated, UpdateStats, imitation_update, normalized_advantages, ppo_update,
+};

@@ -320,6 +320,7 @@ impl ActorCritic for MlpActorCritic {
             value,
             aux_loss,
             aux_terms,
+            imitation_loss: None,
         })
     }
 

@@ -23,6 +23,10 @@ pub struct Evaluated {
     pub aux_loss: Option<Tensor>,
     /// Per-task auxiliary losses for logging (scalars; not added to the loss).
     pub aux_terms: Vec<(String, Tensor)>,
+    /// An imitation (behaviour-cloning) loss, a scalar already weighted by the model's own
+    /// schedule, added to the total as it is (not scaled by `aux_loss_coef`); `None` for a
+    /// model trained by RL alone. Models log it among `aux_terms` if they want it seen.
+    pub imitation_loss: Option<Tensor>,
 }
 
 /// A recurrent (or feed-forward) actor-critic the update can train.
@@ -95,6 +99,45 @@ pub fn ppo_update<M: ActorCritic + ?Sized>(
     comm: &mut impl Communicator,
     rng: &mut impl Rng,
 ) -> Result<UpdateStats> {
+    guarded_update(model, opt, storage, cfg, comm, rng, Objective::Ppo)
+}
+
+/// Behaviour cloning on a rollout collected with a teacher driving (a warm start before PPO):
+/// the same passes as [`ppo_update`] (`ppo_epoch` × `num_mini_batch`, clipping, Adam, ranks,
+/// all or nothing), with the loss `value_loss_coef · L_V + imitation + aux_loss_coef · aux`
+/// — no clipped surrogate and no entropy bonus, since the actions were the teacher's, not
+/// the policy's. The model must return an `imitation_loss` (else a shape error naming it).
+pub fn imitation_update<M: ActorCritic + ?Sized>(
+    model: &M,
+    opt: &mut Adam,
+    storage: &RolloutStorage,
+    cfg: &PpoConfig,
+    comm: &mut impl Communicator,
+    rng: &mut impl Rng,
+) -> Result<UpdateStats> {
+    guarded_update(model, opt, storage, cfg, comm, rng, Objective::Imitation)
+}
+
+/// Which loss a minibatch step minimises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Objective {
+    /// PPO's clipped surrogate, value and entropy terms (plus any imitation term the model
+    /// returns).
+    Ppo,
+    /// The model's imitation term and the value loss.
+    Imitation,
+}
+
+/// The update of `objective`, restoring the parameters and the optimizer on any error.
+fn guarded_update<M: ActorCritic + ?Sized>(
+    model: &M,
+    opt: &mut Adam,
+    storage: &RolloutStorage,
+    cfg: &PpoConfig,
+    comm: &mut impl Communicator,
+    rng: &mut impl Rng,
+    objective: Objective,
+) -> Result<UpdateStats> {
     cfg.validate()?;
     let snapshot = opt
         .vars()
@@ -102,7 +145,7 @@ pub fn ppo_update<M: ActorCritic + ?Sized>(
         .map(|(_, v)| v.as_tensor().copy())
         .collect::<candle_core::Result<Vec<_>>>()?;
     let state = opt.state();
-    let out = update_inner(model, opt, storage, cfg, comm, rng);
+    let out = update_inner(model, opt, storage, cfg, comm, rng, objective);
     if out.is_err() {
         for ((_, var), saved) in opt.vars().iter().zip(&snapshot) {
             var.set(saved)?;
@@ -119,6 +162,7 @@ fn update_inner<M: ActorCritic + ?Sized>(
     cfg: &PpoConfig,
     comm: &mut impl Communicator,
     rng: &mut impl Rng,
+    objective: Objective,
 ) -> Result<UpdateStats> {
     let device = opt.vars()[0].1.device().clone();
     let raw = storage.advantages()?;
@@ -136,7 +180,7 @@ fn update_inner<M: ActorCritic + ?Sized>(
     for _ in 0..cfg.ppo_epoch {
         for group in storage.env_groups(cfg.num_mini_batch, rng)? {
             let mb = storage.minibatch(&group, &adv, &device)?;
-            let s = minibatch_step(model, opt, &mb, cfg, comm, &device)?;
+            let s = minibatch_step(model, opt, &mb, cfg, comm, &device, objective)?;
             for (acc, v) in sums.iter_mut().zip(s.values) {
                 *acc += f64::from(v);
             }
@@ -190,6 +234,7 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
     cfg: &PpoConfig,
     comm: &mut impl Communicator,
     device: &Device,
+    objective: Objective,
 ) -> Result<StepStats> {
     let m = mb.num_samples();
     let eval = model.evaluate(mb)?;
@@ -240,8 +285,36 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
         }
         None => Tensor::zeros((), DType::F32, device)?,
     };
-    let total = ((value_loss.affine(f64::from(cfg.value_loss_coef), 0.0)? + &action_loss)?
-        - entropy.affine(f64::from(cfg.entropy_coef), 0.0)?)?;
+    let imitation = match &eval.imitation_loss {
+        Some(l) if l.elem_count() == 1 => Some(l.flatten_all()?.mean_all()?.to_dtype(DType::F32)?),
+        Some(l) => {
+            return Err(Error::shape(
+                "model output imitation_loss",
+                "a scalar",
+                format!("{:?}", l.dims()),
+            ));
+        }
+        None => None,
+    };
+    let value_term = value_loss.affine(f64::from(cfg.value_loss_coef), 0.0)?;
+    let total = match (objective, imitation) {
+        (Objective::Ppo, imitation) => {
+            let t = ((&value_term + &action_loss)?
+                - entropy.affine(f64::from(cfg.entropy_coef), 0.0)?)?;
+            match imitation {
+                Some(l) => (t + l)?,
+                None => t,
+            }
+        }
+        (Objective::Imitation, Some(l)) => (&value_term + l)?,
+        (Objective::Imitation, None) => {
+            return Err(Error::shape(
+                "model output imitation_loss",
+                "a scalar (an imitation update needs one)",
+                "none",
+            ));
+        }
+    };
     let total = (total + &aux)?;
 
     let clip_frac = ratio

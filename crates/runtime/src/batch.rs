@@ -10,7 +10,7 @@ use candle_core::{Device, Tensor};
 use policy::{Policy, PolicyConfig};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use task::{FinishedEpisode, Observation, StepTiming, VecEnv};
+use task::{Agent, FinishedEpisode, Observation, OracleConfig, StepTiming, VecEnv};
 
 use crate::Result;
 use crate::encoder::ObsEncoder;
@@ -26,6 +26,26 @@ pub struct Acted {
     pub values: Vec<f32>,
     /// The new recurrent state, `beliefs × n × H`.
     pub hidden: Vec<f32>,
+}
+
+/// A scripted agent per environment that labels every step with the action it would take
+/// (imitation learning, `imitation.teacher`): after each step it is reset where an episode
+/// begins and asked for the action of the new state, which the batch keeps as the
+/// [`AuxField::ExpertAction`](crate::AuxField::ExpertAction) rows. The environments still step
+/// with the policy's own actions, so the rollout stays on-policy for PPO.
+struct Teacher {
+    agents: Vec<Box<dyn Agent>>,
+    /// Scripted agents may draw (none of the shipped teachers does): a fixed stream, so
+    /// labels depend on nothing but the states.
+    rng: ChaCha8Rng,
+}
+
+impl std::fmt::Debug for Teacher {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Teacher")
+            .field("agents", &self.agents.len())
+            .finish_non_exhaustive()
+    }
 }
 
 /// Environments with their current observation rows, auxiliary targets, rewards, masks and
@@ -45,6 +65,8 @@ pub struct Batch {
     hidden: Vec<f32>,
     num_beliefs: usize,
     hidden_size: usize,
+    /// The imitation teacher; its labels are the last `aux` buffer.
+    teacher: Option<Teacher>,
 }
 
 impl Batch {
@@ -65,9 +87,71 @@ impl Batch {
             hidden: vec![0.0; num_beliefs * n * hidden_size],
             num_beliefs,
             hidden_size,
+            teacher: None,
         };
         b.encode();
         Ok(b)
+    }
+
+    /// The batch with scripted teacher `name` (`oracle`, `oracle_yield`, … as
+    /// [`task::scripted_agent`]) labelling every step from now on: its actions, clipped to
+    /// `[-1, 1]²`, become one more auxiliary buffer, after the encoder's
+    /// ([`crate::expert_action_spec`]; [`Batch::aux_specs`] lists it). The current state is
+    /// labelled at once.
+    pub fn with_teacher(mut self, name: &str, cfg: OracleConfig) -> Result<Self> {
+        let n = self.num_envs();
+        let agents = (0..n)
+            .map(|_| task::scripted_agent(name, cfg))
+            .collect::<task::Result<Vec<_>>>()?;
+        self.teacher = Some(Teacher {
+            agents,
+            rng: ChaCha8Rng::seed_from_u64(0),
+        });
+        self.aux.push(vec![0.0; n * policy::ACTION_DIM]);
+        // every environment starts an episode: the teacher is reset for each
+        self.label(true);
+        Ok(self)
+    }
+
+    /// The auxiliary buffers' specs in the order of [`Batch::aux`]: the encoder's, then the
+    /// teacher's actions when there is a teacher.
+    pub fn aux_specs(&self) -> Vec<ppo::BufferSpec> {
+        let mut v = self.encoder.aux_specs();
+        if self.teacher.is_some() {
+            v.push(crate::expert_action_spec());
+        }
+        v
+    }
+
+    /// The teacher's actions for the current states (`n × 2`), when the batch has a teacher.
+    pub fn teacher_actions(&self) -> Option<&[f32]> {
+        self.teacher.as_ref()?;
+        self.aux.last().map(Vec::as_slice)
+    }
+
+    /// The teacher's action for every environment's current state (its last `aux` buffer);
+    /// `all_new`: every environment starts an episode, else those whose mask is 0.
+    fn label(&mut self, all_new: bool) {
+        let Some(t) = self.teacher.as_mut() else {
+            return;
+        };
+        let Some(buf) = self.aux.last_mut() else {
+            return;
+        };
+        for (i, agent) in t.agents.iter_mut().enumerate() {
+            let env = self.venv.env(i);
+            if all_new || self.masks[i] == 0.0 {
+                agent.reset(env);
+            }
+            let a = if env.is_done() {
+                [0.0, 0.0]
+            } else {
+                agent.act(env, &mut t.rng)
+            };
+            let row = &mut buf[i * policy::ACTION_DIM..(i + 1) * policy::ACTION_DIM];
+            row[0] = a[0].clamp(-1.0, 1.0);
+            row[1] = a[1].clamp(-1.0, 1.0);
+        }
     }
 
     /// Number of environments.
@@ -193,6 +277,7 @@ impl Batch {
             .rewards_and_masks(&mut self.rewards, &mut self.masks);
         let t = std::time::Instant::now();
         self.encode();
+        self.label(false);
         st.env_s += t.elapsed().as_secs_f64();
         Ok(st)
     }

@@ -125,6 +125,81 @@ pub struct TrainEvalConfig {
     pub videos: usize,
 }
 
+/// Imitation of a scripted teacher (a warm start for CPU-sized runs; off in every preset:
+/// `paper` and `reference` stay pure RL as published). The teacher
+/// (`task::scripted_agent`: `oracle`, `oracle_yield`, …, which read privileged state) labels
+/// every training step with the action it would take, and the policy's Gaussian mean μ is
+/// pulled towards it by the imitation loss `mean ‖μ(s) − a_teacher(s)‖²` (both in `[-1, 1]²`):
+/// - for the first `warmup_steps` environment steps the **teacher drives** (the environments
+///   step with its actions) and each update is behaviour cloning
+///   (`ppo::imitation_update`: `coef` × the imitation loss + the value and auxiliary
+///   losses, no surrogate, no entropy bonus);
+/// - after that the **policy drives** and the update is PPO plus the imitation loss weighted
+///   `coef · (1 − (t − warmup_steps) / anneal_steps)`, falling to 0 (the states are the
+///   learner's, as in DAgger, and PPO's ratios stay on-policy); `anneal_steps = 0`: no
+///   imitation term after the warm-up, pure PPO.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ImitationConfig {
+    /// The teacher's scripted-agent name; empty = no imitation (pure RL).
+    pub teacher: String,
+    /// The imitation loss weight during the warm-up and at the start of the annealing.
+    pub coef: f32,
+    /// Environment steps driven by the teacher, trained by behaviour cloning.
+    pub warmup_steps: u64,
+    /// Minibatches per epoch of a warm-up update (0 = `ppo.num_mini_batch`): more, smaller
+    /// minibatches give more Adam steps for the same compute, which cloning needs.
+    pub warmup_num_mini_batch: usize,
+    /// Learning rate of the warm-up updates (0 = `ppo.lr`).
+    pub warmup_lr: f64,
+    /// Environment steps after the warm-up over which the PPO run's imitation weight falls
+    /// from `coef` to 0.
+    pub anneal_steps: u64,
+    /// The teacher's parameters (alignment tolerance, yielding distance).
+    pub oracle: task::OracleConfig,
+}
+
+impl Default for ImitationConfig {
+    fn default() -> Self {
+        Self {
+            teacher: String::new(),
+            coef: 1.0,
+            warmup_steps: 0,
+            warmup_num_mini_batch: 0,
+            warmup_lr: 0.0,
+            anneal_steps: 0,
+            oracle: task::OracleConfig::default(),
+        }
+    }
+}
+
+impl ImitationConfig {
+    /// Whether the run imitates.
+    pub fn enabled(&self) -> bool {
+        !self.teacher.is_empty()
+    }
+
+    /// Whether the teacher drives (and the update is behaviour cloning) at `env_steps`.
+    pub fn teacher_drives(&self, env_steps: u64) -> bool {
+        self.enabled() && env_steps < self.warmup_steps
+    }
+
+    /// The imitation loss weight of an update starting at `env_steps`.
+    pub fn coef_at(&self, env_steps: u64) -> f32 {
+        if !self.enabled() {
+            return 0.0;
+        }
+        if env_steps < self.warmup_steps {
+            return self.coef;
+        }
+        if self.anneal_steps == 0 {
+            return 0.0;
+        }
+        let left = 1.0 - (env_steps - self.warmup_steps) as f64 / self.anneal_steps as f64;
+        (f64::from(self.coef) * left.max(0.0)) as f32
+    }
+}
+
 /// Everything a training run needs; written to `runs/NAME/config.toml` resolved.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -169,6 +244,9 @@ pub struct TrainConfig {
     pub ppo: PpoConfig,
     pub dataset: DatasetSource,
     pub eval: TrainEvalConfig,
+    /// Imitation of a scripted teacher (none by default).
+    #[serde(default)]
+    pub imitation: ImitationConfig,
 }
 
 /// The preset configuration of `model`.
@@ -274,6 +352,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                     people: PeopleMode::Stored,
                     videos: 2,
                 },
+                imitation: ImitationConfig::default(),
             }
         }
         Preset::Paper => TrainConfig {
@@ -310,6 +389,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                 people: PeopleMode::Stored,
                 videos: 2,
             },
+            imitation: ImitationConfig::default(),
         },
     })
 }
@@ -332,6 +412,31 @@ impl TrainConfig {
                     self.ppo.num_mini_batch, self.num_envs
                 ),
             );
+        }
+        if self.imitation.enabled() {
+            task::scripted_agent(&self.imitation.teacher, self.imitation.oracle)
+                .map_err(|e| RuntimeError::Config(format!("imitation.teacher: {e}")))?;
+            if self.imitation.warmup_num_mini_batch > self.num_envs {
+                return bad(
+                    "imitation.warmup_num_mini_batch",
+                    format!(
+                        "{} exceeds num_envs {} (minibatches split the environments)",
+                        self.imitation.warmup_num_mini_batch, self.num_envs
+                    ),
+                );
+            }
+            if !(self.imitation.warmup_lr.is_finite() && self.imitation.warmup_lr >= 0.0) {
+                return bad(
+                    "imitation.warmup_lr",
+                    format!("{} is not a finite rate >= 0", self.imitation.warmup_lr),
+                );
+            }
+            if !(self.imitation.coef.is_finite() && self.imitation.coef >= 0.0) {
+                return bad(
+                    "imitation.coef",
+                    format!("{} is not a finite weight >= 0", self.imitation.coef),
+                );
+            }
         }
         if self.metrics_window == 0 {
             return bad("metrics_window", "must be at least 1".into());

@@ -53,6 +53,10 @@ pub enum AuxField {
     Risk,
     /// The Proximity Compass, `[compass_sectors]`.
     Compass,
+    /// A scripted teacher's action for the step, `[2]` (imitation learning): written by the
+    /// [`Batch`](crate::Batch)'s teacher, never by the encoder, and stored only when a run
+    /// imitates (`imitation.teacher`).
+    ExpertAction,
 }
 
 impl AuxField {
@@ -61,6 +65,7 @@ impl AuxField {
         match self {
             AuxField::Risk => "risk",
             AuxField::Compass => "compass",
+            AuxField::ExpertAction => "expert_action",
         }
     }
 }
@@ -103,6 +108,11 @@ pub fn aux_fields(compass_sectors: usize) -> Vec<(AuxField, BufferSpec)> {
     ]
 }
 
+/// The teacher's action buffer of an imitating run (after [`aux_fields`] in storage order).
+pub fn expert_action_spec() -> BufferSpec {
+    BufferSpec::new(AuxField::ExpertAction.name(), &[policy::ACTION_DIM])
+}
+
 /// Observations → f32 rows → [`PolicyInput`], for one policy config and one camera.
 #[derive(Debug, Clone)]
 pub struct ObsEncoder {
@@ -112,6 +122,8 @@ pub struct ObsEncoder {
     depth_scale: f32,
     /// The area resize from the camera's size to the policy's, when they differ.
     resize: Option<AreaResize>,
+    /// How the goal distance is fed (`PolicyConfig::goal_encoding`).
+    goal: policy::GoalEncoding,
 }
 
 /// Area resampling of `src_h × src_w` images to `h × w` (torch's `interpolate(mode="area")`,
@@ -202,6 +214,7 @@ impl ObsEncoder {
             aux: aux_fields(compass_sectors),
             depth_scale,
             resize,
+            goal: policy.goal_encoding,
         })
     }
 
@@ -265,7 +278,11 @@ impl ObsEncoder {
                     (ObsField::Depth, Some(r)) => {
                         r.resample(&frames[i].depth_m, 1, |s| (s * scale).clamp(0.0, 1.0), dst);
                     }
-                    (ObsField::Goal, _) => dst.copy_from_slice(&obs[i].borrow().goal_input),
+                    (ObsField::Goal, _) => {
+                        let g = &obs[i].borrow().goal_input;
+                        dst.copy_from_slice(g);
+                        dst[0] = self.goal.rho(g[0]);
+                    }
                     (ObsField::PrevAction, _) => {
                         dst.copy_from_slice(&obs[i].borrow().prev_action);
                     }
@@ -287,6 +304,8 @@ impl ObsEncoder {
                         dst[..k].copy_from_slice(&c[..k]);
                         dst[k..].fill(0.0);
                     }
+                    // the Batch's teacher writes it (the encoder holds no such field)
+                    AuxField::ExpertAction => {}
                 });
         }
     }
@@ -421,5 +440,31 @@ mod tests {
         let (rgb, depth) = rows_of(&enc, frame);
         assert_eq!(rgb[5], 35.0 * (1.0 / 255.0));
         assert!(depth.iter().all(|&d| (d - 0.4).abs() < 1e-7));
+    }
+
+    /// The bounded goal encoding feeds `ρ / (ρ + 4)` (hand-worked: 4 m → 0.5, 12 m → 0.75)
+    /// with the direction untouched; the raw one feeds ρ itself.
+    #[test]
+    fn the_goal_distance_is_fed_raw_or_bounded() {
+        let goal_row = |enc: policy::GoalEncoding, rho: f32| -> Vec<f32> {
+            let policy = PolicyConfig {
+                rgb: false,
+                depth: false,
+                goal_encoding: enc,
+                ..PolicyConfig::default()
+            };
+            let e = ObsEncoder::new(&policy, 8, None).unwrap();
+            let obs = Observation {
+                goal_input: [rho, 0.6, -0.8],
+                ..Observation::default()
+            };
+            let mut rows = e.obs_rows(1);
+            e.write_obs(&[&obs], &[], &mut rows);
+            rows[0].clone()
+        };
+        assert_eq!(goal_row(policy::GoalEncoding::Raw, 12.0), [12.0, 0.6, -0.8]);
+        assert_eq!(goal_row(policy::GoalEncoding::Bounded, 4.0), [0.5, 0.6, -0.8]);
+        assert_eq!(goal_row(policy::GoalEncoding::Bounded, 12.0), [0.75, 0.6, -0.8]);
+        assert_eq!(goal_row(policy::GoalEncoding::Bounded, 0.0), [0.0, 0.6, -0.8]);
     }
 }

@@ -31,12 +31,14 @@ pub use checkpoint::{
     load_policy, named_vars, newest_checkpoint, params_hash, verify_weights,
 };
 pub use config::{
-    ConfigSources, DatasetSource, PeopleMode, Preset, RESUME_MAY_CHANGE, TrainConfig,
+    ConfigSources, DatasetSource, ImitationConfig, PeopleMode, Preset, RESUME_MAY_CHANGE, TrainConfig,
     TrainEvalConfig, check_resume_config, parse_override, preset_config, resolve_config,
     resolve_data_path, workspace_root,
 };
 pub use dataset::{Dataset, OrderedEpisodes, SampledEpisodes, has_split, load_dataset};
-pub use encoder::{AreaResize, AuxField, ObsEncoder, ObsField, aux_fields, obs_fields};
+pub use encoder::{
+    AreaResize, AuxField, ObsEncoder, ObsField, aux_fields, expert_action_spec, obs_fields,
+};
 pub use error::{DatasetProblem, Result, RuntimeError};
 
 /// The device the policy and PPO run on: the first CUDA GPU when built with `cuda` and one is

@@ -20,6 +20,12 @@ pub struct PolicyAdapter {
     /// A mutex (not a `RefCell`) so the adapter can be shared with the rayon worker the PPO
     /// update runs on; never contended.
     rng: Mutex<ChaCha8Rng>,
+    /// Whether minibatches carry the teacher's actions (`imitation.teacher` set): the
+    /// imitation term is then computed and logged at every update, added to the loss with
+    /// the weight of [`PolicyAdapter::set_imitation_coef`].
+    imitate: bool,
+    /// The imitation weight of the update in progress (f32 bits; set before each update).
+    imitation_coef: std::sync::atomic::AtomicU32,
 }
 
 impl std::fmt::Debug for PolicyAdapter {
@@ -34,7 +40,45 @@ impl PolicyAdapter {
             policy,
             varmap,
             rng: Mutex::new(rng),
+            imitate: false,
+            imitation_coef: std::sync::atomic::AtomicU32::new(0),
         }
+    }
+
+    /// The adapter of a run that imitates a teacher (its storage has the
+    /// [`AuxField::ExpertAction`] buffer).
+    pub fn imitating(mut self, imitate: bool) -> Self {
+        self.imitate = imitate;
+        self
+    }
+
+    /// The imitation loss weight of the coming update (`ImitationConfig::coef_at`).
+    pub fn set_imitation_coef(&self, coef: f32) {
+        self.imitation_coef
+            .store(coef.to_bits(), std::sync::atomic::Ordering::Relaxed);
+    }
+
+    fn imitation_coef(&self) -> f32 {
+        f32::from_bits(
+            self.imitation_coef
+                .load(std::sync::atomic::Ordering::Relaxed),
+        )
+    }
+
+    /// `mean_{t,n} ‖μ − a_teacher‖²` over the minibatch's `T × N` steps (the behaviour-cloning
+    /// term of `runtime::ImitationConfig`).
+    fn imitation_loss(out: &policy::EvalOutput, batch: &MiniBatch) -> ppo::Result<Tensor> {
+        let t = batch.num_steps;
+        let expert = batch
+            .aux(AuxField::ExpertAction.name())?
+            .narrow(0, 0, t)?
+            .to_dtype(out.mean.dtype())?
+            .to_device(out.mean.device())?;
+        let expert = expert.reshape(out.mean.shape())?;
+        Ok((&out.mean - &expert)?
+            .sqr()?
+            .sum_keepdim(candle_core::D::Minus1)?
+            .mean_all()?)
     }
 
     /// The RNG; a panic elsewhere cannot leave it half-updated, so a poisoned lock is taken.
@@ -74,7 +118,7 @@ impl ActorCritic for PolicyAdapter {
             .policy
             .evaluate_actions_dropout(&input, &batch.hidden, &batch.actions, &mut self.rng())
             .map_err(ppo::PpoError::model)?;
-        let (aux_loss, aux_terms) = if self.policy.config().aux.is_empty() {
+        let (aux_loss, mut aux_terms) = if self.policy.config().aux.is_empty() {
             (None, Vec::new())
         } else {
             let targets = AuxTargets {
@@ -103,12 +147,24 @@ impl ActorCritic for PolicyAdapter {
             }
             (total, terms)
         };
+        let imitation_loss = if self.imitate {
+            let l = Self::imitation_loss(&out, batch)?;
+            let coef = self.imitation_coef();
+            let weighted = (coef > 0.0)
+                .then(|| l.affine(f64::from(coef), 0.0))
+                .transpose()?;
+            aux_terms.push(("imitation".to_string(), l));
+            weighted
+        } else {
+            None
+        };
         Ok(Evaluated {
             log_prob: out.log_prob,
             entropy: out.entropy,
             value: out.value,
             aux_loss,
             aux_terms,
+            imitation_loss,
         })
     }
 

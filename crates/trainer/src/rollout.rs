@@ -69,6 +69,8 @@ pub struct Collector {
     values: Vec<f32>,
     rewards: Vec<f32>,
     masks: Vec<f32>,
+    /// Step with the batches' teacher actions (imitation's warm-up).
+    teacher_drives: bool,
 }
 
 impl std::fmt::Debug for Collector {
@@ -117,10 +119,7 @@ impl Collector {
             .first()
             .map(|b| b.encoder().obs_specs())
             .unwrap_or_default();
-        let aspecs = pools
-            .first()
-            .map(|b| b.encoder().aux_specs())
-            .unwrap_or_default();
+        let aspecs = pools.first().map(Batch::aux_specs).unwrap_or_default();
         let groups = pools
             .into_iter()
             .zip(&ranges)
@@ -142,7 +141,14 @@ impl Collector {
             values: vec![0.0; num_envs],
             rewards: vec![0.0; num_envs],
             masks: vec![0.0; num_envs],
+            teacher_drives: false,
         })
+    }
+
+    /// Whether the coming rollouts step with the teacher's actions (every batch must have a
+    /// teacher, `runtime::Batch::with_teacher`) instead of the policy's.
+    pub fn set_teacher_drives(&mut self, drives: bool) {
+        self.teacher_drives = drives;
     }
 
     /// Every environment's state in environment order (what `task::VecEnv::restore` takes).
@@ -192,7 +198,11 @@ impl Collector {
         let mut tm = RolloutTiming::default();
         self.load_from(storage);
         let k = self.groups.len();
-        let ctx = ActCtx { policy, dev };
+        let ctx = ActCtx {
+            policy,
+            dev,
+            teacher_drives: self.teacher_drives,
+        };
         // acted[g]: the output of group g's last act (its actions for the step it is at)
         let mut acted: Vec<Acted> = (0..k).map(|_| Acted::default()).collect();
         let mut boot: Vec<Option<Vec<f32>>> = vec![None; k];
@@ -354,12 +364,23 @@ impl Collector {
 struct ActCtx<'a> {
     policy: &'a Policy,
     dev: &'a Device,
+    /// Step with the teacher's actions instead of the policy's (imitation's warm-up).
+    teacher_drives: bool,
 }
 
 impl ActCtx<'_> {
-    /// Acts on the group's current step, sampling the actions from `rng`.
+    /// Acts on the group's current step, sampling the actions from `rng` (the policy still
+    /// acts when the teacher drives: its recurrent state, values and log-probabilities are
+    /// stored; only the actions stepped and stored are the teacher's).
     fn act(&self, g: &mut Group, rng: &mut ChaCha8Rng) -> Result<Acted> {
-        Ok(g.batch.act(self.policy, false, rng, self.dev)?)
+        let mut out = g.batch.act(self.policy, false, rng, self.dev)?;
+        if self.teacher_drives {
+            let labels = g.batch.teacher_actions().ok_or_else(|| {
+                TrainError::Config("the teacher drives but the batch has no teacher".into())
+            })?;
+            out.actions.copy_from_slice(labels);
+        }
+        Ok(out)
     }
 
     /// The bootstrap value of the group's current observation.
@@ -488,6 +509,76 @@ mod tests {
         assert!(
             prev.iter().any(|b| *b != 0),
             "the previous action is encoded"
+        );
+    }
+
+    /// Imitation: with a teacher the batch's last auxiliary buffer holds, for every
+    /// environment, the scripted agent's action of its current state (the oracle asked
+    /// directly on the same environment), before and after steps, and the rollout storage
+    /// gets it as `expert_action`.
+    #[test]
+    fn a_teacher_labels_every_state_with_the_oracles_action() {
+        let cfg = preset_config(Preset::Quickstart, "baseline").unwrap();
+        let mut cfg = cfg;
+        cfg.dataset.max_scenes = 1;
+        cfg.policy.image_size = (16, 16);
+        (cfg.camera.width, cfg.camera.height) = (16, 16);
+        let data = Arc::new(load_dataset(&cfg.dataset, "train", &cfg.task).unwrap());
+        let sectors = cfg.task.proximity.compass_sectors;
+        let sensor = render::RaycastRenderer::new(cfg.camera).unwrap();
+        let source = Arc::new(SampledEpisodes(data));
+        let venv = VecEnv::new(&cfg.task, 3, source, 5, Some(Box::new(sensor))).unwrap();
+        let oracle_cfg = task::OracleConfig::default();
+        let mut batch = Batch::new(venv, &cfg.policy, sectors)
+            .unwrap()
+            .with_teacher("oracle", oracle_cfg)
+            .unwrap();
+        let specs = batch.aux_specs();
+        assert_eq!(
+            specs.last().map(|s| s.name.as_str()),
+            Some(runtime::AuxField::ExpertAction.name())
+        );
+        assert_eq!(specs.len(), batch.aux().len());
+        let mut rng: rand_chacha::ChaCha8Rng = rand::SeedableRng::seed_from_u64(0);
+        let mut moved = 0;
+        for step in 0..12 {
+            let labels = batch.aux().last().unwrap().clone();
+            for i in 0..3 {
+                let mut oracle = task::Oracle::new(oracle_cfg);
+                let want = task::Agent::act(&mut oracle, batch.venv().env(i), &mut rng);
+                let want = [want[0].clamp(-1.0, 1.0), want[1].clamp(-1.0, 1.0)];
+                assert_eq!(
+                    &labels[2 * i..2 * i + 2],
+                    &want,
+                    "step {step}, environment {i}"
+                );
+                moved += usize::from(want[0] > 0.0);
+            }
+            // step with the teacher's own actions, so the states move along its path
+            batch.step(&labels).unwrap();
+        }
+        assert!(moved > 0, "the oracle drove somewhere in 12 steps");
+        assert!(
+            matches!(
+                Batch::new(
+                    VecEnv::new(
+                        &cfg.task,
+                        1,
+                        Arc::new(SampledEpisodes(Arc::new(
+                            load_dataset(&cfg.dataset, "train", &cfg.task).unwrap()
+                        ))),
+                        5,
+                        Some(Box::new(render::RaycastRenderer::new(cfg.camera).unwrap())),
+                    )
+                    .unwrap(),
+                    &cfg.policy,
+                    sectors
+                )
+                .unwrap()
+                .with_teacher("nobody", oracle_cfg),
+                Err(_)
+            ),
+            "an unknown teacher is an error"
         );
     }
 }

@@ -487,7 +487,8 @@ impl<'a> Run<'a> {
         rng_update.set_stream(1_000_001 + rank as u64);
         let mut rng_aux = ChaCha8Rng::seed_from_u64(cfg.seed);
         rng_aux.set_stream(2_000_001 + rank as u64);
-        let adapter = PolicyAdapter::new(policy, varmap, rng_aux);
+        let adapter =
+            PolicyAdapter::new(policy, varmap, rng_aux).imitating(cfg.imitation.enabled());
         let vars = ppo::ActorCritic::named_vars(&adapter);
         ppo::broadcast_vars(comm, &vars)?;
         let mut opt = Adam::new(vars.clone(), AdamConfig::from(&cfg.ppo))?;
@@ -496,10 +497,14 @@ impl<'a> Run<'a> {
             .into_iter()
             .map(|(_, s)| s)
             .collect();
-        let aspecs: Vec<ppo::BufferSpec> = runtime::aux_fields(cfg.task.proximity.compass_sectors)
-            .into_iter()
-            .map(|(_, s)| s)
-            .collect();
+        let mut aspecs: Vec<ppo::BufferSpec> =
+            runtime::aux_fields(cfg.task.proximity.compass_sectors)
+                .into_iter()
+                .map(|(_, s)| s)
+                .collect();
+        if cfg.imitation.enabled() {
+            aspecs.push(runtime::expert_action_spec());
+        }
         let (nb, hs) = (adapter.policy.num_beliefs(), cfg.policy.hidden);
         let mut storage = RolloutStorage::new(StorageSpec {
             num_envs: n,
@@ -533,11 +538,12 @@ impl<'a> Run<'a> {
                         },
                         Some(sensor),
                     )?;
-                    Ok(Batch::new(
-                        venv,
-                        &cfg.policy,
-                        cfg.task.proximity.compass_sectors,
-                    )?)
+                    let b = Batch::new(venv, &cfg.policy, cfg.task.proximity.compass_sectors)?;
+                    Ok(if cfg.imitation.enabled() {
+                        b.with_teacher(&cfg.imitation.teacher, cfg.imitation.oracle)?
+                    } else {
+                        b
+                    })
                 })
                 .collect::<Result<Vec<_>>>()
         };
@@ -701,6 +707,9 @@ impl<'a> Run<'a> {
     fn update_once<C: Communicator>(&mut self, comm: &mut C) -> Result<UpdateReport> {
         let cfg = self.cfg;
         let t_upd = Instant::now();
+        // imitation's warm-up: the teacher drives this rollout and the update clones it
+        let cloning = cfg.imitation.teacher_drives(self.env_steps);
+        self.collector.set_teacher_drives(cloning);
         let (next_value, tm) = self.collector.collect(
             &self.adapter.policy,
             &mut self.storage,
@@ -721,11 +730,21 @@ impl<'a> Run<'a> {
         )?;
         let progress = self.env_steps as f64 / cfg.total_steps as f64;
         let (lr, clip) = cfg.ppo.schedule(progress);
-        self.opt.set_lr(lr);
-        let pcfg = ppo::PpoConfig {
+        self.adapter
+            .set_imitation_coef(cfg.imitation.coef_at(self.env_steps));
+        let mut pcfg = ppo::PpoConfig {
             clip_param: clip,
             ..cfg.ppo.clone()
         };
+        let im = &cfg.imitation;
+        if cloning && im.warmup_num_mini_batch > 0 {
+            pcfg.num_mini_batch = im.warmup_num_mini_batch;
+        }
+        self.opt.set_lr(if cloning && im.warmup_lr > 0.0 {
+            im.warmup_lr
+        } else {
+            lr
+        });
         let result = if self.world == 1 {
             // On one process the update runs on a rayon worker: the fused ops' parallel loops
             // and the GEMMs then start on the calling worker instead of waking two sleeping
@@ -738,7 +757,23 @@ impl<'a> Run<'a> {
                 &self.storage,
                 &mut self.rng_update,
             );
-            rayon::scope(|_| ppo::ppo_update(adapter, opt, storage, &pcfg, &mut SingleProcess, rng))
+            let mut one = SingleProcess;
+            rayon::scope(|_| {
+                if cloning {
+                    ppo::imitation_update(adapter, opt, storage, &pcfg, &mut one, rng)
+                } else {
+                    ppo::ppo_update(adapter, opt, storage, &pcfg, &mut one, rng)
+                }
+            })
+        } else if cloning {
+            ppo::imitation_update(
+                &self.adapter,
+                &mut self.opt,
+                &self.storage,
+                &pcfg,
+                comm,
+                &mut self.rng_update,
+            )
         } else {
             ppo::ppo_update(
                 &self.adapter,

@@ -169,6 +169,7 @@ fn a_done_inside_the_window_excludes_later_steps() -> TestResult {
         beliefs: beliefs.as_tensor().clone(),
         visual: Tensor::zeros((t, n, cfg.visual_features), DType::F32, &dev)?,
         hidden: Tensor::zeros((1, n, h), DType::F32, &dev)?,
+        mean: Tensor::zeros((t, n, 2), DType::F32, &dev)?,
     };
     let actions = Tensor::randn(0f32, 0.5, (t, n, 2), &dev)?;
     let risk_with = |env0_t: usize, value: f32| -> Tensor {
@@ -273,6 +274,7 @@ fn the_regressor_loss_pairs_predictions_with_the_targets_offset_steps_ahead() ->
             beliefs: Tensor::randn(0f32, 1.0, (t_len, n, 1, h), &dev)?,
             visual: Tensor::zeros((t_len, n, cfg.visual_features), DType::F32, &dev)?,
             hidden: Tensor::zeros((1, n, h), DType::F32, &dev)?,
+            mean: Tensor::zeros((t_len, n, 2), DType::F32, &dev)?,
         };
         let actions = Tensor::randn(0f32, 0.5, (t_len, n, 2), &dev)?;
         let targets = AuxTargets {

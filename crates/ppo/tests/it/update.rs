@@ -67,6 +67,7 @@ impl ActorCritic for Probe {
             value,
             aux_loss: Some(we.affine(2.0, 0.0)?),
             aux_terms: vec![("probe".into(), we)],
+            imitation_loss: None,
         })
     }
 
@@ -237,6 +238,7 @@ fn wrong_output_shapes_are_errors() {
                 value: x,
                 aux_loss: None,
                 aux_terms: vec![],
+                imitation_loss: None,
             })
         }
         fn named_vars(&self) -> Vec<(String, Var)> {

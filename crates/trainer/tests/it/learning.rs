@@ -15,7 +15,7 @@ use trainer::train;
 use crate::common::{opts, run_dir};
 
 /// One house, 60 training episodes with goals 1–3 m from the start.
-fn easy_dataset() -> &'static Path {
+pub(crate) fn easy_dataset() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
         let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trainer-it-easy-dataset");

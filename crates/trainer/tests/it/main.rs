@@ -2,9 +2,11 @@
 
 mod common;
 mod config;
+mod imitation;
 mod learning;
 mod people;
 mod reliability;
 mod resume;
 mod rollout;
+mod tensorboard;
 mod videos;
