@@ -152,6 +152,10 @@ pub struct ImitationConfig {
     pub warmup_num_mini_batch: usize,
     /// Learning rate of the warm-up updates (0 = `ppo.lr`).
     pub warmup_lr: f64,
+    /// Standard deviation of the Gaussian noise added to the teacher's actions while it
+    /// drives (DART): the clone then sees recoveries from small errors, and its
+    /// previous-action input is not the teacher's command (which it would learn to copy).
+    pub warmup_noise_std: f32,
     /// Environment steps after the warm-up over which the PPO run's imitation weight falls
     /// from `coef` to 0.
     pub anneal_steps: u64,
@@ -167,6 +171,7 @@ impl Default for ImitationConfig {
             warmup_steps: 0,
             warmup_num_mini_batch: 0,
             warmup_lr: 0.0,
+            warmup_noise_std: 0.0,
             anneal_steps: 0,
             oracle: task::OracleConfig::default(),
         }
@@ -429,6 +434,14 @@ impl TrainConfig {
                 return bad(
                     "imitation.warmup_lr",
                     format!("{} is not a finite rate >= 0", self.imitation.warmup_lr),
+                );
+            }
+            if !(self.imitation.warmup_noise_std.is_finite()
+                && self.imitation.warmup_noise_std >= 0.0)
+            {
+                return bad(
+                    "imitation.warmup_noise_std",
+                    format!("{} is not a finite std >= 0", self.imitation.warmup_noise_std),
                 );
             }
             if !(self.imitation.coef.is_finite() && self.imitation.coef >= 0.0) {

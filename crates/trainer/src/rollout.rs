@@ -69,8 +69,9 @@ pub struct Collector {
     values: Vec<f32>,
     rewards: Vec<f32>,
     masks: Vec<f32>,
-    /// Step with the batches' teacher actions (imitation's warm-up).
-    teacher_drives: bool,
+    /// Step with the batches' teacher actions (imitation's warm-up), with this much
+    /// Gaussian noise added (`None`: the policy's own actions).
+    teacher_drives: Option<f32>,
 }
 
 impl std::fmt::Debug for Collector {
@@ -141,14 +142,18 @@ impl Collector {
             values: vec![0.0; num_envs],
             rewards: vec![0.0; num_envs],
             masks: vec![0.0; num_envs],
-            teacher_drives: false,
+            teacher_drives: None,
         })
     }
 
     /// Whether the coming rollouts step with the teacher's actions (every batch must have a
-    /// teacher, `runtime::Batch::with_teacher`) instead of the policy's.
-    pub fn set_teacher_drives(&mut self, drives: bool) {
-        self.teacher_drives = drives;
+    /// teacher, `runtime::Batch::with_teacher`) instead of the policy's: `Some(σ)` adds
+    /// `N(0, σ²)` noise to each (drawn from the rollout's RNG, so the states the clone
+    /// learns from include the teacher's recoveries from small errors, as DART does, and the
+    /// previous-action input is not the teacher's own command to copy), `None` lets the
+    /// policy drive.
+    pub fn set_teacher_drives(&mut self, noise_std: Option<f32>) {
+        self.teacher_drives = noise_std;
     }
 
     /// Every environment's state in environment order (what `task::VecEnv::restore` takes).
@@ -364,8 +369,9 @@ impl Collector {
 struct ActCtx<'a> {
     policy: &'a Policy,
     dev: &'a Device,
-    /// Step with the teacher's actions instead of the policy's (imitation's warm-up).
-    teacher_drives: bool,
+    /// Step with the teacher's actions plus this much noise instead of the policy's
+    /// (imitation's warm-up).
+    teacher_drives: Option<f32>,
 }
 
 impl ActCtx<'_> {
@@ -374,11 +380,15 @@ impl ActCtx<'_> {
     /// stored; only the actions stepped and stored are the teacher's).
     fn act(&self, g: &mut Group, rng: &mut ChaCha8Rng) -> Result<Acted> {
         let mut out = g.batch.act(self.policy, false, rng, self.dev)?;
-        if self.teacher_drives {
+        if let Some(std) = self.teacher_drives {
             let labels = g.batch.teacher_actions().ok_or_else(|| {
                 TrainError::Config("the teacher drives but the batch has no teacher".into())
             })?;
-            out.actions.copy_from_slice(labels);
+            let noise = rand_distr::Normal::new(0.0f32, std.max(0.0))
+                .map_err(|e| TrainError::Config(format!("imitation.warmup_noise_std: {e}")))?;
+            for (a, &l) in out.actions.iter_mut().zip(labels) {
+                *a = l + rand::Rng::sample(rng, noise);
+            }
         }
         Ok(out)
     }

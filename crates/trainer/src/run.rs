@@ -709,7 +709,8 @@ impl<'a> Run<'a> {
         let t_upd = Instant::now();
         // imitation's warm-up: the teacher drives this rollout and the update clones it
         let cloning = cfg.imitation.teacher_drives(self.env_steps);
-        self.collector.set_teacher_drives(cloning);
+        self.collector
+            .set_teacher_drives(cloning.then_some(cfg.imitation.warmup_noise_std));
         let (next_value, tm) = self.collector.collect(
             &self.adapter.policy,
             &mut self.storage,
