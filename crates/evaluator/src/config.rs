@@ -7,7 +7,7 @@ use encounters::EncounterConfig;
 /// One agent to evaluate.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum AgentSpec {
-    /// A scripted agent of `task`: `oracle`, `oracle_yield` or `random`.
+    /// A scripted agent of `task`: `oracle`, `oracle_yield`, `planner` or `random`.
     Scripted(String),
     /// A trainer checkpoint (`runs/NAME/checkpoints/ckpt-NNNNNN.safetensors`).
     Checkpoint(PathBuf),

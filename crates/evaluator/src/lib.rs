@@ -1,9 +1,9 @@
 //! Library half of the `evaluator` binary: runs trainer checkpoints or the scripted agents
-//! (`oracle`, `oracle_yield`, `random`) on a dataset split, scores every episode (Table-1
-//! metrics: success, SPL, human collision, PSC, STL, minimum distance; mean ± std over seeds)
-//! and every encounter (the paper's protocol, through `encounters`), and writes the report
-//! folder: `metrics.json`, `table.md`, `trajectories.jsonl`, PNG plots and a self-contained
-//! `index.html`.
+//! (`oracle`, `oracle_yield`, `planner`, `random`) on a dataset split, scores every episode
+//! (Table-1 metrics: success, SPL, human collision, PSC, STL, minimum distance; mean ± std
+//! over seeds) and every encounter (the paper's protocol, through `encounters`), and writes
+//! the report folder: `metrics.json`, `table.md`, `trajectories.jsonl`, PNG plots and a
+//! self-contained `index.html`.
 //!
 //! - [`EvalConfig`] / [`AgentSpec`]: what to evaluate; [`evaluate`]: the whole run;
 //! - checkpoints: `runtime::load_policy` / `runtime::newest_checkpoint`, rebuilt from the
@@ -95,7 +95,8 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
             AgentSpec::Scripted(name) => {
                 if task::scripted_agent(name, task::OracleConfig::default()).is_err() {
                     return Err(EvalError::Config(format!(
-                        "unknown scripted agent {name:?} (expected oracle, oracle_yield or random)"
+                        "unknown scripted agent {name:?} (expected one of {})",
+                        task::SCRIPTED_AGENTS.join(", ")
                     )));
                 }
                 Agent::Scripted(name.clone())

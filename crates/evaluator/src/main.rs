@@ -21,7 +21,8 @@ struct Args {
     /// folder (`runs/NAME`: the checkpoint its `checkpoints/latest` names).
     #[arg(long, value_name = "FILE|RUN_DIR")]
     checkpoint: Vec<PathBuf>,
-    /// Scripted agent to evaluate (repeatable): oracle, oracle_yield or random.
+    /// Scripted agent to evaluate (repeatable): oracle, oracle_yield, planner (the privileged
+    /// planner: sees the people's routes, plans around them) or random.
     #[arg(long, value_name = "NAME")]
     agent: Vec<String>,
     /// Evaluate the first N episodes of the split (default: all).

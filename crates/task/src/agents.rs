@@ -1,7 +1,12 @@
-//! Scripted agents for baselines and tests: `oracle`, `oracle_yield` and `random`.
+//! Scripted agents for baselines, tests and teachers: `oracle`, `oracle_yield`, `planner`
+//! (the privileged planner, module `planner`) and `random`.
 //!
 //! Scripted agents may read privileged state (the navmesh, the goal, the people) through the
 //! [`Env`] they are given.
+
+mod planner;
+
+pub use planner::{Planner, PlannerConfig};
 
 use glam::Vec3;
 use rand::Rng;
@@ -132,14 +137,22 @@ impl Agent for RandomAgent {
     }
 }
 
-/// A scripted agent by name: `oracle`, `oracle_yield` or `random`.
+/// The names [`scripted_agent`] knows, in the report's order.
+pub const SCRIPTED_AGENTS: [&str; 4] = ["oracle", "oracle_yield", "planner", "random"];
+
+/// A scripted agent by name: `oracle`, `oracle_yield`, `planner` (its default
+/// [`PlannerConfig`] with `cfg` as the waypoint following) or `random`.
 pub fn scripted_agent(name: &str, cfg: OracleConfig) -> Result<Box<dyn Agent>> {
     match name {
         "oracle" => Ok(Box::new(Oracle::new(cfg))),
         "oracle_yield" => Ok(Box::new(Oracle::yielding(cfg))),
+        "planner" => Ok(Box::new(Planner::new(PlannerConfig {
+            oracle: cfg,
+            ..PlannerConfig::default()
+        }))),
         "random" => Ok(Box::new(RandomAgent)),
         other => Err(TaskError::Config(format!(
-            "unknown scripted agent {other:?} (expected oracle, oracle_yield or random)"
+            "unknown scripted agent {other:?} (expected oracle, oracle_yield, planner or random)"
         ))),
     }
 }

@@ -8,8 +8,8 @@
 //!   optional batch [`sensor::Sensor`].
 //! - [`EpisodeMetrics`] per episode (success, SPL, STL, PSC, minimum distance, …),
 //!   [`EpisodeLog`] trajectory logs as JSON lines, a trajectory hash for golden tests.
-//! - Scripted agents ([`Oracle`], [`RandomAgent`]) and a procedural episode sampler
-//!   ([`procedural_episodes`]) for tests, baselines and benches.
+//! - Scripted agents ([`Oracle`], the privileged [`Planner`], [`RandomAgent`]) and a
+//!   procedural episode sampler ([`procedural_episodes`]) for tests, baselines and benches.
 //!
 //! Must not know: wgpu (images arrive through [`sensor::Sensor`]), candle, or the encounter
 //! scorer (`encounters` reads the logs written here; the serde layout is shared by name).
@@ -26,7 +26,10 @@ pub mod sensor;
 pub mod source;
 pub mod vec_env;
 
-pub use agents::{Agent, Oracle, OracleConfig, RandomAgent, run_episode, scripted_agent};
+pub use agents::{
+    Agent, Oracle, OracleConfig, Planner, PlannerConfig, RandomAgent, SCRIPTED_AGENTS, run_episode,
+    scripted_agent,
+};
 pub use config::{RewardConfig, TaskConfig, VisibilityConfig};
 pub use env::{Env, Observation, StepInfo, StepOutcome, clip_action, closest_approach};
 pub use episode::{CheckedEpisode, EpisodeSpec, validate_episode};

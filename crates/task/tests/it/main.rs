@@ -5,6 +5,7 @@ mod climb;
 mod determinism;
 mod env;
 mod logs;
+mod planner;
 mod reference;
 mod validation;
 mod vec_env;
