@@ -22,21 +22,32 @@
 //!   since a human collision ends the episode, that is "the episode ended by a collision with
 //!   this person during the encounter". ESR = share of encounters that did not collide.
 //!
+//! Also from the log alone: the kind of each human collision (at the start, into a stationary
+//! agent, into a standing person, head-on, from behind, from the side; [`classify_collision`])
+//! and the authors' end-of-step collision measure ([`end_of_step_contact`]); 95 % confidence
+//! intervals over episodes ([`RateCi`]: Wilson, [`MeanCi`]: Student's t).
+//!
 //! Must not know: the simulator (`scene`, `pedsim`, `task`), wgpu or candle.
 
+mod collision;
 mod episode;
 mod error;
 mod extract;
+mod interval;
 mod io;
 mod schema;
 mod stats;
 
+pub use collision::{
+    CollisionClass, CollisionConfig, CollisionEvent, classify_collision, end_of_step_contact,
+};
 pub use episode::{LogMetrics, LogMetricsConfig, episode_metrics};
 pub use error::{EncounterError, Result};
 pub use extract::{
     Encounter, EncounterClass, EncounterConfig, angle_between, classify, extract_encounters,
     extract_encounters_into, segments_intersect, step_hit_person,
 };
+pub use interval::{MeanCi, RateCi, Z95, t95};
 pub use io::{parse_line, read_jsonl, read_jsonl_from, write_episode, write_jsonl};
 pub use schema::{EpisodeLog, PersonRecord, PoseRecord, SCHEMA_VERSION, TrajectoryStep};
 pub use stats::{ClassStats, EncounterAccumulator, EncounterReport, MeanStd, aggregate, analyse};

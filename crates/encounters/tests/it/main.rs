@@ -1,6 +1,7 @@
 //! Integration tests of the encounter protocol (one test binary per crate).
 
 mod classify;
+mod collisions;
 mod io;
 mod metrics;
 
