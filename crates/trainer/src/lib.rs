@@ -70,6 +70,9 @@ pub enum TrainError {
     },
     #[error("plot: {0}")]
     Plot(String),
+    /// Writing the TensorBoard event file failed.
+    #[error(transparent)]
+    TensorBoard(#[from] tblog::TblogError),
     /// DD-PPO ranks disagree (e.g. parameters after the sync check).
     #[error("dd-ppo: {0}")]
     Distributed(String),

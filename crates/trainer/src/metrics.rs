@@ -1,8 +1,12 @@
-//! Metrics: the window of recently finished episodes, `metrics.jsonl` + `metrics.csv` per
-//! update, and the learning-curve PNG.
+//! Metrics: the window of recently finished episodes, `metrics.jsonl` + `metrics.csv` and a
+//! TensorBoard event file (`events.out.tfevents.*`, crate `tblog`) per update, and the
+//! learning-curve PNG.
 //!
-//! CSV rather than a TensorBoard event file: the Rust crates that write TensorBoard events are
-//! not well kept, and a CSV loads in TensorBoard-adjacent tools, pandas, or a spreadsheet.
+//! Every column of a metrics row is also a TensorBoard scalar at step `env_steps`, its tag
+//! grouped by [`tb_tag`]: `train/` the window of recent training episodes (success, spl,
+//! human_collision, …), `ppo/` the update (losses, entropy, lr, grad norm, …), `time/` the
+//! throughput and time split, `progress/update`; the evaluations before and after training
+//! are `eval/…` ([`MetricsLog::write_eval`]). `tensorboard --logdir runs/` overlays runs.
 
 use std::collections::VecDeque;
 use std::io::Write;
@@ -89,12 +93,49 @@ impl Window {
 /// One row of the metrics log: ordered `(name, value)` pairs.
 pub type Row = Vec<(String, f64)>;
 
-/// Appends rows to `metrics.jsonl` and `metrics.csv` (header from the first row).
+/// The TensorBoard tag of a metrics-row column (see the module docs); `None` for `env_steps`,
+/// which is every scalar's step.
+pub fn tb_tag(name: &str) -> Option<String> {
+    const EPISODES: &[&str] = &[
+        "episodes",
+        "success",
+        "spl",
+        "human_collision",
+        "timeout",
+        "psc",
+        "reward",
+        "episode_steps",
+    ];
+    Some(match name {
+        "env_steps" => return None,
+        "update" => "progress/update".into(),
+        "steps_per_s" | "wall_s" => format!("time/{name}"),
+        n if n.starts_with("time_") => format!("time/{n}"),
+        n if EPISODES.contains(&n) => format!("train/{n}"),
+        n => format!("ppo/{n}"),
+    })
+}
+
+/// Appends rows to `metrics.jsonl` and `metrics.csv` (header from the first row), and their
+/// scalars to the run folder's TensorBoard event file.
 #[derive(Debug)]
 pub struct MetricsLog {
     jsonl: PathBuf,
     csv: PathBuf,
     header: Option<Vec<String>>,
+    tb: tblog::EventWriter,
+}
+
+/// Removes the TensorBoard event files directly in `dir` (a fresh run's metrics start empty).
+fn remove_event_files(dir: &Path) -> Result<()> {
+    let files = match tblog::event_files(dir) {
+        Ok(f) => f,
+        Err(_) => return Ok(()), // no folder yet: nothing to remove
+    };
+    for f in files {
+        std::fs::remove_file(&f).map_err(TrainError::io(&f, "cannot remove it: "))?;
+    }
+    Ok(())
 }
 
 impl MetricsLog {
@@ -106,10 +147,14 @@ impl MetricsLog {
         let jsonl = dir.join("metrics.jsonl");
         let csv = dir.join("metrics.csv");
         let mut header = None;
+        // a resumed run's first step after the checkpoint (TensorBoard drops its earlier
+        // files' points from there on)
+        let mut restart_step = None;
         match keep_through {
             None => {
                 std::fs::write(&jsonl, b"").map_err(TrainError::io(&jsonl, ""))?;
                 std::fs::write(&csv, b"").map_err(TrainError::io(&csv, ""))?;
+                remove_event_files(dir)?;
             }
             Some(u) => {
                 let keep = |line: &str| -> bool {
@@ -127,6 +172,13 @@ impl MetricsLog {
                 // atomically (temporary file + rename): a kill here once left metrics.jsonl
                 // empty and the resumed run went on without its history
                 ppo::write_atomic(&jsonl, kept.as_bytes())?;
+                restart_step = Some(
+                    kept.lines()
+                        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+                        .filter_map(|v| v.get("env_steps").and_then(serde_json::Value::as_f64))
+                        .fold(0.0f64, f64::max) as i64
+                        + 1,
+                );
                 let text = std::fs::read_to_string(&csv).unwrap_or_default();
                 let mut lines = text.lines();
                 let mut out = String::new();
@@ -145,7 +197,37 @@ impl MetricsLog {
                 ppo::write_atomic(&csv, out.as_bytes())?;
             }
         }
-        Ok(Self { jsonl, csv, header })
+        let mut tb = tblog::EventWriter::create(dir)?;
+        if let Some(step) = restart_step {
+            tb.session_start(step)?;
+        }
+        Ok(Self {
+            jsonl,
+            csv,
+            header,
+            tb,
+        })
+    }
+
+    /// The TensorBoard event file this log writes.
+    pub fn event_file(&self) -> &Path {
+        self.tb.path()
+    }
+
+    /// The scalars of an evaluation (`eval/success`, …) at step `env_steps`.
+    pub fn write_eval(&mut self, env_steps: u64, s: &EpisodeMeans) -> Result<()> {
+        let vals = [
+            ("eval/success", s.success),
+            ("eval/spl", s.spl),
+            ("eval/human_collision", s.human_collision),
+            ("eval/timeout", s.timeout),
+            ("eval/psc", s.psc),
+            ("eval/reward", s.ret),
+            ("eval/episode_steps", s.steps),
+            ("eval/episodes", s.episodes as f64),
+        ];
+        self.tb.scalars(env_steps as i64, &vals)?;
+        Ok(())
     }
 
     /// Appends one row (its first entry should be `update`).
@@ -187,6 +269,16 @@ impl MetricsLog {
             })
             .collect();
         writeln!(c, "{}", vals.join(",")).map_err(TrainError::io(&self.csv, ""))?;
+        let step = row
+            .iter()
+            .find(|(k, _)| k == "env_steps")
+            .map_or(0, |(_, v)| *v as i64);
+        let tags: Vec<(String, f64)> = row
+            .iter()
+            .filter_map(|(k, v)| tb_tag(k).map(|t| (t, *v)))
+            .collect();
+        let refs: Vec<(&str, f64)> = tags.iter().map(|(t, v)| (t.as_str(), *v)).collect();
+        self.tb.scalars(step, &refs)?;
         Ok(())
     }
 }
