@@ -84,6 +84,11 @@ const LAYERING: &[(&str, &[&str])] = &[
         "plotting",
         &["wgpu", "candle-core", "scene", "task", "encounters", "clap"],
     ),
+    // the TensorBoard event writer is a leaf: std and thiserror only
+    (
+        "tblog",
+        &["wgpu", "candle-core", "scene", "task", "plotters", "clap"],
+    ),
 ];
 
 pub(crate) fn workspace_root() -> PathBuf {
