@@ -406,6 +406,16 @@ impl TrainConfig {
         if self.num_envs == 0 {
             return bad("num_envs", "must be at least 1".into());
         }
+        let name = &self.run_name;
+        if name.contains(['/', '\\']) || name == "." || name == ".." || name.contains('\0') {
+            return bad(
+                "run_name",
+                format!(
+                    "{name:?} is not a folder name (no path separators, `.` or `..`): runs \
+                     live under runs_dir"
+                ),
+            );
+        }
         if self.total_steps == 0 {
             return bad("total_steps", "must be at least 1".into());
         }

@@ -416,10 +416,15 @@ fn rollout_sensors(
         let (sensor, choice) =
             render::create_sensor(cfg.backend, cfg.camera).map_err(runtime::RuntimeError::from)?;
         if sensors.is_empty() {
+            // `auto` has logged its choice and why (render::create_sensor): one line, not two
+            let why = if cfg.backend == render::Backend::Auto {
+                String::new()
+            } else {
+                format!(" ({})", choice.reason)
+            };
             say(format!(
-                "render: {:?} ({}){}",
+                "render: {:?}{why}{}",
                 choice.backend,
-                choice.reason,
                 if ranges.len() > 1 {
                     format!(
                         "; rollout overlapped in {} groups of {:?} environments",
@@ -707,14 +712,6 @@ impl<'a> Run<'a> {
     fn update_once<C: Communicator>(&mut self, comm: &mut C) -> Result<UpdateReport> {
         let cfg = self.cfg;
         let t_upd = Instant::now();
-    /// An evaluation's numbers in the TensorBoard log (`eval/…` at the current step).
-    fn log_eval(&mut self, s: Option<&EpisodeMeans>) -> Result<()> {
-        match (self.log.as_mut(), s) {
-            (Some(log), Some(s)) => log.write_eval(self.env_steps, s),
-            _ => Ok(()),
-        }
-    }
-
         // imitation's warm-up: the teacher drives this rollout and the update clones it
         let cloning = cfg.imitation.teacher_drives(self.env_steps);
         self.collector
@@ -987,7 +984,6 @@ fn train_with<C: Communicator>(
     let steps_at_start = run.env_steps;
     run.pb.set_position(run.env_steps.min(cfg.total_steps));
     let mut updates_here = 0u64;
-    run.log_eval(eval_start.as_ref())?;
     let mut stopped = false;
     let mut saved_at = run.resume_from.as_ref().map(|_| run.update);
     while run.env_steps < cfg.total_steps && opts.max_updates.is_none_or(|m| updates_here < m) {
@@ -1032,7 +1028,6 @@ fn train_with<C: Communicator>(
         if let Err(e) = plot_curve(&run_dir.join("metrics.jsonl"), &png, read_before(run_dir)) {
             run.say(format!("warning: {e}"));
         }
-    run.log_eval(eval_end.as_ref())?;
         run.say(format!(
             "done: {updates_here} updates, {} steps in {:.0} s ({steps_per_s:.0} steps/s); run folder {}",
             run.env_steps - steps_at_start,

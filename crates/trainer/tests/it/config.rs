@@ -120,6 +120,15 @@ fn bad_input_gives_one_line_errors_naming_the_file_or_key() {
     check(sources(None, &["num_envs=\"many\""]), &["num_envs"]);
     check(sources(None, &["num_envs=1"]), &["num_mini_batch"]);
     check(sources(None, &["model=nope"]), &["nope"]);
+    // issue 25: a run name is a folder name, never a path out of runs_dir
+    for name in ["../../x", "a/b", "..", "."] {
+        let set = format!("run_name=\"{name}\"");
+        check(sources(None, &[&set]), &["run_name", name]);
+    }
+    check(
+        sources(None, &["imitation.teacher=\"sensei\""]),
+        &["imitation.teacher", "sensei"],
+    );
 }
 
 /// Issue 16 part 6: `--set` of NaN into reward, proximity, visibility or people fields was
