@@ -707,6 +707,14 @@ impl<'a> Run<'a> {
         Ok(s)
     }
 
+    /// An evaluation's numbers in the TensorBoard log (`eval/…` at the current step).
+    fn log_eval(&mut self, s: Option<&EpisodeMeans>) -> Result<()> {
+        match (self.log.as_mut(), s) {
+            (Some(log), Some(s)) => log.write_eval(self.env_steps, s),
+            _ => Ok(()),
+        }
+    }
+
     /// One update: a rollout (rollout.rs), the bootstrap values, returns, the PPO update, the
     /// finiteness checks and the step count over all ranks.
     fn update_once<C: Communicator>(&mut self, comm: &mut C) -> Result<UpdateReport> {
@@ -979,6 +987,7 @@ fn train_with<C: Communicator>(
         } else {
             None
         };
+    run.log_eval(eval_start.as_ref())?;
 
     run.t_loop = Instant::now();
     let steps_at_start = run.env_steps;
@@ -1023,6 +1032,7 @@ fn train_with<C: Communicator>(
     } else {
         None
     };
+    run.log_eval(eval_end.as_ref())?;
     if run.root {
         let png = run_dir.join("curve.png");
         if let Err(e) = plot_curve(&run_dir.join("metrics.jsonl"), &png, read_before(run_dir)) {
