@@ -66,6 +66,10 @@ struct Args {
     /// Train only (no evaluation).
     #[arg(long)]
     no_eval: bool,
+    /// Also score every checkpoint of every run on this split (`evaluator --all-checkpoints`)
+    /// and draw each model's held-out curve, pooled over its seeds, to OUT/heldout_curves.png.
+    #[arg(long, value_name = "SPLIT")]
+    heldout_curves: Option<String>,
 }
 
 /// Where a run stands.
@@ -246,6 +250,9 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
         };
         md.push_str(&format!("| {name} | {steps} | {wall:.0} | {how} |\n"));
     }
+    if let Some(split) = &a.heldout_curves {
+        heldout_curves(&evaluator, &a, split, &runs_dir, &out_dir)?;
+    }
     let table = std::fs::read_to_string(out_dir.join("table.md")).unwrap_or_default();
     md.push('\n');
     md.push_str(&table);
@@ -257,6 +264,36 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
     println!("{md}");
     println!("report: {}/index.html", out_dir.display());
     Ok(())
+}
+
+/// `--heldout-curves SPLIT`: every checkpoint of every (model, seed) run scored on SPLIT
+/// (`evaluator --checkpoint RUN_DIR --all-checkpoints`, into `RUN_DIR/heldout_SPLIT`), then
+/// each model's curve pooled over its seeds (`evaluator heldout-curves`) into
+/// OUT/heldout_curves.png.
+fn heldout_curves(
+    evaluator: &Path,
+    a: &Args,
+    split: &str,
+    runs_dir: &Path,
+    out_dir: &Path,
+) -> anyhow::Result<()> {
+    let mut curves = Command::new(evaluator);
+    curves.arg("heldout-curves");
+    for model in &a.models {
+        let mut sweeps = Vec::new();
+        for seed in 0..a.seeds {
+            let dir = runs_dir.join(format!("{model}-{}-seed{seed}", a.preset));
+            let mut cmd = Command::new(evaluator);
+            cmd.arg("--checkpoint").arg(&dir).arg("--all-checkpoints");
+            cmd.args(["--task-preset", &a.task_preset, "--split", split]);
+            cmd.args(["--seeds", &a.eval_seeds.to_string(), "--quiet"]);
+            run_cmd(&mut cmd)?;
+            sweeps.push(dir.join(format!("heldout_{split}")).display().to_string());
+        }
+        curves.args(["--model", &format!("{model}={}", sweeps.join(","))]);
+    }
+    curves.arg("--out").arg(out_dir.join("heldout_curves.png"));
+    run_cmd(&mut curves)
 }
 
 /// (last `env_steps`, summed `time_total_s`) of a run's `metrics.jsonl`.

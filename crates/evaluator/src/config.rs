@@ -23,6 +23,38 @@ impl AgentSpec {
     }
 }
 
+/// Which episodes of an agent's first run become videos (`--videos-of`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum VideoSelect {
+    /// The first episodes, in split order.
+    #[default]
+    First,
+    /// Episodes that did not reach the goal (timeouts, collisions, stops short).
+    Failures,
+    /// Episodes that ended by a human collision.
+    Collisions,
+    /// For each encounter class the paper plots (blind corner, intersection, frontal,
+    /// person following), the first episodes holding an encounter of it.
+    Encounters,
+}
+
+impl std::str::FromStr for VideoSelect {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        Ok(match s {
+            "first" => Self::First,
+            "failures" => Self::Failures,
+            "collisions" => Self::Collisions,
+            "encounters" => Self::Encounters,
+            _ => {
+                return Err(format!(
+                    "unknown video selection {s:?} (expected first, failures, collisions or encounters)"
+                ));
+            }
+        })
+    }
+}
+
 /// An evaluation run. `Default`: the shipped test split, 3 seeds, the scripted agents or the
 /// newest checkpoint (empty `agents`), people as stored in the episodes, report in `report/`.
 #[derive(Debug, Clone, PartialEq)]
@@ -79,6 +111,8 @@ pub struct EvalConfig {
     pub videos: usize,
     /// Top-down maps of sample encounters: at most this many per class.
     pub maps_per_class: usize,
+    /// Which episodes become the `videos` (with `Encounters`: `videos` per class).
+    pub videos_of: VideoSelect,
 }
 
 impl Default for EvalConfig {
@@ -105,6 +139,7 @@ impl Default for EvalConfig {
             progress: false,
             videos: 0,
             maps_per_class: 1,
+            videos_of: VideoSelect::First,
         }
     }
 }

@@ -22,6 +22,7 @@
 pub mod chrome;
 pub mod config;
 pub mod error;
+pub mod heldout;
 pub mod plot;
 pub mod report;
 pub mod run;
@@ -36,7 +37,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use runtime::{LoadedPolicy, load_policy, newest_checkpoint};
 
 pub use chrome::{CheckOutcome, check_report};
-pub use config::{AgentSpec, EvalConfig};
+pub use config::{AgentSpec, EvalConfig, VideoSelect};
 pub use error::{EvalError, Result};
 pub use report::{Plot, REPORT_MARKER, check_out_dir};
 pub use run::{EvalEpisodes, RunOutput, load_episodes};
@@ -262,6 +263,7 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
             maps_per_class: cfg.maps_per_class,
             videos: cfg.videos,
             backend: cfg.backend,
+            videos_of: cfg.videos_of,
         },
     )?;
     Ok(EvalOutcome {
@@ -344,6 +346,8 @@ pub struct Figures<'a> {
     pub videos: usize,
     /// Renderer of the videos.
     pub backend: render::Backend,
+    /// Which episodes become videos.
+    pub videos_of: VideoSelect,
 }
 
 /// Draws the plots, maps and videos of `runs` ([`make_plots`], [`make_videos`]) and writes the
@@ -358,7 +362,7 @@ pub fn write_drawn_report(
 ) -> Result<()> {
     let mut plots = make_plots(report, runs, data, fig.encounter, fig.maps_per_class)?;
     if fig.videos > 0 {
-        plots.extend(make_videos(report, runs, data, fig.backend, fig.videos)?);
+        plots.extend(make_videos(report, runs, data, fig)?);
     }
     let mut logs = runs.iter().flatten().flat_map(|r| r.logs.iter());
     report::write_report(out, report, &plots, &mut logs)
@@ -502,47 +506,97 @@ pub fn make_plots(
     Ok(plots)
 }
 
-/// The episode videos of the report: each agent's first `count` episodes of its first run
-/// whose scenes `data` holds, rendered from their logs with `backend` ([`render::video`]).
+/// The episode videos of the report: for each agent, `fig.videos` episodes of its first run
+/// chosen by `fig.videos_of` (per class with [`VideoSelect::Encounters`]) whose scenes `data`
+/// holds, rendered from their logs with `fig.backend` ([`render::video`]).
 pub fn make_videos(
     report: &Report,
     runs: &[Vec<RunOutput>],
     data: &EvalEpisodes,
-    backend: render::Backend,
-    count: usize,
+    fig: &Figures<'_>,
 ) -> Result<Vec<Plot>> {
     let vcfg = render::video::VideoConfig::default();
-    let (mut sensor, _) = render::create_sensor(backend, vcfg.camera)?;
+    let (mut sensor, _) = render::create_sensor(fig.backend, vcfg.camera)?;
     let mut out = Vec::new();
     for (agent, agent_runs) in report.agents.iter().zip(runs) {
         let Some(first) = agent_runs.first() else {
             continue;
         };
-        let tracks: Vec<render::video::EpisodeTrack> = first.logs.iter().map(video_track).collect();
-        for (i, gif) in
-            render::video::episode_videos(sensor.as_mut(), &data.scenes, &tracks, count, &vcfg)?
-        {
-            let log = &first.logs[i];
-            let outcome = tracks[i].outcome();
-            out.push(Plot {
-                file: format!("video_{}.gif", out.len()),
-                title: format!(
-                    "Episode video: {} - {} ({outcome}, {} steps)",
-                    agent.name,
-                    plot::episode_label(log),
-                    log.steps.len().saturating_sub(1)
-                ),
-                caption: format!(
-                    "Seed {}: the agent's RGB and depth at each logged pose (rendered again), \
-                     and a top-down map with the walls, the agent's path so far (blue), the \
-                     people (orange; red at a collision) and the goal (green cross).",
-                    first.seed
-                ),
-                bytes: gif,
-            });
+        for (why, picked) in video_picks(&first.logs, fig) {
+            let tracks: Vec<render::video::EpisodeTrack> = picked
+                .iter()
+                .map(|&i| video_track(&first.logs[i]))
+                .collect();
+            for (j, gif) in render::video::episode_videos(
+                sensor.as_mut(),
+                &data.scenes,
+                &tracks,
+                fig.videos,
+                &vcfg,
+            )? {
+                let log = &first.logs[picked[j]];
+                let outcome = tracks[j].outcome();
+                out.push(Plot {
+                    file: format!("video_{}.gif", out.len()),
+                    title: format!(
+                        "Episode video{why}: {} - {} ({outcome}, {} steps)",
+                        agent.name,
+                        plot::episode_label(log),
+                        log.steps.len().saturating_sub(1)
+                    ),
+                    caption: format!(
+                        "Seed {}: the agent's RGB and depth at each logged pose (rendered again \
+                         with the agents' {}x{} camera, each pixel shown as a block), and a \
+                         top-down map with the walls, the agent's path so far (blue), the people \
+                         (orange; red at a collision) and the goal (green cross).",
+                        first.seed, vcfg.camera.width, vcfg.camera.height
+                    ),
+                    bytes: gif,
+                });
+            }
         }
     }
     Ok(out)
+}
+
+/// The candidate episodes (indices into `logs`, in order) of each video group: one group for
+/// `First` / `Failures` / `Collisions`, one per main encounter class for `Encounters` (the
+/// group's title suffix first).
+fn video_picks(logs: &[encounters::EpisodeLog], fig: &Figures<'_>) -> Vec<(String, Vec<usize>)> {
+    let all = 0..logs.len();
+    match fig.videos_of {
+        VideoSelect::First => vec![(String::new(), all.collect())],
+        VideoSelect::Failures => vec![(
+            " (failure)".into(),
+            all.filter(|&i| !logs[i].success).collect(),
+        )],
+        VideoSelect::Collisions => vec![(
+            " (collision)".into(),
+            all.filter(|&i| logs[i].human_collision).collect(),
+        )],
+        VideoSelect::Encounters => {
+            let classes: Vec<Vec<EncounterClass>> = logs
+                .iter()
+                .map(|l| {
+                    encounters::extract_encounters(l, fig.encounter)
+                        .iter()
+                        .map(|e| e.class)
+                        .collect()
+                })
+                .collect();
+            MAIN_CLASSES
+                .iter()
+                .map(|c| {
+                    (
+                        format!(" ({})", c.label().to_lowercase()),
+                        (0..logs.len())
+                            .filter(|&i| classes[i].contains(c))
+                            .collect(),
+                    )
+                })
+                .collect()
+        }
+    }
 }
 
 /// What a video shows of an `encounters` log (its poses and collisions).

@@ -4,8 +4,9 @@
 
 use std::path::PathBuf;
 
+use anyhow::Context as _;
 use clap::{Parser, Subcommand};
-use evaluator::{AgentSpec, EvalConfig, ScoreConfig};
+use evaluator::{AgentSpec, EvalConfig, ScoreConfig, VideoSelect};
 
 /// Evaluate checkpoints or scripted agents on a split: Table-1 metrics, encounter statistics,
 /// plots and a self-contained HTML report.
@@ -81,10 +82,30 @@ struct Args {
     /// the report.
     #[arg(long, value_name = "N", default_value_t = 0)]
     videos: usize,
-    /// Report folder; an existing one is replaced only when it is empty or an earlier report
-    /// (it carries the `.socnav-report` marker), anything else is refused.
-    #[arg(long, value_name = "DIR", default_value = "report")]
-    out: PathBuf,
+    /// Which episodes become the --videos: first (split order), failures, collisions, or
+    /// encounters (N per encounter class: blind corner, intersection, frontal, following).
+    #[arg(long, value_name = "WHICH", default_value = "first")]
+    videos_of: VideoSelect,
+    /// Report folder (default `report`; with --all-checkpoints `RUN_DIR/heldout_SPLIT`); an
+    /// existing one is replaced only when it is empty or an earlier report (it carries the
+    /// `.socnav-report` marker), anything else is refused.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Score every checkpoint of the one run folder given with --checkpoint RUN_DIR (a
+    /// held-out learning curve): one row per checkpoint in `heldout.jsonl` / `.csv`, each
+    /// checkpoint's report, `heldout_curve.png` and TensorBoard scalars `heldout/*`.
+    #[arg(long)]
+    all_checkpoints: bool,
+    /// With --all-checkpoints: wait for new checkpoints while the run trains, until one has
+    /// trained the run's total steps (or none came for --follow-idle-s).
+    #[arg(long, requires = "all_checkpoints")]
+    follow: bool,
+    /// With --follow: seconds between looks for a new checkpoint.
+    #[arg(long, value_name = "S", default_value_t = 10.0)]
+    follow_poll_s: f64,
+    /// With --follow: give up after this many seconds without a new checkpoint.
+    #[arg(long, value_name = "S", default_value_t = 3600.0)]
+    follow_idle_s: f64,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -92,6 +113,16 @@ struct Args {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Draw held-out curves of several models, each pooled over its seeds' sweeps (the
+    /// `heldout_SPLIT` folders `--all-checkpoints` writes): mean ± std over seeds.
+    HeldoutCurves {
+        /// One model's sweeps (repeatable): `NAME=DIR[,DIR…]`.
+        #[arg(long = "model", value_name = "NAME=DIR,…", required = true)]
+        models: Vec<String>,
+        /// The PNG to write.
+        #[arg(long, value_name = "PNG")]
+        out: PathBuf,
+    },
     /// Score trajectory logs (docs/TRAJECTORY_SCHEMA.md; any simulator's) into the same report
     /// as an evaluation run: agents by the logs' `agent` field, runs by `seed`.
     Score {
@@ -114,6 +145,9 @@ enum Command {
         /// Episode videos per agent (needs --scenes-dir).
         #[arg(long, value_name = "N", default_value_t = 0)]
         videos: usize,
+        /// Which episodes become the videos (as the evaluation's --videos-of).
+        #[arg(long, value_name = "WHICH", default_value = "first")]
+        videos_of: VideoSelect,
         /// Renderer of the videos: auto, wgpu or raycast.
         #[arg(long, value_name = "NAME", default_value = "auto")]
         backend: render::Backend,
@@ -122,6 +156,21 @@ enum Command {
 
 fn main() -> anyhow::Result<()> {
     let a = Args::parse();
+    if let Some(Command::HeldoutCurves { models, out }) = &a.command {
+        let mut parsed = Vec::with_capacity(models.len());
+        for m in models {
+            let (name, dirs) = m
+                .split_once('=')
+                .with_context(|| format!("--model {m:?}: expected NAME=DIR[,DIR…]"))?;
+            parsed.push((
+                name.to_string(),
+                dirs.split(',').map(PathBuf::from).collect(),
+            ));
+        }
+        evaluator::heldout::write_pooled_curves(&parsed, out)?;
+        println!("held-out curves: {}", out.display());
+        return Ok(());
+    }
     if let Some(Command::Score {
         logs,
         out,
@@ -129,6 +178,7 @@ fn main() -> anyhow::Result<()> {
         maps_per_class,
         scenes_dir,
         videos,
+        videos_of,
         backend,
     }) = a.command
     {
@@ -139,6 +189,7 @@ fn main() -> anyhow::Result<()> {
             maps_per_class,
             scenes_dir,
             videos,
+            videos_of,
             backend,
             ..ScoreConfig::default()
         })?;
@@ -157,6 +208,7 @@ fn main() -> anyhow::Result<()> {
         .map(AgentSpec::Checkpoint)
         .collect();
     agents.extend(a.agent.into_iter().map(AgentSpec::Scripted));
+    let out_given = a.out.is_some();
     let cfg = EvalConfig {
         agents,
         runs_dir: a.runs_dir,
@@ -174,12 +226,23 @@ fn main() -> anyhow::Result<()> {
         psc_threshold_m: a.psc_threshold,
         num_envs: a.num_envs,
         deterministic: !a.sample,
-        out: a.out,
+        out: a.out.unwrap_or_else(|| PathBuf::from("report")),
         progress: !a.quiet,
         maps_per_class: a.maps_per_class,
         videos: a.videos,
+        videos_of: a.videos_of,
         ..EvalConfig::default()
     };
+    if a.all_checkpoints {
+        return heldout(
+            cfg,
+            out_given,
+            a.follow.then_some(evaluator::heldout::Follow {
+                poll_s: a.follow_poll_s,
+                idle_timeout_s: a.follow_idle_s,
+            }),
+        );
+    }
     let out = evaluator::evaluate(&cfg)?;
     println!("{}", out.table_md);
     println!(
@@ -187,6 +250,41 @@ fn main() -> anyhow::Result<()> {
         out.out.display(),
         out.episodes,
         out.wall_s,
+        out.out.display()
+    );
+    Ok(())
+}
+
+/// `--all-checkpoints`: the held-out sweep of the one run folder of `cfg.agents`.
+fn heldout(
+    mut cfg: EvalConfig,
+    out_given: bool,
+    follow: Option<evaluator::heldout::Follow>,
+) -> anyhow::Result<()> {
+    let run_dir = match cfg.agents.as_slice() {
+        [AgentSpec::Checkpoint(p)] if p.is_dir() => p.clone(),
+        _ => anyhow::bail!(
+            "--all-checkpoints needs exactly one --checkpoint RUN_DIR (a run folder) and no --agent"
+        ),
+    };
+    if !out_given {
+        cfg.out = run_dir.join(format!("heldout_{}", cfg.split));
+    }
+    let out = evaluator::heldout::evaluate_all_checkpoints(
+        &evaluator::heldout::HeldoutConfig {
+            run_dir,
+            eval: EvalConfig {
+                progress: false,
+                ..cfg
+            },
+            follow,
+        },
+        &|line| eprintln!("{line}"),
+    )?;
+    println!(
+        "held-out curve: {} checkpoints; {}/heldout.csv, {}/heldout_curve.png",
+        out.rows.len(),
+        out.out.display(),
         out.out.display()
     );
     Ok(())

@@ -372,25 +372,28 @@ pub fn encounter_map(
     let w = 760u32;
     let plot_w = f64::from(w - 90);
     let plot_h = (plot_w * (z1 - z0) / (x1 - x0)).clamp(200.0, 900.0);
-    let h = plot_h as u32 + 130;
+    let span = e.t2 - e.t1;
+    let lines = fit_title(&encounter_map_title(log, e, agent_label), MAP_TITLE_PX, w);
+    let title_h = TITLE_LINE_PX * lines.len() as u32 + 8;
+    let h = plot_h as u32 + 110 + title_h;
     render_png(name, (w, h), |canvas| {
-        let (root, foot) = canvas.split_vertically(h - 30);
+        let (head, rest) = canvas.split_vertically(title_h);
+        for (i, line) in lines.iter().enumerate() {
+            plotting::label(
+                &head,
+                line,
+                (
+                    TITLE_MARGIN_PX as i32,
+                    6 + (TITLE_LINE_PX as usize * i) as i32,
+                ),
+                MAP_TITLE_PX,
+                &BLACK,
+            )?;
+        }
+        let (root, foot) = rest.split_vertically(h - title_h - 30);
         let root = &root;
-        let span = e.t2 - e.t1;
-        let title = format!(
-            "{} - {}: {}, person {}, steps {}-{} ({} steps){}",
-            e.class.label(),
-            agent_label,
-            episode_label(log),
-            e.person,
-            e.t1,
-            e.t2,
-            span + 1,
-            if e.collided { ", collision" } else { "" }
-        );
         let build = |(x0, x1): (f64, f64), (z0, z1): (f64, f64)| {
             ChartBuilder::on(root)
-                .caption(&title, (FAMILY, 16))
                 .margin(10)
                 .x_label_area_size(30)
                 .y_label_area_size(44)
@@ -555,4 +558,195 @@ mod tests {
             ((0.0, 4.0), (-1.0, 1.0))
         );
     }
+}
+
+/// One checkpoint of a held-out curve: training steps and `(mean, std)` of each metric.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeldoutPoint {
+    pub env_steps: f64,
+    pub success: (f64, f64),
+    pub spl: (f64, f64),
+    pub human_collision: (f64, f64),
+}
+
+/// One line of a held-out curve plot (a run, or a model pooled over seeds).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeldoutSeries {
+    pub label: String,
+    pub points: Vec<HeldoutPoint>,
+}
+
+/// Held-out success, SPL and human collision against training steps (three panels), one line
+/// per series with ± std bars; NaN points are left out.
+pub fn heldout_curve(name: &str, series: &[HeldoutSeries]) -> Result<Vec<u8>> {
+    render_png(name, (1200, 420), |canvas| {
+        let canvas = canvas
+            .titled(
+                "Held-out curve: every checkpoint on the held-out split",
+                (FAMILY, 20),
+            )
+            .map_err(s)?;
+        let (_, ch) = canvas.dim_in_pixel();
+        let (root, foot) = canvas.split_vertically(ch - 28);
+        let mut x = 60i32;
+        for (i, sr) in series.iter().enumerate() {
+            let c = agent_colour(i);
+            foot.draw(&PathElement::new(
+                vec![(x, 12), (x + 22, 12)],
+                c.stroke_width(3),
+            ))
+            .map_err(s)?;
+            foot.draw(&Text::new(
+                sr.label.clone(),
+                (x + 28, 5),
+                (FAMILY, 13).into_font().color(&BLACK),
+            ))
+            .map_err(s)?;
+            x += 40 + 8 * sr.label.len() as i32;
+        }
+        let x_max = series
+            .iter()
+            .flat_map(|sr| sr.points.iter().map(|p| p.env_steps))
+            .fold(1.0f64, f64::max);
+        let panels = root.split_evenly((1, 3));
+        type Pick = fn(&HeldoutPoint) -> (f64, f64);
+        let metrics: [(&str, Pick); 3] = [
+            ("success", |p| p.success),
+            ("SPL", |p| p.spl),
+            ("human collision", |p| p.human_collision),
+        ];
+        for (area, (label, pick)) in panels.iter().zip(metrics) {
+            let mut chart = ChartBuilder::on(area)
+                .caption(label, (FAMILY, 15))
+                .margin(10)
+                .x_label_area_size(36)
+                .y_label_area_size(44)
+                .build_cartesian_2d(0.0..x_max * 1.02, 0.0..1.0)
+                .map_err(s)?;
+            chart
+                .configure_mesh()
+                .x_desc("training steps")
+                .x_labels(4)
+                .x_label_formatter(&|v| {
+                    if *v >= 1e6 {
+                        format!("{:.1}M", v / 1e6)
+                    } else if *v >= 1e3 {
+                        format!("{:.0}k", v / 1e3)
+                    } else {
+                        format!("{v:.0}")
+                    }
+                })
+                .label_style((FAMILY, 12))
+                .draw()
+                .map_err(s)?;
+            for (i, sr) in series.iter().enumerate() {
+                let c = agent_colour(i);
+                let pts: Vec<(f64, f64, f64)> = sr
+                    .points
+                    .iter()
+                    .map(|p| (p.env_steps, pick(p).0, pick(p).1))
+                    .filter(|(_, m, _)| m.is_finite())
+                    .collect();
+                chart
+                    .draw_series(LineSeries::new(
+                        pts.iter().map(|p| (p.0, p.1)),
+                        c.stroke_width(2),
+                    ))
+                    .map_err(s)?;
+                chart
+                    .draw_series(pts.iter().map(|p| Circle::new((p.0, p.1), 3, c.filled())))
+                    .map_err(s)?;
+                chart
+                    .draw_series(pts.iter().filter(|p| p.2 > 0.0).map(|p| {
+                        PathElement::new(
+                            vec![(p.0, (p.1 - p.2).max(0.0)), (p.0, (p.1 + p.2).min(1.0))],
+                            c.stroke_width(1),
+                        )
+                    }))
+                    .map_err(s)?;
+            }
+        }
+        Ok(())
+    })
+}
+
+/// Size of the encounter maps' title text, pixels.
+pub const MAP_TITLE_PX: u32 = 16;
+/// Height of one title line, pixels.
+const TITLE_LINE_PX: u32 = 21;
+/// Blank margin left and right of a title, pixels.
+pub const TITLE_MARGIN_PX: u32 = 10;
+
+/// The one-line title of an encounter map (before [`fit_title`] breaks it).
+pub fn encounter_map_title(log: &EpisodeLog, e: &Encounter, agent_label: &str) -> String {
+    format!(
+        "{} - {}: {}, person {}, steps {}-{} ({} steps){}",
+        e.class.label(),
+        agent_label,
+        episode_label(log),
+        e.person,
+        e.t1,
+        e.t2,
+        e.t2 - e.t1 + 1,
+        if e.collided { ", collision" } else { "" }
+    )
+}
+
+/// Width of `text` set in the plots' font at `size_px`, pixels.
+pub fn text_width_px(text: &str, size_px: u32) -> u32 {
+    plotting::register_font();
+    (FAMILY, f64::from(size_px))
+        .into_font()
+        .box_size(text)
+        .map_or(8 * size_px / 13 * text.len() as u32, |(w, _)| w)
+}
+
+/// `title` broken into lines that each fit `width_px` less the margins at `size_px`: breaks
+/// after `": "` or `", "` (then spaces); a word longer than a line is cut with `...`.
+pub fn fit_title(title: &str, size_px: u32, width_px: u32) -> Vec<String> {
+    let room = width_px.saturating_sub(2 * TITLE_MARGIN_PX);
+    let fits = |t: &str| text_width_px(t, size_px) <= room;
+    // pieces that end at a break: "a: ", "b, ", then words
+    let mut pieces: Vec<String> = Vec::new();
+    let mut cur = String::new();
+    for ch in title.chars() {
+        cur.push(ch);
+        if cur.ends_with(": ") || cur.ends_with(", ") {
+            pieces.push(std::mem::take(&mut cur));
+        }
+    }
+    if !cur.is_empty() {
+        pieces.push(cur);
+    }
+    let pieces: Vec<String> = pieces
+        .into_iter()
+        .flat_map(|p| {
+            if fits(&p) {
+                vec![p]
+            } else {
+                p.split_inclusive(' ').map(str::to_string).collect()
+            }
+        })
+        .collect();
+    let mut lines: Vec<String> = Vec::new();
+    let mut line = String::new();
+    for p in pieces {
+        let joined = format!("{line}{p}");
+        if line.is_empty() || fits(joined.trim_end()) {
+            line = joined;
+        } else {
+            lines.push(line.trim_end().to_string());
+            line = p;
+        }
+    }
+    if !line.trim().is_empty() {
+        lines.push(line.trim_end().to_string());
+    }
+    for l in &mut lines {
+        while !fits(l) && l.chars().count() > 3 {
+            let keep: String = l.chars().take(l.chars().count() - 4).collect();
+            *l = format!("{keep}...");
+        }
+    }
+    lines
 }

@@ -40,6 +40,8 @@ pub struct ScoreConfig {
     pub videos: usize,
     /// Renderer of the videos.
     pub backend: render::Backend,
+    /// Which episodes become the videos.
+    pub videos_of: crate::config::VideoSelect,
 }
 
 impl Default for ScoreConfig {
@@ -53,6 +55,7 @@ impl Default for ScoreConfig {
             scenes_dir: None,
             videos: 0,
             backend: render::Backend::Auto,
+            videos_of: crate::config::VideoSelect::First,
         }
     }
 }
@@ -198,6 +201,7 @@ pub fn score_logs(cfg: &ScoreConfig) -> Result<EvalOutcome> {
             maps_per_class: cfg.maps_per_class,
             videos: cfg.videos,
             backend: cfg.backend,
+            videos_of: cfg.videos_of,
         },
     )?;
     let episodes = all_runs.iter().flatten().map(|r| r.logs.len()).sum();

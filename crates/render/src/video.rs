@@ -75,8 +75,13 @@ impl EpisodeTrack {
 /// How videos are drawn.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VideoConfig {
-    /// Camera of the RGB and depth panels (the top-down map is drawn at the same size).
+    /// Camera of the RGB and depth panels: by default the agents' own (64 × 64, 90°), so the
+    /// video shows what the policy saw, pixel for pixel.
     pub camera: CameraConfig,
+    /// The RGB and depth panels are shown enlarged by the smallest whole factor that makes
+    /// them at least this many pixels tall (each camera pixel a block, never blurred); the
+    /// top-down map is drawn at the panels' size.
+    pub panel_px: u32,
     /// At most this many frames per video: longer episodes show every k-th step (and the
     /// last), so a 500-step episode stays a small file.
     pub max_frames: usize,
@@ -87,11 +92,8 @@ pub struct VideoConfig {
 impl Default for VideoConfig {
     fn default() -> Self {
         Self {
-            camera: CameraConfig {
-                width: 160,
-                height: 120,
-                ..CameraConfig::default()
-            },
+            camera: CameraConfig::default(),
+            panel_px: 256,
             max_frames: 120,
             frame_ms: 150,
         }
@@ -99,7 +101,24 @@ impl Default for VideoConfig {
 }
 
 /// Height of the caption strip under the three panels, pixels.
-const CAPTION_PX: u32 = 22;
+pub const CAPTION_PX: u32 = 28;
+
+impl VideoConfig {
+    /// The whole factor the camera panels are enlarged by (at least 1).
+    pub fn scale(&self) -> u32 {
+        self.panel_px.div_ceil(self.camera.height.max(1)).max(1)
+    }
+
+    /// `(width, height)` of a video frame: three panels of the enlarged camera side by side,
+    /// over the caption strip.
+    pub fn frame_size(&self) -> (u32, u32) {
+        let k = self.scale();
+        (
+            3 * self.camera.width * k,
+            self.camera.height * k + CAPTION_PX,
+        )
+    }
+}
 
 fn verr(name: &str) -> impl Fn(String) -> Error + '_ {
     move |reason| Error::Video {
@@ -122,8 +141,8 @@ pub fn frame_steps(steps: usize, max_frames: usize) -> Vec<usize> {
 }
 
 /// Renders the video of `log` (played in `scene`, registered with `sensor` as `handle`) and
-/// returns the GIF bytes; `name` labels errors. The frames are `3 × width` by
-/// `height + 22` pixels for `sensor`'s camera.
+/// returns the GIF bytes; `name` labels errors. The frames are [`VideoConfig::frame_size`]
+/// for `sensor`'s camera (`cfg.camera` should be it).
 pub fn episode_gif(
     name: &str,
     sensor: &mut dyn Sensor,
@@ -133,6 +152,11 @@ pub fn episode_gif(
     cfg: &VideoConfig,
 ) -> Result<Vec<u8>> {
     let cam = *sensor.camera();
+    let k = VideoConfig {
+        camera: cam,
+        ..*cfg
+    }
+    .scale();
     let (w, h) = (cam.width, cam.height);
     let walls = scene.navmesh.boundary_edges();
     let mut frame = vec![Frame::new(&cam)];
@@ -153,7 +177,7 @@ pub fn episode_gif(
             sensor
                 .render(&[view], &mut frame)
                 .map_err(|e| verr(name)(e.to_string()))?;
-            let img = compose(name, &frame[0], &cam, &walls, log, t, (w, h))?;
+            let img = compose(name, &frame[0], &cam, &walls, log, t, (w, h), k)?;
             enc.encode_frame(image::Frame::from_parts(img, 0, 0, delay))
                 .map_err(|e| verr(name)(e.to_string()))?;
         }
@@ -161,7 +185,8 @@ pub fn episode_gif(
     Ok(gif)
 }
 
-/// One video frame: RGB | depth | map, over a caption strip.
+/// One video frame: RGB | depth | map (each `w·k × h·k`), over a caption strip.
+#[allow(clippy::too_many_arguments)] // one private frame painter; its callers pass it through
 fn compose(
     name: &str,
     f: &Frame,
@@ -169,8 +194,10 @@ fn compose(
     walls: &[(Vec3, Vec3)],
     log: &EpisodeTrack,
     t: usize,
-    (w, h): (u32, u32),
+    (cam_w, cam_h): (u32, u32),
+    k: u32,
 ) -> Result<RgbaImage> {
+    let (w, h) = (cam_w * k, cam_h * k);
     let (cw, ch) = (3 * w, h + CAPTION_PX);
     let mut buf = vec![255u8; (cw * ch * 3) as usize];
     let put = |buf: &mut [u8], x: u32, y: u32, rgb: [u8; 3]| {
@@ -179,7 +206,8 @@ fn compose(
     };
     for y in 0..h {
         for x in 0..w {
-            let i = (y * w + x) as usize;
+            // nearest neighbour: camera pixel (x / k, y / k) as a k × k block
+            let i = ((y / k) * cam_w + x / k) as usize;
             put(
                 &mut buf,
                 x,
@@ -210,13 +238,14 @@ fn compose(
             }
         );
         let colour = if hit { RGBColor(200, 30, 30) } else { BLACK };
-        plotting::label(&root, &caption, (6, h as i32 + 4), 14, &colour).map_err(verr(name))?;
-        plotting::label(&root, "RGB", (4, 2), 12, &WHITE).map_err(verr(name))?;
+        plotting::label(&root, &caption, (8, h as i32 + 5), 17, &colour).map_err(verr(name))?;
+        let tag = format!("RGB {cam_w}x{cam_h}");
+        plotting::label(&root, &tag, (4, 2), 14, &WHITE).map_err(verr(name))?;
         plotting::label(
             &root,
             "depth",
             (w as i32 + 4, 2),
-            12,
+            14,
             &RGBColor(255, 200, 0),
         )
         .map_err(verr(name))?;
@@ -276,13 +305,13 @@ fn draw_map<DB: DrawingBackend>(
         .map(|st| v2(st.agent.position))
         .collect();
     chart
-        .draw_series(LineSeries::new(path, RGBColor(0, 114, 178).stroke_width(2)))
+        .draw_series(LineSeries::new(path, RGBColor(0, 114, 178).stroke_width(3)))
         .map_err(s)?;
     if let Some(g) = log.goal {
         chart
             .draw_series(std::iter::once(Cross::new(
                 v2(g),
-                5,
+                8,
                 RGBColor(0, 140, 60).stroke_width(2),
             )))
             .map_err(s)?;
@@ -297,7 +326,7 @@ fn draw_map<DB: DrawingBackend>(
         chart
             .draw_series(std::iter::once(Circle::new(
                 v2(p.pose.position),
-                4,
+                6,
                 c.filled(),
             )))
             .map_err(s)?;
@@ -315,7 +344,7 @@ fn draw_map<DB: DrawingBackend>(
     chart
         .draw_series(std::iter::once(Circle::new(
             a,
-            4,
+            6,
             RGBColor(0, 60, 120).filled(),
         )))
         .map_err(s)?;

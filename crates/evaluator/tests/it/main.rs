@@ -5,6 +5,7 @@
 mod checkpoint;
 mod end_to_end;
 mod floors;
+mod heldout;
 mod out_dir;
 mod people;
 mod pooling;
@@ -12,6 +13,7 @@ mod report_check;
 mod report_format;
 mod score;
 mod video;
+mod titles;
 
 use std::path::{Path, PathBuf};
 

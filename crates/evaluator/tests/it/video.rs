@@ -33,17 +33,18 @@ fn the_report_embeds_an_animated_video_of_the_episode() {
     let logs = encounters::read_jsonl(out.join("trajectories.jsonl")).unwrap();
     assert_eq!(frames.len(), frame_steps(logs[0].steps.len(), 120).len());
     assert!(frames.len() > 1, "an animation: {} frame(s)", frames.len());
-    // RGB | depth | map over a caption strip, 160×120 panels
+    // RGB | depth | map over a caption strip: the agents' 64×64 camera shown 4× (256×256
+    // panels), not a 160×120 thumbnail
     let (w, h) = frames[0].buffer().dimensions();
-    assert_eq!((w, h), (480, 142));
+    assert_eq!((w, h), (3 * 256, 256 + render::video::CAPTION_PX));
     // the first and last frames differ (the agent moved), and the RGB panel is not blank
     let (a, b) = (frames[0].buffer(), frames[frames.len() - 1].buffer());
     assert_ne!(a.as_raw(), b.as_raw());
-    let lit = (0..160)
-        .flat_map(|x| (0..120).map(move |y| (x, y)))
+    let lit = (0..256)
+        .flat_map(|x| (0..256).map(move |y| (x, y)))
         .filter(|&(x, y)| a.get_pixel(x, y).0[..3] != [255, 255, 255])
         .count();
-    assert!(lit > 160 * 120 / 2, "RGB panel mostly drawn: {lit}");
+    assert!(lit > 256 * 256 / 2, "RGB panel mostly drawn: {lit}");
     let html = std::fs::read_to_string(out.join("index.html")).unwrap();
     assert!(html.contains("class=\"video\"") && html.contains("data:image/gif;base64,"));
     assert!(html.contains("Episode video: oracle"));
@@ -113,4 +114,56 @@ fn scored_logs_with_their_scenes_get_the_evaluations_videos_and_maps() {
     .to_string();
     assert!(e.contains("--scenes-dir") && !e.contains('\n'), "{e}");
     assert!(!dir.join("refused").exists());
+}
+
+/// `--videos-of failures|collisions|encounters`: the videos are of the episodes chosen, and
+/// their titles say why.
+#[test]
+fn videos_of_chooses_the_episodes() {
+    let dir = scratch("videos_of");
+    let run = |select: evaluator::VideoSelect, name: &str| {
+        let out = dir.join(name);
+        evaluate(&EvalConfig {
+            agents: vec![AgentSpec::Scripted("random".into())],
+            dataset: dataset(),
+            episodes: Some(12),
+            seeds: 1,
+            videos: 1,
+            videos_of: select,
+            backend: render::Backend::Raycast,
+            out: out.clone(),
+            ..EvalConfig::default()
+        })
+        .expect("evaluation with videos");
+        let logs = encounters::read_jsonl(out.join("trajectories.jsonl")).unwrap();
+        let html = std::fs::read_to_string(out.join("index.html")).unwrap();
+        (logs, html, out)
+    };
+    // the random agent fails every episode: the first failure is the first episode
+    let (logs, html, out) = run(evaluator::VideoSelect::Failures, "failures");
+    assert!(logs.iter().all(|l| !l.success));
+    assert!(
+        html.contains("Episode video (failure): random"),
+        "failure title"
+    );
+    assert!(out.join("video_0.gif").is_file() && !out.join("video_1.gif").exists());
+    // collisions: a video only when some episode ended by a collision, and then of it
+    let (logs, html, out) = run(evaluator::VideoSelect::Collisions, "collisions");
+    let first = logs.iter().position(|l| l.human_collision);
+    assert_eq!(out.join("video_0.gif").is_file(), first.is_some());
+    if let Some(i) = first {
+        let label = evaluator::plot::episode_label(&logs[i]);
+        assert!(html.contains(&format!("Episode video (collision): random - {label}")));
+    }
+    // encounters: at most one per class, titled with its class
+    let (_, html, _) = run(evaluator::VideoSelect::Encounters, "encounters");
+    let n = html.matches("Episode video (").count();
+    assert!(n <= 4, "{n} videos");
+    assert!(
+        !html.contains("Episode video: random"),
+        "no untitled choice"
+    );
+    assert_eq!("encounters".parse(), Ok(evaluator::VideoSelect::Encounters));
+    let e = "worst".parse::<evaluator::VideoSelect>().unwrap_err();
+    assert!(e.contains("worst") && e.contains("failures"), "{e}");
 }

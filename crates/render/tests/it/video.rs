@@ -7,7 +7,7 @@ use std::sync::Arc;
 use glam::Vec3;
 use image::{AnimationDecoder, RgbaImage};
 use render::video::{
-    EpisodeTrack, TrackPerson, TrackStep, VideoConfig, episode_videos, frame_steps,
+    CAPTION_PX, EpisodeTrack, TrackPerson, TrackStep, VideoConfig, episode_videos, frame_steps,
 };
 use render::{CameraConfig, RaycastRenderer};
 use scene::{Pose, Scene, SceneConfig};
@@ -81,6 +81,8 @@ fn a_track_becomes_an_animated_gif_with_its_collision_captioned() {
             height: 48,
             ..CameraConfig::default()
         },
+        // no enlargement: the panels at the camera's own size
+        panel_px: 48,
         max_frames: 4,
         frame_ms: 100,
     };
@@ -97,10 +99,10 @@ fn a_track_becomes_an_animated_gif_with_its_collision_captioned() {
     assert_eq!(f.len(), frame_steps(7, 4).len());
     assert_eq!(f.len(), 4);
     for img in &f {
-        assert_eq!(img.dimensions(), (3 * 64, 48 + 22));
+        assert_eq!(img.dimensions(), (3 * 64, 48 + CAPTION_PX));
     }
     // the caption strip turns red on the collision step only
-    let caption = ((0, 3 * 64), (48, 48 + 22));
+    let caption = ((0, 3 * 64), (48, 48 + CAPTION_PX));
     assert_eq!(red(&f[0], caption.0, caption.1), 0);
     assert!(
         red(&f[3], caption.0, caption.1) > 20,
@@ -147,4 +149,31 @@ fn a_track_without_steps_gets_no_video() {
         "the empty track is skipped, not drawn as a GIF of no frames"
     );
     assert!(frames(&out[0].1).len() > 1);
+}
+
+#[test]
+fn default_videos_show_the_agents_camera_enlarged_in_whole_blocks() {
+    let scene = Arc::new(Scene::from_mesh(box_room(), &SceneConfig::default()).unwrap());
+    let scenes = HashMap::from([("box".to_string(), scene)]);
+    let cfg = VideoConfig {
+        max_frames: 2,
+        ..VideoConfig::default()
+    };
+    // the agents' 64 × 64 camera, each pixel a 4 × 4 block: panels of 256 × 256
+    assert_eq!((cfg.camera.width, cfg.camera.height), (64, 64));
+    assert_eq!(cfg.scale(), 4);
+    assert_eq!(cfg.frame_size(), (3 * 256, 256 + CAPTION_PX));
+    let mut sensor = RaycastRenderer::new(cfg.camera).unwrap();
+    let out = episode_videos(&mut sensor, &scenes, &[track()], 1, &cfg).unwrap();
+    let f = frames(&out[0].1);
+    assert_eq!(f[0].dimensions(), cfg.frame_size());
+    // depth panel (no text below row 20): every 4 × 4 block is one value
+    for by in 8..64 {
+        for bx in 0..64 {
+            let v = f[0].get_pixel(256 + 4 * bx, 4 * by).0;
+            for (dx, dy) in [(1, 0), (3, 3), (0, 2)] {
+                assert_eq!(f[0].get_pixel(256 + 4 * bx + dx, 4 * by + dy).0, v);
+            }
+        }
+    }
 }
