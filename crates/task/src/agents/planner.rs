@@ -53,6 +53,9 @@ pub struct PlannerConfig {
     /// Cost of a predicted contact at the last step of the horizon, seconds; one `horizon`
     /// step earlier adds this again.
     pub collision_cost_s: f32,
+    /// Cost of each metre driven beyond the plan's progress along the geodesic (a detour,
+    /// backing up and coming again), seconds per metre: keeps SPL up.
+    pub detour_cost_s_per_m: f32,
     /// The waypoint following of the oracle's plan (its `align_tolerance_deg`).
     pub oracle: OracleConfig,
 }
@@ -65,6 +68,7 @@ impl Default for PlannerConfig {
             comfort_m: 0.7,
             proximity_cost_s: 1.0,
             collision_cost_s: 1000.0,
+            detour_cost_s_per_m: 8.0,
             oracle: OracleConfig::default(),
         }
     }
@@ -196,6 +200,7 @@ impl Planner {
         let mut penalty = 0.0f32;
         let mut arrived = None;
         let mut contact = None;
+        let mut driven_m = 0.0f32;
         for t in 1..=h {
             let (lin_mps, ang) = match prefix {
                 Some(p) if t <= p.steps => (p.lin_mps, p.ang),
@@ -206,6 +211,7 @@ impl Planner {
             if lin_mps != 0.0 {
                 let asked = from + forward_from_yaw(yaw) * (lin_mps * lim.dt);
                 pos = navmesh.try_step(from, asked).position;
+                driven_m += planar_len(pos - from);
             }
             yaw = wrap_angle(yaw - ang * lim.max_turn_rad);
             let row = t as usize * n;
@@ -231,21 +237,29 @@ impl Planner {
                 break;
             }
         }
+        if clean_only {
+            return first.map(|a| (0.0, a));
+        }
+        let d_end = if arrived.is_some() {
+            0.0
+        } else {
+            self.goal_distance(env, pos)
+        };
         let time_s = match arrived {
             Some(t) => t as f32 * lim.dt,
-            None if clean_only => 0.0,
             None => {
                 let steps_done = contact.unwrap_or(h) as f32;
-                let d = self.goal_distance(env, pos);
                 let target = path.get(wp).copied().unwrap_or(pos);
                 let err = heading_error(pos, yaw, target);
-                steps_done * lim.dt + d / lim.v_max + err.abs() / lim.max_turn_rad * lim.dt
+                steps_done * lim.dt + d_end / lim.v_max + err.abs() / lim.max_turn_rad * lim.dt
             }
         };
+        let progress_m = env.distance_to_goal_m() - d_end;
+        let detour = self.cfg.detour_cost_s_per_m * (driven_m - progress_m).max(0.0);
         let collision = contact.map_or(0.0, |t| {
             self.cfg.collision_cost_s * (1.0 + (h - t) as f32 / h as f32)
         });
-        first.map(|a| (time_s + penalty + collision, a))
+        first.map(|a| (time_s + penalty + collision + detour, a))
     }
 
     fn goal_distance(&self, env: &Env, p: Vec3) -> f32 {

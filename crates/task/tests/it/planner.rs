@@ -22,7 +22,10 @@ fn play(scene: &Arc<Scene>, spec: &EpisodeSpec, agent: &mut dyn Agent) -> Episod
 
 /// Oracle and planner on one episode; the oracle must hit the person (else the case tests
 /// nothing), the planner must reach the goal without touching anyone.
-fn check_planner_avoids_what_the_oracle_hits(scene: &Arc<Scene>, spec: &EpisodeSpec) {
+fn check_planner_avoids_what_the_oracle_hits(
+    scene: &Arc<Scene>,
+    spec: &EpisodeSpec,
+) -> EpisodeMetrics {
     let oracle = play(scene, spec, &mut Oracle::new(OracleConfig::default()));
     println!("oracle:  {oracle:?}");
     assert!(oracle.human_collision, "the oracle should hit the person");
@@ -36,6 +39,7 @@ fn check_planner_avoids_what_the_oracle_hits(scene: &Arc<Scene>, spec: &EpisodeS
     let min_d = m.min_person_distance_m.unwrap();
     assert!(min_d >= 0.3, "closest approach {min_d}");
     assert!(planner.search_counts().1 > 0, "the planner never planned");
+    m
 }
 
 /// Open 12 m × 12 m floor; the agent walks +x along z = 4 from x = 3.5, a person walks +z
@@ -55,7 +59,7 @@ fn the_planner_avoids_a_person_crossing_its_path_that_the_oracle_hits() {
         Vec3::new(10.0, 0.0, 4.0),
         vec![person],
     );
-    check_planner_avoids_what_the_oracle_hits(&scene, &spec);
+    let _ = check_planner_avoids_what_the_oracle_hits(&scene, &spec);
 }
 
 /// The 2 m corridor with a person walking toward the agent along its centre line: the agent
@@ -74,17 +78,17 @@ fn the_planner_gives_way_to_a_person_walking_down_the_corridor() {
         Vec3::new(10.5, 0.0, 1.0),
         vec![person],
     );
-    check_planner_avoids_what_the_oracle_hits(&corridor(), &spec);
+    let _ = check_planner_avoids_what_the_oracle_hits(&corridor(), &spec);
 }
 
-/// Two 4 m rooms joined by a 0.8 m passage (0.44 m walkable after erosion: one at a time). A
-/// person comes through the passage toward the agent's room; the agent must wait outside it,
-/// out of the person's way, then go through.
+/// Two 4 m rooms joined by a 0.6 m passage (0.24 m walkable after erosion, less than the
+/// 0.3 m collision distance: one at a time). A person comes through the passage toward the
+/// agent's room; the agent must wait outside it, out of the person's way, then go through.
 #[test]
 fn the_planner_waits_while_a_person_blocks_a_narrow_passage() {
     let scene = floor_scene(&[
         (0.0, 0.0, 4.0, 4.0),
-        (4.0, 1.6, 8.0, 2.4),
+        (4.0, 1.7, 8.0, 2.3),
         (8.0, 0.0, 12.0, 4.0),
     ]);
     let person = PersonSpec {
@@ -99,7 +103,9 @@ fn the_planner_waits_while_a_person_blocks_a_narrow_passage() {
         Vec3::new(10.0, 0.0, 2.0),
         vec![person],
     );
-    check_planner_avoids_what_the_oracle_hits(&scene, &spec);
+    let m = check_planner_avoids_what_the_oracle_hits(&scene, &spec);
+    // 8 m at 0.25 m/s is 32 steps; the person needs the passage for about 8 s of them
+    assert!(m.steps >= 38, "did not wait: {} steps", m.steps);
 }
 
 #[test]
