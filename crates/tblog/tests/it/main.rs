@@ -19,11 +19,8 @@ fn crc32c_check_value() {
 fn masked_crc_is_tfrecords() {
     // TFRecord's mask: rotate right by 15, add 0xa282ead8
     assert_eq!(tblog::masked_crc32c(b""), 0xa282_ead8);
-    let c = 0xE306_9283u32;
-    assert_eq!(
-        tblog::masked_crc32c(b"123456789"),
-        ((c >> 15) | (c << 17)).wrapping_add(0xa282_ead8)
-    );
+    // crc 0xE3069283 rotated right by 15 is 0x2507_C60D; plus the mask constant
+    assert_eq!(tblog::masked_crc32c(b"123456789"), 0xC78A_B0E5);
 }
 
 #[test]
