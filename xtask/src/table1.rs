@@ -237,25 +237,21 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
     } else {
         root.join(&a.out)
     };
-    let mut md = String::from(
-        "# Table 1 runs\n\n| run | steps | training wall time (s) | this invocation |\n|---|---|---|---|\n",
-    );
+    let mut rows = Vec::with_capacity(walls.len());
     for (name, _, state, _) in &walls {
-        let dir = runs_dir.join(name);
-        let (steps, wall) = run_totals(&dir.join("metrics.jsonl"))?;
-        let how = match state {
-            RunState::Done => "skipped (finished)",
-            RunState::Resume => "resumed",
-            RunState::Fresh => "trained",
-        };
-        md.push_str(&format!("| {name} | {steps} | {wall:.0} | {how} |\n"));
+        let (steps, wall) = run_totals(&runs_dir.join(name).join("metrics.jsonl"))?;
+        rows.push(RunRow {
+            name: name.clone(),
+            steps,
+            wall_s: wall,
+            state: *state,
+        });
     }
     if let Some(split) = &a.heldout_curves {
         heldout_curves(&evaluator, &a, split, &runs_dir, &out_dir)?;
     }
     let table = std::fs::read_to_string(out_dir.join("table.md")).unwrap_or_default();
-    md.push('\n');
-    md.push_str(&table);
+    let md = table1_markdown(&rows, a.seeds, &table);
     let path = out_dir.join("table1.md");
     let mut f =
         std::fs::File::create(&path).with_context(|| format!("cannot write {}", path.display()))?;
@@ -294,6 +290,59 @@ fn heldout_curves(
     }
     curves.arg("--out").arg(out_dir.join("heldout_curves.png"));
     run_cmd(&mut curves)
+}
+
+/// One training run's line of `table1.md`.
+#[derive(Debug, Clone)]
+struct RunRow {
+    name: String,
+    steps: u64,
+    wall_s: f64,
+    state: RunState,
+}
+
+/// At least this many independently trained runs per model give a spread worth the name
+/// (issue 24).
+const MIN_TRAINING_SEEDS: u64 = 3;
+
+/// `table1.md`: the runs with their training wall times, then the evaluator's `table.md`
+/// verbatim (one row per model pooled over its `seeds` runs: mean ± std over them; then every
+/// episode pooled with 95 % intervals, overall and by goal distance, with the success spread
+/// over the runs; the kinds of human collision; the encounters).
+fn table1_markdown(rows: &[RunRow], seeds: u64, table_md: &str) -> String {
+    let mut md = String::from(
+        "# Table 1 runs\n\n| run | steps | training wall time (s) | this invocation |\n|---|---|---|---|\n",
+    );
+    for r in rows {
+        let how = match r.state {
+            RunState::Done => "skipped (finished)",
+            RunState::Resume => "resumed",
+            RunState::Fresh => "trained",
+        };
+        md.push_str(&format!(
+            "| {} | {} | {:.0} | {how} |\n",
+            r.name, r.steps, r.wall_s
+        ));
+    }
+    md.push_str(&format!(
+        "\nEach model row pools its {seeds} independently trained run{} (seeds 0…{}): \
+         \"mean ± std\" is the spread over training seeds, \"[lo, hi]\" the 95 % interval over \
+         the pooled episodes, and \"Success per run\" the seed spread within each goal-distance \
+         bin.{}\n",
+        if seeds == 1 { "" } else { "s" },
+        seeds.saturating_sub(1),
+        if seeds < MIN_TRAINING_SEEDS {
+            format!(
+                " Fewer than {MIN_TRAINING_SEEDS} training seeds: the spread over seeds is not \
+                 meaningful."
+            )
+        } else {
+            String::new()
+        }
+    ));
+    md.push('\n');
+    md.push_str(table_md);
+    md
 }
 
 /// (last `env_steps`, summed `time_total_s`) of a run's `metrics.jsonl`.
@@ -336,6 +385,31 @@ mod tests {
         let e = run_state(&dir, 100).unwrap_err().to_string();
         assert!(e.contains("metrics.jsonl") && e.contains("not JSON"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn table1_md_keeps_the_evaluators_per_distance_rows_and_names_the_spread() {
+        let table = "## Navigation …\n\n## Pooled over episodes, by goal distance (95 % confidence intervals)\n\n\
+                     | baseline (3 runs) | ≤ 4 m | 30 | 10.0 [3.5, 25.6] | 10.0 ± 5.0 |\n";
+        let rows = [RunRow {
+            name: "baseline-quickstart-seed0".into(),
+            steps: 80384,
+            wall_s: 143.6,
+            state: RunState::Fresh,
+        }];
+        let md = table1_markdown(&rows, 3, table);
+        assert!(
+            md.contains("| baseline-quickstart-seed0 | 80384 | 144 | trained |"),
+            "{md}"
+        );
+        assert!(md.ends_with(table), "{md}");
+        assert!(
+            md.contains("pools its 3 independently trained runs (seeds 0…2)"),
+            "{md}"
+        );
+        assert!(!md.contains("Fewer than"), "{md}");
+        let md = table1_markdown(&rows, 2, table);
+        assert!(md.contains("Fewer than 3 training seeds"), "{md}");
     }
 
     #[test]

@@ -214,7 +214,8 @@ pub fn index_html(report: &Report, table_md: &str, plots: &[Plot]) -> String {
         );
     }
     h.push_str(
-        "<p>Files: <code>metrics.json</code> (every number, per run and mean &plusmn; std), \
+        "<p>Files: <code>metrics.json</code> (every number: per run, mean &plusmn; std over runs, \
+         and pooled over episodes with 95 % intervals, by goal distance), \
          <code>table.md</code>, <code>trajectories.jsonl</code> (the logs, schema in \
          docs/TRAJECTORY_SCHEMA.md).</p>\n\
          <script>\n\

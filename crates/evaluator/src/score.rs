@@ -151,9 +151,18 @@ pub fn score_logs(cfg: &ScoreConfig) -> Result<EvalOutcome> {
             model: None,
             visibility: "the log's visible flags".into(),
         };
+        let ccfg = encounters::CollisionConfig::default();
+        let episodes: Vec<summary::EpisodeRecord> = runs
+            .iter()
+            .enumerate()
+            .flat_map(|(i, r)| {
+                summary::logged_episode_records(i, &r.logs, cfg.psc_threshold_m, &ccfg)
+            })
+            .collect();
         reports.push(summary::agent_report(
             info,
             rs,
+            summary::PooledEpisodes::of(&episodes, &ccfg),
             runs.iter().flat_map(|r| r.logs.iter()),
             &cfg.encounter,
         ));

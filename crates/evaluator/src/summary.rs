@@ -1,10 +1,16 @@
 //! The numbers of the report: Table-1 navigation metrics and encounter statistics per agent,
-//! mean ± std over runs (seeds), as serialised to `metrics.json` and printed in `table.md`.
+//! mean ± std over runs (seeds), as serialised to `metrics.json` and printed in `table.md`;
+//! and every run's episodes pooled ([`PooledEpisodes`]): 95 % confidence intervals over
+//! episodes (Wilson for rates, Student's t for means), by goal distance, with the authors'
+//! end-of-step collision measure beside our swept test and each human collision's kind.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-use encounters::{ClassStats, EncounterClass, EncounterConfig, EncounterReport, MeanStd};
+use encounters::{
+    ClassStats, CollisionClass, CollisionConfig, EncounterClass, EncounterConfig, EncounterReport,
+    MeanCi, MeanStd, RateCi,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::run::RunOutput;
@@ -60,6 +66,237 @@ pub struct AgentReport {
     pub runs: Vec<RunSummary>,
     /// Encounter statistics.
     pub encounters: AgentEncounters,
+    /// Every run's episodes pooled: 95 % intervals over episodes, by goal distance, and the
+    /// kinds of human collision (absent from reports written before it: empty).
+    #[serde(default)]
+    pub pooled: PooledEpisodes,
+}
+
+/// Upper edges of the goal-distance bins, metres: `d ≤ 4`, `4 < d ≤ 8`, `8 < d ≤ 12`, `d > 12`
+/// (`d` = the episode's geodesic start → goal distance ℓ).
+pub const DISTANCE_EDGES_M: [f64; 3] = [4.0, 8.0, 12.0];
+
+/// The goal-distance bin of `d_m` (an index into the bins of [`DISTANCE_EDGES_M`]: the first
+/// whose upper edge is at least `d_m`, the last past them all).
+pub fn distance_bin(d_m: f64) -> usize {
+    DISTANCE_EDGES_M
+        .iter()
+        .position(|&e| d_m <= e)
+        .unwrap_or(DISTANCE_EDGES_M.len())
+}
+
+/// `(label, exclusive lower edge, inclusive upper edge)` of bin `i` of [`DISTANCE_EDGES_M`].
+fn bin_range(i: usize) -> (String, Option<f64>, Option<f64>) {
+    let lo = i.checked_sub(1).map(|j| DISTANCE_EDGES_M[j]);
+    let hi = DISTANCE_EDGES_M.get(i).copied();
+    let label = match (lo, hi) {
+        (None, Some(h)) => format!("≤ {h} m"),
+        (Some(l), Some(h)) => format!("{l}–{h} m"),
+        (Some(l), None) => format!("> {l} m"),
+        (None, None) => "all".into(),
+    };
+    (label, lo, hi)
+}
+
+/// One episode as the pooled tables see it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeRecord {
+    /// Index of its run among the agent's runs.
+    pub run: usize,
+    /// ℓ, the geodesic start → goal distance, metres (`None` when a log lacks it).
+    pub geodesic_m: Option<f64>,
+    /// Reached the goal.
+    pub success: bool,
+    /// SPL (`None` without ℓ).
+    pub spl: Option<f64>,
+    /// Ended by our (swept) human-collision test.
+    pub human_collision: bool,
+    /// The authors' measure: a person within `contact_m` at the end of some step.
+    pub end_of_step_collision: bool,
+    /// PSC.
+    pub psc: Option<f64>,
+    /// STL (`None` from logs alone).
+    pub stl: Option<f64>,
+    /// Ended by the step limit (`None` from logs alone).
+    pub timeout: Option<bool>,
+    /// The kind of its human collision, when it had one.
+    pub collision: Option<CollisionClass>,
+}
+
+/// The records of run `run` of an evaluation: the simulator's measures with what its logs add
+/// (the end-of-step measure, the collision's kind).
+pub fn episode_records(run: usize, r: &RunOutput, ccfg: &CollisionConfig) -> Vec<EpisodeRecord> {
+    r.metrics
+        .iter()
+        .zip(&r.logs)
+        .map(|(m, log)| EpisodeRecord {
+            run,
+            geodesic_m: Some(f64::from(m.geodesic_distance_m)),
+            success: m.success,
+            spl: Some(f64::from(m.spl)),
+            human_collision: m.human_collision,
+            end_of_step_collision: encounters::end_of_step_contact(log, ccfg.contact_m).is_some(),
+            psc: Some(f64::from(m.psc)),
+            stl: Some(f64::from(m.stl)),
+            timeout: Some(m.timeout),
+            collision: m
+                .human_collision
+                .then(|| encounters::classify_collision(log, ccfg).map(|e| e.class))
+                .flatten(),
+        })
+        .collect()
+}
+
+/// The records of run `run` from its trajectory logs alone (`evaluator score`): the numbers of
+/// [`encounters::episode_metrics`], no STL and no timeout.
+pub fn logged_episode_records(
+    run: usize,
+    logs: &[encounters::EpisodeLog],
+    psc_threshold_m: f32,
+    ccfg: &CollisionConfig,
+) -> Vec<EpisodeRecord> {
+    let mcfg = encounters::LogMetricsConfig { psc_threshold_m };
+    logs.iter()
+        .map(|log| {
+            let m = encounters::episode_metrics(log, &mcfg);
+            EpisodeRecord {
+                run,
+                geodesic_m: log.start_goal_geodesic_m.map(f64::from),
+                success: m.success,
+                spl: m.spl,
+                human_collision: m.human_collision,
+                end_of_step_collision: encounters::end_of_step_contact(log, ccfg.contact_m)
+                    .is_some(),
+                psc: m.psc,
+                stl: None,
+                timeout: None,
+                collision: encounters::classify_collision(log, ccfg).map(|e| e.class),
+            }
+        })
+        .collect()
+}
+
+/// Every run's episodes of an agent pooled.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct PooledEpisodes {
+    /// Episodes over all runs.
+    pub episodes: usize,
+    /// All of them.
+    pub all: EpisodeBin,
+    /// By goal distance: the bins of [`DISTANCE_EDGES_M`] in order (empty ones included), then
+    /// `unknown` when some log carries no ℓ.
+    pub by_distance: Vec<EpisodeBin>,
+    /// The kinds of the human collisions (our swept test's).
+    pub collisions: CollisionKinds,
+}
+
+/// The pooled episodes of one goal-distance bin (or all of them), every number over episodes
+/// with its 95 % interval; `None` where there is nothing to count.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct EpisodeBin {
+    /// `all`, `≤ 4 m`, `4–8 m`, `8–12 m`, `> 12 m` or `unknown`.
+    pub label: String,
+    /// Exclusive lower edge of ℓ, metres.
+    pub min_m: Option<f64>,
+    /// Inclusive upper edge of ℓ, metres.
+    pub max_m: Option<f64>,
+    /// Episodes.
+    pub episodes: usize,
+    /// Success rate, Wilson interval.
+    pub success: Option<RateCi>,
+    /// Success rate per run (over the runs with an episode in the bin), mean ± std: the
+    /// spread over seeds or over independently trained runs.
+    pub success_per_run: Option<MeanStd>,
+    /// SPL, t interval.
+    pub spl: Option<MeanCi>,
+    /// Human-collision rate (our swept test, which ends the episode), Wilson interval.
+    pub human_collision: Option<RateCi>,
+    /// The authors' collision rate (a person within 0.3 m at the end of a step), Wilson.
+    pub end_of_step_collision: Option<RateCi>,
+    /// PSC, t interval.
+    pub psc: Option<MeanCi>,
+    /// STL, t interval (`None` from logs alone).
+    pub stl: Option<MeanCi>,
+    /// Timeout rate, Wilson interval (`None` from logs alone).
+    pub timeout: Option<RateCi>,
+}
+
+/// How many human collisions of each kind ([`encounters::classify_collision`]).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct CollisionKinds {
+    /// The rules' thresholds.
+    pub config: CollisionConfig,
+    /// Human collisions.
+    pub total: usize,
+    /// Per kind, every kind present (0 included), in rule order.
+    pub counts: BTreeMap<CollisionClass, usize>,
+}
+
+impl EpisodeBin {
+    fn of(label: String, range: (Option<f64>, Option<f64>), eps: &[&EpisodeRecord]) -> Self {
+        let unit = (0.0, 1.0);
+        let mut per_run: BTreeMap<usize, (usize, usize)> = BTreeMap::new();
+        for e in eps {
+            let r = per_run.entry(e.run).or_default();
+            r.0 += usize::from(e.success);
+            r.1 += 1;
+        }
+        let all_timed = eps.iter().all(|e| e.timeout.is_some());
+        Self {
+            label,
+            min_m: range.0,
+            max_m: range.1,
+            episodes: eps.len(),
+            success: RateCi::of(eps.iter().map(|e| e.success)),
+            success_per_run: MeanStd::of(per_run.values().map(|&(k, n)| k as f64 / n as f64)),
+            spl: MeanCi::of(eps.iter().map(|e| e.spl.unwrap_or(f64::NAN)), unit),
+            human_collision: RateCi::of(eps.iter().map(|e| e.human_collision)),
+            end_of_step_collision: RateCi::of(eps.iter().map(|e| e.end_of_step_collision)),
+            psc: MeanCi::of(eps.iter().map(|e| e.psc.unwrap_or(f64::NAN)), unit),
+            stl: MeanCi::of(eps.iter().map(|e| e.stl.unwrap_or(f64::NAN)), unit),
+            timeout: if all_timed {
+                RateCi::of(eps.iter().map(|e| e.timeout == Some(true)))
+            } else {
+                None
+            },
+        }
+    }
+}
+
+impl PooledEpisodes {
+    /// Pools `eps` (every run's records of one agent).
+    pub fn of(eps: &[EpisodeRecord], ccfg: &CollisionConfig) -> Self {
+        let refs: Vec<&EpisodeRecord> = eps.iter().collect();
+        let mut by_distance: Vec<EpisodeBin> = (0..=DISTANCE_EDGES_M.len())
+            .map(|i| {
+                let (label, lo, hi) = bin_range(i);
+                let members: Vec<&EpisodeRecord> = eps
+                    .iter()
+                    .filter(|e| e.geodesic_m.is_some_and(|d| distance_bin(d) == i))
+                    .collect();
+                EpisodeBin::of(label, (lo, hi), &members)
+            })
+            .collect();
+        let unknown: Vec<&EpisodeRecord> = eps.iter().filter(|e| e.geodesic_m.is_none()).collect();
+        if !unknown.is_empty() {
+            by_distance.push(EpisodeBin::of("unknown".into(), (None, None), &unknown));
+        }
+        let mut counts: BTreeMap<CollisionClass, usize> =
+            CollisionClass::ALL.iter().map(|&c| (c, 0)).collect();
+        for c in eps.iter().filter_map(|e| e.collision) {
+            *counts.entry(c).or_default() += 1;
+        }
+        Self {
+            episodes: eps.len(),
+            all: EpisodeBin::of("all".into(), (None, None), &refs),
+            by_distance,
+            collisions: CollisionKinds {
+                config: *ccfg,
+                total: counts.values().sum(),
+                counts,
+            },
+        }
+    }
 }
 
 /// Table-1 metrics (rates in `[0, 1]`), each mean ± std over runs; `None` when undefined.
@@ -221,13 +458,27 @@ pub fn summarise_agent(
         model,
         visibility: visibility.into(),
     };
-    agent_report(info, rs, runs.iter().flat_map(|r| r.logs.iter()), cfg)
+    let ccfg = CollisionConfig::default();
+    let episodes: Vec<EpisodeRecord> = runs
+        .iter()
+        .enumerate()
+        .flat_map(|(i, r)| episode_records(i, r, &ccfg))
+        .collect();
+    agent_report(
+        info,
+        rs,
+        PooledEpisodes::of(&episodes, &ccfg),
+        runs.iter().flat_map(|r| r.logs.iter()),
+        cfg,
+    )
 }
 
-/// The report entry of one agent from its run summaries and all its runs' logs (pooled).
+/// The report entry of one agent from its run summaries, its pooled episodes and all its runs'
+/// logs (pooled).
 pub fn agent_report<'a>(
     info: AgentInfo,
     rs: Vec<RunSummary>,
+    pooled: PooledEpisodes,
     logs: impl Iterator<Item = &'a encounters::EpisodeLog>,
     cfg: &EncounterConfig,
 ) -> AgentReport {
@@ -278,6 +529,7 @@ pub fn agent_report<'a>(
             per_class,
             pooled: acc.finish(),
         },
+        pooled,
     }
 }
 
@@ -312,15 +564,122 @@ fn pooled_pct(v: Option<f64>) -> String {
     v.map_or_else(|| "–".into(), |v| format!("{:.1}", 100.0 * v))
 }
 
-/// `table.md`: the Table-1 rows and the encounter table, mean ± std over runs.
+/// A rate with its interval as `x [lo, hi]` in per cent (`–` when undefined).
+fn rate_ci(r: &Option<RateCi>) -> String {
+    r.map_or_else(
+        || "–".into(),
+        |r| {
+            format!(
+                "{:.1} [{:.1}, {:.1}]",
+                100.0 * r.rate,
+                100.0 * r.lo,
+                100.0 * r.hi
+            )
+        },
+    )
+}
+
+/// A mean in `[0, 1]` with its interval as `x [lo, hi]` in per cent (`–` when undefined).
+fn mean_ci(m: &Option<MeanCi>) -> String {
+    m.map_or_else(
+        || "–".into(),
+        |m| {
+            format!(
+                "{:.1} [{:.1}, {:.1}]",
+                100.0 * m.mean,
+                100.0 * m.lo,
+                100.0 * m.hi
+            )
+        },
+    )
+}
+
+/// The pooled tables of `table.md`: every run's episodes by goal distance with 95 % intervals,
+/// and the kinds of human collision.
+fn pooled_tables(s: &mut String, r: &Report) {
+    let edges: Vec<String> = DISTANCE_EDGES_M.iter().map(|e| format!("{e}")).collect();
+    let _ = writeln!(
+        s,
+        "## Pooled over episodes, by goal distance (95 % confidence intervals)\n\n\
+         Every run's episodes together: value [lo, hi] (%), the Wilson score interval for \
+         rates and Student's t interval for SPL, PSC and STL. Goal distance ℓ = the episode's \
+         geodesic start → goal, binned at {} m (upper edges included). Success per run: \
+         mean ± std over the runs with an episode in the bin (the spread over seeds, or over \
+         the independently trained runs of a pooled model). H-Collision is our swept test \
+         (closest approach during a step < 0.3 m), which ends the episode; H-Coll. end of \
+         step is the authors' test (a person < 0.3 m from the agent at the end of a step), \
+         read from the same logs and never ending an episode.\n",
+        edges.join(" / ")
+    );
+    s.push_str(
+        "| Agent | Goal distance | Episodes | Success ↑ (%) | Success per run (%) | SPL ↑ (%) | H-Collision ↓ (%) | H-Coll. end of step ↓ (%) | PSC ↑ (%) | STL ↑ (%) | Timeout (%) |\n",
+    );
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for a in &r.agents {
+        let p = &a.pooled;
+        let runs = a.runs.len();
+        for b in std::iter::once(&p.all).chain(&p.by_distance) {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                a.name,
+                b.label,
+                b.episodes,
+                rate_ci(&b.success),
+                pct(&b.success_per_run, runs),
+                mean_ci(&b.spl),
+                rate_ci(&b.human_collision),
+                rate_ci(&b.end_of_step_collision),
+                mean_ci(&b.psc),
+                mean_ci(&b.stl),
+                rate_ci(&b.timeout)
+            );
+        }
+    }
+    let c = r
+        .agents
+        .first()
+        .map(|a| a.pooled.collisions.config)
+        .unwrap_or_default();
+    let _ = writeln!(
+        s,
+        "\n## Human collisions by kind (every run's episodes; count and share of the agent's \
+         collisions)\n\n\
+         First match wins, from the log at the collision step t (the move t − 1 → t): at the \
+         start (t ≤ {}), into a stationary agent (the agent moved < {} m), into a standing \
+         person (the person moved < {} m), head-on (angle between the two displacements \
+         ≥ {}°), from behind (≤ {}°: the same direction), from the side (between).\n",
+        c.start_steps, c.still_m, c.still_m, c.head_on_deg, c.from_behind_deg
+    );
+    s.push_str("| Agent | Collisions |");
+    for k in CollisionClass::ALL {
+        let _ = write!(s, " {} |", k.label());
+    }
+    s.push_str("\n|---|---|");
+    s.push_str(&"---|".repeat(CollisionClass::ALL.len()));
+    s.push('\n');
+    for a in &r.agents {
+        let k = &a.pooled.collisions;
+        let _ = write!(s, "| {} | {} |", a.name, k.total);
+        for c in CollisionClass::ALL {
+            let n = k.counts.get(&c).copied().unwrap_or(0);
+            if k.total > 0 {
+                let _ = write!(s, " {n} ({:.0} %) |", 100.0 * n as f64 / k.total as f64);
+            } else {
+                let _ = write!(s, " {n} |");
+            }
+        }
+        s.push('\n');
+    }
+    s.push('\n');
+}
+
+/// `table.md`: the Table-1 rows (mean ± std over runs), the pooled tables (95 % intervals over
+/// episodes, by goal distance; the kinds of human collision) and the encounter table.
 pub fn markdown_table(r: &Report) -> String {
     let mut s = String::new();
     let runs = r.seeds.len();
-    // with --pool-by-model a row pools several checkpoints' runs (seeds × checkpoints)
-    let most = r.agents.iter().map(|a| a.runs.len()).max().unwrap_or(runs);
-    let spread = if most > runs {
-        format!("mean ± std over each row's runs, up to {most}")
-    } else if runs == 1 {
+    let spread = if runs == 1 {
         "one run, no spread".to_string()
     } else {
         format!("mean ± std over the {runs} seeds")
@@ -365,6 +724,7 @@ pub fn markdown_table(r: &Report) -> String {
             .collect::<Vec<_>>()
             .join(", ")
     );
+    pooled_tables(&mut s, r);
     let _ = writeln!(
         s,
         "## Encounters (Total and ESR pooled over all runs' encounters, as the ESR plot; \

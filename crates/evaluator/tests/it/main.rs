@@ -8,6 +8,7 @@ mod floors;
 mod heldout;
 mod out_dir;
 mod people;
+mod pooled;
 mod pooling;
 mod report_check;
 mod report_format;

@@ -150,8 +150,31 @@ fn logs_of_another_simulator_score_into_the_evaluation_report() {
         table.contains("| othersim-planner | 50.0 | 40.0 | 50.0 |"),
         "{table}"
     );
+    // no table row prints a spread (the pooled table's legend names "mean ± std")
     assert!(
-        table.contains("one run, no spread") && !table.contains('±'),
+        table.contains("one run, no spread")
+            && !table
+                .lines()
+                .filter(|l| l.starts_with('|'))
+                .any(|l| l.contains('±')),
+        "{table}"
+    );
+    // pooled over episodes: ℓ = 4.8 m (4–8) succeeded, ℓ = 9 m (8–12) walked into the standing
+    // person, which also ends 0.2 m from it (the authors' end-of-step collision); Wilson 1 of 2
+    // = [9.5, 90.5] %, 1 of 1 = [20.7, 100] %
+    for row in [
+        "| othersim-planner | all | 2 | 50.0 [9.5, 90.5] | 50.0 | 40.0 [0.0, 100.0] | 50.0 [9.5, 90.5] | 50.0 [9.5, 90.5] |",
+        "| othersim-planner | 4–8 m | 1 | 100.0 [20.7, 100.0] | 100.0 | 80.0 [0.0, 100.0] | 0.0 [0.0, 79.3] | 0.0 [0.0, 79.3] |",
+        "| othersim-planner | 8–12 m | 1 | 0.0 [0.0, 79.3] | 0.0 | 0.0 [0.0, 100.0] | 100.0 [20.7, 100.0] | 100.0 [20.7, 100.0] |",
+        "| othersim-planner | ≤ 4 m | 0 | – | – | – | – | – |",
+    ] {
+        assert!(table.contains(row), "{row} missing from\n{table}");
+    }
+    let kinds = &a.pooled.collisions;
+    assert_eq!(kinds.total, 1);
+    assert_eq!(kinds.counts[&encounters::CollisionClass::StandingPerson], 1);
+    assert!(
+        table.contains("| othersim-planner | 1 | 0 (0 %) | 0 (0 %) | 1 (100 %) |"),
         "{table}"
     );
     assert!(
