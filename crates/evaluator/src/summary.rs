@@ -679,7 +679,11 @@ fn pooled_tables(s: &mut String, r: &Report) {
 pub fn markdown_table(r: &Report) -> String {
     let mut s = String::new();
     let runs = r.seeds.len();
-    let spread = if runs == 1 {
+    // with --pool-by-model a row pools several checkpoints' runs (seeds × checkpoints)
+    let most = r.agents.iter().map(|a| a.runs.len()).max().unwrap_or(runs);
+    let spread = if most > runs {
+        format!("mean ± std over each row's runs, up to {most}")
+    } else if runs == 1 {
         "one run, no spread".to_string()
     } else {
         format!("mean ± std over the {runs} seeds")
