@@ -95,7 +95,9 @@ fn checkpoints_of_one_model_pool_into_one_row_under_the_given_task() {
     assert_eq!(rows[1].name, "oracle");
     // the heading names the pooled spread, not "one run, no spread" above 2-run rows
     assert!(
-        pooled.table_md.contains("mean ± std over each row's runs, up to 2")
+        pooled
+            .table_md
+            .contains("mean ± std over each row's runs, up to 2")
             && !pooled.table_md.contains("one run, no spread"),
         "{}",
         pooled.table_md.lines().next().unwrap_or_default()
