@@ -158,9 +158,15 @@ pub fn evaluate_all_checkpoints(
     let out = cfg.eval.out.clone();
     let ckpt_dir = cfg.run_dir.join("checkpoints");
     if !cfg.run_dir.is_dir() {
+        // not created here: the trainer refuses to start a new run in an existing folder
         return Err(EvalError::Config(format!(
-            "--all-checkpoints: run folder {} does not exist",
-            cfg.run_dir.display()
+            "--all-checkpoints: run folder {} does not exist{}",
+            cfg.run_dir.display(),
+            if cfg.follow.is_some() {
+                " (with --follow, start the evaluator once the trainer has created it)"
+            } else {
+                ""
+            }
         )));
     }
     if cfg.follow.is_none() && run_checkpoints(&cfg.run_dir).is_empty() {
