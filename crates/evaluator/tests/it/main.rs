@@ -13,8 +13,8 @@ mod pooling;
 mod report_check;
 mod report_format;
 mod score;
-mod video;
 mod titles;
+mod video;
 
 use std::path::{Path, PathBuf};
 
