@@ -120,13 +120,59 @@ fn an_unknown_teacher_or_a_negative_weight_is_a_config_error_naming_the_key() {
     let mut c = preset_config(Preset::Quickstart, "proximity_aux").expect("preset");
     c.imitation.teacher = "sensei".into();
     let e = c.validate().unwrap_err().to_string();
-    assert!(e.contains("imitation.teacher") && e.contains("sensei"), "{e}");
+    assert!(
+        e.contains("imitation.teacher") && e.contains("sensei"),
+        "{e}"
+    );
     c.imitation.teacher = "oracle".into();
     c.imitation.coef = -1.0;
     let e = c.validate().unwrap_err().to_string();
     assert!(e.contains("imitation.coef"), "{e}");
     // every preset trains by RL alone
-    for p in [Preset::Quickstart, Preset::Cpu, Preset::Paper, Preset::Reference] {
-        assert!(!preset_config(p, "proximity_aux").unwrap().imitation.enabled());
+    for p in [
+        Preset::Quickstart,
+        Preset::Cpu,
+        Preset::Paper,
+        Preset::Reference,
+    ] {
+        assert!(
+            !preset_config(p, "proximity_aux")
+                .unwrap()
+                .imitation
+                .enabled()
+        );
+    }
+}
+
+/// The shipped imitation config (data/configs/imitation.toml, docs/LEARNING.md §7) resolves
+/// over both CPU presets to the settings the documented runs used.
+#[test]
+fn the_shipped_imitation_config_resolves_over_the_cpu_presets() {
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../data/configs/imitation.toml");
+    for preset in [Preset::Quickstart, Preset::Cpu] {
+        let c = runtime::resolve_config(&runtime::ConfigSources {
+            preset: Some(preset),
+            file: Some(file.clone()),
+            model: None,
+            task_preset: None,
+            sets: Vec::new(),
+        })
+        .unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        assert_eq!(
+            c.imitation,
+            ImitationConfig {
+                teacher: "oracle".into(),
+                coef: 1.0,
+                warmup_steps: 24_576,
+                warmup_num_mini_batch: 8,
+                warmup_lr: 1e-3,
+                warmup_noise_std: 0.5,
+                anneal_steps: 24_576,
+                ..ImitationConfig::default()
+            },
+            "{preset:?}"
+        );
+        assert_eq!(c.preset, preset);
     }
 }
