@@ -348,7 +348,9 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                     ..dataset
                 },
                 eval: TrainEvalConfig {
-                    episodes: 50,
+                    // the whole shipped val split (20 unseen houses): its first 50 episodes
+                    // would be 4 houses
+                    episodes: 300,
                     split: "val".into(),
                     max_geodesic_m: 0.0,
                     at_start: true,
