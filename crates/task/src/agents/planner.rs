@@ -63,7 +63,7 @@ pub struct PlannerConfig {
 impl Default for PlannerConfig {
     fn default() -> Self {
         Self {
-            horizon_steps: 10,
+            horizon_steps: 15,
             margin_m: 0.1,
             comfort_m: 0.7,
             proximity_cost_s: 1.0,

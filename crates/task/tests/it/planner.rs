@@ -152,8 +152,9 @@ fn run_all(
         .collect()
 }
 
-/// The must-show number on procedural episodes (3 people each): the planner collides far less
-/// often than the blind oracle and succeeds at least as often.
+/// The must-show number on procedural episodes (3 people each), under both task presets (the
+/// reference cannot back up): the planner collides far less often than the blind oracle and
+/// succeeds at least as often.
 #[test]
 fn on_procedural_episodes_the_planner_collides_less_than_the_oracle() {
     let set = procedural_episodes(
@@ -163,32 +164,33 @@ fn on_procedural_episodes_the_planner_collides_less_than_the_oracle() {
         &ProceduralConfig::default(),
     )
     .unwrap();
-    let cfg = TaskConfig::paper();
-    let oracle = MetricsSummary::of(&run_all(
-        &set,
-        &cfg,
-        &mut Oracle::new(OracleConfig::default()),
-    ));
-    let mut planner = Planner::new(PlannerConfig::default());
-    let t0 = std::time::Instant::now();
-    let m = run_all(&set, &cfg, &mut planner);
-    let (acts, searches) = planner.search_counts();
-    let per_act_us = t0.elapsed().as_secs_f64() * 1e6 / acts as f64;
-    let planned = MetricsSummary::of(&m);
-    println!("oracle:  {oracle:?}");
-    println!("planner: {planned:?}");
-    println!(
-        "planner: {acts} acts, {searches} searched, {per_act_us:.0} µs per act (with the env)"
-    );
-    for e in m.iter().filter(|e| !e.success) {
-        println!("  planner failed: {e:?}");
+    for cfg in [TaskConfig::paper(), TaskConfig::reference()] {
+        let oracle = MetricsSummary::of(&run_all(
+            &set,
+            &cfg,
+            &mut Oracle::new(OracleConfig::default()),
+        ));
+        let mut planner = Planner::new(PlannerConfig::default());
+        let t0 = std::time::Instant::now();
+        let m = run_all(&set, &cfg, &mut planner);
+        let (acts, searches) = planner.search_counts();
+        let per_act_us = t0.elapsed().as_secs_f64() * 1e6 / acts as f64;
+        let planned = MetricsSummary::of(&m);
+        println!("oracle:  {oracle:?}");
+        println!("planner: {planned:?}");
+        println!(
+            "planner: {acts} acts, {searches} searched, {per_act_us:.0} µs per act (with the env)"
+        );
+        for e in m.iter().filter(|e| !e.success) {
+            println!("  planner failed: {e:?}");
+        }
+        assert!(oracle.human_collision > 0.1, "{}", oracle.human_collision);
+        assert!(
+            planned.human_collision <= 0.25 * oracle.human_collision,
+            "planner {} vs oracle {}",
+            planned.human_collision,
+            oracle.human_collision
+        );
+        assert!(planned.success >= oracle.success, "{}", planned.success);
     }
-    assert!(oracle.human_collision > 0.1, "{}", oracle.human_collision);
-    assert!(
-        planned.human_collision <= 0.25 * oracle.human_collision,
-        "planner {} vs oracle {}",
-        planned.human_collision,
-        oracle.human_collision
-    );
-    assert!(planned.success >= oracle.success, "{}", planned.success);
 }
