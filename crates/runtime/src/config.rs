@@ -453,7 +453,10 @@ impl TrainConfig {
             {
                 return bad(
                     "imitation.warmup_noise_std",
-                    format!("{} is not a finite std >= 0", self.imitation.warmup_noise_std),
+                    format!(
+                        "{} is not a finite std >= 0",
+                        self.imitation.warmup_noise_std
+                    ),
                 );
             }
             if !(self.imitation.coef.is_finite() && self.imitation.coef >= 0.0) {

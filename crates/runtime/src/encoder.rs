@@ -463,8 +463,17 @@ mod tests {
             rows[0].clone()
         };
         assert_eq!(goal_row(policy::GoalEncoding::Raw, 12.0), [12.0, 0.6, -0.8]);
-        assert_eq!(goal_row(policy::GoalEncoding::Bounded, 4.0), [0.5, 0.6, -0.8]);
-        assert_eq!(goal_row(policy::GoalEncoding::Bounded, 12.0), [0.75, 0.6, -0.8]);
-        assert_eq!(goal_row(policy::GoalEncoding::Bounded, 0.0), [0.0, 0.6, -0.8]);
+        assert_eq!(
+            goal_row(policy::GoalEncoding::Bounded, 4.0),
+            [0.5, 0.6, -0.8]
+        );
+        assert_eq!(
+            goal_row(policy::GoalEncoding::Bounded, 12.0),
+            [0.75, 0.6, -0.8]
+        );
+        assert_eq!(
+            goal_row(policy::GoalEncoding::Bounded, 0.0),
+            [0.0, 0.6, -0.8]
+        );
     }
 }

@@ -568,27 +568,19 @@ mod tests {
             batch.step(&labels).unwrap();
         }
         assert!(moved > 0, "the oracle drove somewhere in 12 steps");
-        assert!(
-            matches!(
-                Batch::new(
-                    VecEnv::new(
-                        &cfg.task,
-                        1,
-                        Arc::new(SampledEpisodes(Arc::new(
-                            load_dataset(&cfg.dataset, "train", &cfg.task).unwrap()
-                        ))),
-                        5,
-                        Some(Box::new(render::RaycastRenderer::new(cfg.camera).unwrap())),
-                    )
-                    .unwrap(),
-                    &cfg.policy,
-                    sectors
-                )
-                .unwrap()
-                .with_teacher("nobody", oracle_cfg),
-                Err(_)
-            ),
-            "an unknown teacher is an error"
-        );
+        let one_env = VecEnv::new(
+            &cfg.task,
+            1,
+            Arc::new(SampledEpisodes(Arc::new(
+                load_dataset(&cfg.dataset, "train", &cfg.task).unwrap(),
+            ))),
+            5,
+            Some(Box::new(render::RaycastRenderer::new(cfg.camera).unwrap())),
+        )
+        .unwrap();
+        let unknown = Batch::new(one_env, &cfg.policy, sectors)
+            .unwrap()
+            .with_teacher("nobody", oracle_cfg);
+        assert!(unknown.is_err(), "an unknown teacher is an error");
     }
 }

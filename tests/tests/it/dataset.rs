@@ -32,7 +32,11 @@ fn to_spec(e: &episodes::Episode) -> EpisodeSpec {
 fn the_shipped_test_split_is_valid_for_the_task_and_the_oracle_solves_it() {
     let root = Path::new(crate::DATASET_ROOT);
     let raw = episodes::load_split(root, "test").unwrap();
-    assert_eq!(raw.len(), 300, "data/README.md: 20 test houses x 15 episodes");
+    assert_eq!(
+        raw.len(),
+        300,
+        "data/README.md: 20 test houses x 15 episodes"
+    );
     let specs: Vec<EpisodeSpec> = raw.iter().map(to_spec).collect();
     let mut scenes: BTreeMap<String, Arc<Scene>> = BTreeMap::new();
     for s in &specs {

@@ -148,8 +148,8 @@ fn an_unknown_teacher_or_a_negative_weight_is_a_config_error_naming_the_key() {
 /// over both CPU presets to the settings the documented runs used.
 #[test]
 fn the_shipped_imitation_config_resolves_over_the_cpu_presets() {
-    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../data/configs/imitation.toml");
+    let file =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/configs/imitation.toml");
     for preset in [Preset::Quickstart, Preset::Cpu] {
         let c = runtime::resolve_config(&runtime::ConfigSources {
             preset: Some(preset),
