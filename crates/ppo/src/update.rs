@@ -99,37 +99,25 @@ pub fn ppo_update<M: ActorCritic + ?Sized>(
     comm: &mut impl Communicator,
     rng: &mut impl Rng,
 ) -> Result<UpdateStats> {
-    guarded_update(model, opt, storage, cfg, comm, rng, Objective::Ppo)
+    update_with(model, opt, storage, cfg, comm, rng, Objective::Ppo)
 }
 
-/// Behaviour cloning on a rollout collected with a teacher driving (a warm start before PPO):
-/// the same passes as [`ppo_update`] (`ppo_epoch` × `num_mini_batch`, clipping, Adam, ranks,
-/// all or nothing), with the loss `value_loss_coef · L_V + imitation + aux_loss_coef · aux`
-/// — no clipped surrogate and no entropy bonus, since the actions were the teacher's, not
-/// the policy's. The model must return an `imitation_loss` (else a shape error naming it).
-pub fn imitation_update<M: ActorCritic + ?Sized>(
-    model: &M,
-    opt: &mut Adam,
-    storage: &RolloutStorage,
-    cfg: &PpoConfig,
-    comm: &mut impl Communicator,
-    rng: &mut impl Rng,
-) -> Result<UpdateStats> {
-    guarded_update(model, opt, storage, cfg, comm, rng, Objective::Imitation)
-}
-
-/// Which loss a minibatch step minimises.
+/// Which loss an update minimises.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Objective {
+pub enum Objective {
     /// PPO's clipped surrogate, value and entropy terms (plus any imitation term the model
-    /// returns).
+    /// returns): [`ppo_update`].
     Ppo,
-    /// The model's imitation term and the value loss.
+    /// Behaviour cloning on a rollout collected with a teacher driving (a warm start before
+    /// PPO): `value_loss_coef · L_V + imitation + aux_loss_coef · aux`, no clipped surrogate
+    /// and no entropy bonus, since the actions were the teacher's, not the policy's. The
+    /// model must return an `imitation_loss` (else a shape error naming it).
     Imitation,
 }
 
-/// The update of `objective`, restoring the parameters and the optimizer on any error.
-fn guarded_update<M: ActorCritic + ?Sized>(
+/// The update of `objective`: the passes of [`ppo_update`] (`ppo_epoch` × `num_mini_batch`,
+/// clipping, Adam, ranks, all or nothing: parameters and optimizer restored on any error).
+pub fn update_with<M: ActorCritic + ?Sized>(
     model: &M,
     opt: &mut Adam,
     storage: &RolloutStorage,
@@ -270,43 +258,21 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
     } else {
         (&ret - &value)?.sqr()?.mean_all()?.affine(0.5, 0.0)?
     };
-    let aux = match &eval.aux_loss {
-        Some(a) if a.elem_count() == 1 => a
-            .flatten_all()?
-            .mean_all()?
-            .to_dtype(DType::F32)?
-            .affine(f64::from(cfg.aux_loss_coef), 0.0)?,
-        Some(a) => {
-            return Err(Error::shape(
-                "model output aux_loss",
-                "a scalar",
-                format!("{:?}", a.dims()),
-            ));
-        }
+    let aux = match model_scalar(&eval.aux_loss, "model output aux_loss")? {
+        Some(a) => a.affine(f64::from(cfg.aux_loss_coef), 0.0)?,
         None => Tensor::zeros((), DType::F32, device)?,
     };
-    let imitation = match &eval.imitation_loss {
-        Some(l) if l.elem_count() == 1 => Some(l.flatten_all()?.mean_all()?.to_dtype(DType::F32)?),
-        Some(l) => {
-            return Err(Error::shape(
-                "model output imitation_loss",
-                "a scalar",
-                format!("{:?}", l.dims()),
-            ));
-        }
-        None => None,
-    };
+    let imitation = model_scalar(&eval.imitation_loss, "model output imitation_loss")?;
     let value_term = value_loss.affine(f64::from(cfg.value_loss_coef), 0.0)?;
-    let total = match (objective, imitation) {
-        (Objective::Ppo, imitation) => {
-            let t = ((&value_term + &action_loss)?
-                - entropy.affine(f64::from(cfg.entropy_coef), 0.0)?)?;
-            match imitation {
-                Some(l) => (t + l)?,
-                None => t,
-            }
+    let total = match objective {
+        Objective::Ppo => {
+            ((&value_term + &action_loss)? - entropy.affine(f64::from(cfg.entropy_coef), 0.0)?)?
         }
-        (Objective::Imitation, Some(l)) => (&value_term + l)?,
+        Objective::Imitation => value_term,
+    };
+    let total = match (objective, imitation) {
+        (_, Some(l)) => (total + l)?,
+        (Objective::Ppo, None) => total,
         (Objective::Imitation, None) => {
             return Err(Error::shape(
                 "model output imitation_loss",
@@ -377,6 +343,17 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
     values[..7].copy_from_slice(scalars);
     values[7] = norm as f32;
     Ok(StepStats { values, aux_terms })
+}
+
+/// A model's optional scalar loss as an f32 scalar, or a shape error naming `what`.
+fn model_scalar(t: &Option<Tensor>, what: &str) -> Result<Option<Tensor>> {
+    match t {
+        Some(t) if t.elem_count() == 1 => {
+            Ok(Some(t.flatten_all()?.mean_all()?.to_dtype(DType::F32)?))
+        }
+        Some(t) => Err(Error::shape(what, "a scalar", format!("{:?}", t.dims()))),
+        None => Ok(None),
+    }
 }
 
 /// The error for a non-finite gradient norm, naming the variables whose squared norms are not

@@ -132,7 +132,7 @@ pub struct TrainEvalConfig {
 /// pulled towards it by the imitation loss `mean ‖μ(s) − a_teacher(s)‖²` (both in `[-1, 1]²`):
 /// - for the first `warmup_steps` environment steps the **teacher drives** (the environments
 ///   step with its actions) and each update is behaviour cloning
-///   (`ppo::imitation_update`: `coef` × the imitation loss + the value and auxiliary
+///   (`ppo::update_with` with `Objective::Imitation`: `coef` × the imitation loss + the value and auxiliary
 ///   losses, no surrogate, no entropy bonus);
 /// - after that the **policy drives** and the update is PPO plus the imitation loss weighted
 ///   `coef · (1 − (t − warmup_steps) / anneal_steps)`, falling to 0 (the states are the

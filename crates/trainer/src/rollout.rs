@@ -528,18 +528,19 @@ mod tests {
     /// gets it as `expert_action`.
     #[test]
     fn a_teacher_labels_every_state_with_the_oracles_action() {
-        let cfg = preset_config(Preset::Quickstart, "baseline").unwrap();
-        let mut cfg = cfg;
+        let mut cfg = preset_config(Preset::Quickstart, "baseline").unwrap();
         cfg.dataset.max_scenes = 1;
         cfg.policy.image_size = (16, 16);
         (cfg.camera.width, cfg.camera.height) = (16, 16);
         let data = Arc::new(load_dataset(&cfg.dataset, "train", &cfg.task).unwrap());
         let sectors = cfg.task.proximity.compass_sectors;
-        let sensor = render::RaycastRenderer::new(cfg.camera).unwrap();
-        let source = Arc::new(SampledEpisodes(data));
-        let venv = VecEnv::new(&cfg.task, 3, source, 5, Some(Box::new(sensor))).unwrap();
+        let venv = |n: usize| {
+            let sensor = render::RaycastRenderer::new(cfg.camera).unwrap();
+            let source = Arc::new(SampledEpisodes(data.clone()));
+            VecEnv::new(&cfg.task, n, source, 5, Some(Box::new(sensor))).unwrap()
+        };
         let oracle_cfg = task::OracleConfig::default();
-        let mut batch = Batch::new(venv, &cfg.policy, sectors)
+        let mut batch = Batch::new(venv(3), &cfg.policy, sectors)
             .unwrap()
             .with_teacher("oracle", oracle_cfg)
             .unwrap();
@@ -568,17 +569,7 @@ mod tests {
             batch.step(&labels).unwrap();
         }
         assert!(moved > 0, "the oracle drove somewhere in 12 steps");
-        let one_env = VecEnv::new(
-            &cfg.task,
-            1,
-            Arc::new(SampledEpisodes(Arc::new(
-                load_dataset(&cfg.dataset, "train", &cfg.task).unwrap(),
-            ))),
-            5,
-            Some(Box::new(render::RaycastRenderer::new(cfg.camera).unwrap())),
-        )
-        .unwrap();
-        let unknown = Batch::new(one_env, &cfg.policy, sectors)
+        let unknown = Batch::new(venv(1), &cfg.policy, sectors)
             .unwrap()
             .with_teacher("nobody", oracle_cfg);
         assert!(unknown.is_err(), "an unknown teacher is an error");

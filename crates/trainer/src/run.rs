@@ -759,6 +759,11 @@ impl<'a> Run<'a> {
         } else {
             lr
         });
+        let objective = if cloning {
+            ppo::Objective::Imitation
+        } else {
+            ppo::Objective::Ppo
+        };
         let result = if self.world == 1 {
             // On one process the update runs on a rayon worker: the fused ops' parallel loops
             // and the GEMMs then start on the calling worker instead of waking two sleeping
@@ -771,31 +776,26 @@ impl<'a> Run<'a> {
                 &self.storage,
                 &mut self.rng_update,
             );
-            let mut one = SingleProcess;
             rayon::scope(|_| {
-                if cloning {
-                    ppo::imitation_update(adapter, opt, storage, &pcfg, &mut one, rng)
-                } else {
-                    ppo::ppo_update(adapter, opt, storage, &pcfg, &mut one, rng)
-                }
+                ppo::update_with(
+                    adapter,
+                    opt,
+                    storage,
+                    &pcfg,
+                    &mut SingleProcess,
+                    rng,
+                    objective,
+                )
             })
-        } else if cloning {
-            ppo::imitation_update(
-                &self.adapter,
-                &mut self.opt,
-                &self.storage,
-                &pcfg,
-                comm,
-                &mut self.rng_update,
-            )
         } else {
-            ppo::ppo_update(
+            ppo::update_with(
                 &self.adapter,
                 &mut self.opt,
                 &self.storage,
                 &pcfg,
                 comm,
                 &mut self.rng_update,
+                objective,
             )
         };
         let stats: UpdateStats = match result {

@@ -2,11 +2,11 @@
 //! behaviour-cloning term is logged, falls as the policy learns the teacher's actions, and
 //! its weight follows the configured schedule; a bad teacher is a config error naming the key.
 
-use runtime::{ImitationConfig, PeopleMode, Preset, preset_config};
+use runtime::{ImitationConfig, Preset, preset_config};
 use trainer::train;
 
 use crate::common::{opts, run_dir};
-use crate::learning::easy_dataset;
+use crate::learning::easy_config;
 
 fn imitation_rows(dir: &std::path::Path) -> Vec<f64> {
     std::fs::read_to_string(dir.join("metrics.jsonl"))
@@ -27,27 +27,8 @@ fn imitation_rows(dir: &std::path::Path) -> Vec<f64> {
 /// untrained policy, which stands still.
 #[test]
 fn imitating_the_oracle_lowers_the_imitation_term_and_beats_the_untrained_policy() {
-    let mut c = preset_config(Preset::Quickstart, "baseline").expect("preset");
-    c.seed = 5;
-    c.num_envs = 8;
-    c.policy.image_size = (36, 36);
-    c.camera.width = 36;
-    c.camera.height = 36;
-    c.policy.hidden = 32;
-    c.policy.visual_features = 32;
-    c.ppo.num_steps = 32;
-    c.backend = render::Backend::Raycast;
-    c.task.max_steps = 60;
-    c.total_steps = 4_096;
-    c.checkpoint_interval = 0;
+    let mut c = easy_config(5, 4_096, 24);
     c.log_interval = 1;
-    c.dataset.root = easy_dataset().to_path_buf();
-    c.dataset.max_geodesic_m = 0.0;
-    c.dataset.people = PeopleMode::None;
-    c.eval.split = "train".into();
-    c.eval.episodes = 24;
-    c.eval.at_start = true;
-    c.eval.at_end = true;
     c.eval.videos = 0;
     c.imitation = ImitationConfig {
         teacher: "oracle".into(),

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use episodes::{DatasetConfig, EpisodeCounts, generate_dataset, procedural_jobs};
-use runtime::{PeopleMode, Preset, preset_config};
+use runtime::{PeopleMode, Preset, TrainConfig, preset_config};
 use trainer::train;
 
 use crate::common::{opts, run_dir};
@@ -40,10 +40,12 @@ pub(crate) fn easy_dataset() -> &'static Path {
     })
 }
 
-#[test]
-fn a_short_run_on_easy_pointnav_beats_the_untrained_policy() {
+/// The easy configuration: the depth-only `baseline` at 36×36, 8 environments × 32 steps,
+/// no people, 60-step episodes, evaluated with the Gaussian mean on `eval_episodes` training
+/// episodes before and after `total_steps` steps.
+pub(crate) fn easy_config(seed: u64, total_steps: u64, eval_episodes: usize) -> TrainConfig {
     let mut c = preset_config(Preset::Quickstart, "baseline").expect("preset");
-    c.seed = 3;
+    c.seed = seed;
     c.num_envs = 8;
     c.policy.image_size = (36, 36);
     c.camera.width = 36;
@@ -53,15 +55,21 @@ fn a_short_run_on_easy_pointnav_beats_the_untrained_policy() {
     c.ppo.num_steps = 32;
     c.backend = render::Backend::Raycast;
     c.task.max_steps = 60;
-    c.total_steps = 16_384;
+    c.total_steps = total_steps;
     c.checkpoint_interval = 0;
     c.dataset.root = easy_dataset().to_path_buf();
     c.dataset.max_geodesic_m = 0.0;
     c.dataset.people = PeopleMode::None;
     c.eval.split = "train".into();
-    c.eval.episodes = 40;
+    c.eval.episodes = eval_episodes;
     c.eval.at_start = true;
     c.eval.at_end = true;
+    c
+}
+
+#[test]
+fn a_short_run_on_easy_pointnav_beats_the_untrained_policy() {
+    let c = easy_config(3, 16_384, 40);
     c.validate().expect("easy config is valid");
     let dir = run_dir("learning-easy");
     let mut o = opts(&dir, false, u64::MAX);
