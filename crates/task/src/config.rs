@@ -3,36 +3,8 @@
 use pedsim::{PedsimConfig, SpawnConfig};
 use proximity::ProximityConfig;
 
+pub use crate::reward::RewardConfig;
 use crate::{Result, TaskError};
-
-/// Reward `r = -(d_t - d_{t-1}) - slack - hit·hit_navmesh - back·moving_backwards + success·S`
-/// (Yokoyama et al. 2021; the reference uses the same).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
-pub struct RewardConfig {
-    /// Per-step time penalty (0.002).
-    pub slack_penalty: f32,
-    /// Penalty when the move was cut short by the navmesh (0.02).
-    pub hit_navmesh_penalty: f32,
-    /// Penalty when `lin_vel < 0` (0.02).
-    pub backwards_penalty: f32,
-    /// Bonus on the success step (10).
-    pub success_reward: f32,
-    /// Extra penalty on a human collision (0 in the paper: the episode just ends).
-    pub human_collision_penalty: f32,
-}
-
-impl Default for RewardConfig {
-    fn default() -> Self {
-        Self {
-            slack_penalty: 0.002,
-            hit_navmesh_penalty: 0.02,
-            backwards_penalty: 0.02,
-            success_reward: 10.0,
-            human_collision_penalty: 0.0,
-        }
-    }
-}
 
 /// The analytic visibility test of trajectory logs (used when no frame is rendered): a person
 /// is visible when within the horizontal field of view, within range, and the 2D line of sight

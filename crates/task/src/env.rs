@@ -11,6 +11,7 @@ use scene::{GoalField, Pose, Scene, forward_from_yaw, wrap_angle, yaw_from_direc
 use crate::episode::{CheckedEpisode, EpisodeSpec, validate_episode};
 use crate::log::{EpisodeLog, TrajectoryHash, TrajectoryStep};
 use crate::metrics::{EpisodeMetrics, MetricsAcc, optimal_time_s};
+use crate::reward::{RewardEvents, reward};
 use crate::{Result, TaskConfig, TaskError};
 
 /// What the agent (and the auxiliary tasks) observe after a step; images come separately
@@ -172,7 +173,7 @@ impl Env {
         self.hash
             .add_state(&self.pose, [0.0; 2], self.crowd.poses());
         self.log = self.cfg.record_log.then(|| {
-            let mut log = EpisodeLog::new(&self.spec, self.ell_m());
+            let mut log = crate::log::start(&self.spec, self.ell_m());
             log.steps.push(self.log_step([0.0; 2]));
             log
         });
@@ -253,25 +254,17 @@ impl Env {
         let timeout = !success && !human_collision && self.steps >= cfg.max_steps;
         let done = success || human_collision || timeout;
         let moving_backwards = lin_vel < 0.0;
-        let r = &cfg.reward;
-        let reward = -(self.d_goal - d_prev)
-            - r.slack_penalty
-            - if hit_navmesh {
-                r.hit_navmesh_penalty
-            } else {
-                0.0
-            }
-            - if moving_backwards {
-                r.backwards_penalty
-            } else {
-                0.0
-            }
-            + if success { r.success_reward } else { 0.0 }
-            - if human_collision {
-                r.human_collision_penalty
-            } else {
-                0.0
-            };
+        let reward = reward(
+            &RewardEvents {
+                d_goal_before_m: d_prev,
+                d_goal_after_m: self.d_goal,
+                hit_navmesh,
+                moving_backwards,
+                success,
+                human_collision,
+            },
+            &cfg.reward,
+        );
         let info = StepInfo {
             success,
             hit_navmesh,
@@ -294,13 +287,14 @@ impl Env {
             if let Some(log) = &mut self.log {
                 log.steps.push(s);
                 if done {
-                    log.finish(&self.acc.metrics(
+                    let m = self.acc.metrics(
                         &self.spec,
                         self.checked.geodesic_m,
                         self.t_opt_s,
                         &self.cfg,
                         self.steps,
-                    ));
+                    );
+                    crate::log::finish(log, &m, self.t_opt_s, self.cfg.dt_s);
                 }
             }
         }
@@ -343,7 +337,7 @@ impl Env {
     }
 
     fn log_step(&self, action: [f32; 2]) -> TrajectoryStep {
-        TrajectoryStep::record(self, action, &self.step_dist)
+        crate::log::record_step(self, action, &self.step_dist)
     }
 
     /// SPL's ℓ: the stored geodesic, or this navmesh's when the episode carries none.
