@@ -30,9 +30,12 @@ fn gae(c: &mut Criterion) {
                 &values,
                 &masks,
                 N,
-                true,
-                0.99,
-                0.95,
+                &ppo::PpoConfig {
+                    use_gae: true,
+                    gamma: 0.99,
+                    gae_lambda: 0.95,
+                    ..ppo::PpoConfig::default()
+                },
                 &mut out,
             )
             .unwrap()

@@ -13,7 +13,7 @@ use rand::Rng;
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
-use crate::{Error, Result};
+use crate::{Error, PpoConfig, Result};
 
 /// A named per-environment f32 buffer: one environment's value has `shape`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -314,14 +314,8 @@ impl RolloutStorage {
     }
 
     /// Computes returns over the collected steps, bootstrapping with `next_value` (N), the value
-    /// of the observation after the last step.
-    pub fn compute_returns(
-        &mut self,
-        next_value: &[f32],
-        use_gae: bool,
-        gamma: f32,
-        gae_lambda: f32,
-    ) -> Result<()> {
+    /// of the observation after the last step, with `cfg`'s `use_gae`, `gamma` and `gae_lambda`.
+    pub fn compute_returns(&mut self, next_value: &[f32], cfg: &PpoConfig) -> Result<()> {
         let (n, t) = (self.spec.num_envs, self.step);
         if t == 0 {
             return Err(Error::Storage("compute_returns on an empty rollout".into()));
@@ -333,9 +327,7 @@ impl RolloutStorage {
             &self.values[..(t + 1) * n],
             &self.masks[..(t + 1) * n],
             n,
-            use_gae,
-            gamma,
-            gae_lambda,
+            cfg,
             &mut self.returns[..(t + 1) * n],
         )?;
         self.returns_ready = true;
@@ -559,24 +551,23 @@ impl RolloutStorage {
     }
 }
 
-/// Discounted returns over `rows = rewards.len() / num_envs` steps, time-major.
+/// Discounted returns over `rows = rewards.len() / num_envs` steps, time-major, with `cfg`'s
+/// `use_gae`, `gamma` (γ) and `gae_lambda` (λ).
 ///
 /// `values` and `masks` have `rows + 1` rows: `values[rows]` is the bootstrap value and
 /// `masks[t + 1]` is 1 − done after step `t`. With GAE:
 /// `δ_t = r_t + γ V_{t+1} m_{t+1} − V_t`, `A_t = δ_t + γ λ m_{t+1} A_{t+1}`, `R_t = A_t + V_t`;
 /// without: `R_t = r_t + γ m_{t+1} R_{t+1}`, `R_rows = V_rows`. Writes `out` (`rows + 1` rows).
 /// Accumulates in f32 in the same order as habitat (backwards in time).
-#[allow(clippy::too_many_arguments)]
 pub fn discounted_returns(
     rewards: &[f32],
     values: &[f32],
     masks: &[f32],
     num_envs: usize,
-    use_gae: bool,
-    gamma: f32,
-    gae_lambda: f32,
+    cfg: &PpoConfig,
     out: &mut [f32],
 ) -> Result<()> {
+    let (use_gae, gamma, gae_lambda) = (cfg.use_gae, cfg.gamma, cfg.gae_lambda);
     let n = num_envs;
     if n == 0 || !rewards.len().is_multiple_of(n) {
         return Err(Error::shape(

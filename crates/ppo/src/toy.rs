@@ -392,6 +392,6 @@ pub fn collect(
     }
     comm.finish_rollout()?;
     model.value(storage.current_obs(0), &mut values)?;
-    storage.compute_returns(&values, cfg.use_gae, cfg.gamma, cfg.gae_lambda)?;
+    storage.compute_returns(&values, cfg)?;
     Ok(storage.step())
 }

@@ -133,7 +133,14 @@ pub fn update_with<M: ActorCritic + ?Sized>(
         .map(|(_, v)| v.as_tensor().copy())
         .collect::<candle_core::Result<Vec<_>>>()?;
     let state = opt.state();
-    let out = update_inner(model, opt, storage, cfg, comm, rng, objective);
+    let out = Update {
+        model,
+        opt: &mut *opt,
+        cfg,
+        comm,
+        objective,
+    }
+    .run(storage, rng);
     if out.is_err() {
         for ((_, var), saved) in opt.vars().iter().zip(&snapshot) {
             var.set(saved)?;
@@ -143,59 +150,114 @@ pub fn update_with<M: ActorCritic + ?Sized>(
     out
 }
 
-fn update_inner<M: ActorCritic + ?Sized>(
-    model: &M,
-    opt: &mut Adam,
-    storage: &RolloutStorage,
-    cfg: &PpoConfig,
-    comm: &mut impl Communicator,
-    rng: &mut impl Rng,
+/// One update's fixed parts: what [`update_with`] was called with, less the rollout.
+struct Update<'a, M: ?Sized, C> {
+    model: &'a M,
+    opt: &'a mut Adam,
+    cfg: &'a PpoConfig,
+    comm: &'a mut C,
     objective: Objective,
-) -> Result<UpdateStats> {
-    let device = opt.vars()[0].1.device().clone();
-    let raw = storage.advantages()?;
-    let adv = if cfg.use_normalized_advantage {
-        normalized_advantages(&raw, comm)?
-    } else {
-        raw
-    };
-    let mut acc = UpdateStats {
-        samples: storage.step() * storage.spec().num_envs,
-        ..UpdateStats::default()
-    };
-    let mut aux_sums: Vec<(String, f64)> = Vec::new();
-    let mut sums = [0.0f64; 8];
-    for _ in 0..cfg.ppo_epoch {
-        for group in storage.env_groups(cfg.num_mini_batch, rng)? {
-            let mb = storage.minibatch(&group, &adv, &device)?;
-            let s = minibatch_step(model, opt, &mb, cfg, comm, &device, objective)?;
-            for (acc, v) in sums.iter_mut().zip(s.values) {
-                *acc += f64::from(v);
+}
+
+impl<M: ActorCritic + ?Sized, C: Communicator> Update<'_, M, C> {
+    /// `ppo_epoch` passes over `num_mini_batch` groups; the means of the steps' statistics.
+    fn run(&mut self, storage: &RolloutStorage, rng: &mut impl Rng) -> Result<UpdateStats> {
+        let device = self.opt.vars()[0].1.device().clone();
+        let raw = storage.advantages()?;
+        let adv = if self.cfg.use_normalized_advantage {
+            normalized_advantages(&raw, &mut *self.comm)?
+        } else {
+            raw
+        };
+        let mut means = StatsMean::default();
+        for _ in 0..self.cfg.ppo_epoch {
+            for group in storage.env_groups(self.cfg.num_mini_batch, rng)? {
+                let mb = storage.minibatch(&group, &adv, &device)?;
+                means.add(&self.minibatch_step(&mb, &device)?);
             }
-            if aux_sums.is_empty() {
-                aux_sums = s.aux_terms.iter().map(|(n, _)| (n.clone(), 0.0)).collect();
+        }
+        Ok(means.finish(storage.step() * storage.spec().num_envs))
+    }
+
+    /// One optimizer step on one minibatch: the model's outputs, the loss, its statistics
+    /// (checked for NaN/inf), then the gradient step.
+    fn minibatch_step(&mut self, mb: &MiniBatch, device: &Device) -> Result<StepStats> {
+        let cfg = self.cfg;
+        let eval = self.model.evaluate(mb)?;
+        let s = Samples::new(&eval, mb)?;
+        let loss = ppo_loss(&s, cfg)?;
+        let aux = match model_scalar(&eval.aux_loss, "model output aux_loss")? {
+            Some(a) => a.affine(f64::from(cfg.aux_loss_coef), 0.0)?,
+            None => Tensor::zeros((), DType::F32, device)?,
+        };
+        let imitation = model_scalar(&eval.imitation_loss, "model output imitation_loss")?;
+        let total = total_loss(&loss, imitation, &aux, cfg, self.objective)?;
+        let mut stats = step_stats(&s, &loss, &total, aux, &eval.aux_terms, cfg)?;
+        let bad = non_finite_terms(&stats);
+        stats.values[7] = self.clip_and_step(&total, bad)? as f32;
+        Ok(stats)
+    }
+
+    /// Backward, gradient norm, clipping and Adam: on the optimizer's device for one process
+    /// with device-resident moments, else through host buffers (averaged over DD-PPO ranks).
+    /// `bad` names this rank's non-finite terms (then nothing is applied on any rank).
+    fn clip_and_step(&mut self, total: &Tensor, bad: Vec<String>) -> Result<f64> {
+        if self.comm.world_size() == 1 && self.opt.is_device_resident() {
+            if !bad.is_empty() {
+                return Err(Error::NonFinite {
+                    what: bad.join(", "),
+                });
             }
-            for ((_, acc), (_, v)) in aux_sums.iter_mut().zip(&s.aux_terms) {
-                *acc += f64::from(*v);
-            }
-            acc.minibatch_steps += 1;
+            device_clip_and_step(self.opt, total, self.cfg)
+        } else {
+            host_clip_and_step(self.opt, total, bad, self.cfg, &mut *self.comm)
         }
     }
-    let k = acc.minibatch_steps.max(1) as f64;
-    let mean = |i: usize| (sums[i] / k) as f32;
-    acc.total_loss = mean(0);
-    acc.action_loss = mean(1);
-    acc.value_loss = mean(2);
-    acc.entropy = mean(3);
-    acc.aux_loss = mean(4);
-    acc.clip_frac = mean(5);
-    acc.approx_kl = mean(6);
-    acc.grad_norm = mean(7);
-    acc.aux_terms = aux_sums
-        .into_iter()
-        .map(|(n, v)| (n, (v / k) as f32))
-        .collect();
-    Ok(acc)
+}
+
+/// Running sums of the minibatch steps' statistics (f64, in step order).
+#[derive(Default)]
+struct StatsMean {
+    sums: [f64; 8],
+    aux_sums: Vec<(String, f64)>,
+    steps: usize,
+}
+
+impl StatsMean {
+    fn add(&mut self, s: &StepStats) {
+        for (acc, v) in self.sums.iter_mut().zip(s.values) {
+            *acc += f64::from(v);
+        }
+        if self.aux_sums.is_empty() {
+            self.aux_sums = s.aux_terms.iter().map(|(n, _)| (n.clone(), 0.0)).collect();
+        }
+        for ((_, acc), (_, v)) in self.aux_sums.iter_mut().zip(&s.aux_terms) {
+            *acc += f64::from(*v);
+        }
+        self.steps += 1;
+    }
+
+    fn finish(self, samples: usize) -> UpdateStats {
+        let k = self.steps.max(1) as f64;
+        let mean = |i: usize| (self.sums[i] / k) as f32;
+        UpdateStats {
+            total_loss: mean(0),
+            action_loss: mean(1),
+            value_loss: mean(2),
+            entropy: mean(3),
+            aux_loss: mean(4),
+            clip_frac: mean(5),
+            approx_kl: mean(6),
+            grad_norm: mean(7),
+            aux_terms: self
+                .aux_sums
+                .into_iter()
+                .map(|(n, v)| (n, (v / k) as f32))
+                .collect(),
+            minibatch_steps: self.steps,
+            samples,
+        }
+    }
 }
 
 struct StepStats {
@@ -215,58 +277,93 @@ fn flat_samples(t: &Tensor, m: usize, what: &str) -> Result<Tensor> {
     Ok(t.flatten_all()?.to_dtype(DType::F32)?)
 }
 
-fn minibatch_step<M: ActorCritic + ?Sized>(
-    model: &M,
-    opt: &mut Adam,
-    mb: &MiniBatch,
-    cfg: &PpoConfig,
-    comm: &mut impl Communicator,
-    device: &Device,
-    objective: Objective,
-) -> Result<StepStats> {
-    let m = mb.num_samples();
-    let eval = model.evaluate(mb)?;
-    let new_lp = flat_samples(&eval.log_prob, m, "log_prob")?;
-    let value = flat_samples(&eval.value, m, "value")?;
-    let entropy = match eval.entropy.elem_count() {
-        1 => eval.entropy.flatten_all()?.mean_all()?,
-        n if n == m => eval.entropy.flatten_all()?.mean_all()?,
-        _ => {
-            return Err(Error::shape(
-                "model output entropy",
-                format!("{m} elements or a scalar"),
-                format!("{:?}", eval.entropy.dims()),
-            ));
-        }
-    };
-    let old_lp = mb.old_log_probs.flatten_all()?;
-    let adv = mb.advantages.flatten_all()?;
-    let ret = mb.returns.flatten_all()?;
-    let old_v = mb.old_values.flatten_all()?;
-    let c = f64::from(cfg.clip_param);
+/// A minibatch's per-sample tensors, flattened (steps × envs), and the mean entropy.
+struct Samples {
+    new_lp: Tensor,
+    old_lp: Tensor,
+    adv: Tensor,
+    ret: Tensor,
+    value: Tensor,
+    old_v: Tensor,
+    entropy: Tensor,
+}
 
-    let log_ratio = (&new_lp - &old_lp)?;
-    let ratio = log_ratio.exp()?;
-    let surr1 = (&ratio * &adv)?;
-    let surr2 = (ratio.clamp(1.0 - c, 1.0 + c)? * &adv)?;
-    let action_loss = surr1.minimum(&surr2)?.mean_all()?.neg()?;
-    let value_loss = if cfg.use_clipped_value_loss {
-        let clipped = (&old_v + (&value - &old_v)?.clamp(-c, c)?)?;
-        let l1 = (&value - &ret)?.sqr()?;
-        let l2 = (&clipped - &ret)?.sqr()?;
+impl Samples {
+    fn new(eval: &Evaluated, mb: &MiniBatch) -> Result<Self> {
+        let m = mb.num_samples();
+        let new_lp = flat_samples(&eval.log_prob, m, "log_prob")?;
+        let value = flat_samples(&eval.value, m, "value")?;
+        let entropy = match eval.entropy.elem_count() {
+            1 => eval.entropy.flatten_all()?.mean_all()?,
+            n if n == m => eval.entropy.flatten_all()?.mean_all()?,
+            _ => {
+                return Err(Error::shape(
+                    "model output entropy",
+                    format!("{m} elements or a scalar"),
+                    format!("{:?}", eval.entropy.dims()),
+                ));
+            }
+        };
+        Ok(Self {
+            new_lp,
+            old_lp: mb.old_log_probs.flatten_all()?,
+            adv: mb.advantages.flatten_all()?,
+            ret: mb.returns.flatten_all()?,
+            value,
+            old_v: mb.old_values.flatten_all()?,
+            entropy,
+        })
+    }
+}
+
+/// PPO's loss terms (each a scalar) and the probability ratio they came from.
+struct PpoLoss {
+    ratio: Tensor,
+    action: Tensor,
+    value: Tensor,
+    entropy: Tensor,
+}
+
+/// PPO's clipped surrogate and (clipped) value loss, as CleanRL's `ppo.py` writes them, beside
+/// the entropy.
+fn ppo_loss(s: &Samples, cfg: &PpoConfig) -> Result<PpoLoss> {
+    let c = f64::from(cfg.clip_param);
+    // policy: -E[min(ρ A, clip(ρ, 1 − ε, 1 + ε) A)], ρ = exp(log π − log π_old)
+    let ratio = (&s.new_lp - &s.old_lp)?.exp()?;
+    let surr1 = (&ratio * &s.adv)?;
+    let surr2 = (ratio.clamp(1.0 - c, 1.0 + c)? * &s.adv)?;
+    let action = surr1.minimum(&surr2)?.mean_all()?.neg()?;
+    // value: ½ E[max((V − R)², (V_old + clip(V − V_old, −ε, ε) − R)²)], or ½ E[(R − V)²]
+    let value = if cfg.use_clipped_value_loss {
+        let clipped = (&s.old_v + (&s.value - &s.old_v)?.clamp(-c, c)?)?;
+        let l1 = (&s.value - &s.ret)?.sqr()?;
+        let l2 = (&clipped - &s.ret)?.sqr()?;
         l1.maximum(&l2)?.mean_all()?.affine(0.5, 0.0)?
     } else {
-        (&ret - &value)?.sqr()?.mean_all()?.affine(0.5, 0.0)?
+        (&s.ret - &s.value)?.sqr()?.mean_all()?.affine(0.5, 0.0)?
     };
-    let aux = match model_scalar(&eval.aux_loss, "model output aux_loss")? {
-        Some(a) => a.affine(f64::from(cfg.aux_loss_coef), 0.0)?,
-        None => Tensor::zeros((), DType::F32, device)?,
-    };
-    let imitation = model_scalar(&eval.imitation_loss, "model output imitation_loss")?;
-    let value_term = value_loss.affine(f64::from(cfg.value_loss_coef), 0.0)?;
+    Ok(PpoLoss {
+        ratio,
+        action,
+        value,
+        entropy: s.entropy.clone(),
+    })
+}
+
+/// The loss minimised: `c_V L_V + L_π − c_H H` (PPO) or `c_V L_V` (imitation), then the
+/// model's imitation term (required by [`Objective::Imitation`]), then `aux` (already scaled).
+fn total_loss(
+    loss: &PpoLoss,
+    imitation: Option<Tensor>,
+    aux: &Tensor,
+    cfg: &PpoConfig,
+    objective: Objective,
+) -> Result<Tensor> {
+    let entropy = &loss.entropy;
+    let value_term = loss.value.affine(f64::from(cfg.value_loss_coef), 0.0)?;
     let total = match objective {
         Objective::Ppo => {
-            ((&value_term + &action_loss)? - entropy.affine(f64::from(cfg.entropy_coef), 0.0)?)?
+            ((&value_term + &loss.action)? - entropy.affine(f64::from(cfg.entropy_coef), 0.0)?)?
         }
         Objective::Imitation => value_term,
     };
@@ -281,68 +378,82 @@ fn minibatch_step<M: ActorCritic + ?Sized>(
             ));
         }
     };
-    let total = (total + &aux)?;
+    Ok((total + aux)?)
+}
 
-    let clip_frac = ratio
+/// The step's scalars — total, action, value, entropy, aux, clip fraction, approx KL — and the
+/// model's auxiliary terms, in one copy to the host (the gradient norm, `values[7]`, is 0 until
+/// the step is taken).
+fn step_stats(
+    s: &Samples,
+    loss: &PpoLoss,
+    total: &Tensor,
+    aux: Tensor,
+    terms: &[(String, Tensor)],
+    cfg: &PpoConfig,
+) -> Result<StepStats> {
+    let c = f64::from(cfg.clip_param);
+    let clip_frac = loss
+        .ratio
         .affine(1.0, -1.0)?
         .abs()?
         .gt(c)?
         .to_dtype(DType::F32)?
         .mean_all()?;
-    let approx_kl = (&old_lp - &new_lp)?.mean_all()?;
-    // the step's scalars and the model's auxiliary terms, in one copy to the host
+    let approx_kl = (&s.old_lp - &s.new_lp)?.mean_all()?;
     let mut stats = vec![
         total.clone(),
-        action_loss,
-        value_loss,
-        entropy,
+        loss.action.clone(),
+        loss.value.clone(),
+        loss.entropy.clone(),
         aux,
         clip_frac,
         approx_kl,
     ];
-    for (_, t) in &eval.aux_terms {
+    for (_, t) in terms {
         stats.push(t.flatten_all()?.mean_all()?.to_dtype(DType::F32)?);
     }
-    let host_stats = Tensor::stack(&stats, 0)?
+    let host = Tensor::stack(&stats, 0)?
         .to_dtype(DType::F32)?
         .to_vec1::<f32>()?;
-    let (scalars, term_values) = host_stats.split_at(7);
-    let names = [
+    let (head, values) = host.split_at(7);
+    let mut scalars = [0.0f32; 8];
+    scalars[..7].copy_from_slice(head);
+    let aux_terms = terms
+        .iter()
+        .zip(values)
+        .map(|((name, _), &v)| (name.clone(), v))
+        .collect();
+    Ok(StepStats {
+        values: scalars,
+        aux_terms,
+    })
+}
+
+/// The names of the non-finite loss terms among the step's first five scalars and the model's
+/// auxiliary terms (empty when every one is finite).
+fn non_finite_terms(stats: &StepStats) -> Vec<String> {
+    const NAMES: [&str; 5] = [
         "total loss",
         "action loss",
         "value loss",
         "entropy",
         "auxiliary loss",
     ];
-    let mut bad: Vec<String> = names
+    let mut bad: Vec<String> = NAMES
         .iter()
-        .zip(scalars)
+        .zip(&stats.values)
         .filter(|(_, v)| !v.is_finite())
         .map(|(n, _)| n.to_string())
         .collect();
-    let mut aux_terms = Vec::with_capacity(eval.aux_terms.len());
-    for ((name, _), &v) in eval.aux_terms.iter().zip(term_values) {
-        if !v.is_finite() {
-            bad.push(format!("auxiliary term {name}"));
-        }
-        aux_terms.push((name.clone(), v));
-    }
-    let local_bad = !bad.is_empty();
-
-    let norm = if comm.world_size() == 1 && opt.is_device_resident() {
-        if local_bad {
-            return Err(Error::NonFinite {
-                what: bad.join(", "),
-            });
-        }
-        device_clip_and_step(opt, &total, cfg)?
-    } else {
-        host_clip_and_step(opt, &total, local_bad, bad, cfg, comm)?
-    };
-    let mut values = [0.0f32; 8];
-    values[..7].copy_from_slice(scalars);
-    values[7] = norm as f32;
-    Ok(StepStats { values, aux_terms })
+    bad.extend(
+        stats
+            .aux_terms
+            .iter()
+            .filter(|(_, v)| !v.is_finite())
+            .map(|(name, _)| format!("auxiliary term {name}")),
+    );
+    bad
 }
 
 /// A model's optional scalar loss as an f32 scalar, or a shape error naming `what`.
@@ -419,11 +530,11 @@ fn device_clip_and_step(opt: &mut Adam, total: &Tensor, cfg: &PpoConfig) -> Resu
 fn host_clip_and_step(
     opt: &mut Adam,
     total: &Tensor,
-    local_bad: bool,
     bad: Vec<String>,
     cfg: &PpoConfig,
     comm: &mut impl Communicator,
 ) -> Result<f64> {
+    let local_bad = !bad.is_empty();
     let vars = opt.vars();
     let mut grads: Vec<Vec<f32>> = Vec::with_capacity(vars.len());
     if !local_bad {

@@ -736,12 +736,7 @@ impl<'a> Run<'a> {
         comm.finish_rollout()?;
 
         let t0 = Instant::now();
-        self.storage.compute_returns(
-            &next_value,
-            cfg.ppo.use_gae,
-            cfg.ppo.gamma,
-            cfg.ppo.gae_lambda,
-        )?;
+        self.storage.compute_returns(&next_value, &cfg.ppo)?;
         let progress = self.env_steps as f64 / cfg.total_steps as f64;
         let (lr, clip) = cfg.ppo.schedule(progress);
         self.adapter

@@ -1,4 +1,4 @@
-use ppo::discounted_returns;
+use ppo::{PpoConfig, discounted_returns};
 
 /// 2 envs × 3 steps; env 1's episode ends after step 0 (mask 0 at row 1).
 const N: usize = 2;
@@ -6,9 +6,19 @@ const R: [f32; 6] = [1.0, 0.5, 0.0, -1.0, 2.0, 0.25];
 const V: [f32; 8] = [0.5, 0.2, 0.4, 0.3, 0.1, 0.6, 0.8, -0.4]; // row 3 = bootstrap
 const M: [f32; 8] = [1.0, 1.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0];
 
+/// The discounting part of a PPO configuration.
+fn discount(use_gae: bool, gamma: f32, gae_lambda: f32) -> PpoConfig {
+    PpoConfig {
+        use_gae,
+        gamma,
+        gae_lambda,
+        ..PpoConfig::default()
+    }
+}
+
 fn check(use_gae: bool, expected: [f32; 8]) {
     let mut out = [0.0f32; 8];
-    discounted_returns(&R, &V, &M, N, use_gae, 0.9, 0.8, &mut out).unwrap();
+    discounted_returns(&R, &V, &M, N, &discount(use_gae, 0.9, 0.8), &mut out).unwrap();
     for (i, (g, e)) in out.iter().zip(&expected).enumerate() {
         assert!(
             (g - e).abs() < 1e-6,
@@ -55,11 +65,11 @@ fn monte_carlo_returns_without_gae() {
 #[test]
 fn lambda_one_equals_monte_carlo_and_bad_lengths_are_errors() {
     let (mut a, mut b) = ([0.0f32; 8], [0.0f32; 8]);
-    discounted_returns(&R, &V, &M, N, true, 0.9, 1.0, &mut a).unwrap();
-    discounted_returns(&R, &V, &M, N, false, 0.9, 1.0, &mut b).unwrap();
+    discounted_returns(&R, &V, &M, N, &discount(true, 0.9, 1.0), &mut a).unwrap();
+    discounted_returns(&R, &V, &M, N, &discount(false, 0.9, 1.0), &mut b).unwrap();
     for (x, y) in a.iter().zip(&b) {
         assert!((x - y).abs() < 1e-5);
     }
-    assert!(discounted_returns(&R, &V[..6], &M, N, true, 0.9, 0.8, &mut a).is_err());
-    assert!(discounted_returns(&R[..5], &V, &M, N, true, 0.9, 0.8, &mut a).is_err());
+    assert!(discounted_returns(&R, &V[..6], &M, N, &discount(true, 0.9, 0.8), &mut a).is_err());
+    assert!(discounted_returns(&R[..5], &V, &M, N, &discount(true, 0.9, 0.8), &mut a).is_err());
 }

@@ -72,7 +72,8 @@ fn filled() -> RolloutStorage {
 fn minibatch_holds_whole_sequences_of_the_chosen_envs() {
     let mut s = filled();
     assert!(s.is_full());
-    s.compute_returns(&[0.0; N], true, 0.99, 0.95).unwrap();
+    s.compute_returns(&[0.0; N], &ppo::PpoConfig::default())
+        .unwrap();
     let adv = s.advantages().unwrap();
     let mb = s.minibatch(&[3, 1], &adv, &Device::Cpu).unwrap();
     assert_eq!(mb.num_samples(), 6);
@@ -234,7 +235,8 @@ fn misuse_is_an_error_not_a_panic() {
     };
     assert!(s.insert(&bad).is_err());
     assert!(
-        s.compute_returns(&[0.0; N], true, 0.99, 0.95).is_err(),
+        s.compute_returns(&[0.0; N], &ppo::PpoConfig::default())
+            .is_err(),
         "empty rollout"
     );
     let mut dup = spec();

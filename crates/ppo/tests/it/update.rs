@@ -103,7 +103,8 @@ fn random_storage(n: usize, t: usize) -> RolloutStorage {
         })
         .unwrap();
     }
-    s.compute_returns(&r(n), true, 0.99, 0.95).unwrap();
+    s.compute_returns(&r(n), &ppo::PpoConfig::default())
+        .unwrap();
     s
 }
 
