@@ -20,12 +20,12 @@
 //! Every loss uses a random `subsample` share of the start steps `(t, n)` that have at least
 //! one valid prediction (at least one when any exists); with none, the loss is a zero scalar.
 
-use candle_core::{DType, Module, Tensor};
+use candle_core::{DType, Device, Module, Tensor};
 use candle_nn::{Linear, VarBuilder};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::config::{ACTION_DIM, AuxTask, PolicyConfig};
+use crate::config::{ACTION_DIM, AuxParams, AuxTask, PolicyConfig};
 use crate::gru::Gru;
 use crate::net::{EvalOutput, Policy};
 use crate::{PolicyError, Result};
@@ -147,6 +147,15 @@ fn task_k(task: AuxTask, cfg: &PolicyConfig) -> usize {
     }
 }
 
+fn task_coef(task: AuxTask, p: &AuxParams) -> f64 {
+    match task {
+        AuxTask::Risk => p.risk_coef,
+        AuxTask::Compass => p.compass_coef,
+        AuxTask::CpcA4 | AuxTask::CpcA2 => p.cpca_coef,
+        AuxTask::Gid4 => p.gid_coef,
+    }
+}
+
 /// `log(1 + exp(x))`, stable.
 fn softplus(x: &Tensor) -> candle_core::Result<Tensor> {
     x.relu()? + (x.abs()?.neg()?.exp()? + 1.0)?.log()?
@@ -166,6 +175,244 @@ fn masked_mean(err: &Tensor, mask: &[f32], k: usize, m: usize) -> candle_core::R
     err.broadcast_mul(&mask)?.sum_all()? / (f64::from(count) * d as f64).max(1.0)
 }
 
+/// What every head reads of a rollout segment: its size, and the actions and visual
+/// embeddings as rows `t · N + n`, on the beliefs' device.
+struct Segment<'a> {
+    t_len: usize,
+    n: usize,
+    dev: &'a Device,
+    /// `T·N, 2`.
+    actions: Tensor,
+    /// `T·N, visual_features`.
+    visual: Tensor,
+}
+
+/// The sampled start steps `(t, n)` of one head's `k` predictions and which of them are valid.
+struct Starts {
+    points: Vec<(usize, usize)>,
+    k: usize,
+    t_len: usize,
+    n: usize,
+    /// `k × M` 0/1 flags, prediction-major: prediction `j` of start `i` at `j · M + i`.
+    mask: Vec<f32>,
+}
+
+impl Starts {
+    /// A random `subsample` share of the steps whose first prediction (target `t + offset`)
+    /// is valid, at least one when any is; `None` when none is.
+    fn sample(
+        masks: &Tensor,
+        k: usize,
+        offset: usize,
+        subsample: f64,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Option<Self>> {
+        let (t_len, n, _) = masks.dims3()?;
+        // validity of the j-th prediction (j = 0..k): target t + j + offset
+        let reach = future_validity(masks, k + 1)?;
+        let valid = |t: usize, e: usize, j: usize| -> bool {
+            let d = j + offset;
+            d == 0 || reach[(t * n + e) * (k + 1) + d - 1]
+        };
+        let mut points = Vec::new();
+        let mut candidates = Vec::new();
+        for t in 0..t_len {
+            for e in 0..n {
+                if valid(t, e, 0) {
+                    candidates.push((t, e));
+                    if rng.random::<f64>() < subsample {
+                        points.push((t, e));
+                    }
+                }
+            }
+        }
+        if points.is_empty() && !candidates.is_empty() {
+            points.push(candidates[rng.random_range(0..candidates.len())]);
+        }
+        if points.is_empty() {
+            return Ok(None);
+        }
+        let mut mask = Vec::with_capacity(k * points.len());
+        for j in 0..k {
+            for &(t, e) in &points {
+                mask.push(if valid(t, e, j) { 1f32 } else { 0.0 });
+            }
+        }
+        Ok(Some(Self {
+            points,
+            k,
+            t_len,
+            n,
+            mask,
+        }))
+    }
+
+    /// `M`, the number of starts.
+    fn m(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Row of step `t + d` of each start (clamped into range; invalid ones are masked out).
+    fn at(&self, d: usize) -> Vec<u32> {
+        self.points
+            .iter()
+            .map(|&(t, e)| ((t + d).min(self.t_len - 1) * self.n + e) as u32)
+            .collect()
+    }
+
+    /// Rows of steps `t + d0 + j` for `j = 0..k`, prediction-major (`k · M`).
+    fn seq_idx(&self, d0: usize) -> Vec<u32> {
+        (0..self.k).flat_map(|j| self.at(j + d0)).collect()
+    }
+
+    /// The masked mean of `err (k, M, D)` over the valid predictions.
+    fn masked_mean(&self, err: &Tensor) -> candle_core::Result<Tensor> {
+        masked_mean(err, &self.mask, self.k, self.m())
+    }
+}
+
+/// The Risk or Compass targets `(T·N, D)` of a regressor head, checked against the segment.
+fn regression_target(
+    task: AuxTask,
+    targets: &AuxTargets,
+    seg: &Segment,
+    p: &AuxParams,
+) -> Result<Tensor> {
+    let (tgt, name, dim) = match task {
+        AuxTask::Risk => (targets.risk.as_ref(), "risk", 1),
+        _ => (targets.compass.as_ref(), "compass", p.compass_sectors),
+    };
+    let Some(tgt) = tgt else {
+        return Err(PolicyError::BadInput {
+            input: if task == AuxTask::Risk {
+                "targets.risk"
+            } else {
+                "targets.compass"
+            },
+            expected: "a target tensor for this auxiliary task".into(),
+            got: vec![],
+        });
+    };
+    if tgt.dims() != [seg.t_len, seg.n, dim] {
+        return Err(PolicyError::BadInput {
+            input: name,
+            expected: format!("{:?}", [seg.t_len, seg.n, dim]),
+            got: tgt.dims().to_vec(),
+        });
+    }
+    Ok(tgt
+        .to_device(seg.dev)?
+        .to_dtype(DType::F32)?
+        .reshape((seg.t_len * seg.n, dim))?)
+}
+
+impl Regressor {
+    /// Risk / Compass: from `h0 (M, H)` the GRU reads `a_t … a_{t+k−1}`; after each a sigmoid
+    /// head predicts `target (T·N, D)` at `t + j + offset`; MSE over the valid predictions.
+    fn loss(
+        &self,
+        seg: &Segment,
+        s: &Starts,
+        h0: Tensor,
+        target: &Tensor,
+        offset: usize,
+    ) -> Result<Tensor> {
+        let (k, m) = (s.k, s.m());
+        let acts = rows(&seg.actions, &s.seq_idx(0))?; // k*M, 2
+        let gi = self
+            .gru
+            .input_gates(&self.action_embed.forward(&acts)?)?
+            .reshape((k, m, ()))?;
+        let mut h = h0;
+        let mut preds = Vec::with_capacity(k);
+        for j in 0..k {
+            h = self.gru.step(&gi.get(j)?, &h)?;
+            preds.push(candle_nn::ops::sigmoid(&self.head.forward(&h)?)?);
+        }
+        let pred = Tensor::stack(&preds, 0)?; // k, M, D
+        let tgt = rows(target, &s.seq_idx(offset))?.reshape((k, m, target.dim(1)?))?;
+        Ok(s.masked_mean(&(pred - tgt)?.sqr()?)?)
+    }
+}
+
+impl Cpca {
+    /// CPC|A-k: the query GRU from `h0` over `a_t …`; after `a_{t+j}` the classifier scores
+    /// φ^v at `t + j + 1` (positive) against φ^v of a random row (negative, from `rng`);
+    /// ½ (BCE(pos, 1) + BCE(neg, 0)) over the valid predictions.
+    fn loss(&self, seg: &Segment, s: &Starts, h0: Tensor, rng: &mut ChaCha8Rng) -> Result<Tensor> {
+        let (k, m) = (s.k, s.m());
+        let acts = rows(&seg.actions, &s.seq_idx(0))?;
+        let gi = self
+            .gru
+            .input_gates(&self.action_embed.forward(&acts)?)?
+            .reshape((k, m, ()))?;
+        let mut h = h0;
+        let mut queries = Vec::with_capacity(k);
+        for j in 0..k {
+            h = self.gru.step(&gi.get(j)?, &h)?;
+            queries.push(h.clone());
+        }
+        let q = Tensor::cat(&queries, 0)?; // k*M, H
+        let pos = rows(&seg.visual, &s.seq_idx(1))?;
+        let tn = seg.t_len * seg.n;
+        let neg_idx: Vec<u32> = (0..k * m).map(|_| rng.random_range(0..tn) as u32).collect();
+        let neg = rows(&seg.visual, &neg_idx)?;
+        let score = |v: &Tensor| -> candle_core::Result<Tensor> {
+            let x = Tensor::cat(&[&q, v], 1)?;
+            self.fc2
+                .forward(&self.fc1.forward(&x)?.relu()?)?
+                .reshape((k, m, 1))
+        };
+        let lp = softplus(&score(&pos)?.neg()?)?;
+        let ln = softplus(&score(&neg)?)?;
+        Ok((s.masked_mean(&(lp + ln)?)? * 0.5)?)
+    }
+}
+
+impl Gid {
+    /// GID-k: the trajectory GRU (width `hidden`) reads φ^v at `t+1 … t+j+1`; the predictor on
+    /// `h0 ⊕ trajectory` gives the action `a_{t+j}` (clipped to [−1, 1]); MSE over the valid
+    /// predictions.
+    fn loss(&self, seg: &Segment, s: &Starts, h0: Tensor, hidden: usize) -> Result<Tensor> {
+        let (k, m) = (s.k, s.m());
+        let vis = rows(&seg.visual, &s.seq_idx(1))?; // k*M, V
+        let gi = self.traj.input_gates(&vis)?.reshape((k, m, ()))?;
+        let mut tr = Tensor::zeros((m, hidden), DType::F32, vis.device())?;
+        let mut trajs = Vec::with_capacity(k);
+        for j in 0..k {
+            tr = self.traj.step(&gi.get(j)?, &tr)?;
+            trajs.push(tr.clone());
+        }
+        let tr = Tensor::cat(&trajs, 0)?; // k*M, G
+        let hrep = Tensor::cat(&vec![h0; k], 0)?; // k*M, H
+        let x = Tensor::cat(&[&hrep, &tr], 1)?;
+        let pred = self.fc2.forward(&self.fc1.forward(&x)?.relu()?)?.tanh()?;
+        let tgt = rows(&seg.actions, &s.seq_idx(0))?.clamp(-1f32, 1f32)?;
+        let err = (pred - tgt)?.sqr()?.reshape((k, m, ACTION_DIM))?;
+        Ok(s.masked_mean(&err)?)
+    }
+}
+
+/// `actions (T, N, 2)` and `masks (T, N, 1)` have the beliefs' `T, N`.
+fn check_segment_inputs(actions: &Tensor, masks: &Tensor, t_len: usize, n: usize) -> Result<()> {
+    let want = [t_len, n, ACTION_DIM];
+    if actions.dims() != want {
+        return Err(PolicyError::BadInput {
+            input: "actions",
+            expected: format!("{want:?}"),
+            got: actions.dims().to_vec(),
+        });
+    }
+    if masks.dims() != [t_len, n, 1] {
+        return Err(PolicyError::BadInput {
+            input: "masks",
+            expected: format!("{:?}", [t_len, n, 1]),
+            got: masks.dims().to_vec(),
+        });
+    }
+    Ok(())
+}
+
 impl Policy {
     /// The auxiliary losses of a rollout segment, one per configured task, in config order:
     /// `(task, scalar loss, coefficient)`. `out` comes from [`Policy::evaluate_actions`] on the
@@ -182,28 +429,19 @@ impl Policy {
         let cfg = self.config();
         let (t_len, n, b, hs) = out.beliefs.dims4()?;
         let tn = t_len * n;
-        let want = [t_len, n, ACTION_DIM];
-        if actions.dims() != want {
-            return Err(PolicyError::BadInput {
-                input: "actions",
-                expected: format!("{want:?}"),
-                got: actions.dims().to_vec(),
-            });
-        }
-        if masks.dims() != [t_len, n, 1] {
-            return Err(PolicyError::BadInput {
-                input: "masks",
-                expected: format!("{:?}", [t_len, n, 1]),
-                got: masks.dims().to_vec(),
-            });
-        }
+        check_segment_inputs(actions, masks, t_len, n)?;
         // inputs move to the beliefs' device once (no-ops when they are there already)
         let dev = out.beliefs.device();
-        let actions = actions
-            .to_device(dev)?
-            .to_dtype(DType::F32)?
-            .reshape((tn, ACTION_DIM))?;
-        let visual = out.visual.reshape((tn, cfg.visual_features))?;
+        let seg = Segment {
+            t_len,
+            n,
+            dev,
+            actions: actions
+                .to_device(dev)?
+                .to_dtype(DType::F32)?
+                .reshape((tn, ACTION_DIM))?,
+            visual: out.visual.reshape((tn, cfg.visual_features))?,
+        };
         let p = &cfg.aux_params;
         let mut losses = Vec::with_capacity(self.aux.len());
         for (bi, head) in self.aux.iter().enumerate() {
@@ -213,145 +451,21 @@ impl Policy {
                 Head::Regressor(_) => p.regressor_target_offset,
                 _ => 1,
             };
-            // Validity of the j-th prediction (j = 0..k): target t + j + offset.
-            let reach = future_validity(masks, k + 1)?;
-            let valid = |t: usize, e: usize, j: usize| -> bool {
-                let d = j + offset;
-                d == 0 || reach[(t * n + e) * (k + 1) + d - 1]
-            };
-            let mut starts = Vec::new();
-            let mut candidates = Vec::new();
-            for t in 0..t_len {
-                for e in 0..n {
-                    if valid(t, e, 0) {
-                        candidates.push((t, e));
-                        if rng.random::<f64>() < p.subsample {
-                            starts.push((t, e));
-                        }
-                    }
-                }
-            }
-            if starts.is_empty() && !candidates.is_empty() {
-                starts.push(candidates[rng.random_range(0..candidates.len())]);
-            }
-            let coef = match head.task {
-                AuxTask::Risk => p.risk_coef,
-                AuxTask::Compass => p.compass_coef,
-                AuxTask::CpcA4 | AuxTask::CpcA2 => p.cpca_coef,
-                AuxTask::Gid4 => p.gid_coef,
-            };
-            if starts.is_empty() {
+            let coef = task_coef(head.task, p);
+            let Some(starts) = Starts::sample(masks, k, offset, p.subsample, rng)? else {
                 let zero = (out.beliefs.sum_all()? * 0.0)?;
                 losses.push((head.task, zero, coef));
                 continue;
-            }
-            let m = starts.len();
-            // Index of step t + d (clamped into range; invalid ones are masked out).
-            let at = |d: usize| -> Vec<u32> {
-                starts
-                    .iter()
-                    .map(|&(t, e)| ((t + d).min(t_len - 1) * n + e) as u32)
-                    .collect()
             };
-            let mut mask = Vec::with_capacity(k * m);
-            for j in 0..k {
-                for &(t, e) in &starts {
-                    mask.push(if valid(t, e, j) { 1f32 } else { 0.0 });
-                }
-            }
             let belief_rows = out.beliefs.narrow(2, bi, 1)?.reshape((tn, hs))?;
-            let h0 = rows(&belief_rows, &at(0))?; // M, H
-            let seq_idx = |d0: usize| -> Vec<u32> { (0..k).flat_map(|j| at(j + d0)).collect() };
+            let h0 = rows(&belief_rows, &starts.at(0))?; // M, H
             let loss = match &head.head {
                 Head::Regressor(r) => {
-                    let tgt_all = match head.task {
-                        AuxTask::Risk => targets.risk.as_ref().map(|x| (x, "risk", 1)),
-                        _ => targets
-                            .compass
-                            .as_ref()
-                            .map(|x| (x, "compass", p.compass_sectors)),
-                    };
-                    let Some((tgt_all, name, dim)) = tgt_all else {
-                        return Err(PolicyError::BadInput {
-                            input: if head.task == AuxTask::Risk {
-                                "targets.risk"
-                            } else {
-                                "targets.compass"
-                            },
-                            expected: "a target tensor for this auxiliary task".into(),
-                            got: vec![],
-                        });
-                    };
-                    if tgt_all.dims() != [t_len, n, dim] {
-                        return Err(PolicyError::BadInput {
-                            input: name,
-                            expected: format!("{:?}", [t_len, n, dim]),
-                            got: tgt_all.dims().to_vec(),
-                        });
-                    }
-                    let tgt_all = tgt_all
-                        .to_device(dev)?
-                        .to_dtype(DType::F32)?
-                        .reshape((tn, dim))?;
-                    let acts = rows(&actions, &seq_idx(0))?; // k*M, 2
-                    let gi = r
-                        .gru
-                        .input_gates(&r.action_embed.forward(&acts)?)?
-                        .reshape((k, m, ()))?;
-                    let mut h = h0;
-                    let mut preds = Vec::with_capacity(k);
-                    for j in 0..k {
-                        h = r.gru.step(&gi.get(j)?, &h)?;
-                        preds.push(candle_nn::ops::sigmoid(&r.head.forward(&h)?)?);
-                    }
-                    let pred = Tensor::stack(&preds, 0)?; // k, M, D
-                    let tgt = rows(&tgt_all, &seq_idx(offset))?.reshape((k, m, dim))?;
-                    masked_mean(&(pred - tgt)?.sqr()?, &mask, k, m)?
+                    let target = regression_target(head.task, targets, &seg, p)?;
+                    r.loss(&seg, &starts, h0, &target, offset)?
                 }
-                Head::Cpca(c) => {
-                    let acts = rows(&actions, &seq_idx(0))?;
-                    let gi = c
-                        .gru
-                        .input_gates(&c.action_embed.forward(&acts)?)?
-                        .reshape((k, m, ()))?;
-                    let mut h = h0;
-                    let mut queries = Vec::with_capacity(k);
-                    for j in 0..k {
-                        h = c.gru.step(&gi.get(j)?, &h)?;
-                        queries.push(h.clone());
-                    }
-                    let q = Tensor::cat(&queries, 0)?; // k*M, H
-                    let pos = rows(&visual, &seq_idx(1))?;
-                    let neg_idx: Vec<u32> =
-                        (0..k * m).map(|_| rng.random_range(0..tn) as u32).collect();
-                    let neg = rows(&visual, &neg_idx)?;
-                    let score = |v: &Tensor| -> candle_core::Result<Tensor> {
-                        let x = Tensor::cat(&[&q, v], 1)?;
-                        c.fc2
-                            .forward(&c.fc1.forward(&x)?.relu()?)?
-                            .reshape((k, m, 1))
-                    };
-                    let lp = softplus(&score(&pos)?.neg()?)?;
-                    let ln = softplus(&score(&neg)?)?;
-                    (masked_mean(&(lp + ln)?, &mask, k, m)? * 0.5)?
-                }
-                Head::Gid(g) => {
-                    let vis = rows(&visual, &seq_idx(1))?; // k*M, V
-                    let gi = g.traj.input_gates(&vis)?.reshape((k, m, ()))?;
-                    let mut tr = Tensor::zeros((m, p.gid_hidden), DType::F32, vis.device())?;
-                    let mut trajs = Vec::with_capacity(k);
-                    for j in 0..k {
-                        tr = g.traj.step(&gi.get(j)?, &tr)?;
-                        trajs.push(tr.clone());
-                    }
-                    let tr = Tensor::cat(&trajs, 0)?; // k*M, G
-                    let hrep = Tensor::cat(&vec![h0; k], 0)?; // k*M, H
-                    let x = Tensor::cat(&[&hrep, &tr], 1)?;
-                    let pred = g.fc2.forward(&g.fc1.forward(&x)?.relu()?)?.tanh()?;
-                    let tgt = rows(&actions, &seq_idx(0))?.clamp(-1f32, 1f32)?;
-                    let err = (pred - tgt)?.sqr()?.reshape((k, m, ACTION_DIM))?;
-                    masked_mean(&err, &mask, k, m)?
-                }
+                Head::Cpca(c) => c.loss(&seg, &starts, h0, rng)?,
+                Head::Gid(g) => g.loss(&seg, &starts, h0, p.gid_hidden)?,
             };
             losses.push((head.task, loss.reshape(())?, coef));
         }
