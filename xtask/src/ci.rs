@@ -229,6 +229,10 @@ pub fn ci(_args: &[String]) -> anyhow::Result<()> {
             "the DD-PPO sync check needs MPI: apt-get install -y libopenmpi-dev openmpi-bin clang libclang-dev"
         );
     }
+    // the policy's kernel tests (custom ops against candle's own, gradients included) and the
+    // AVX-512 agreement test on the AVX2 path as well: without `avx512`, `gemm` runs its AVX2
+    // kernels on any CPU (docs/BENCHMARKS.md)
+    run(cargo().args(["test", "-p", "policy", "--no-default-features"]))?;
     if std::env::var_os("SOCNAV_CI_DOCS").is_some() {
         // off by default: rustdoc needs its own check build of every dependency (minutes)
         run(cargo()

@@ -36,6 +36,29 @@ impl<'a> MatRef<'a> {
     }
 }
 
+/// The instruction set of the f32 GEMM kernels this build runs on this CPU (the `gemm` crate
+/// chooses at run time): `"avx512f"` where the CPU has AVX-512F and the `avx512` feature is
+/// on (the default), `"avx2+fma"` on other x86-64 CPUs with FMA, else `"neon"` / `"scalar"`.
+/// Candle's own matmuls run the same kernels. Benchmarks print it beside their figures.
+pub fn gemm_isa() -> &'static str {
+    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+    {
+        if cfg!(feature = "avx512") && std::arch::is_x86_feature_detected!("avx512f") {
+            return "avx512f";
+        }
+        if std::arch::is_x86_feature_detected!("fma") {
+            return "avx2+fma";
+        }
+    }
+    #[cfg(target_arch = "aarch64")]
+    {
+        if std::arch::is_aarch64_feature_detected!("neon") {
+            return "neon";
+        }
+    }
+    "scalar"
+}
+
 /// `dst (m × n, row-major) = lhs (m × k) · rhs (k × n)`, or `dst += …` when `accumulate`.
 /// Uses rayon's current pool when it has more than one thread (as candle's `matmul`).
 ///

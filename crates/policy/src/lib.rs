@@ -35,6 +35,7 @@ pub use config::{
     ACTION_DIM, AuxParams, AuxTask, Backbone, ConvImpl, GOAL_DIM, GoalEncoding, PolicyConfig,
     StdParam,
 };
+pub use gemm::gemm_isa;
 pub use init::build_seeded;
 pub use net::{ActOutput, EvalOutput, Policy, PolicyInput, dropout, state_attention};
 

@@ -6,4 +6,5 @@ mod aux;
 mod common;
 mod cuda;
 mod dropout;
+mod isa;
 mod shapes;
