@@ -85,18 +85,18 @@ impl SplitList {
             path: path.to_path_buf(),
             source: e,
         })?;
-        let raw: Raw = serde_json::from_str(&text).map_err(|e| Error::SplitList {
+        let raw: Raw = serde_json::from_str(&text).map_err(|source| Error::SplitList {
             path: path.to_path_buf(),
-            reason: e.to_string(),
+            source,
         })?;
         let list = Self {
             val: raw.val.into_iter().collect(),
             test: raw.test.into_iter().collect(),
         };
         if let Some(both) = list.val.intersection(&list.test).next() {
-            return Err(Error::SplitList {
+            return Err(Error::SceneInTwoSplits {
                 path: path.to_path_buf(),
-                reason: format!("scene {both} is in both val and test"),
+                scene: both.clone(),
             });
         }
         Ok(list)

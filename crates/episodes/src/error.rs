@@ -17,21 +17,29 @@ pub enum EpisodesError {
         #[source]
         source: std::io::Error,
     },
-    /// A `.json.gz` file is not a valid gzip stream (truncated, not gzip, ...).
-    #[error("{}: invalid gzip: {reason}", path.display())]
+    /// A `.json.gz` file's gzip stream cannot be decoded (truncated, corrupt).
+    #[error("{}: invalid gzip: {source}", path.display())]
     Gzip {
         /// The file.
         path: PathBuf,
-        /// What is wrong with it.
-        reason: String,
+        /// The decoder's error.
+        #[source]
+        source: std::io::Error,
     },
-    /// The JSON is malformed or lacks a field habitat's format requires.
-    #[error("{}: invalid episode json: {reason}", path.display())]
-    Json {
+    /// A `.json.gz` file does not start with gzip's magic bytes.
+    #[error("{}: invalid gzip: not a gzip stream (bad magic bytes)", path.display())]
+    NotGzip {
         /// The file.
         path: PathBuf,
-        /// What is wrong with it (serde's message, with line and column).
-        reason: String,
+    },
+    /// The JSON is malformed or lacks a field habitat's format requires.
+    #[error("{}: invalid episode json: {source}", path.display())]
+    Json {
+        /// The file (`<memory>` for [`crate::to_json`]).
+        path: PathBuf,
+        /// serde's error, with line and column.
+        #[source]
+        source: serde_json::Error,
     },
     /// A split has no top-level `{split}/{split}.json.gz`.
     #[error("{}: missing split file (expected habitat's {{split}}/{{split}}.json.gz)", path.display())]
@@ -61,13 +69,22 @@ pub enum EpisodesError {
     /// A configuration value is out of its valid range.
     #[error("invalid config: {0}")]
     InvalidConfig(String),
-    /// The HM3D split list is malformed.
-    #[error("{}: invalid split list: {reason}", path.display())]
+    /// The HM3D split list is not the JSON it should be.
+    #[error("{}: invalid split list: {source}", path.display())]
     SplitList {
         /// The file.
         path: PathBuf,
-        /// What is wrong with it.
-        reason: String,
+        /// serde's error.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// The HM3D split list puts one scene in two splits.
+    #[error("{}: invalid split list: scene {scene} is in both val and test", path.display())]
+    SceneInTwoSplits {
+        /// The file.
+        path: PathBuf,
+        /// The scene.
+        scene: String,
     },
 }
 

@@ -278,9 +278,9 @@ pub fn to_json(episodes: &[Episode]) -> Result<Vec<u8>> {
             });
         }
     }
-    serde_json::to_vec(&EpisodesFile { episodes }).map_err(|e| Error::Json {
+    serde_json::to_vec(&EpisodesFile { episodes }).map_err(|source| Error::Json {
         path: PathBuf::from("<memory>"),
-        reason: e.to_string(),
+        source,
     })
 }
 
@@ -326,9 +326,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// Writes one habitat episode file (`{"episodes": [...]}`, gzipped) atomically.
 pub fn write_episodes_file(path: &Path, episodes: &[Episode]) -> Result<()> {
     let json = to_json(episodes).map_err(|e| match e {
-        Error::Json { reason, .. } => Error::Json {
+        Error::Json { source, .. } => Error::Json {
             path: path.to_path_buf(),
-            reason,
+            source,
         },
         other => other,
     })?;
@@ -345,23 +345,22 @@ pub fn read_episodes_file(path: &Path) -> Result<Vec<Episode>> {
         let mut out = Vec::with_capacity(raw.len() * 8);
         flate2::read::MultiGzDecoder::new(&raw[..])
             .read_to_end(&mut out)
-            .map_err(|e| Error::Gzip {
+            .map_err(|source| Error::Gzip {
                 path: path.to_path_buf(),
-                reason: e.to_string(),
+                source,
             })?;
         out
     } else if path.extension().is_some_and(|x| x == "gz") {
-        return Err(Error::Gzip {
+        return Err(Error::NotGzip {
             path: path.to_path_buf(),
-            reason: "not a gzip stream (bad magic bytes)".into(),
         });
     } else {
         raw
     };
     let file: EpisodesFile<Vec<Episode>> =
-        serde_json::from_slice(&json).map_err(|e| Error::Json {
+        serde_json::from_slice(&json).map_err(|source| Error::Json {
             path: path.to_path_buf(),
-            reason: e.to_string(),
+            source,
         })?;
     Ok(file.episodes)
 }
