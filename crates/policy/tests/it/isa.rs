@@ -36,7 +36,9 @@ fn pass() -> BTreeMap<String, [f64; 3]> {
     let obs = random_input(&cfg, &[t, n], 5);
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     // seeded (candle's `Tensor::randn` draws from an unseeded generator)
-    let a: Vec<f32> = (0..t * n * 2).map(|_| rng.random_range(-0.8..0.8)).collect();
+    let a: Vec<f32> = (0..t * n * 2)
+        .map(|_| rng.random_range(-0.8..0.8))
+        .collect();
     let actions = Tensor::from_vec(a, (t, n, 2), &Device::Cpu).expect("actions");
     let risk = Tensor::ones((t, n, 1), DType::F32, &Device::Cpu).expect("risk");
     let compass = Tensor::ones(
@@ -88,8 +90,11 @@ fn avx512_kernels_agree_with_the_avx2_path() {
     if std::env::var("UPDATE_ISA_GOLDEN").is_ok_and(|v| v == "1") {
         assert_ne!(isa, "avx512f", "record the golden file on the AVX2 path");
         let json = serde_json::json!({ "isa": isa, "values": got });
-        std::fs::write(golden_path(), serde_json::to_string_pretty(&json).unwrap() + "\n")
-            .expect("write golden");
+        std::fs::write(
+            golden_path(),
+            serde_json::to_string_pretty(&json).unwrap() + "\n",
+        )
+        .expect("write golden");
         return;
     }
     let text = std::fs::read_to_string(golden_path()).expect("test_data/isa_golden.json");
@@ -101,10 +106,18 @@ fn avx512_kernels_agree_with_the_avx2_path() {
         want.keys().collect::<Vec<_>>(),
         "the same outputs and gradients"
     );
-    assert!(got.len() > 60, "every parameter has a gradient: {}", got.len());
+    assert!(
+        got.len() > 60,
+        "every parameter has a gradient: {}",
+        got.len()
+    );
     // the kernels sum in another order: sums agree to 1e-4 of the summed magnitude (measured
     // on a Xeon with AVX-512F: 2.3e-7 at worst); the AVX2 path reproduces its own file
-    let (tol_sum, tol_abs) = if isa == "avx512f" { (1e-4, 1e-4) } else { (1e-9, 1e-9) };
+    let (tol_sum, tol_abs) = if isa == "avx512f" {
+        (1e-4, 1e-4)
+    } else {
+        (1e-9, 1e-9)
+    };
     let mut worst = (0.0f64, String::new());
     for (name, g) in &got {
         let w = want[name];
@@ -124,5 +137,8 @@ fn avx512_kernels_agree_with_the_avx2_path() {
             worst = (d_sum.max(d_abs), name.clone());
         }
     }
-    eprintln!("{isa} vs avx2 golden: worst relative difference {:.2e} ({})", worst.0, worst.1);
+    eprintln!(
+        "{isa} vs avx2 golden: worst relative difference {:.2e} ({})",
+        worst.0, worst.1
+    );
 }
