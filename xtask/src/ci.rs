@@ -84,6 +84,19 @@ const LAYERING: &[(&str, &[&str])] = &[
         "plotting",
         &["wgpu", "candle-core", "scene", "task", "encounters", "clap"],
     ),
+    // the trajectory log is a leaf: serde only (positions as arrays, no glam)
+    (
+        "trajectory",
+        &[
+            "wgpu",
+            "candle-core",
+            "glam",
+            "scene",
+            "task",
+            "serde_json",
+            "clap",
+        ],
+    ),
     // the TensorBoard event writer is a leaf: std and thiserror only
     (
         "tblog",

@@ -366,28 +366,26 @@ mod plots {
         let ystep = tick_step(ymax as f32).max(1.0);
         let y1 = ((ymax as f32 / ystep).ceil() * ystep) as u32;
 
-        let mut buf = vec![255u8; (W * H * 3) as usize];
-        {
-            let root = BitMapBackend::with_buffer(&mut buf, (W, H)).into_drawing_area();
+        plotting::write_png(path, (W, H), |root| {
             let (left, right, top, bottom) = (70i32, 20i32, 48i32, 44i32);
             let plot = root.margin(top as u32, bottom as u32, left as u32, right as u32);
             let mut chart = ChartBuilder::on(&plot)
                 .build_cartesian_2d(x0..x1, 0u32..y1)
-                .map_err(|e| anyhow::anyhow!("plot {}: {e}", path.display()))?;
+                .map_err(|e| e.to_string())?;
             let bar = RGBColor(70, 110, 180);
             chart
                 .draw_series(counts.iter().enumerate().map(|(i, &c)| {
                     let a = x0 + i as f32 * width;
                     Rectangle::new([(a, 0), (a + width * 0.92, c)], bar.filled())
                 }))
-                .map_err(|e| anyhow::anyhow!("plot {}: {e}", path.display()))?;
+                .map_err(|e| e.to_string())?;
             // backend (whole-image) pixel of a data point
             let to_px = |x: f32, y: u32| chart.backend_coord(&(x, y));
             let black = RGBColor(0, 0, 0);
             let (ox, oy) = to_px(x0, 0);
             let (ex, _) = to_px(x1, 0);
             let (_, ey) = to_px(x0, y1);
-            let err = |e| anyhow::anyhow!("plot {}: {e}", path.display());
+            let err = |e| format!("{e}");
             root.draw(&PathElement::new(vec![(ox, oy), (ex, oy)], black))
                 .map_err(err)?;
             root.draw(&PathElement::new(vec![(ox, oy), (ox, ey)], black))
@@ -398,7 +396,7 @@ mod plots {
                 root.draw(&PathElement::new(vec![(px, py), (px, py + 5)], black))
                     .map_err(err)?;
                 let s = fmt_tick(x, step);
-                text(&root, &s, px - (s.len() as i32 * 8) / 2, py + 9, 1, black);
+                plotting::caption(root, &s, (px - (s.len() as i32 * 8) / 2, py + 9), 1, &black);
                 x += step;
             }
             let mut y = 0u32;
@@ -407,21 +405,14 @@ mod plots {
                 root.draw(&PathElement::new(vec![(px - 5, py), (px, py)], black))
                     .map_err(err)?;
                 let s = y.to_string();
-                text(&root, &s, px - 9 - s.len() as i32 * 8, py - 4, 1, black);
+                plotting::caption(root, &s, (px - 9 - s.len() as i32 * 8, py - 4), 1, &black);
                 y += ystep as u32;
             }
-            text(&root, title, 10, 8, 2, black);
-            text(&root, "episodes", 8, top - 18, 1, black);
-            root.present().map_err(err)?;
-        }
-        let img = image::RgbImage::from_raw(W, H, buf).context("plot buffer size")?;
-        let mut png = Vec::new();
-        img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-            .with_context(|| format!("cannot encode {}", path.display()))?;
-        let tmp = path.with_extension("png.tmp");
-        std::fs::write(&tmp, &png).with_context(|| format!("cannot write {}", tmp.display()))?;
-        std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
-        Ok(())
+            plotting::caption(root, title, (10, 8), 2, &black);
+            plotting::caption(root, "episodes", (8, top - 18), 1, &black);
+            Ok(())
+        })
+        .map_err(|e| anyhow::anyhow!("plot {}: {e}", path.display()))
     }
 
     fn fmt_tick(x: f32, step: f32) -> String {
@@ -432,20 +423,5 @@ mod plots {
         } else {
             format!("{x:.2}")
         }
-    }
-
-    /// Draws `s` at `(x, y)` (top-left) in the embedded font: `scale` 1 for tick labels, 2 for
-    /// titles (the layout reserves about 8 px a character at scale 1).
-    fn text<DB: DrawingBackend>(
-        area: &DrawingArea<DB, plotters::coord::Shift>,
-        s: &str,
-        x: i32,
-        y: i32,
-        scale: i32,
-        color: RGBColor,
-    ) {
-        let size = if scale > 1 { 18 } else { 13 };
-        // text is decoration: a failed glyph must not fail the dataset
-        let _ = plotting::label(area, s, (x, y - 2), size, &color);
     }
 }

@@ -22,8 +22,8 @@
 //! Our episodes end at the swept test's first collision, so this counts the end-of-step contacts
 //! of the episodes as we played them; it never changes an episode.
 
-use crate::schema::EpisodeLog;
 use serde::{Deserialize, Serialize};
+use trajectory::EpisodeLog;
 
 /// Thresholds of the collision classification and of the end-of-step measure.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -1,8 +1,8 @@
 //! Encounter extraction and classification (SPEC §8, paper §5).
 
-use crate::schema::{EpisodeLog, PersonRecord, PoseRecord, TrajectoryStep};
 use serde::{Deserialize, Serialize};
 use std::f32::consts::{FRAC_PI_2, PI, TAU};
+use trajectory::{EpisodeLog, PersonRecord, PoseRecord, TrajectoryStep};
 
 /// Thresholds of the encounter protocol. `Default` = the authors' reference values.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -1,9 +1,9 @@
 //! JSON-lines reading and writing of [`EpisodeLog`]s: one episode per line.
 
 use crate::error::{EncounterError, Result};
-use crate::schema::EpisodeLog;
 use std::io::{BufRead, BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
+use trajectory::EpisodeLog;
 
 /// Reads every episode of a `.jsonl` trajectory log (blank lines are skipped) and validates
 /// it ([`EpisodeLog::validate`]). Errors name the file and the 1-based line.

@@ -1,10 +1,11 @@
 //! The paper's encounter protocol (§5; SPEC §8) over trajectory logs: extraction and
 //! classification of agent–person encounters (blind corner, intersection, frontal, person
-//! following, other), per-class metrics (count, ESR, ALV, AD, AD/ALV vs completion), and
-//! per-episode navigation metrics computed from the log alone.
+//! following, other) and per-class metrics (count, ESR, ALV, AD, AD/ALV vs completion).
 //!
-//! Logs follow the documented JSON-lines schema of `docs/TRAJECTORY_SCHEMA.md` ([`EpisodeLog`],
-//! one episode per line), so trajectories from any simulator can be scored.
+//! Logs are crate `trajectory`'s [`EpisodeLog`] (the documented JSON-lines schema of
+//! `docs/TRAJECTORY_SCHEMA.md`, one episode per line; the types are re-exported here), so
+//! trajectories from any simulator can be scored; their per-episode navigation metrics and
+//! the intervals over episodes are `trajectory`'s too.
 //!
 //! Definitions, all thresholds in [`EncounterConfig`]:
 //! - distance = geodesic, Euclidean when there is no path;
@@ -24,30 +25,27 @@
 //!
 //! Also from the log alone: the kind of each human collision (at the start, into a stationary
 //! agent, into a standing person, head-on, from behind, from the side; [`classify_collision`])
-//! and the authors' end-of-step collision measure ([`end_of_step_contact`]); 95 % confidence
-//! intervals over episodes ([`RateCi`]: Wilson, [`MeanCi`]: Student's t).
+//! and the authors' end-of-step collision measure ([`end_of_step_contact`]).
 //!
 //! Must not know: the simulator (`scene`, `pedsim`, `task`), wgpu or candle.
 
 mod collision;
-mod episode;
 mod error;
 mod extract;
-mod interval;
 mod io;
-mod schema;
 mod stats;
 
 pub use collision::{
     CollisionClass, CollisionConfig, CollisionEvent, classify_collision, end_of_step_contact,
 };
-pub use episode::{LogMetrics, LogMetricsConfig, episode_metrics};
 pub use error::{EncounterError, Result};
 pub use extract::{
     Encounter, EncounterClass, EncounterConfig, angle_between, classify, extract_encounters,
     extract_encounters_into, segments_intersect, step_hit_person,
 };
-pub use interval::{MeanCi, RateCi, Z95, t95};
 pub use io::{parse_line, read_jsonl, read_jsonl_from, write_episode, write_jsonl};
-pub use schema::{EpisodeLog, PersonRecord, PoseRecord, SCHEMA_VERSION, TrajectoryStep};
-pub use stats::{ClassStats, EncounterAccumulator, EncounterReport, MeanStd, aggregate, analyse};
+pub use stats::{ClassStats, EncounterAccumulator, EncounterReport, aggregate, analyse};
+pub use trajectory::{
+    EpisodeLog, LOG_V1, MeanCi, MeanStd, PersonRecord, PoseRecord, RateCi, SCHEMA_VERSION,
+    SimulatorFacts, TrajectoryStep, Z95, t95,
+};

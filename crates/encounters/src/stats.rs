@@ -1,9 +1,9 @@
 //! Per-class encounter metrics (count, ESR, ALV, AD, AD/ALV vs completion) and mean ± std.
 
 use crate::extract::{Encounter, EncounterClass, EncounterConfig, extract_encounters_into};
-use crate::schema::EpisodeLog;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use trajectory::EpisodeLog;
 
 /// Metrics of the encounters of one class (or of all classes together).
 ///
@@ -210,46 +210,4 @@ pub fn analyse(logs: &[EpisodeLog], cfg: &EncounterConfig) -> EncounterReport {
         acc.add_log(log, &mut scratch);
     }
     acc.finish()
-}
-
-/// Mean and sample standard deviation (n − 1; 0 for a single value) of a set of runs, as in
-/// the paper's "mean ± std" tables.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct MeanStd {
-    /// Mean (NaN-free: non-finite inputs are skipped).
-    pub mean: f64,
-    /// Sample standard deviation.
-    pub std: f64,
-    /// Number of finite values used.
-    pub n: usize,
-}
-
-impl MeanStd {
-    /// Mean ± std of the finite values of `values`; `None` when there are none.
-    pub fn of(values: impl IntoIterator<Item = f64>) -> Option<Self> {
-        let (mut n, mut mean, mut m2) = (0usize, 0.0f64, 0.0f64);
-        for x in values.into_iter().filter(|x| x.is_finite()) {
-            // Welford's update.
-            n += 1;
-            let d = x - mean;
-            mean += d / n as f64;
-            m2 += d * (x - mean);
-        }
-        (n > 0).then(|| Self {
-            mean,
-            std: if n > 1 {
-                (m2 / (n - 1) as f64).sqrt()
-            } else {
-                0.0
-            },
-            n,
-        })
-    }
-}
-
-impl std::fmt::Display for MeanStd {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let p = f.precision().unwrap_or(2);
-        write!(f, "{:.p$} ± {:.p$}", self.mean, self.std)
-    }
 }

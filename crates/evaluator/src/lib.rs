@@ -190,17 +190,12 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
                     } else {
                         None
                     };
-                    runs.push(run::run_policy(
-                        lp,
-                        &tcfg,
-                        &data,
-                        &eps,
+                    let play = run::PolicyPlay {
                         seed,
-                        cfg.num_envs,
-                        cfg.deterministic,
-                        sensor,
-                        &pb,
-                    )?);
+                        num_envs: cfg.num_envs,
+                        deterministic: cfg.deterministic,
+                    };
+                    runs.push(run::run_policy(lp, &tcfg, &data, &eps, &play, sensor, &pb)?);
                 }
                 (name, kind, ckpt, model, visibility) = (
                     label,
@@ -525,7 +520,7 @@ pub fn make_videos(
         for (why, picked) in video_picks(&first.logs, fig) {
             let tracks: Vec<render::video::EpisodeTrack> = picked
                 .iter()
-                .map(|&i| video_track(&first.logs[i]))
+                .map(|&i| render::video::EpisodeTrack::of_log(&first.logs[i]))
                 .collect();
             for (j, gif) in render::video::episode_videos(
                 sensor.as_mut(),
@@ -596,33 +591,5 @@ fn video_picks(logs: &[encounters::EpisodeLog], fig: &Figures<'_>) -> Vec<(Strin
                 })
                 .collect()
         }
-    }
-}
-
-/// What a video shows of an `encounters` log (its poses and collisions).
-pub fn video_track(log: &encounters::EpisodeLog) -> render::video::EpisodeTrack {
-    let pose = |p: [f32; 3], yaw: f32| scene::Pose::new(glam::Vec3::from_array(p), yaw);
-    render::video::EpisodeTrack {
-        scene_id: log.scene_id.clone(),
-        episode_id: log.episode_id.clone(),
-        goal: log.goal_position.map(glam::Vec3::from_array),
-        success: log.success,
-        human_collision: log.human_collision,
-        steps: log
-            .steps
-            .iter()
-            .map(|st| render::video::TrackStep {
-                agent: pose(st.agent.position, st.agent.yaw_rad),
-                people: st
-                    .people
-                    .iter()
-                    .map(|p| render::video::TrackPerson {
-                        pose: pose(p.position, p.yaw_rad),
-                        collision: p.collision,
-                    })
-                    .collect(),
-                human_collision: st.human_collision,
-            })
-            .collect(),
     }
 }

@@ -1,6 +1,7 @@
 //! The evaluation loop: scripted agents episode-parallel over rayon, checkpoints through
 //! `runtime`'s batched step loop over a `task::VecEnv` (with the renderer when the policy sees
-//! images); every episode logged in the trajectory schema of `encounters`.
+//! images); every episode logged in the trajectory schema (crate `trajectory`), the one record
+//! its measures are computed from.
 
 use std::collections::{BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
@@ -10,9 +11,10 @@ use indicatif::ProgressBar;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use runtime::{Batch, LoadedPolicy, play_episodes};
+use runtime::{LoadedPolicy, PolicyEvaluation};
 use scene::Scene;
-use task::{EpisodeList, EpisodeMetrics, EpisodeSpec, TaskConfig, VecEnv, episode_rng};
+use task::{EpisodeList, EpisodeSpec, TaskConfig, episode_rng};
+use trajectory::{EpisodeLog, EpisodeMetrics};
 
 use crate::error::{EvalError, Result};
 
@@ -108,15 +110,38 @@ pub fn run_episodes(
         .collect()
 }
 
-/// One run (one seed) of one agent: per-episode measures and logs, in episode order.
+/// One run (one seed) of one agent: per-episode logs and their measures, in episode order.
 #[derive(Debug, Clone)]
 pub struct RunOutput {
     /// The run's seed.
     pub seed: u64,
-    /// Measures per episode (from the simulator: continuous minimum distance, STL).
+    /// Measures per episode: [`trajectory::episode_metrics`] of each log (the simulator's own
+    /// numbers where the log carries its facts: continuous minimum distance, STL, timeout).
     pub metrics: Vec<EpisodeMetrics>,
     /// Trajectory logs per episode.
-    pub logs: Vec<encounters::EpisodeLog>,
+    pub logs: Vec<EpisodeLog>,
+}
+
+impl RunOutput {
+    /// The run of `seed` made of `logs`, PSC counted at `psc_distance_m`.
+    pub fn of_logs(seed: u64, logs: Vec<EpisodeLog>, psc_distance_m: f32) -> Self {
+        let metrics = logs
+            .iter()
+            .map(|l| trajectory::episode_metrics(l, psc_distance_m))
+            .collect();
+        Self {
+            seed,
+            metrics,
+            logs,
+        }
+    }
+}
+
+/// `log` labelled with who drove it and the run's seed (labels already set are kept).
+fn labelled(mut log: EpisodeLog, agent: &str, seed: u64) -> EpisodeLog {
+    log.agent.get_or_insert_with(|| agent.to_string());
+    log.seed.get_or_insert(seed);
+    log
 }
 
 /// Runs scripted agent `name` on `episodes` (episode-parallel; episode `j`'s agent RNG is
@@ -132,140 +157,77 @@ pub fn run_scripted(
     task::scripted_agent(name, task::OracleConfig::default())?;
     let mut cfg = cfg.clone();
     cfg.record_log = true;
-    let results = episodes
+    let logs = episodes
         .par_iter()
         .enumerate()
-        .map(
-            |(j, spec)| -> Result<(EpisodeMetrics, encounters::EpisodeLog)> {
-                let mut agent = task::scripted_agent(name, task::OracleConfig::default())?;
-                let scene = data.scenes[&spec.scene_id].clone();
-                let mut env = task::Env::new(cfg.clone(), scene, spec.clone())?;
-                let mut rng = episode_rng(seed, j, 0);
-                let m = task::run_episode(&mut env, agent.as_mut(), &mut rng)?;
-                let log = env
-                    .take_log()
-                    .ok_or_else(|| EvalError::NoLog(spec.episode_id.clone()))?;
-                pb.inc(1);
-                Ok((m, convert_log(log, name, seed)))
-            },
-        )
+        .map(|(j, spec)| -> Result<EpisodeLog> {
+            let mut agent = task::scripted_agent(name, task::OracleConfig::default())?;
+            let scene = data.scenes[&spec.scene_id].clone();
+            let mut env = task::Env::new(cfg.clone(), scene, spec.clone())?;
+            let mut rng = episode_rng(seed, j, 0);
+            task::run_episode(&mut env, agent.as_mut(), &mut rng)?;
+            let log = env
+                .take_log()
+                .ok_or_else(|| EvalError::NoLog(spec.episode_id.clone()))?;
+            pb.inc(1);
+            Ok(labelled(log, name, seed))
+        })
         .collect::<Result<Vec<_>>>()?;
-    let (metrics, logs) = results.into_iter().unzip();
-    Ok(RunOutput {
-        seed,
-        metrics,
-        logs,
-    })
+    Ok(RunOutput::of_logs(seed, logs, cfg.psc_distance_m))
 }
 
-/// Runs a checkpoint's policy on `episodes`: `num_envs` environments batched through the
-/// network, images rendered by `sensor` when the policy uses them (visibility then comes from
-/// the person mask; otherwise from line of sight + field of view).
-#[allow(clippy::too_many_arguments)]
+/// Runs a checkpoint's policy on `episodes` through `runtime::evaluate_policy` (the
+/// trainer's road): `num_envs` environments batched through the network, images rendered by
+/// `sensor` when the policy uses them (visibility then comes from the person mask; otherwise
+/// from line of sight + field of view).
 pub fn run_policy(
     loaded: &LoadedPolicy,
     cfg: &TaskConfig,
     data: &EvalEpisodes,
     episodes: &[EpisodeSpec],
-    seed: u64,
-    num_envs: usize,
-    deterministic: bool,
+    play: &PolicyPlay,
     sensor: Option<Box<dyn task::sensor::Sensor>>,
     pb: &ProgressBar,
 ) -> Result<RunOutput> {
-    let policy = &loaded.policy;
-    let pcfg = policy.config();
-    let total = episodes.len();
-    if total == 0 {
-        return Ok(RunOutput {
-            seed,
-            metrics: Vec::new(),
-            logs: Vec::new(),
-        });
-    }
-    let mut cfg = cfg.clone();
-    cfg.record_log = true;
-    let n = num_envs.clamp(1, total);
+    let pcfg = loaded.policy.config();
     let used: BTreeSet<&str> = episodes.iter().map(|e| e.scene_id.as_str()).collect();
     let scenes = used
         .into_iter()
         .map(|id| (id.to_string(), data.scenes[id].clone()));
-    let list = EpisodeList::new(scenes, episodes.to_vec(), &cfg)?;
-    let needs_images = pcfg.rgb || pcfg.depth;
-    let sensor = if needs_images { sensor } else { None };
-    let venv = VecEnv::new(&cfg, n, Arc::new(list), seed, sensor)?;
-    let mut batch = Batch::new(venv, pcfg, cfg.proximity.compass_sectors)?;
-    let device = policy.initial_hidden(1)?.device().clone();
-    let quotas = runtime::split_quotas(total, n);
-    let mut done = vec![0usize; n];
-    let mut results: Vec<Option<(EpisodeMetrics, encounters::EpisodeLog)>> = vec![None; total];
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let list = EpisodeList::new(scenes, episodes.to_vec(), cfg)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(play.seed);
     rng.set_stream(7);
-    let agent_name = loaded.path.display().to_string();
-    play_episodes(
-        &mut batch,
-        policy,
-        &quotas,
-        deterministic,
-        &mut rng,
-        &device,
-        |venv: &mut VecEnv, i, f: task::FinishedEpisode| -> Result<()> {
-            let log = venv
-                .take_finished_log(i)
-                .ok_or_else(|| EvalError::NoLog(f.metrics.episode_id.clone()))?;
-            results[i + n * done[i]] = Some((f.metrics, convert_log(log, &agent_name, seed)));
-            done[i] += 1;
-            pb.inc(1);
-            Ok(())
+    let mut played = runtime::evaluate_policy(
+        &loaded.policy,
+        PolicyEvaluation {
+            task: cfg,
+            source: Arc::new(list),
+            episodes: episodes.len(),
+            num_envs: play.num_envs,
+            deterministic: play.deterministic,
+            seed: play.seed,
+            rng,
+            sensor: if pcfg.rgb || pcfg.depth { sensor } else { None },
         },
+        &mut || pb.inc(1),
     )?;
-    let (metrics, logs) = results.into_iter().flatten().unzip();
-    Ok(RunOutput {
-        seed,
-        metrics,
-        logs,
-    })
+    played.sort_by_key(|e| e.index);
+    let agent = loaded.path.display().to_string();
+    let logs = played
+        .into_iter()
+        .map(|e| labelled(e.log, &agent, play.seed))
+        .collect();
+    Ok(RunOutput::of_logs(play.seed, logs, cfg.psc_distance_m))
 }
 
-/// A `task` trajectory log in `encounters`' types (the same JSON schema, field by field).
-pub fn convert_log(log: task::EpisodeLog, agent: &str, seed: u64) -> encounters::EpisodeLog {
-    let steps = log
-        .steps
-        .into_iter()
-        .map(|s| encounters::TrajectoryStep {
-            t: s.t,
-            agent: encounters::PoseRecord {
-                position: s.agent.position.to_array(),
-                yaw_rad: s.agent.yaw_rad,
-            },
-            action: s.action,
-            lin_vel_norm: s.lin_vel_norm,
-            people: s
-                .people
-                .into_iter()
-                .map(|p| encounters::PersonRecord {
-                    position: p.position.to_array(),
-                    yaw_rad: p.yaw_rad,
-                    visible: p.visible,
-                    geodesic_m: p.geodesic_m.unwrap_or(f32::INFINITY),
-                    euclidean_m: p.euclidean_m,
-                    collision: p.collision,
-                })
-                .collect(),
-            human_collision: s.human_collision,
-            hit_navmesh: s.hit_navmesh,
-        })
-        .collect();
-    encounters::EpisodeLog {
-        schema_version: log.schema_version,
-        episode_id: log.episode_id,
-        scene_id: log.scene_id,
-        agent: Some(log.agent.unwrap_or_else(|| agent.to_string())),
-        seed: Some(log.seed.unwrap_or(seed)),
-        goal_position: log.goal_position.map(|g| g.to_array()),
-        start_goal_geodesic_m: log.start_goal_geodesic_m,
-        success: log.success,
-        human_collision: log.human_collision,
-        steps,
-    }
+/// How a checkpoint plays a run: its seed, the environments stepped together, the Gaussian
+/// mean or samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PolicyPlay {
+    /// The run's seed.
+    pub seed: u64,
+    /// Environments stepped together.
+    pub num_envs: usize,
+    /// Act with the Gaussian mean.
+    pub deterministic: bool,
 }

@@ -3,9 +3,10 @@
 //!
 //! Logs are grouped into agents by their `agent` field (the file stem when it is absent) and
 //! into runs by `seed` (0 when absent); per-episode numbers come from the log
-//! ([`crate::summary::summarise_logged_run`]), encounters from `encounters`, plots and files
-//! from the same code as [`crate::evaluate`]. Without the simulator there is no STL and no
-//! timeout flag (`–` in the table), and the maps have no walls unless the scenes are loaded
+//! ([`trajectory::episode_metrics`], as for [`crate::evaluate`]), encounters from
+//! `encounters`, plots and files from the same code as [`crate::evaluate`]. Logs without the
+//! simulator's facts (version 1, other simulators) have no STL and no timeout flag (`–` in the
+//! table), and the maps have no walls unless the scenes are loaded
 //! (`scenes_dir`), which also makes episode videos possible (`videos`).
 
 use std::collections::{BTreeMap, HashMap};
@@ -126,17 +127,11 @@ pub fn score_logs(cfg: &ScoreConfig) -> Result<EvalOutcome> {
             .remove(name)
             .unwrap_or_default()
             .into_iter()
-            .map(|(seed, logs)| RunOutput {
-                seed,
-                metrics: Vec::new(),
-                logs,
-            })
+            .map(|(seed, logs)| RunOutput::of_logs(seed, logs, cfg.psc_threshold_m))
             .collect();
         let rs = runs
             .iter()
-            .map(|r| {
-                summary::summarise_logged_run(r.seed, &r.logs, cfg.psc_threshold_m, &cfg.encounter)
-            })
+            .map(|r| summary::summarise_run(r, &cfg.encounter))
             .collect();
         for r in &runs {
             per_run = per_run.max(r.logs.len());
@@ -155,9 +150,7 @@ pub fn score_logs(cfg: &ScoreConfig) -> Result<EvalOutcome> {
         let episodes: Vec<summary::EpisodeRecord> = runs
             .iter()
             .enumerate()
-            .flat_map(|(i, r)| {
-                summary::logged_episode_records(i, &r.logs, cfg.psc_threshold_m, &ccfg)
-            })
+            .flat_map(|(i, r)| summary::episode_records(i, r, &ccfg))
             .collect();
         reports.push(summary::agent_report(
             info,

@@ -123,55 +123,27 @@ pub struct EpisodeRecord {
     pub collision: Option<CollisionClass>,
 }
 
-/// The records of run `run` of an evaluation: the simulator's measures with what its logs add
-/// (the end-of-step measure, the collision's kind).
+/// The records of run `run`: each log's measures ([`RunOutput::metrics`]) with what the log
+/// adds (the end-of-step measure, the collision's kind); STL and the timeout only where the log
+/// carries the simulator's facts, SPL only where it carries ℓ.
 pub fn episode_records(run: usize, r: &RunOutput, ccfg: &CollisionConfig) -> Vec<EpisodeRecord> {
     r.metrics
         .iter()
         .zip(&r.logs)
         .map(|(m, log)| EpisodeRecord {
             run,
-            geodesic_m: Some(f64::from(m.geodesic_distance_m)),
+            geodesic_m: log.start_goal_geodesic_m.map(f64::from),
             success: m.success,
-            spl: Some(f64::from(m.spl)),
+            spl: log.start_goal_geodesic_m.map(|_| f64::from(m.spl)),
             human_collision: m.human_collision,
             end_of_step_collision: encounters::end_of_step_contact(log, ccfg.contact_m).is_some(),
             psc: Some(f64::from(m.psc)),
-            stl: Some(f64::from(m.stl)),
-            timeout: Some(m.timeout),
+            stl: log.simulator.map(|_| f64::from(m.stl)),
+            timeout: log.simulator.map(|f| f.timeout),
             collision: m
                 .human_collision
                 .then(|| encounters::classify_collision(log, ccfg).map(|e| e.class))
                 .flatten(),
-        })
-        .collect()
-}
-
-/// The records of run `run` from its trajectory logs alone (`evaluator score`): the numbers of
-/// [`encounters::episode_metrics`], no STL and no timeout.
-pub fn logged_episode_records(
-    run: usize,
-    logs: &[encounters::EpisodeLog],
-    psc_threshold_m: f32,
-    ccfg: &CollisionConfig,
-) -> Vec<EpisodeRecord> {
-    let mcfg = encounters::LogMetricsConfig { psc_threshold_m };
-    logs.iter()
-        .map(|log| {
-            let m = encounters::episode_metrics(log, &mcfg);
-            EpisodeRecord {
-                run,
-                geodesic_m: log.start_goal_geodesic_m.map(f64::from),
-                success: m.success,
-                spl: m.spl,
-                human_collision: m.human_collision,
-                end_of_step_collision: encounters::end_of_step_contact(log, ccfg.contact_m)
-                    .is_some(),
-                psc: m.psc,
-                stl: None,
-                timeout: None,
-                collision: encounters::classify_collision(log, ccfg).map(|e| e.class),
-            }
         })
         .collect()
 }
@@ -376,10 +348,13 @@ fn mean(v: impl IntoIterator<Item = f64>) -> Option<f64> {
     MeanStd::of(v).map(|m| m.mean)
 }
 
-/// One run's summary.
+/// One run's summary: the means of its episodes' measures (STL and timeouts NaN, the table's
+/// `–`, when its logs lack the simulator's facts: logs of other simulators, version 1).
 pub fn summarise_run(run: &RunOutput, cfg: &EncounterConfig) -> RunSummary {
     let m = &run.metrics;
     let b = |x: bool| f64::from(u8::from(x));
+    let simulated = run.logs.iter().all(|l| l.simulator.is_some());
+    let if_simulated = |v: Option<f64>| v.filter(|_| simulated).unwrap_or(f64::NAN);
     RunSummary {
         seed: run.seed,
         episodes: m.len(),
@@ -387,45 +362,14 @@ pub fn summarise_run(run: &RunOutput, cfg: &EncounterConfig) -> RunSummary {
         spl: mean(m.iter().map(|e| f64::from(e.spl))).unwrap_or(f64::NAN),
         human_collision: mean(m.iter().map(|e| b(e.human_collision))).unwrap_or(f64::NAN),
         psc: mean(m.iter().map(|e| f64::from(e.psc))).unwrap_or(f64::NAN),
-        stl: mean(m.iter().map(|e| f64::from(e.stl))).unwrap_or(f64::NAN),
+        stl: if_simulated(mean(m.iter().map(|e| f64::from(e.stl)))),
         min_distance_m: mean(
             m.iter()
                 .filter_map(|e| e.min_person_distance_m.map(f64::from)),
         ),
-        timeout: mean(m.iter().map(|e| b(e.timeout))).unwrap_or(f64::NAN),
+        timeout: if_simulated(mean(m.iter().map(|e| b(e.timeout)))),
         steps: mean(m.iter().map(|e| f64::from(e.steps))).unwrap_or(f64::NAN),
         encounters: encounters::analyse(&run.logs, cfg),
-    }
-}
-
-/// One run's summary from its trajectory logs alone (`evaluator score`: logs of any
-/// simulator): success, SPL, human collision, PSC and minimum distance as
-/// [`encounters::episode_metrics`] computes them; STL and timeouts need the simulator and are
-/// NaN (the table prints `–`).
-pub fn summarise_logged_run(
-    seed: u64,
-    logs: &[encounters::EpisodeLog],
-    psc_threshold_m: f32,
-    cfg: &EncounterConfig,
-) -> RunSummary {
-    let mcfg = encounters::LogMetricsConfig { psc_threshold_m };
-    let m: Vec<encounters::LogMetrics> = logs
-        .iter()
-        .map(|l| encounters::episode_metrics(l, &mcfg))
-        .collect();
-    let b = |x: bool| f64::from(u8::from(x));
-    RunSummary {
-        seed,
-        episodes: m.len(),
-        success: mean(m.iter().map(|e| b(e.success))).unwrap_or(f64::NAN),
-        spl: mean(m.iter().map(|e| e.spl.unwrap_or(f64::NAN))).unwrap_or(f64::NAN),
-        human_collision: mean(m.iter().map(|e| b(e.human_collision))).unwrap_or(f64::NAN),
-        psc: mean(m.iter().map(|e| e.psc.unwrap_or(f64::NAN))).unwrap_or(f64::NAN),
-        stl: f64::NAN,
-        min_distance_m: mean(m.iter().filter_map(|e| e.min_person_distance_m)),
-        timeout: f64::NAN,
-        steps: mean(m.iter().map(|e| e.steps as f64)).unwrap_or(f64::NAN),
-        encounters: encounters::analyse(logs, cfg),
     }
 }
 

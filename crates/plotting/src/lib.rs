@@ -5,8 +5,10 @@
 //! plot reads the same.
 //!
 //! - [`FAMILY`] and [`register_font`]: the font, registered once per process;
-//! - [`render_png`]: draw on a white canvas, get PNG bytes;
-//! - [`label`]: one line of text at a pixel position (for hand-laid-out panels);
+//! - [`render_png`]: draw on a white canvas, get PNG bytes; [`write_png`]: the same into a
+//!   file, atomically (the one PNG path of the trainer's curve and xtask's histograms);
+//! - [`label`]: one line of text at a pixel position (for hand-laid-out panels), and
+//!   [`caption`], the same at a tick or title scale where text is decoration;
 //! - [`PALETTE`]: the series colours.
 //!
 //! Must not know: anything of the simulator, the learner or the report (it is a leaf).
@@ -83,4 +85,37 @@ pub fn label<DB: DrawingBackend>(
         (FAMILY, f64::from(size_px)).into_font().color(color),
     ))
     .map_err(|e| e.to_string())
+}
+
+/// [`render_png`] into the file `path`, atomically (a temporary file beside it renamed over
+/// it, so no partial PNG is ever left at `path`); an error names the file.
+pub fn write_png(
+    path: &std::path::Path,
+    size: (u32, u32),
+    f: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
+) -> Result<(), String> {
+    let png = render_png(&path.display().to_string(), size, f)?;
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".tmp");
+    let tmp = path.with_file_name(name);
+    let fail = |e: std::io::Error| format!("cannot write {}: {e}", path.display());
+    std::fs::write(&tmp, &png).map_err(fail)?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        fail(e)
+    })
+}
+
+/// Decoration text: one line of `s` with its top-left corner near `(x, y)`, at `scale` 1 (tick
+/// labels, 13 px) or 2 and above (titles, 18 px; a layout reserves about 8 px a character at
+/// scale 1). A glyph that cannot be drawn is skipped: text must not fail a plot.
+pub fn caption<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    s: &str,
+    (x, y): (i32, i32),
+    scale: i32,
+    color: &RGBColor,
+) {
+    let size = if scale > 1 { 18 } else { 13 };
+    let _ = label(area, s, (x, y - 2), size, color);
 }

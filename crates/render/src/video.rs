@@ -59,6 +59,35 @@ pub struct EpisodeTrack {
 }
 
 impl EpisodeTrack {
+    /// What a video shows of a trajectory log (its poses and collisions): the one
+    /// track builder of the trainer's final evaluation and the evaluator.
+    pub fn of_log(log: &task::EpisodeLog) -> Self {
+        let pose = |p: [f32; 3], yaw: f32| scene::Pose::new(Vec3::from_array(p), yaw);
+        Self {
+            scene_id: log.scene_id.clone(),
+            episode_id: log.episode_id.clone(),
+            goal: log.goal_position.map(Vec3::from_array),
+            success: log.success,
+            human_collision: log.human_collision,
+            steps: log
+                .steps
+                .iter()
+                .map(|st| TrackStep {
+                    agent: pose(st.agent.position, st.agent.yaw_rad),
+                    people: st
+                        .people
+                        .iter()
+                        .map(|p| TrackPerson {
+                            pose: pose(p.position, p.yaw_rad),
+                            collision: p.collision,
+                        })
+                        .collect(),
+                    human_collision: st.human_collision,
+                })
+                .collect(),
+        }
+    }
+
     /// How the episode ended, for captions and titles: `success`, `human collision` or
     /// `failure` (a timeout, or a stop short of the goal).
     pub fn outcome(&self) -> &'static str {

@@ -10,6 +10,8 @@
 //!   rollout rows → [`policy::PolicyInput`]);
 //! - [`batch`]: the one batched step loop ([`Batch`]: act, step, encode over a
 //!   [`task::VecEnv`]; [`play_episodes`] for evaluations);
+//! - [`evaluation`]: the one policy evaluation ([`evaluate_policy`]: the trainer's and the
+//!   evaluator's, every episode a trajectory log);
 //! - [`checkpoint`]: the one checkpoint module (format, metadata, `latest`, save/load with
 //!   verification, the newest checkpoint that verifies for a resume with corrupt ones set
 //!   aside, [`load_policy`]).
@@ -24,6 +26,7 @@ pub mod config;
 pub mod dataset;
 pub mod encoder;
 mod error;
+pub mod evaluation;
 
 pub use batch::{Acted, Batch, play_episodes, split_quotas};
 pub use checkpoint::{
@@ -40,6 +43,7 @@ pub use encoder::{
     AreaResize, AuxField, ObsEncoder, ObsField, aux_fields, expert_action_spec, obs_fields,
 };
 pub use error::{DatasetProblem, Result, RuntimeError};
+pub use evaluation::{EvaluatedEpisode, PolicyEvaluation, evaluate_policy};
 
 /// The device the policy and PPO run on: the first CUDA GPU when built with `cuda` and one is
 /// visible, else the CPU. Made once per process and shared: candle treats two handles to one

@@ -173,7 +173,7 @@ impl Env {
         self.hash
             .add_state(&self.pose, [0.0; 2], self.crowd.poses());
         self.log = self.cfg.record_log.then(|| {
-            let mut log = EpisodeLog::new(&self.spec, self.ell_m());
+            let mut log = crate::log::start(&self.spec, self.ell_m());
             log.steps.push(self.log_step([0.0; 2]));
             log
         });
@@ -287,13 +287,14 @@ impl Env {
             if let Some(log) = &mut self.log {
                 log.steps.push(s);
                 if done {
-                    log.finish(&self.acc.metrics(
+                    let m = self.acc.metrics(
                         &self.spec,
                         self.checked.geodesic_m,
                         self.t_opt_s,
                         &self.cfg,
                         self.steps,
-                    ));
+                    );
+                    crate::log::finish(log, &m, self.t_opt_s, self.cfg.dt_s);
                 }
             }
         }
@@ -336,7 +337,7 @@ impl Env {
     }
 
     fn log_step(&self, action: [f32; 2]) -> TrajectoryStep {
-        TrajectoryStep::record(self, action, &self.step_dist)
+        crate::log::record_step(self, action, &self.step_dist)
     }
 
     /// SPL's ℓ: the stored geodesic, or this navmesh's when the episode carries none.

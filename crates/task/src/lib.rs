@@ -12,7 +12,7 @@
 //!   procedural episode sampler ([`procedural_episodes`]) for tests, baselines and benches.
 //!
 //! Must not know: wgpu (images arrive through [`sensor::Sensor`]), candle, or the encounter
-//! scorer (`encounters` reads the logs written here; the serde layout is shared by name).
+//! scorer (`encounters` reads the logs written here: both use crate `trajectory`'s types).
 
 pub mod agents;
 pub mod config;
@@ -35,7 +35,10 @@ pub use config::{TaskConfig, VisibilityConfig};
 pub use env::{Env, Observation, StepInfo, StepOutcome, clip_action, closest_approach};
 pub use episode::{CheckedEpisode, EpisodeSpec, validate_episode};
 pub use error::{Result, TaskError};
-pub use log::{EpisodeLog, PersonRecord, SCHEMA_VERSION, TrajectoryHash, TrajectoryStep};
+pub use log::{
+    EpisodeLog, PersonRecord, PoseRecord, SCHEMA_VERSION, SimulatorFacts, TrajectoryHash,
+    TrajectoryStep,
+};
 pub use metrics::{EpisodeMetrics, MetricsSummary, mean_std, optimal_time_s};
 pub use pedsim::PersonSpec;
 pub use procedural::{ProceduralConfig, ProceduralEpisodes, procedural_episodes, sample_episode};

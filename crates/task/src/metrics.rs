@@ -1,86 +1,40 @@
 //! Per-episode measures (SPEC §8): success, SPL, STL, path length, human collision, PSC,
-//! minimum distance to people, steps.
+//! minimum distance to people, steps — `trajectory`'s [`EpisodeMetrics`], folded by its
+//! `Tally` from the simulator's steps while the episode runs (the same fold
+//! `trajectory::episode_metrics` runs over a log); STL's optimal time.
 
 use scene::{NavMesh, wrap_angle, yaw_from_direction};
+
+use trajectory::{EpisodeStart, StepFacts, Tally};
 
 use crate::TaskConfig;
 use crate::env::StepInfo;
 use crate::episode::{CheckedEpisode, EpisodeSpec};
 
-/// The measures of one finished (or running) episode.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct EpisodeMetrics {
-    /// Episode id.
-    pub episode_id: String,
-    /// Scene id.
-    pub scene_id: String,
-    /// Reached the goal (geodesic < success distance) without a human collision.
-    pub success: bool,
-    /// Success weighted by path length: `S · ℓ / max(p, ℓ)`, `p` = [`Self::path_length_m`].
-    pub spl: f32,
-    /// Success weighted by time length: `S · t_opt / max(t, t_opt)` (see
-    /// [`optimal_time_s`]).
-    pub stl: f32,
-    /// The episode ended by hitting a person.
-    pub human_collision: bool,
-    /// The episode ended by the step limit.
-    pub timeout: bool,
-    /// Share of steps with every person at least `psc_distance_m` away (1 with no people).
-    pub psc: f32,
-    /// Closest agent–person centre distance over the episode (continuous over each step),
-    /// metres; `None` without people.
-    pub min_person_distance_m: Option<f32>,
-    /// Steps taken.
-    pub steps: u32,
-    /// Distance walked, metres: 3D distances between consecutive positions summed (habitat's
-    /// SPL path length; a climb counts).
-    pub path_length_m: f32,
-    /// ℓ: the episode's stored geodesic start → goal, metres.
-    pub geodesic_distance_m: f32,
-    /// Geodesic distance to the goal at the end, metres.
-    pub distance_to_goal_m: f32,
-    /// Steps whose move the navmesh shortened.
-    pub hit_navmesh_steps: u32,
-    /// Steps with `lin_vel < 0`.
-    pub backwards_steps: u32,
-    /// Actions that had to be clipped to `[-1, 1]`.
-    pub clipped_actions: u32,
-}
+pub use trajectory::EpisodeMetrics;
 
-/// Running sums of an episode.
+/// Running sums of an episode: `trajectory`'s [`Tally`], fed from the simulator's steps.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub(crate) struct MetricsAcc {
-    path_length_m: f32,
-    psc_steps: u32,
-    min_person_distance_m: f32,
-    hit_steps: u32,
-    backwards_steps: u32,
-    clipped: u32,
-    success: bool,
-    collision: bool,
-    timeout: bool,
-    distance_to_goal_m: f32,
-}
+pub(crate) struct MetricsAcc(Tally);
 
 impl MetricsAcc {
     pub fn new() -> Self {
-        Self {
-            min_person_distance_m: f32::INFINITY,
-            ..Self::default()
-        }
+        Self(Tally::new())
     }
 
     pub fn add_step(&mut self, moved_m: f32, info: &StepInfo, all_people_far: bool) {
-        self.path_length_m += moved_m;
-        self.psc_steps += u32::from(all_people_far);
-        self.min_person_distance_m = self.min_person_distance_m.min(info.min_person_distance_m);
-        self.hit_steps += u32::from(info.hit_navmesh);
-        self.backwards_steps += u32::from(info.moving_backwards);
-        self.clipped += u32::from(info.action_clipped);
-        self.success |= info.success;
-        self.collision |= info.human_collision;
-        self.timeout |= info.timeout;
-        self.distance_to_goal_m = info.distance_to_goal_m;
+        self.0.add_step(&StepFacts {
+            moved_m,
+            all_people_far,
+            min_person_distance_m: info.min_person_distance_m,
+            hit_navmesh: info.hit_navmesh,
+            moving_backwards: info.moving_backwards,
+            action_clipped: info.action_clipped,
+            success: info.success,
+            human_collision: info.human_collision,
+            timeout: info.timeout,
+            distance_to_goal_m: info.distance_to_goal_m,
+        });
     }
 
     pub fn metrics(
@@ -91,46 +45,22 @@ impl MetricsAcc {
         cfg: &TaskConfig,
         steps: u32,
     ) -> EpisodeMetrics {
+        debug_assert_eq!(steps, self.0.steps(), "one tally step per env step");
         // ℓ as stored in the episode (habitat's convention); fall back on this navmesh's
         // geodesic when the episode carries none.
-        let ell = if spec.geodesic_distance_m > 0.0 {
+        let ell_m = if spec.geodesic_distance_m > 0.0 {
             spec.geodesic_distance_m
         } else {
             navmesh_geodesic_m
         };
-        let s = if self.success { 1.0 } else { 0.0 };
-        let spl = s * ell / self.path_length_m.max(ell).max(f32::MIN_POSITIVE);
-        let t = steps as f32 * cfg.dt_s;
-        let stl = s * t_opt_s / t.max(t_opt_s).max(f32::MIN_POSITIVE);
-        EpisodeMetrics {
-            episode_id: spec.episode_id.clone(),
-            scene_id: spec.scene_id.clone(),
-            success: self.success,
-            spl,
-            stl,
-            human_collision: self.collision,
-            timeout: self.timeout,
-            psc: if steps == 0 {
-                1.0
-            } else {
-                self.psc_steps as f32 / steps as f32
-            },
-            min_person_distance_m: self
-                .min_person_distance_m
-                .is_finite()
-                .then_some(self.min_person_distance_m),
-            steps,
-            path_length_m: self.path_length_m,
-            geodesic_distance_m: ell,
-            distance_to_goal_m: if steps == 0 {
-                navmesh_geodesic_m
-            } else {
-                self.distance_to_goal_m
-            },
-            hit_navmesh_steps: self.hit_steps,
-            backwards_steps: self.backwards_steps,
-            clipped_actions: self.clipped,
-        }
+        self.0.metrics(&EpisodeStart {
+            episode_id: &spec.episode_id,
+            scene_id: &spec.scene_id,
+            ell_m,
+            start_distance_to_goal_m: navmesh_geodesic_m,
+            optimal_time_s: t_opt_s,
+            dt_s: cfg.dt_s,
+        })
     }
 }
 

@@ -14,37 +14,10 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 
-use render::video::{EpisodeTrack, TrackPerson, TrackStep, VideoConfig, episode_videos};
+use render::video::{EpisodeTrack, VideoConfig, episode_videos};
 use scene::Scene;
 
 use crate::{Result, TrainError};
-
-/// What a video shows of a `task` trajectory log.
-pub fn track_of(log: &task::EpisodeLog) -> EpisodeTrack {
-    EpisodeTrack {
-        scene_id: log.scene_id.clone(),
-        episode_id: log.episode_id.clone(),
-        goal: log.goal_position,
-        success: log.success,
-        human_collision: log.human_collision,
-        steps: log
-            .steps
-            .iter()
-            .map(|st| TrackStep {
-                agent: st.agent,
-                people: st
-                    .people
-                    .iter()
-                    .map(|p| TrackPerson {
-                        pose: scene::Pose::new(p.position, p.yaw_rad),
-                        collision: p.collision,
-                    })
-                    .collect(),
-                human_collision: st.human_collision,
-            })
-            .collect(),
-    }
-}
 
 /// Is `name` one of this module's videos (`video_K.gif`)?
 fn is_video(name: &str) -> bool {
@@ -76,7 +49,7 @@ pub fn write(
     for log in &mut logs {
         log.agent.get_or_insert_with(|| agent.to_string());
         log.seed.get_or_insert(seed);
-        log.write_json_line(&mut jsonl)?;
+        task::log::write_json_line(log, &mut jsonl)?;
     }
     let path = dir.join("trajectories.jsonl");
     ppo::write_atomic(&path, &jsonl)?;
@@ -84,7 +57,7 @@ pub fn write(
     let vcfg = VideoConfig::default();
     let (mut sensor, _) =
         render::create_sensor(backend, vcfg.camera).map_err(runtime::RuntimeError::from)?;
-    let tracks: Vec<EpisodeTrack> = logs.iter().map(track_of).collect();
+    let tracks: Vec<EpisodeTrack> = logs.iter().map(EpisodeTrack::of_log).collect();
     let made = episode_videos(sensor.as_mut(), scenes, &tracks, videos, &vcfg)
         .map_err(runtime::RuntimeError::from)?;
     for (k, (i, gif)) in made.iter().enumerate() {

@@ -16,7 +16,7 @@ use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::{Result, TrainError};
-use task::FinishedEpisode as Finished;
+use task::{EpisodeMetrics, FinishedEpisode as Finished};
 
 /// Means over a set of finished episodes.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -32,17 +32,22 @@ pub struct EpisodeMeans {
 }
 
 impl EpisodeMeans {
+    /// The means over finished training episodes.
     pub fn of<'a>(eps: impl IntoIterator<Item = &'a Finished>) -> Self {
+        Self::of_measures(eps.into_iter().map(|f| (&f.metrics, f.ret)))
+    }
+
+    /// The means over episodes given as their measures and returns, in that order.
+    pub fn of_measures<'a>(eps: impl IntoIterator<Item = (&'a EpisodeMetrics, f32)>) -> Self {
         let mut s = Self::default();
-        for f in eps {
-            let m = &f.metrics;
+        for (m, ret) in eps {
             s.episodes += 1;
             s.success += f64::from(u8::from(m.success));
             s.spl += f64::from(m.spl);
             s.human_collision += f64::from(u8::from(m.human_collision));
             s.timeout += f64::from(u8::from(m.timeout));
             s.psc += f64::from(m.psc);
-            s.ret += f64::from(f.ret);
+            s.ret += f64::from(ret);
             s.steps += f64::from(m.steps);
         }
         if s.episodes > 0 {
@@ -303,21 +308,6 @@ pub fn read_series(jsonl: &Path, keys: &[&str]) -> Result<Vec<Vec<(f64, f64)>>> 
     Ok(out)
 }
 
-/// One line of plot text in the workspace's embedded font (`plotting`), `scale` 1 for tick
-/// labels and 2 for titles (the layout below reserves about 8 px a character at scale 1).
-fn text<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
-    s: &str,
-    x: i32,
-    y: i32,
-    scale: i32,
-    color: &RGBColor,
-) {
-    let size = if scale > 1 { 18 } else { 13 };
-    // text is decoration: a failed glyph must not fail the run's curve
-    let _ = plotting::label(area, s, (x, y - 2), size, color);
-}
-
 fn fmt_num(v: f64) -> String {
     if v.abs() >= 1e6 {
         format!("{:.1}M", v / 1e6)
@@ -339,8 +329,8 @@ fn panel<DB: DrawingBackend>(
     title: &str,
     series: &[Series<'_>],
     baselines: &[(f64, RGBColor)],
-) -> Result<()> {
-    let err = |e: String| TrainError::Plot(e);
+) -> std::result::Result<(), String> {
+    let err = |e: String| e;
     area.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let (w, h) = area.dim_in_pixel();
     let (l, r, t, b) = (70i32, 20i32, 40i32, 40i32);
@@ -380,13 +370,19 @@ fn panel<DB: DrawingBackend>(
         area.draw(&PathElement::new(vec![(l, py(y)), (l + pw, py(y))], grey))
             .map_err(|e| err(e.to_string()))?;
         let s = fmt_num(y);
-        text(area, &s, l - 8 - 8 * s.len() as i32, py(y) - 4, 1, &BLACK);
+        plotting::caption(area, &s, (l - 8 - 8 * s.len() as i32, py(y) - 4), 1, &BLACK);
         let x = x_max * f64::from(i) / 4.0;
         let s = fmt_num(x);
-        text(area, &s, px(x) - 4 * s.len() as i32, t + ph + 8, 1, &BLACK);
+        plotting::caption(
+            area,
+            &s,
+            (px(x) - 4 * s.len() as i32, t + ph + 8),
+            1,
+            &BLACK,
+        );
     }
-    text(area, "env steps", l + pw / 2 - 36, t + ph + 24, 1, &BLACK);
-    text(area, title, l, 12, 2, &BLACK);
+    plotting::caption(area, "env steps", (l + pw / 2 - 36, t + ph + 24), 1, &BLACK);
+    plotting::caption(area, title, (l, 12), 2, &BLACK);
     for (y, c) in baselines {
         let mut x = l;
         while x < l + pw {
@@ -412,7 +408,7 @@ fn panel<DB: DrawingBackend>(
             c.filled(),
         ))
         .map_err(|e| err(e.to_string()))?;
-        text(area, name, lx + 16, t + 7, 1, c);
+        plotting::caption(area, name, (lx + 16, t + 7), 1, c);
     }
     Ok(())
 }
@@ -422,29 +418,31 @@ fn panel<DB: DrawingBackend>(
 /// untrained policy's evaluation (`before`: success, human collision) when given.
 pub fn plot_curve(jsonl: &Path, png: &Path, before: Option<(f64, f64)>) -> Result<()> {
     let s = read_series(jsonl, &["success", "spl", "human_collision", "reward"])?;
-    let root = BitMapBackend::new(png, (900, 700)).into_drawing_area();
-    let (top, bottom) = root.split_vertically(400);
-    let base: Vec<(f64, RGBColor)> = match before {
-        Some((succ, coll)) => vec![(succ, RGBColor(30, 120, 30)), (coll, RGBColor(200, 40, 40))],
-        None => Vec::new(),
-    };
-    panel(
-        &top,
-        "recent episodes (dashed: untrained eval)",
-        &[
-            (&s[0], RGBColor(30, 120, 30), "success"),
-            (&s[1], RGBColor(40, 80, 200), "spl"),
-            (&s[2], RGBColor(200, 40, 40), "human coll."),
-        ],
-        &base,
-    )?;
-    panel(
-        &bottom,
-        "mean episode return",
-        &[(&s[3], RGBColor(120, 60, 160), "return")],
-        &[],
-    )?;
-    root.present()
-        .map_err(|e| TrainError::Plot(format!("{}: {e}", png.display())))?;
-    Ok(())
+    plotting::write_png(png, (900, 700), |root| {
+        let (top, bottom) = root.split_vertically(400);
+        let base: Vec<(f64, RGBColor)> = match before {
+            Some((succ, coll)) => {
+                vec![(succ, RGBColor(30, 120, 30)), (coll, RGBColor(200, 40, 40))]
+            }
+            None => Vec::new(),
+        };
+        panel(
+            &top,
+            "recent episodes (dashed: untrained eval)",
+            &[
+                (&s[0], RGBColor(30, 120, 30), "success"),
+                (&s[1], RGBColor(40, 80, 200), "spl"),
+                (&s[2], RGBColor(200, 40, 40), "human coll."),
+            ],
+            &base,
+        )?;
+        panel(
+            &bottom,
+            "mean episode return",
+            &[(&s[3], RGBColor(120, 60, 160), "return")],
+            &[],
+        )?;
+        Ok(())
+    })
+    .map_err(TrainError::Plot)
 }

@@ -18,10 +18,10 @@ use serde::{Deserialize, Serialize};
 
 use runtime::checkpoint::{RankMeta, RunMeta, rank_file};
 use runtime::{
-    Batch, CHECKPOINT_FORMAT, Dataset, OrderedEpisodes, SampledEpisodes, TrainConfig, build_policy,
-    has_split, load_dataset, params_hash, play_episodes,
+    Batch, CHECKPOINT_FORMAT, Dataset, OrderedEpisodes, PolicyEvaluation, SampledEpisodes,
+    TrainConfig, build_policy, evaluate_policy, has_split, load_dataset, params_hash,
 };
-use task::{EnvRange, FinishedEpisode, VecEnv};
+use task::{EnvRange, VecEnv};
 
 use crate::metrics::{EpisodeMeans, MetricsLog, Row, Window, plot_curve};
 use crate::model::PolicyAdapter;
@@ -145,11 +145,12 @@ pub fn evaluate(
     deterministic: bool,
     seed: u64,
 ) -> Result<EpisodeMeans> {
-    Ok(evaluate_logged(policy, cfg, data, episodes, deterministic, seed, false)?.0)
+    Ok(evaluate_logged(policy, cfg, data, episodes, deterministic, seed)?.0)
 }
 
-/// [`evaluate`], and with `record_logs` the episodes' trajectory logs too, in split order
-/// (empty without). Logging changes no result: the logs only read the environments.
+/// [`evaluate`] (through `runtime::evaluate_policy`, the evaluator's road), and the episodes'
+/// trajectory logs in split order: the numbers are the logs' measures
+/// (`trajectory::episode_metrics`).
 pub fn evaluate_logged(
     policy: &Policy,
     cfg: &TrainConfig,
@@ -157,55 +158,36 @@ pub fn evaluate_logged(
     episodes: usize,
     deterministic: bool,
     seed: u64,
-    record_logs: bool,
 ) -> Result<(EpisodeMeans, Vec<task::EpisodeLog>)> {
     let episodes = episodes.min(data.episodes.len());
     if episodes == 0 {
         return Ok((EpisodeMeans::default(), Vec::new()));
     }
-    let dev = policy.initial_hidden(1)?.device().clone();
-    let n = cfg.num_envs.min(episodes);
-    let quotas = runtime::split_quotas(episodes, n);
     let (sensor, _) =
         render::create_sensor(cfg.backend, cfg.camera).map_err(runtime::RuntimeError::from)?;
-    let task = task::TaskConfig {
-        record_log: record_logs,
-        ..cfg.task.clone()
-    };
-    let venv = VecEnv::new(
-        &task,
-        n,
-        Arc::new(OrderedEpisodes(data)),
-        seed,
-        Some(sensor),
-    )?;
-    let mut batch = Batch::new(venv, &cfg.policy, cfg.task.proximity.compass_sectors)?;
-    let mut results: Vec<FinishedEpisode> = Vec::with_capacity(episodes);
-    // environment i plays split episodes i, i + n, …: its k-th finished one is i + k·n
-    let mut played = vec![0usize; n];
-    let mut logs: Vec<(usize, task::EpisodeLog)> = Vec::new();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    play_episodes(
-        &mut batch,
+    let mut played = evaluate_policy(
         policy,
-        &quotas,
-        deterministic,
-        &mut rng,
-        &dev,
-        |venv, i, f| -> Result<()> {
-            results.push(f);
-            if let Some(log) = venv.take_finished_log(i) {
-                logs.push((i + played[i] * n, log));
-            }
-            played[i] += 1;
-            Ok(())
+        PolicyEvaluation {
+            task: &cfg.task,
+            source: Arc::new(OrderedEpisodes(data)),
+            episodes,
+            num_envs: cfg.num_envs,
+            deterministic,
+            seed,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            sensor: Some(sensor),
         },
+        &mut || {},
     )?;
-    logs.sort_by_key(|(k, _)| *k);
-    Ok((
-        EpisodeMeans::of(&results),
-        logs.into_iter().map(|(_, l)| l).collect(),
-    ))
+    // the means over the episodes in the order they finished, as the trainer always took them
+    let psc_m = cfg.task.psc_distance_m;
+    let measured: Vec<(task::EpisodeMetrics, f32)> = played
+        .iter()
+        .map(|e| (trajectory::episode_metrics(&e.log, psc_m), e.ret))
+        .collect();
+    let means = EpisodeMeans::of_measures(measured.iter().map(|(m, r)| (m, *r)));
+    played.sort_by_key(|e| e.index);
+    Ok((means, played.into_iter().map(|e| e.log).collect()))
 }
 
 fn stats_row(prefix: &str, s: &EpisodeMeans) -> Row {
@@ -676,7 +658,6 @@ impl<'a> Run<'a> {
             cfg.eval.episodes,
             cfg.eval.deterministic,
             seed,
-            videos > 0,
         )?;
         self.say(format!(
             "eval ({label}, {} episodes, {:.0} s): success {:.3} spl {:.3} human collision {:.3} timeout {:.3}",

@@ -5,7 +5,6 @@
 
 mod dataset;
 mod fuzz;
-mod log_contract;
 mod proximity_targets;
 mod sensor;
 

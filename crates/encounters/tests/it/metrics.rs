@@ -3,10 +3,10 @@
 
 use crate::{Scenario, approx, build};
 use encounters::{
-    EncounterClass, EncounterConfig, LogMetricsConfig, MeanStd, aggregate, analyse,
-    episode_metrics, extract_encounters,
+    EncounterClass, EncounterConfig, MeanStd, aggregate, analyse, extract_encounters,
 };
 use std::f32::consts::PI;
+use trajectory::episode_metrics;
 
 /// Episode 1 (41 records): a static agent facing −Z; person 0 faces it 1 m ahead (frontal),
 /// its distance 2 m for steps 0–14, 1 m for 15–29, then 5 m; person 1 stands 1.5 m ahead
@@ -154,27 +154,20 @@ fn episode_metrics_from_the_log() {
     }
     log.success = true;
     log.start_goal_geodesic_m = Some(2.4);
-    let m = episode_metrics(&log, &LogMetricsConfig::default());
+    let m = episode_metrics(&log, 0.5);
     assert_eq!(m.steps, 30);
-    assert!(approx(m.path_length_m, 3.0));
-    assert!(approx(m.spl.unwrap(), 2.4 / 3.0));
+    assert!(approx(m.path_length_m.into(), 3.0));
+    assert!(approx(m.spl.into(), 2.4 / 3.0));
     // 30 moves (records t >= 1), 5 of them too close
-    assert!(approx(m.psc.unwrap(), 25.0 / 30.0));
-    assert!(approx(m.min_person_distance_m.unwrap(), 0.4));
+    assert!(approx(m.psc.into(), 25.0 / 30.0));
+    assert!(approx(m.min_person_distance_m.unwrap().into(), 0.4));
+    // without the simulator's facts: no STL, no timeout, no final goal distance
+    assert!(m.stl.is_nan() && !m.timeout && m.distance_to_goal_m.is_nan());
     log.success = false;
-    assert_eq!(
-        episode_metrics(&log, &LogMetricsConfig::default()).spl,
-        Some(0.0)
-    );
+    assert_eq!(episode_metrics(&log, 0.5).spl, 0.0);
     log.start_goal_geodesic_m = None;
-    assert_eq!(
-        episode_metrics(&log, &LogMetricsConfig::default()).spl,
-        None
-    );
-    let lax = LogMetricsConfig {
-        psc_threshold_m: 0.3,
-    };
-    assert!(approx(episode_metrics(&log, &lax).psc.unwrap(), 1.0));
+    assert!(episode_metrics(&log, 0.5).spl.is_nan());
+    assert!(approx(episode_metrics(&log, 0.3).psc.into(), 1.0));
 }
 
 #[test]
@@ -201,12 +194,12 @@ fn episode_metrics_path_length_counts_the_climb() {
     }
     log.success = true;
     log.start_goal_geodesic_m = Some(2.4);
-    let m = episode_metrics(&log, &LogMetricsConfig::default());
+    let m = episode_metrics(&log, 0.5);
     let p = 3.0 * (1.0f64 + 0.01).sqrt();
     assert!(
-        (m.path_length_m - p).abs() < 1e-5,
+        (f64::from(m.path_length_m) - p).abs() < 1e-5,
         "{} vs {p}",
         m.path_length_m
     );
-    assert!((m.spl.unwrap() - 2.4 / p).abs() < 1e-6);
+    assert!((f64::from(m.spl) - 2.4 / p).abs() < 1e-6);
 }

@@ -170,3 +170,72 @@ fn corrupt_checkpoints_are_rejected_naming_the_file() {
     one_line_naming(&e, &nan);
     assert!(e.contains("non-finite"), "{e}");
 }
+
+/// Issue 25: one road for evaluating a policy. The trainer's final evaluation and `evaluator
+/// --checkpoint` of the checkpoint it ends with, on the same split, episodes, environments
+/// and seed, write the same per-episode records byte for byte (the logs, the one record of an
+/// episode, carry every measure; only `agent` names the two callers differently).
+#[test]
+fn the_trainers_final_evaluation_and_the_evaluator_write_the_same_records() {
+    let dir = scratch("same_records");
+    let mut c = runtime::preset_config(runtime::Preset::Quickstart, "proximity_aux").unwrap();
+    c.num_envs = 2;
+    c.policy.image_size = (36, 36);
+    c.camera.width = 36;
+    c.camera.height = 36;
+    c.policy.hidden = 16;
+    c.policy.visual_features = 16;
+    c.policy.goal_embed = 8;
+    c.policy.prev_action_embed = 8;
+    c.ppo.num_steps = 4;
+    c.ppo.ppo_epoch = 1;
+    c.backend = render::Backend::Raycast;
+    c.total_steps = 8;
+    c.checkpoint_interval = 1;
+    c.task.max_steps = 30;
+    c.dataset.root = dataset();
+    c.dataset.split = "val".into();
+    c.dataset.max_scenes = 1;
+    c.eval.split = "val".into();
+    c.eval.episodes = 3;
+    c.eval.at_start = false;
+    c.eval.at_end = true;
+    c.eval.deterministic = true;
+    c.eval.people = runtime::PeopleMode::Stored;
+    c.eval.videos = 1;
+    let run = dir.join("runs").join("tiny");
+    let mut o = trainer::TrainOptions::new(&run);
+    o.quiet = true;
+    let s = trainer::train(&c, &o).expect("one update and the final evaluation");
+    let ck = s.last_checkpoint.expect("the final checkpoint");
+    let cfg = EvalConfig {
+        agents: vec![AgentSpec::Checkpoint(ck)],
+        backend: render::Backend::Raycast,
+        split: "val".into(),
+        num_envs: 2,
+        episodes: Some(3),
+        seeds: 1,
+        // the trainer's evaluation seed
+        first_seed: c.seed ^ 0xe7a1,
+        deterministic: true,
+        dataset: dataset(),
+        out: dir.join("report"),
+        ..EvalConfig::default()
+    };
+    evaluate(&cfg).expect("the checkpoint evaluates");
+    let records = |path: std::path::PathBuf| -> Vec<String> {
+        encounters::read_jsonl(&path)
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+            .into_iter()
+            .map(|mut l| {
+                assert!(l.simulator.is_some(), "{}: simulator facts", l.episode_id);
+                l.agent = None;
+                serde_json::to_string(&l).unwrap()
+            })
+            .collect()
+    };
+    let trained = records(run.join("eval_end/trajectories.jsonl"));
+    let evaluated = records(dir.join("report/trajectories.jsonl"));
+    assert_eq!(trained.len(), 3);
+    assert!(trained == evaluated, "the two roads' records differ");
+}

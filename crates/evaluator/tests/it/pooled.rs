@@ -7,9 +7,10 @@
 use encounters::{
     CollisionClass, EncounterConfig, EpisodeLog, PersonRecord, PoseRecord, TrajectoryStep,
 };
+use evaluator::RunOutput;
 use evaluator::summary::{
-    self, AgentInfo, DISTANCE_EDGES_M, PooledEpisodes, Report, distance_bin,
-    logged_episode_records, markdown_table, summarise_logged_run,
+    self, AgentInfo, DISTANCE_EDGES_M, PooledEpisodes, Report, distance_bin, episode_records,
+    markdown_table, summarise_run,
 };
 
 type Track = Vec<(f32, f32)>;
@@ -142,16 +143,16 @@ fn runs() -> Vec<Vec<EpisodeLog>> {
 fn report() -> Report {
     let enc = EncounterConfig::default();
     let ccfg = encounters::CollisionConfig::default();
-    let runs = runs();
-    let rs = runs
-        .iter()
+    let runs: Vec<RunOutput> = runs()
+        .into_iter()
         .enumerate()
-        .map(|(s, logs)| summarise_logged_run(s as u64, logs, 0.5, &enc))
+        .map(|(s, logs)| RunOutput::of_logs(s as u64, logs, 0.5))
         .collect();
+    let rs = runs.iter().map(|r| summarise_run(r, &enc)).collect();
     let records: Vec<_> = runs
         .iter()
         .enumerate()
-        .flat_map(|(i, logs)| logged_episode_records(i, logs, 0.5, &ccfg))
+        .flat_map(|(i, r)| episode_records(i, r, &ccfg))
         .collect();
     let info = AgentInfo {
         name: "hand_made".into(),
@@ -164,7 +165,7 @@ fn report() -> Report {
         info,
         rs,
         PooledEpisodes::of(&records, &ccfg),
-        runs.iter().flatten(),
+        runs.iter().flat_map(|r| r.logs.iter()),
         &enc,
     );
     Report {

@@ -50,12 +50,12 @@ fn a_log_records_every_step_and_round_trips_through_json_lines() {
         assert!(s.people[0].visible, "person ahead is in view at step {t}");
         assert!(!s.people[1].visible, "person behind is not");
         let p = s.people[0];
-        assert!(p.geodesic_m.unwrap() >= p.euclidean_m - 1e-3);
+        assert!(p.geodesic_m.is_finite() && p.geodesic_m >= p.euclidean_m - 1e-3);
     }
     assert!((log.steps[5].lin_vel_norm - 0.6).abs() < 1e-6 && log.steps[0].lin_vel_norm == 0.0);
     let mut buf = Vec::new();
-    log.write_json_line(&mut buf).unwrap();
-    log.write_json_line(&mut buf).unwrap();
+    task::log::write_json_line(&log, &mut buf).unwrap();
+    task::log::write_json_line(&log, &mut buf).unwrap();
     let text = String::from_utf8(buf).unwrap();
     let lines: Vec<_> = text.lines().collect();
     assert_eq!(lines.len(), 2);
@@ -85,4 +85,68 @@ fn mask_visibility_overrides_the_analytic_test() {
     env.set_visibility_from_mask(&[0, 0, 2, 0]);
     let s = env.log().unwrap().steps.last().unwrap();
     assert!(!s.people[0].visible && s.people[1].visible);
+}
+
+/// The log is the one record of an episode: `trajectory::episode_metrics` of what `task` wrote
+/// is the simulator's own [`task::EpisodeMetrics`], every field bit for bit (the evaluator and
+/// the trainer's evaluations score episodes from their logs), also after a JSON-lines round
+/// trip; oracle and random episodes with 3 people, both outcomes covered.
+#[test]
+fn the_metrics_of_a_log_are_the_simulators_bit_for_bit() {
+    use rand::SeedableRng;
+    use task::{Agent, Oracle, OracleConfig, ProceduralConfig, RandomAgent, run_episode};
+    let cfg = TaskConfig {
+        record_log: true,
+        max_steps: 300,
+        ..TaskConfig::paper()
+    };
+    let pcfg = ProceduralConfig {
+        num_scenes: 1,
+        max_geodesic_m: 8.0,
+        spawn: pedsim::SpawnConfig {
+            num_people: 3,
+            ..pedsim::SpawnConfig::paper()
+        },
+        ..ProceduralConfig::default()
+    };
+    let eps = task::procedural_episodes(11, 3, &scene::HouseConfig::default(), &pcfg).unwrap();
+    let (mut successes, mut failures) = (0, 0);
+    for (k, spec) in eps.episodes.iter().enumerate() {
+        let agents: [Box<dyn Agent>; 2] = [
+            Box::new(Oracle::new(OracleConfig::default())),
+            Box::new(RandomAgent),
+        ];
+        for mut agent in agents {
+            let mut env = Env::new(cfg.clone(), eps.scenes[0].clone(), spec.clone()).unwrap();
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11 + k as u64);
+            let m = run_episode(&mut env, agent.as_mut(), &mut rng).unwrap();
+            let log = env.take_log().expect("record_log is on");
+            assert!(
+                log.simulator.is_some(),
+                "a finished log carries the simulator's facts"
+            );
+            let mut line = Vec::new();
+            task::log::write_json_line(&log, &mut line).unwrap();
+            let back: EpisodeLog = serde_json::from_slice(&line).unwrap();
+            assert_eq!(back, log, "{}: JSON round trip", log.episode_id);
+            for l in [&log, &back] {
+                let from_log = trajectory::episode_metrics(l, cfg.psc_distance_m);
+                assert_eq!(
+                    format!("{from_log:?}"),
+                    format!("{m:?}"),
+                    "{}",
+                    log.episode_id
+                );
+            }
+            if m.success {
+                successes += 1;
+            } else {
+                failures += 1;
+            }
+        }
+    }
+    assert!(
+        successes > 0 && failures > 0,
+        "{successes} successes, {failures} failures"
+    );
 }

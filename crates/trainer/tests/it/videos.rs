@@ -88,8 +88,10 @@ fn the_final_evaluation_writes_videos_of_its_first_episodes_and_every_log() {
     assert!(!out.exists(), "eval_end/ removed by --overwrite");
 }
 
+/// The trainer's evaluation numbers are its logs' measures: every episode is logged, in
+/// split order, and the rates and lengths recounted from the logs are the reported ones.
 #[test]
-fn recording_logs_changes_no_evaluation_number() {
+fn the_evaluation_numbers_are_its_logs_measures() {
     let mut cfg = tiny_config();
     cfg.task.max_steps = 30;
     let data = Arc::new(runtime::load_dataset(&cfg.dataset, "val", &cfg.task).expect("val"));
@@ -97,11 +99,21 @@ fn recording_logs_changes_no_evaluation_number() {
         runtime::build_policy(&cfg.policy, 1, &candle_core::Device::Cpu).expect("policy");
     let plain = trainer::evaluate(&policy, &cfg, data.clone(), 5, false, 3).expect("eval");
     let (logged, logs) =
-        trainer::evaluate_logged(&policy, &cfg, data.clone(), 5, false, 3, true).expect("eval");
+        trainer::evaluate_logged(&policy, &cfg, data.clone(), 5, false, 3).expect("eval");
     assert_eq!(plain, logged);
-    assert_eq!(logs.len(), 5);
-    let (_, none) = trainer::evaluate_logged(&policy, &cfg, data, 5, false, 3, false).unwrap();
-    assert!(none.is_empty());
+    let ids: Vec<&str> = logs.iter().map(|l| l.episode_id.as_str()).collect();
+    let split: Vec<&str> = data.episodes[..5]
+        .iter()
+        .map(|e| e.episode_id.as_str())
+        .collect();
+    assert_eq!(ids, split, "every episode logged, in split order");
+    let rate = |f: &dyn Fn(&task::EpisodeLog) -> bool| {
+        logs.iter().filter(|l| f(l)).count() as f64 / 5.0
+    };
+    assert_eq!(rate(&|l| l.success), logged.success);
+    assert_eq!(rate(&|l| l.human_collision), logged.human_collision);
+    let steps: usize = logs.iter().map(|l| l.steps.len() - 1).sum();
+    assert_eq!(steps as f64 / 5.0, logged.steps);
 }
 
 #[test]

@@ -1,11 +1,16 @@
 //! Trajectory-log types (the schema of `docs/TRAJECTORY_SCHEMA.md`, version
-//! [`SCHEMA_VERSION`]): one [`EpisodeLog`] per episode, holding one [`TrajectoryStep`] per
-//! time step. Simulators write these; the encounter protocol reads them.
+//! [`SCHEMA_VERSION`]; version [`LOG_V1`] files still load): one [`EpisodeLog`] per episode,
+//! holding one [`TrajectoryStep`] per time step. Simulators write these; every scorer reads
+//! them.
 
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-/// Version written in [`EpisodeLog::schema_version`]; readers reject newer versions.
-pub const SCHEMA_VERSION: u32 = 1;
+/// Version written in [`EpisodeLog::schema_version`]; readers reject newer versions. Version 2
+/// adds the optional [`EpisodeLog::simulator`] header; nothing else changed.
+pub const SCHEMA_VERSION: u32 = 2;
+
+/// The first version of the schema (no [`EpisodeLog::simulator`]); such logs still load.
+pub const LOG_V1: u32 = 1;
 
 /// A pose on the floor: habitat convention (+Y up, forward −Z, yaw about +Y counter-clockwise
 /// seen from above, forward = `(-sin yaw, 0, -cos yaw)`).
@@ -108,12 +113,42 @@ pub struct EpisodeLog {
     pub success: bool,
     /// The episode ended by hitting a person.
     pub human_collision: bool,
+    /// What only the simulator knows of the episode (version 2; absent from version-1 logs and
+    /// from logs of other simulators): with it, [`crate::episode_metrics`] gives exactly the
+    /// simulator's own measures, STL and timeouts included.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub simulator: Option<SimulatorFacts>,
     /// The steps, `t = 0, 1, …` in order.
     pub steps: Vec<TrajectoryStep>,
 }
 
+/// What a log's steps cannot tell and the simulator can: the navmesh's optimal time, the step
+/// length, why the episode ended, the closest approach between steps, the final geodesic goal
+/// distance and the clipping of the actions.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SimulatorFacts {
+    /// STL's optimal time: the navmesh shortest path at full speed plus the turns in place,
+    /// seconds.
+    pub optimal_time_s: f32,
+    /// Simulated time per step, seconds.
+    pub dt_s: f32,
+    /// The episode ended by the step limit.
+    pub timeout: bool,
+    /// Closest agent–person centre distance over the episode, continuous over each move
+    /// (the swept test), metres; `null` without people.
+    pub min_person_distance_m: Option<f32>,
+    /// Geodesic distance to the goal at the end, metres.
+    pub distance_to_goal_m: f32,
+    /// Actions that had to be clipped to `[-1, 1]` (the log holds the clipped ones).
+    pub clipped_actions: u32,
+    /// Steps whose linear velocity was negative (with an asymmetric velocity range not the
+    /// sign of the logged action).
+    pub backwards_steps: u32,
+}
+
 impl EpisodeLog {
-    /// An episode with no steps yet, failed, no collision, optional fields unset.
+    /// An episode with no steps yet, failed, no collision, optional fields unset (version
+    /// [`SCHEMA_VERSION`]).
     pub fn new(episode_id: impl Into<String>, scene_id: impl Into<String>) -> Self {
         Self {
             schema_version: SCHEMA_VERSION,
@@ -125,6 +160,7 @@ impl EpisodeLog {
             start_goal_geodesic_m: None,
             success: false,
             human_collision: false,
+            simulator: None,
             steps: Vec::new(),
         }
     }
@@ -187,8 +223,9 @@ impl EpisodeLog {
     }
 }
 
+/// A log without `schema_version` is of the first version.
 fn schema_version() -> u32 {
-    SCHEMA_VERSION
+    LOG_V1
 }
 
 fn inf() -> f32 {

@@ -1,5 +1,6 @@
-//! 95 % confidence intervals over episodes: the Wilson score interval of a rate
-//! ([`RateCi::wilson`]) and Student's t interval of a mean ([`MeanCi::of`]).
+//! Aggregation, the one way every report averages: mean ± sample std over runs or seeds
+//! ([`MeanStd`]), and 95 % confidence intervals over episodes: the Wilson score interval of a
+//! rate ([`RateCi::wilson`]) and Student's t interval of a mean ([`MeanCi::of`]).
 
 use serde::{Deserialize, Serialize};
 
@@ -96,7 +97,7 @@ impl MeanCi {
     /// The mean of the finite `values` with its interval clamped to `range` (SPL, PSC: `[0, 1]`);
     /// `None` when no value is finite.
     pub fn of(values: impl IntoIterator<Item = f64>, range: (f64, f64)) -> Option<Self> {
-        let m = crate::MeanStd::of(values)?;
+        let m = MeanStd::of(values)?;
         let half = if m.n > 1 {
             t95(m.n - 1) * m.std / (m.n as f64).sqrt()
         } else {
@@ -108,5 +109,47 @@ impl MeanCi {
             lo: (m.mean - half).max(range.0),
             hi: (m.mean + half).min(range.1),
         })
+    }
+}
+
+/// Mean and sample standard deviation (n − 1; 0 for a single value) of a set of runs, as in
+/// the paper's "mean ± std" tables.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MeanStd {
+    /// Mean (NaN-free: non-finite inputs are skipped).
+    pub mean: f64,
+    /// Sample standard deviation.
+    pub std: f64,
+    /// Number of finite values used.
+    pub n: usize,
+}
+
+impl MeanStd {
+    /// Mean ± std of the finite values of `values`; `None` when there are none.
+    pub fn of(values: impl IntoIterator<Item = f64>) -> Option<Self> {
+        let (mut n, mut mean, mut m2) = (0usize, 0.0f64, 0.0f64);
+        for x in values.into_iter().filter(|x| x.is_finite()) {
+            // Welford's update.
+            n += 1;
+            let d = x - mean;
+            mean += d / n as f64;
+            m2 += d * (x - mean);
+        }
+        (n > 0).then(|| Self {
+            mean,
+            std: if n > 1 {
+                (m2 / (n - 1) as f64).sqrt()
+            } else {
+                0.0
+            },
+            n,
+        })
+    }
+}
+
+impl std::fmt::Display for MeanStd {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let p = f.precision().unwrap_or(2);
+        write!(f, "{:.p$} ± {:.p$}", self.mean, self.std)
     }
 }
