@@ -158,6 +158,47 @@ fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f32]) -> R) -> R {
     r
 }
 
+/// Column buffers a training forward pass keeps for its backward pass come from this pool and
+/// go back to it once the backward pass has read them (or the op is dropped): a fresh
+/// `vec![0; n]` per layer and minibatch was zeroed by `memset` and page-faulted afresh above
+/// glibc's mmap threshold (5.5 % and ≈ 2 % of the quickstart PPO pass, `perf`). Every element
+/// of a taken buffer is overwritten by `im2col` before it is read, so reuse changes no result.
+static COLUMN_POOL: std::sync::Mutex<Vec<Vec<f32>>> = std::sync::Mutex::new(Vec::new());
+
+/// Most floats the pool keeps (256 MiB): the quickstart pass needs ≈ 22 Mi.
+const COLUMN_POOL_MAX: usize = 64 << 20;
+
+/// A buffer of `len` floats with unspecified contents, the pool's smallest that is long
+/// enough (else its longest, grown; else a new one).
+fn take_columns(len: usize) -> Vec<f32> {
+    let mut buf = COLUMN_POOL
+        .lock()
+        .ok()
+        .and_then(|mut pool| {
+            let fit = (0..pool.len())
+                .filter(|&i| pool[i].len() >= len)
+                .min_by_key(|&i| pool[i].len())
+                .or_else(|| (0..pool.len()).max_by_key(|&i| pool[i].len()))?;
+            Some(pool.swap_remove(fit))
+        })
+        .unwrap_or_default();
+    buf.resize(len, 0.0);
+    buf
+}
+
+/// Returns buffers to the pool, dropping what would take it past [`COLUMN_POOL_MAX`].
+fn give_back_columns(bufs: impl IntoIterator<Item = Vec<f32>>) {
+    if let Ok(mut pool) = COLUMN_POOL.lock() {
+        let mut held: usize = pool.iter().map(Vec::capacity).sum();
+        for b in bufs {
+            if held + b.capacity() <= COLUMN_POOL_MAX {
+                held += b.capacity();
+                pool.push(b);
+            }
+        }
+    }
+}
+
 /// Each row of `m` (rows of `a·b` floats) read as an `a × b` matrix and transposed to `b × a`,
 /// rows in parallel.
 fn transpose_in_rows(m: &[f32], a: usize, b: usize) -> Vec<f32> {
@@ -206,6 +247,17 @@ struct ConvOp {
     cache: Option<std::sync::Mutex<Vec<Vec<f32>>>>,
 }
 
+impl Drop for ConvOp {
+    /// Columns a forward pass kept for a backward pass that never ran go back to the pool.
+    fn drop(&mut self) {
+        if let Some(cache) = self.cache.take()
+            && let Ok(cols) = cache.into_inner()
+        {
+            give_back_columns(cols);
+        }
+    }
+}
+
 /// Most column elements one convolution keeps from its forward pass for the backward pass
 /// (32 Mi floats = 128 MiB); above it the backward pass rebuilds them chunk by chunk.
 const MAX_CACHED_COLS: usize = 32 << 20;
@@ -243,7 +295,7 @@ impl CustomOp2 for ConvOp {
             if g.is_pointwise() {
                 sgemm(dst, (rows, cout, k), MatRef::rows(xs, k), rhs, false);
             } else if self.cache.is_some() {
-                let mut cols = vec![0f32; rows * k];
+                let mut cols = take_columns(rows * k);
                 im2col(&g, xs, &mut cols);
                 sgemm(dst, (rows, cout, k), MatRef::rows(&cols, k), rhs, false);
                 cached.push(cols);
@@ -283,7 +335,7 @@ impl CustomOp2 for ConvOp {
             None => Vec::new(),
         };
         if cached.len() != n.div_ceil(chunk) {
-            cached.clear();
+            give_back_columns(cached.drain(..));
         }
         let mut cached = cached.into_iter();
         let mut gw_rows = vec![0f32; cout * k];
@@ -311,7 +363,10 @@ impl CustomOp2 for ConvOp {
                             weight_grad(xs);
                         } else {
                             match cached.next() {
-                                Some(cols) => weight_grad(&cols),
+                                Some(cols) => {
+                                    weight_grad(&cols);
+                                    give_back_columns([cols]);
+                                }
                                 None => with_scratch(rows * k, |cols| {
                                     im2col(&g, xs, cols);
                                     weight_grad(cols);
