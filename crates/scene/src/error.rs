@@ -26,9 +26,20 @@ pub enum SceneError {
         #[source]
         source: std::io::Error,
     },
-    /// A glTF / GLB file is malformed (truncated, bad JSON, missing buffer, ...).
-    #[error("invalid gltf file {}: {reason}", path.display())]
+    /// The gltf crate cannot parse a glTF / GLB file or import its buffers or images
+    /// (truncated, bad JSON, missing buffer, ...).
+    #[error("invalid gltf file {}: {}{source}", path.display(), gltf_context(source))]
     Gltf {
+        /// The file.
+        path: PathBuf,
+        /// The gltf crate's error.
+        #[source]
+        source: gltf::Error,
+    },
+    /// A glTF / GLB file parses but its content is unusable (empty, a node cycle, a
+    /// primitive without positions, ...).
+    #[error("invalid gltf file {}: {reason}", path.display())]
+    GltfContent {
         /// The file.
         path: PathBuf,
         /// What is wrong with it.
@@ -64,13 +75,24 @@ pub enum SceneError {
         /// Why (e.g. no upward-facing triangle, everything too low for the agent).
         reason: String,
     },
-    /// The navmesh builder (Recast / polyanya) failed.
+    /// The scene does not fit the navmesh builder's limits.
     #[error("navmesh build failed for {scene}: {reason}")]
     Navmesh {
         /// The scene.
         scene: String,
-        /// The underlying failure.
+        /// Which limit.
         reason: String,
+    },
+    /// A step of the navmesh builder (Recast, polyanya) failed.
+    #[error("navmesh build failed for {scene}: {step}: {source}")]
+    NavmeshStep {
+        /// The scene.
+        scene: String,
+        /// The step (`heightfield`, `regions`, `detail mesh`, `polyanya`, ...).
+        step: &'static str,
+        /// The library's error (most of rerecast's error types are not public, hence boxed).
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
     /// A configuration value is out of its valid range.
     #[error("invalid config: {0}")]
@@ -89,8 +111,22 @@ impl SceneError {
                 scene: name.to_string(),
                 reason,
             },
+            SceneError::NavmeshStep { step, source, .. } => SceneError::NavmeshStep {
+                scene: name.to_string(),
+                step,
+                source,
+            },
             other => other,
         }
+    }
+}
+
+/// What a gltf error is about, before its own message (the crate's words are terse).
+fn gltf_context(e: &gltf::Error) -> &'static str {
+    match e {
+        gltf::Error::Binary(_) => "bad glb container (truncated or corrupt?): ",
+        gltf::Error::Deserialize(_) => "bad json: ",
+        _ => "",
     }
 }
 

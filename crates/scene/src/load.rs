@@ -80,19 +80,22 @@ pub fn load_mesh(path: &Path, cfg: &LoadConfig) -> Result<SceneMesh> {
 
 /// Parses glTF / GLB bytes; `path` names the file in errors and resolves external buffers.
 pub fn load_gltf_bytes(path: &Path, bytes: &[u8], cfg: &LoadConfig) -> Result<SceneMesh> {
-    let gltf_err = |reason: String| Error::Gltf {
+    let gltf_err = |reason: String| Error::GltfContent {
         path: path.to_path_buf(),
         reason,
     };
     if bytes.is_empty() {
         return Err(gltf_err("file is empty".into()));
     }
-    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| gltf_err(describe_gltf_error(&e)))?;
+    let parse_err = |source| Error::Gltf {
+        path: path.to_path_buf(),
+        source,
+    };
+    let gltf = gltf::Gltf::from_slice(bytes).map_err(parse_err)?;
     let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
-    let buffers = gltf::import_buffers(&gltf.document, Some(&base), gltf.blob.clone())
-        .map_err(|e| gltf_err(describe_gltf_error(&e)))?;
-    let images = gltf::import_images(&gltf.document, Some(&base), &buffers)
-        .map_err(|e| gltf_err(describe_gltf_error(&e)))?;
+    let buffers =
+        gltf::import_buffers(&gltf.document, Some(&base), gltf.blob.clone()).map_err(parse_err)?;
+    let images = gltf::import_images(&gltf.document, Some(&base), &buffers).map_err(parse_err)?;
     let doc = gltf.document;
 
     let mut out = SceneMesh::default();
@@ -142,14 +145,6 @@ pub fn load_gltf_bytes(path: &Path, bytes: &[u8], cfg: &LoadConfig) -> Result<Sc
         }
     }
     Ok(out)
-}
-
-fn describe_gltf_error(e: &gltf::Error) -> String {
-    match e {
-        gltf::Error::Binary(g) => format!("bad glb container (truncated or corrupt?): {g:?}"),
-        gltf::Error::Deserialize(d) => format!("bad json: {d}"),
-        other => other.to_string().to_lowercase(),
-    }
 }
 
 /// Primitives of one node that share their vertex accessors share their vertices.

@@ -456,10 +456,12 @@ fn build_polyanya(verts: &[Vec3], polys: &[Vec<u32>], layered: bool) -> Result<p
         .iter()
         .map(|p| polyanya::Polygon::new(p.clone(), false))
         .collect();
-    let mut mesh = polyanya::Mesh::new(vertices, polygons).map_err(|e| Error::Navmesh {
-        scene: "mesh".into(),
-        reason: format!("polyanya rejected the polygons: {e}"),
-    })?;
+    let mut mesh =
+        polyanya::Mesh::new(vertices, polygons).map_err(|source| Error::NavmeshStep {
+            scene: "mesh".into(),
+            step: "polyanya rejected the polygons",
+            source: Box::new(source),
+        })?;
     mesh.reorder_neighbors_ccw_and_fix_corners();
     mesh.update_is_one_way();
     if !layered {
@@ -516,6 +518,13 @@ fn recast_polygons(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<RawPolys> {
     let nav_err = |reason: String| Error::Navmesh {
         scene: "mesh".into(),
         reason,
+    };
+    let step_err = |step: &'static str| {
+        move |e: Box<dyn std::error::Error + Send + Sync>| Error::NavmeshStep {
+            scene: "mesh".into(),
+            step,
+            source: e,
+        }
     };
     let no_floor = |reason: &str| Error::NoWalkableFloor {
         scene: "mesh".into(),
@@ -578,15 +587,15 @@ fn recast_polygons(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<RawPolys> {
         cell_height: ch,
     }
     .build()
-    .map_err(|e| nav_err(e.to_string().to_lowercase()))?;
+    .map_err(|e| step_err("heightfield")(e.into()))?;
     hf.rasterize_triangles(&tm, walkable_climb)
-        .map_err(|e| nav_err(e.to_string().to_lowercase()))?;
+        .map_err(|e| step_err("rasterisation")(e.into()))?;
     hf.filter_low_hanging_walkable_obstacles(walkable_climb);
     hf.filter_ledge_spans(walkable_height, walkable_climb);
     hf.filter_walkable_low_height_spans(walkable_height);
     let mut chf = hf
         .into_compact(walkable_height, walkable_climb)
-        .map_err(|e| nav_err(e.to_string().to_lowercase()))?;
+        .map_err(|e| step_err("compact heightfield")(e.into()))?;
     chf.erode_walkable_area(walkable_radius);
     chf.build_distance_field();
     let cell_area = cs * cs;
@@ -597,7 +606,7 @@ fn recast_polygons(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<RawPolys> {
         min_region.saturating_mul(min_region),
         merge_region.saturating_mul(merge_region),
     )
-    .map_err(|e| nav_err(e.to_string().to_lowercase()))?;
+    .map_err(|e| step_err("regions")(e.into()))?;
     let max_edge = if cfg.max_edge_len_m > 0.0 {
         (cfg.max_edge_len_m / cs) as u16
     } else {
@@ -615,7 +624,7 @@ fn recast_polygons(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<RawPolys> {
     }
     let pm = contours
         .into_polygon_mesh(6)
-        .map_err(|e| nav_err(e.to_string().to_lowercase()))?;
+        .map_err(|e| step_err("polygon mesh")(e.into()))?;
     let verts: Vec<Vec3> = pm
         .vertices
         .iter()
@@ -632,7 +641,7 @@ fn recast_polygons(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<RawPolys> {
     // No samples (0): no detail mesh (rerecast's would index an empty hull), the corners' fan.
     let dm = if cfg.detail_sample_dist_m > 0.0 {
         rerecast::DetailNavmesh::new(&pm, &chf, cfg.detail_sample_dist_m, cfg.detail_max_error_m)
-            .map_err(|e| nav_err(format!("detail mesh: {}", e.to_string().to_lowercase())))?
+            .map_err(|e| step_err("detail mesh")(e.into()))?
     } else {
         rerecast::DetailNavmesh::default()
     };

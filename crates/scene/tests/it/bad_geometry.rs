@@ -62,17 +62,24 @@ fn non_finite_vertex_in_glb_or_obj_is_an_error_naming_the_file() {
     let dir = temp_dir("nan");
     // an infinite coordinate also makes the accessor's `max` invalid JSON, which the glTF
     // validation reports first
-    for (name, bad, reason) in [
+    for (name, bad, reason, parser) in [
         (
             "nan",
             Vec3::new(f32::NAN, 0.0, 0.0),
             "non-finite vertex: node 0 primitive 0 vertex 0",
+            false,
         ),
-        ("inf", Vec3::new(0.0, f32::INFINITY, 0.0), "invalid value"),
+        (
+            "inf",
+            Vec3::new(0.0, f32::INFINITY, 0.0),
+            "Invalid value",
+            true,
+        ),
         (
             "neginf",
             Vec3::new(0.0, 0.0, f32::NEG_INFINITY),
-            "invalid value",
+            "Invalid value",
+            true,
         ),
     ] {
         let mut m = room();
@@ -80,7 +87,12 @@ fn non_finite_vertex_in_glb_or_obj_is_an_error_naming_the_file() {
         let glb = dir.join(format!("{name}.glb"));
         write_glb(&m, &glb).unwrap();
         let e = check_load(&glb, &SceneConfig::default(), &[reason]);
-        assert!(matches!(e, Error::Gltf { .. }), "{e:?}");
+        // the gltf parser's error (typed, as its source), or the loader's own finding
+        if parser {
+            assert!(matches!(e, Error::Gltf { .. }), "{e:?}");
+        } else {
+            assert!(matches!(e, Error::GltfContent { .. }), "{e:?}");
+        }
     }
     let obj = dir.join("nan.obj");
     std::fs::write(&obj, "v nan 0 0\nv 4 0 0\nv 4 0 4\nv 0 0 4\nf 1 2 3 4\n").unwrap();

@@ -27,7 +27,12 @@ fn truncated_glb_is_a_gltf_error() {
         std::fs::write(&p, &bytes[..cut]).unwrap();
         let e = load_mesh(&p, &LoadConfig::default()).unwrap_err();
         let msg = e.to_string();
-        assert!(matches!(e, Error::Gltf { .. }), "{cut}: {e:?}");
+        // an empty file is the crate's own finding, the rest the gltf parser's
+        if cut == 0 {
+            assert!(matches!(e, Error::GltfContent { .. }), "{cut}: {e:?}");
+        } else {
+            assert!(matches!(e, Error::Gltf { .. }), "{cut}: {e:?}");
+        }
         assert!(
             msg.contains(&format!("cut{cut}.glb")) && msg.starts_with("invalid gltf file"),
             "{msg}"
