@@ -169,7 +169,8 @@ fn to_bytes(t: &Tensor) -> Result<Raw> {
     })
 }
 
-fn from_view(view: &TensorView<'_>, device: &Device) -> std::result::Result<Tensor, String> {
+/// A file's tensor on `device`; `Ok(None)` for a dtype a checkpoint cannot hold.
+fn from_view(view: &TensorView<'_>, device: &Device) -> candle_core::Result<Option<Tensor>> {
     let shape = view.shape().to_vec();
     let d = view.data();
     macro_rules! read {
@@ -178,7 +179,7 @@ fn from_view(view: &TensorView<'_>, device: &Device) -> std::result::Result<Tens
                 .chunks_exact($n)
                 .map(|c| <$t>::from_le_bytes(c.try_into().expect("chunk size")))
                 .collect();
-            Tensor::from_vec(v, shape, device).map_err(|e| e.to_string())
+            Tensor::from_vec(v, shape, device).map(Some)
         }};
     }
     match view.dtype() {
@@ -186,7 +187,18 @@ fn from_view(view: &TensorView<'_>, device: &Device) -> std::result::Result<Tens
         Dtype::F64 => read!(f64, 8),
         Dtype::U32 => read!(u32, 4),
         Dtype::I64 => read!(i64, 8),
-        other => Err(format!("dtype {other:?} is not supported")),
+        _ => Ok(None),
+    }
+}
+
+fn safetensors_err<'a>(
+    path: &'a Path,
+    context: &'static str,
+) -> impl FnOnce(safetensors::SafeTensorError) -> Error + 'a {
+    move |source| Error::Safetensors {
+        path: path.to_path_buf(),
+        context,
+        source,
     }
 }
 
@@ -271,9 +283,9 @@ pub fn save_checkpoint<M: Serialize>(
         }
         info.insert("optimizer.step".to_string(), st.step.to_string());
     }
-    let json = serde_json::to_string(meta).map_err(|e| Error::Checkpoint {
+    let json = serde_json::to_string(meta).map_err(|source| Error::CheckpointMeta {
         path: path.to_path_buf(),
-        reason: format!("metadata does not serialise: {e}"),
+        source,
     })?;
     info.insert("meta".to_string(), json);
     let views = entries
@@ -282,15 +294,9 @@ pub fn save_checkpoint<M: Serialize>(
             TensorView::new(*dt, shape.clone(), bytes).map(|v| (n.as_str(), v))
         })
         .collect::<std::result::Result<Vec<_>, _>>()
-        .map_err(|e| Error::Checkpoint {
-            path: path.to_path_buf(),
-            reason: e.to_string(),
-        })?;
-    let bytes =
-        safetensors::tensor::serialize(views, Some(info)).map_err(|e| Error::Checkpoint {
-            path: path.to_path_buf(),
-            reason: e.to_string(),
-        })?;
+        .map_err(safetensors_err(path, "tensor views"))?;
+    let bytes = safetensors::tensor::serialize(views, Some(info))
+        .map_err(safetensors_err(path, "serialising"))?;
     write_atomic(path, &bytes)
 }
 
@@ -302,7 +308,7 @@ pub fn load_checkpoint<M: DeserializeOwned>(path: &Path, device: &Device) -> Res
     };
     let bytes = std::fs::read(path).map_err(io(path))?;
     let (_, header) = SafeTensors::read_metadata(&bytes)
-        .map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+        .map_err(safetensors_err(path, "not a safetensors file"))?;
     let info = header.metadata().clone().unwrap_or_default();
     match info.get("format") {
         Some(f) if f == FORMAT => {}
@@ -316,13 +322,27 @@ pub fn load_checkpoint<M: DeserializeOwned>(path: &Path, device: &Device) -> Res
     let meta_json = info
         .get("meta")
         .ok_or_else(|| bad("no meta entry".into()))?;
-    let meta: M = serde_json::from_str(meta_json).map_err(|e| bad(format!("metadata: {e}")))?;
-    let st = SafeTensors::deserialize(&bytes).map_err(|e| bad(e.to_string()))?;
+    let meta: M = serde_json::from_str(meta_json).map_err(|source| Error::CheckpointMeta {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let st = SafeTensors::deserialize(&bytes).map_err(safetensors_err(path, "tensors"))?;
     let mut tensors = BTreeMap::new();
     let mut m = Vec::new();
     let mut v = Vec::new();
     for (name, view) in st.tensors() {
-        let t = from_view(&view, device).map_err(|e| bad(format!("tensor {name:?}: {e}")))?;
+        let t = from_view(&view, device)
+            .map_err(|source| Error::CheckpointTensor {
+                path: path.to_path_buf(),
+                name: name.clone(),
+                source: Box::new(source),
+            })?
+            .ok_or_else(|| {
+                bad(format!(
+                    "tensor {name:?}: dtype {:?} is not supported",
+                    view.dtype()
+                ))
+            })?;
         if let Some(var) = name.strip_prefix(OPT_M) {
             m.push((var.to_string(), t));
         } else if let Some(var) = name.strip_prefix(OPT_V) {

@@ -37,6 +37,32 @@ pub enum PpoError {
     /// A checkpoint file is malformed or does not match the model.
     #[error("checkpoint {}: {reason}", path.display())]
     Checkpoint { path: PathBuf, reason: String },
+    /// The safetensors crate cannot write or read a checkpoint file.
+    #[error("checkpoint {}: {context}: {source}", path.display())]
+    Safetensors {
+        path: PathBuf,
+        /// What was being done (`not a safetensors file`, `tensor views`, ...).
+        context: &'static str,
+        #[source]
+        source: safetensors::SafeTensorError,
+    },
+    /// A checkpoint's metadata (the caller's `meta` entry) does not (de)serialise.
+    #[error("checkpoint {}: metadata: {source}", path.display())]
+    CheckpointMeta {
+        path: PathBuf,
+        #[source]
+        source: serde_json::Error,
+    },
+    /// A checkpoint tensor cannot be rebuilt on the device.
+    #[error("checkpoint {}: tensor {name:?}: {source}", path.display())]
+    CheckpointTensor {
+        path: PathBuf,
+        /// The tensor's name in the file.
+        name: String,
+        /// candle's error (boxed: it is large).
+        #[source]
+        source: Box<candle_core::Error>,
+    },
     /// The distributed communicator failed.
     #[error("communicator: {0}")]
     Comm(String),
