@@ -69,42 +69,10 @@ enum Agent {
 /// one fails fast with a one-line error naming the file.
 pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
     let t0 = Instant::now();
-    if cfg.seeds == 0 {
-        return Err(EvalError::Config("seeds must be at least 1".into()));
-    }
-    if !(cfg.psc_threshold_m.is_finite() && cfg.psc_threshold_m >= 0.0) {
-        return Err(EvalError::Config(format!(
-            "psc threshold {} m is not a non-negative number",
-            cfg.psc_threshold_m
-        )));
-    }
+    check_numbers(cfg)?;
     // before any work: a long evaluation must not end in "refusing to replace DIR"
     report::check_out_dir(&cfg.out)?;
-    let specs = if cfg.agents.is_empty() {
-        match newest_checkpoint(&cfg.runs_dir) {
-            Some(p) => vec![AgentSpec::Checkpoint(p)],
-            None => AgentSpec::scripted_all(),
-        }
-    } else {
-        cfg.agents.clone()
-    };
-    // a checkpoint runs on the GPU when built with `cuda` and one is visible
-    let device = runtime::compute_device();
-    let mut agents = Vec::with_capacity(specs.len());
-    for s in &specs {
-        agents.push(match s {
-            AgentSpec::Scripted(name) => {
-                if task::scripted_agent(name, task::OracleConfig::default()).is_err() {
-                    return Err(EvalError::Config(format!(
-                        "unknown scripted agent {name:?} (expected one of {})",
-                        task::SCRIPTED_AGENTS.join(", ")
-                    )));
-                }
-                Agent::Scripted(name.clone())
-            }
-            AgentSpec::Checkpoint(p) => Agent::Policy(Box::new(load_policy(p, &device)?)),
-        });
-    }
+    let agents = load_agents(cfg)?;
     let mut scripted_task =
         task::TaskConfig::preset(cfg.task_preset.as_deref().unwrap_or("paper"))?;
     scripted_task.psc_distance_m = cfg.psc_threshold_m;
@@ -115,114 +83,34 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
         &cfg.split,
         &scripted_task,
     )?;
-    let available = data.episodes.len();
-    let count = cfg.episodes.unwrap_or(available);
-    if count == 0 {
-        return Err(EvalError::Config("--episodes must be at least 1".into()));
-    }
-    if count > available && !cfg.resample_people {
-        return Err(EvalError::Config(format!(
-            "split {} of {} has {available} usable episodes, {count} asked: pass \
-             --resample-people to cycle it with fresh people",
-            cfg.split,
-            data.root.display()
-        )));
-    }
+    let count = episode_count(cfg, &data)?;
     let seeds: Vec<u64> = (0..cfg.seeds as u64).map(|k| cfg.first_seed + k).collect();
     let total = (agents.len() * seeds.len() * count) as u64;
-    let pb = if cfg.progress {
-        ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr())
-    } else {
-        ProgressBar::hidden()
+    let plan = Plan {
+        cfg,
+        data: &data,
+        count,
+        seeds: &seeds,
+        scripted_task: &scripted_task,
+        pb: progress_bar(cfg.progress, total),
     };
-    pb.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {pos}/{len} episodes {per_sec} eta {eta} {msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
-
     // people redrawn for some agent: asked for, or its task resamples at every reset
     let mut resampled = cfg.resample_people;
-    let mut reports = Vec::with_capacity(agents.len());
-    let mut all_runs: Vec<Vec<RunOutput>> = Vec::with_capacity(agents.len());
     let mut rows: Vec<Row> = Vec::with_capacity(agents.len());
     for agent in &agents {
-        let mut runs = Vec::with_capacity(seeds.len());
-        let (name, kind, ckpt, model, visibility);
-        match agent {
-            Agent::Scripted(n) => {
-                pb.set_message(n.clone());
-                for &seed in &seeds {
-                    let eps =
-                        run::run_episodes(&data, count, seed, cfg.resample_people, &scripted_task)?;
-                    resampled |= scripted_task.resample_people_at_reset;
-                    runs.push(run::run_scripted(
-                        n,
-                        &scripted_task,
-                        &data,
-                        &eps,
-                        seed,
-                        &pb,
-                    )?);
-                }
-                (name, kind, ckpt, model, visibility) =
-                    (n.clone(), "scripted", None, None, "line_of_sight_fov");
-            }
-            Agent::Policy(lp) => {
-                let mut tcfg = match &cfg.task_preset {
-                    Some(p) => task::TaskConfig::preset(p)?,
-                    None => lp.config.task.clone(),
-                };
-                tcfg.psc_distance_m = cfg.psc_threshold_m;
-                let pc = lp.policy.config();
-                let needs_images = pc.rgb || pc.depth;
-                let label = format!("{} @ update {}", lp.config.model, lp.update);
-                pb.set_message(label.clone());
-                for &seed in &seeds {
-                    let eps = run::run_episodes(&data, count, seed, cfg.resample_people, &tcfg)?;
-                    resampled |= tcfg.resample_people_at_reset;
-                    let sensor = if needs_images {
-                        let (s, choice) = render::create_sensor(cfg.backend, lp.config.camera)?;
-                        let _ = choice;
-                        Some(s)
-                    } else {
-                        None
-                    };
-                    let play = run::PolicyPlay {
-                        seed,
-                        num_envs: cfg.num_envs,
-                        deterministic: cfg.deterministic,
-                    };
-                    runs.push(run::run_policy(lp, &tcfg, &data, &eps, &play, sensor, &pb)?);
-                }
-                (name, kind, ckpt, model, visibility) = (
-                    label,
-                    "checkpoint",
-                    Some(lp.path.display().to_string()),
-                    Some(lp.config.model.clone()),
-                    if needs_images {
-                        "mask"
-                    } else {
-                        "line_of_sight_fov"
-                    },
-                );
-            }
-        }
-        rows.push(Row {
-            name,
-            kind,
-            ckpt,
-            model,
-            visibility,
-            runs,
-        });
+        let (row, resamples) = match agent {
+            Agent::Scripted(n) => plan.scripted_row(n)?,
+            Agent::Policy(lp) => plan.policy_row(lp)?,
+        };
+        resampled |= resamples;
+        rows.push(row);
     }
-    pb.finish_and_clear();
+    plan.pb.finish_and_clear();
     if cfg.pool_by_model {
         rows = pool_rows(rows);
     }
+    let mut reports = Vec::with_capacity(rows.len());
+    let mut all_runs: Vec<Vec<RunOutput>> = Vec::with_capacity(rows.len());
     for r in rows {
         reports.push(summary::summarise_agent(
             r.name,
@@ -235,7 +123,6 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
         ));
         all_runs.push(r.runs);
     }
-
     let report = Report {
         schema: summary::REPORT_SCHEMA.into(),
         dataset: data.root.display().to_string(),
@@ -268,6 +155,167 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
         episodes: total as usize,
         wall_s: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// The numbers of `cfg` that must be sensible before anything runs.
+fn check_numbers(cfg: &EvalConfig) -> Result<()> {
+    if cfg.seeds == 0 {
+        return Err(EvalError::Config("seeds must be at least 1".into()));
+    }
+    if !(cfg.psc_threshold_m.is_finite() && cfg.psc_threshold_m >= 0.0) {
+        return Err(EvalError::Config(format!(
+            "psc threshold {} m is not a non-negative number",
+            cfg.psc_threshold_m
+        )));
+    }
+    Ok(())
+}
+
+/// The agents of `cfg` (the newest checkpoint under `runs_dir`, else every scripted agent,
+/// when it names none), checkpoints loaded.
+fn load_agents(cfg: &EvalConfig) -> Result<Vec<Agent>> {
+    let specs = if cfg.agents.is_empty() {
+        match newest_checkpoint(&cfg.runs_dir) {
+            Some(p) => vec![AgentSpec::Checkpoint(p)],
+            None => AgentSpec::scripted_all(),
+        }
+    } else {
+        cfg.agents.clone()
+    };
+    // a checkpoint runs on the GPU when built with `cuda` and one is visible
+    let device = runtime::compute_device();
+    specs
+        .iter()
+        .map(|s| match s {
+            AgentSpec::Scripted(name) => {
+                if task::scripted_agent(name, task::OracleConfig::default()).is_err() {
+                    return Err(EvalError::Config(format!(
+                        "unknown scripted agent {name:?} (expected one of {})",
+                        task::SCRIPTED_AGENTS.join(", ")
+                    )));
+                }
+                Ok(Agent::Scripted(name.clone()))
+            }
+            AgentSpec::Checkpoint(p) => Ok(Agent::Policy(Box::new(load_policy(p, &device)?))),
+        })
+        .collect()
+}
+
+/// Episodes per run: `cfg.episodes`, or the whole split; more than the split only with
+/// `resample_people`.
+fn episode_count(cfg: &EvalConfig, data: &EvalEpisodes) -> Result<usize> {
+    let available = data.episodes.len();
+    let count = cfg.episodes.unwrap_or(available);
+    if count == 0 {
+        return Err(EvalError::Config("--episodes must be at least 1".into()));
+    }
+    if count > available && !cfg.resample_people {
+        return Err(EvalError::Config(format!(
+            "split {} of {} has {available} usable episodes, {count} asked: pass \
+             --resample-people to cycle it with fresh people",
+            cfg.split,
+            data.root.display()
+        )));
+    }
+    Ok(count)
+}
+
+/// The episode progress bar (hidden unless `progress`).
+fn progress_bar(progress: bool, total: u64) -> ProgressBar {
+    let pb = if progress {
+        ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr())
+    } else {
+        ProgressBar::hidden()
+    };
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} episodes {per_sec} eta {eta} {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    pb
+}
+
+/// What every agent of one evaluation plays: the episodes, seeds and scripted task.
+struct Plan<'a> {
+    cfg: &'a EvalConfig,
+    data: &'a EvalEpisodes,
+    count: usize,
+    seeds: &'a [u64],
+    scripted_task: &'a task::TaskConfig,
+    pb: ProgressBar,
+}
+
+impl Plan<'_> {
+    /// Scripted agent `name`'s runs, one per seed, and whether its people were redrawn at
+    /// every reset.
+    fn scripted_row(&self, name: &str) -> Result<(Row, bool)> {
+        self.pb.set_message(name.to_string());
+        let task = self.scripted_task;
+        let mut runs = Vec::with_capacity(self.seeds.len());
+        for &seed in self.seeds {
+            let eps =
+                run::run_episodes(self.data, self.count, seed, self.cfg.resample_people, task)?;
+            runs.push(run::run_scripted(
+                name, task, self.data, &eps, seed, &self.pb,
+            )?);
+        }
+        let row = Row {
+            name: name.to_string(),
+            kind: "scripted",
+            ckpt: None,
+            model: None,
+            visibility: "line_of_sight_fov",
+            runs,
+        };
+        Ok((row, task.resample_people_at_reset))
+    }
+
+    /// A checkpoint's runs, one per seed (its own task unless `task_preset` names one), and
+    /// whether its people were redrawn at every reset.
+    fn policy_row(&self, lp: &LoadedPolicy) -> Result<(Row, bool)> {
+        let cfg = self.cfg;
+        let mut tcfg = match &cfg.task_preset {
+            Some(p) => task::TaskConfig::preset(p)?,
+            None => lp.config.task.clone(),
+        };
+        tcfg.psc_distance_m = cfg.psc_threshold_m;
+        let pc = lp.policy.config();
+        let needs_images = pc.rgb || pc.depth;
+        let label = format!("{} @ update {}", lp.config.model, lp.update);
+        self.pb.set_message(label.clone());
+        let mut runs = Vec::with_capacity(self.seeds.len());
+        for &seed in self.seeds {
+            let eps = run::run_episodes(self.data, self.count, seed, cfg.resample_people, &tcfg)?;
+            let sensor = if needs_images {
+                Some(render::create_sensor(cfg.backend, lp.config.camera)?.0)
+            } else {
+                None
+            };
+            let play = run::PolicyPlay {
+                seed,
+                num_envs: cfg.num_envs,
+                deterministic: cfg.deterministic,
+            };
+            runs.push(run::run_policy(
+                lp, &tcfg, self.data, &eps, &play, sensor, &self.pb,
+            )?);
+        }
+        let row = Row {
+            name: label,
+            kind: "checkpoint",
+            ckpt: Some(lp.path.display().to_string()),
+            model: Some(lp.config.model.clone()),
+            visibility: if needs_images {
+                "mask"
+            } else {
+                "line_of_sight_fov"
+            },
+            runs,
+        };
+        Ok((row, tcfg.resample_people_at_reset))
+    }
 }
 
 /// One agent's runs before they are summarised (a table row).
