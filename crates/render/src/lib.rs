@@ -66,15 +66,22 @@ pub use wgpu_backend::{WgpuRenderer, request_adapter};
 pub enum RenderError {
     /// No Vulkan adapter could be opened.
     #[error(
-        "no usable gpu adapter for the wgpu backend ({reason}); install a vulkan driver: `apt-get install -y mesa-vulkan-drivers libvulkan1` (lavapipe, runs on the cpu) or a gpu driver, or use the raycast backend"
+        "no usable gpu adapter for the wgpu backend ({source}); install a vulkan driver: `apt-get install -y mesa-vulkan-drivers libvulkan1` (lavapipe, runs on the cpu) or a gpu driver, or use the raycast backend"
     )]
     NoAdapter {
         /// What wgpu said.
-        reason: String,
+        #[source]
+        source: wgpu::RequestAdapterError,
     },
-    /// The adapter would not give a device, or the device failed.
-    #[error("gpu device: {0}")]
-    Device(String),
+    /// The adapter would not give a device.
+    #[error("gpu device: request device on {adapter}: {source}")]
+    Device {
+        /// The adapter's name.
+        adapter: String,
+        /// What wgpu said.
+        #[source]
+        source: wgpu::RequestDeviceError,
+    },
     /// A scene mesh that cannot be drawn.
     #[error("invalid scene mesh: {0}")]
     InvalidMesh(String),
@@ -115,7 +122,7 @@ pub enum RenderError {
     },
     /// Mapping the readback buffer failed.
     #[error("readback: {0}")]
-    Readback(String),
+    Readback(#[from] ReadbackError),
     /// Drawing or encoding an episode video failed.
     #[error("{name}: {reason}")]
     Video {
@@ -124,6 +131,24 @@ pub enum RenderError {
         /// Why.
         reason: String,
     },
+}
+
+/// Why the frames could not be copied back from the GPU (inside [`RenderError::Readback`]).
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ReadbackError {
+    /// Waiting for the device failed.
+    #[error("device poll: {0}")]
+    Poll(#[from] wgpu::PollError),
+    /// The map callback never reported (its sender was dropped).
+    #[error("map callback: {0}")]
+    Callback(#[from] std::sync::mpsc::RecvError),
+    /// Mapping the buffer failed.
+    #[error(transparent)]
+    Map(#[from] wgpu::BufferAsyncError),
+    /// The mapped range cannot be viewed.
+    #[error(transparent)]
+    Range(#[from] wgpu::MapRangeError),
 }
 
 /// This crate's result type.
@@ -210,7 +235,7 @@ pub fn create_sensor(
         Backend::Auto => {
             let picked = match wgpu(camera) {
                 Ok(p) => p,
-                Err(e @ (Error::NoAdapter { .. } | Error::Device(_))) => {
+                Err(e @ (Error::NoAdapter { .. } | Error::Device { .. })) => {
                     raycast(camera, format!("no wgpu: {e}"))?
                 }
                 Err(e) => return Err(e),

@@ -18,7 +18,7 @@ use wgpu::util::DeviceExt;
 use crate::camera::{CameraRig, NEAR_M, aabb_in_frustum};
 use crate::humanoid::{self, person_color, person_mask};
 use crate::prep::{self, Chunk, PreparedMesh, Vertex};
-use crate::{Error, Result, check_camera, check_views};
+use crate::{Error, ReadbackError, Result, check_camera, check_views};
 
 /// Uniform stride of one camera (the dynamic-offset alignment wgpu guarantees).
 const CAMERA_STRIDE: u64 = 256;
@@ -124,9 +124,7 @@ pub fn request_adapter() -> Result<(wgpu::Instance, wgpu::Adapter)> {
         compatible_surface: None,
         apply_limit_buckets: false,
     }))
-    .map_err(|e| Error::NoAdapter {
-        reason: e.to_string(),
-    })?;
+    .map_err(|source| Error::NoAdapter { source })?;
     Ok((instance, adapter))
 }
 
@@ -145,7 +143,10 @@ impl WgpuRenderer {
             memory_hints: wgpu::MemoryHints::Performance,
             trace: wgpu::Trace::Off,
         }))
-        .map_err(|e| Error::Device(format!("request device on {}: {e}", info.name)))?;
+        .map_err(|source| Error::Device {
+            adapter: info.name.clone(),
+            source,
+        })?;
 
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("socnav-render"),
@@ -600,15 +601,13 @@ impl WgpuRenderer {
         });
         self.device
             .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| Error::Readback(e.to_string()))?;
+            .map_err(ReadbackError::from)?;
         rx.recv()
-            .map_err(|e| Error::Readback(e.to_string()))?
-            .map_err(|e| Error::Readback(e.to_string()))?;
+            .map_err(ReadbackError::from)?
+            .map_err(ReadbackError::from)?;
         self.readbacks += 1;
         {
-            let data = slice
-                .get_mapped_range()
-                .map_err(|e| Error::Readback(e.to_string()))?;
+            let data = slice.get_mapped_range().map_err(ReadbackError::from)?;
             let (wu, hu) = (w as usize, h as usize);
             let far = self.camera.max_depth_m;
             // depth-buffer value → z-depth: the inverse of the [0, 1] perspective mapping
