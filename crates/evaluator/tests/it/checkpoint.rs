@@ -58,11 +58,9 @@ fn a_failed_evaluation_leaves_the_previous_report_untouched() {
     assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2); // report/ and the garbage file
 }
 
-/// A one-update run of a tiny image policy, evaluated with the ray caster: the checkpoint
-/// loads, its episodes run batched, visibility comes from the rendered mask.
-#[test]
-fn a_trained_checkpoint_is_rebuilt_and_evaluated_with_images() {
-    let dir = scratch("trained");
+/// A tiny `proximity_aux` image policy (36 × 36 depth, 16 wide) on two environments, 4-step
+/// rollouts, one PPO epoch, the ray caster, the test dataset's `val` split (one scene).
+fn tiny_image_config() -> runtime::TrainConfig {
     let mut c = runtime::preset_config(runtime::Preset::Quickstart, "proximity_aux").unwrap();
     c.num_envs = 2;
     c.policy.image_size = (36, 36);
@@ -75,13 +73,22 @@ fn a_trained_checkpoint_is_rebuilt_and_evaluated_with_images() {
     c.ppo.num_steps = 4;
     c.ppo.ppo_epoch = 1;
     c.backend = render::Backend::Raycast;
+    c.dataset.root = dataset();
+    c.dataset.split = "val".into();
+    c.dataset.max_scenes = 1;
+    c
+}
+
+/// A one-update run of a tiny image policy, evaluated with the ray caster: the checkpoint
+/// loads, its episodes run batched, visibility comes from the rendered mask.
+#[test]
+fn a_trained_checkpoint_is_rebuilt_and_evaluated_with_images() {
+    let dir = scratch("trained");
+    let mut c = tiny_image_config();
     c.total_steps = 1_000_000;
     c.checkpoint_interval = 1;
     c.eval.episodes = 0;
     c.task.max_steps = 40;
-    c.dataset.root = dataset();
-    c.dataset.split = "val".into();
-    c.dataset.max_scenes = 1;
     let run = dir.join("runs").join("tiny");
     let mut o = trainer::TrainOptions::new(&run);
     o.max_updates = Some(1);
@@ -178,24 +185,10 @@ fn corrupt_checkpoints_are_rejected_naming_the_file() {
 #[test]
 fn the_trainers_final_evaluation_and_the_evaluator_write_the_same_records() {
     let dir = scratch("same_records");
-    let mut c = runtime::preset_config(runtime::Preset::Quickstart, "proximity_aux").unwrap();
-    c.num_envs = 2;
-    c.policy.image_size = (36, 36);
-    c.camera.width = 36;
-    c.camera.height = 36;
-    c.policy.hidden = 16;
-    c.policy.visual_features = 16;
-    c.policy.goal_embed = 8;
-    c.policy.prev_action_embed = 8;
-    c.ppo.num_steps = 4;
-    c.ppo.ppo_epoch = 1;
-    c.backend = render::Backend::Raycast;
+    let mut c = tiny_image_config();
     c.total_steps = 8;
     c.checkpoint_interval = 1;
     c.task.max_steps = 30;
-    c.dataset.root = dataset();
-    c.dataset.split = "val".into();
-    c.dataset.max_scenes = 1;
     c.eval.split = "val".into();
     c.eval.episodes = 3;
     c.eval.at_start = false;

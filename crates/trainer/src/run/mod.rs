@@ -204,13 +204,51 @@ impl<'a> Run<'a> {
     /// One update: a rollout (rollout.rs), the bootstrap values, returns, the PPO update, the
     /// finiteness checks and the step count over all ranks.
     fn update_once<C: Communicator>(&mut self, comm: &mut C) -> Result<UpdateReport> {
-        let cfg = self.cfg;
         let t_upd = Instant::now();
         // imitation's warm-up: the teacher drives this rollout and the update clones it
-        let cloning = cfg.imitation.teacher_drives(self.env_steps);
+        let cloning = self.cfg.imitation.teacher_drives(self.env_steps);
+        let (next_value, tm) = self.collect_rollout(comm, cloning)?;
+        let t0 = Instant::now();
+        let (lr, stats) = self.learn(comm, &next_value, cloning)?;
+        self.check_parameters()?;
+        let samples_local = self.storage.step() * self.n;
+        self.storage.after_update();
+        let time_update_s = t0.elapsed().as_secs_f64();
+        let mut sums = [
+            samples_local as f64,
+            f64::from(u8::from(self.opts.stop.load(Ordering::SeqCst))),
+        ];
+        comm.allreduce_sum_f64(&mut sums)?;
+        self.env_steps += sums[0] as u64;
+        self.update += 1;
+        let sync_hash = if self.opts.check_sync {
+            Some(check_in_sync(comm, &self.adapter)?)
+        } else {
+            None
+        };
+        Ok(UpdateReport {
+            lr,
+            stats,
+            timing: tm,
+            time_update_s,
+            time_total_s: t_upd.elapsed().as_secs_f64(),
+            steps: sums[0],
+            stop: sums[1] > 0.0,
+            sync_hash,
+        })
+    }
+
+    /// One rollout into the storage (the teacher drives it when `cloning`): the bootstrap
+    /// values and the rollout's timing.
+    fn collect_rollout<C: Communicator>(
+        &mut self,
+        comm: &mut C,
+        cloning: bool,
+    ) -> Result<(Vec<f32>, RolloutTiming)> {
+        let cfg = self.cfg;
         self.collector
             .set_teacher_drives(cloning.then_some(cfg.imitation.warmup_noise_std));
-        let (next_value, tm) = self.collector.collect(
+        let out = self.collector.collect(
             &self.adapter.policy,
             &mut self.storage,
             &mut self.rng_act,
@@ -220,9 +258,19 @@ impl<'a> Run<'a> {
             &self.dev,
         )?;
         comm.finish_rollout()?;
+        Ok(out)
+    }
 
-        let t0 = Instant::now();
-        self.storage.compute_returns(&next_value, &cfg.ppo)?;
+    /// The returns from `next_value`, then the update of this step of the schedule (behaviour
+    /// cloning when `cloning`, else PPO): its learning rate and statistics.
+    fn learn<C: Communicator>(
+        &mut self,
+        comm: &mut C,
+        next_value: &[f32],
+        cloning: bool,
+    ) -> Result<(f64, UpdateStats)> {
+        let cfg = self.cfg;
+        self.storage.compute_returns(next_value, &cfg.ppo)?;
         let progress = self.env_steps as f64 / cfg.total_steps as f64;
         let (lr, clip) = cfg.ppo.schedule(progress);
         self.adapter
@@ -279,18 +327,23 @@ impl<'a> Run<'a> {
                 objective,
             )
         };
-        let stats: UpdateStats = match result {
-            Ok(s) => s,
+        match result {
+            Ok(s) => Ok((lr, s)),
             Err(ppo::PpoError::NonFinite { what }) => {
                 self.pb.abandon();
-                return Err(TrainError::NonFinite {
+                Err(TrainError::NonFinite {
                     what,
                     update: self.update + 1,
                     last_good: self.last_good(),
-                });
+                })
             }
-            Err(e) => return Err(e.into()),
-        };
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    /// Every parameter is finite after the update (else the run stops, naming the last good
+    /// checkpoint).
+    fn check_parameters(&self) -> Result<()> {
         for (name, v) in &self.opt.vars().to_vec() {
             let s = v.as_tensor().sqr()?.sum_all()?.to_scalar::<f32>()?;
             if !s.is_finite() {
@@ -302,31 +355,7 @@ impl<'a> Run<'a> {
                 });
             }
         }
-        let samples_local = self.storage.step() * self.n;
-        self.storage.after_update();
-        let time_update_s = t0.elapsed().as_secs_f64();
-        let mut sums = [
-            samples_local as f64,
-            f64::from(u8::from(self.opts.stop.load(Ordering::SeqCst))),
-        ];
-        comm.allreduce_sum_f64(&mut sums)?;
-        self.env_steps += sums[0] as u64;
-        self.update += 1;
-        let sync_hash = if self.opts.check_sync {
-            Some(check_in_sync(comm, &self.adapter)?)
-        } else {
-            None
-        };
-        Ok(UpdateReport {
-            lr,
-            stats,
-            timing: tm,
-            time_update_s,
-            time_total_s: t_upd.elapsed().as_secs_f64(),
-            steps: sums[0],
-            stop: sums[1] > 0.0,
-            sync_hash,
-        })
+        Ok(())
     }
 
     /// The `metrics.jsonl` / `metrics.csv` row of an update (rank 0's episodes).
