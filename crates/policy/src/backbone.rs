@@ -59,7 +59,7 @@ impl SmallCnn {
     fn forward(&self, x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
         let mut x = x.clone();
         for c in &self.convs {
-            x = relu(&c.forward_t(&x, train)?)?;
+            x = c.forward_relu_t(&x, train)?;
         }
         let x = x.flatten_from(1)?;
         relu(&self.fc.forward(&x)?)

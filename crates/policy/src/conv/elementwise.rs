@@ -103,8 +103,23 @@ impl CustomOp2 for BiasAddOp {
     }
 }
 
+/// `y[i] = max(y[i] + b[i mod C], 0)` in place: [`bias_add`] then [`relu`] in one pass, the
+/// same two f32 operations per element (the fused convolution's epilogue).
+pub(super) fn bias_relu_in_place(y: &mut [f32], b: &[f32]) {
+    let c = b.len().max(1);
+    // whole rows per chunk, so the bias lines up with each chunk's start
+    let rows = (PAR_CHUNK / c).max(1) * c;
+    y.par_chunks_mut(rows).for_each(|y| {
+        for yr in y.chunks_exact_mut(c) {
+            for (v, bb) in yr.iter_mut().zip(b) {
+                *v = (*v + *bb).max(0.0);
+            }
+        }
+    });
+}
+
 /// Sums of the `C` columns of a contiguous `(…, C)` tensor → `(C)`.
-struct ColSumOp(usize);
+pub(super) struct ColSumOp(pub(super) usize);
 
 impl candle_core::CustomOp1 for ColSumOp {
     fn name(&self) -> &'static str {
@@ -144,7 +159,7 @@ impl candle_core::CustomOp1 for ReluOp {
 }
 
 /// `(relu output, dy)` → `dy · [output > 0]` (PyTorch's convention: gradient 0 at 0).
-struct ReluBwdOp;
+pub(super) struct ReluBwdOp;
 
 impl CustomOp2 for ReluBwdOp {
     fn name(&self) -> &'static str {

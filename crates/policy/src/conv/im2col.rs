@@ -1,11 +1,11 @@
 //! The im2col convolution: `im2col` + one GEMM forward, two GEMMs + `col2im` backward, in one
 //! custom op over chunks of the batch; candle's `conv2d` on a non-CPU device.
 
-use candle_core::{CpuStorage, CustomOp2, DType, Device, Layout, Module, Shape, Tensor};
+use candle_core::{CpuStorage, CustomOp2, CustomOp3, DType, Device, Layout, Module, Shape, Tensor};
 use candle_nn::VarBuilder;
 use rayon::prelude::*;
 
-use super::elementwise::bias_add;
+use super::elementwise::{ColSumOp, ReluBwdOp, bias_add, bias_relu_in_place, relu};
 use super::{f32_slice, with_f32};
 use crate::gemm::{MatRef, sgemm};
 
@@ -168,22 +168,23 @@ static COLUMN_POOL: std::sync::Mutex<Vec<Vec<f32>>> = std::sync::Mutex::new(Vec:
 /// Most floats the pool keeps (256 MiB): the quickstart pass needs ≈ 22 Mi.
 const COLUMN_POOL_MAX: usize = 64 << 20;
 
-/// A buffer of `len` floats with unspecified contents, the pool's smallest that is long
-/// enough (else its longest, grown; else a new one).
+/// A buffer of `len` floats with unspecified contents: the pool's smallest whose capacity
+/// suffices (no reallocation, no copy), else a new one.
 fn take_columns(len: usize) -> Vec<f32> {
-    let mut buf = COLUMN_POOL
-        .lock()
-        .ok()
-        .and_then(|mut pool| {
-            let fit = (0..pool.len())
-                .filter(|&i| pool[i].len() >= len)
-                .min_by_key(|&i| pool[i].len())
-                .or_else(|| (0..pool.len()).max_by_key(|&i| pool[i].len()))?;
-            Some(pool.swap_remove(fit))
-        })
-        .unwrap_or_default();
-    buf.resize(len, 0.0);
-    buf
+    let pooled = COLUMN_POOL.lock().ok().and_then(|mut pool| {
+        let fit = (0..pool.len())
+            .filter(|&i| pool[i].capacity() >= len)
+            .min_by_key(|&i| pool[i].capacity())?;
+        Some(pool.swap_remove(fit))
+    });
+    match pooled {
+        Some(mut buf) => {
+            // within the capacity: shortens, or zero-fills only the part past the old length
+            buf.resize(len, 0.0);
+            buf
+        }
+        None => vec![0f32; len],
+    }
 }
 
 /// Returns buffers to the pool, dropping what would take it past [`COLUMN_POOL_MAX`].
@@ -258,13 +259,16 @@ impl Drop for ConvOp {
     }
 }
 
-/// Most column elements one convolution keeps from its forward pass for the backward pass
-/// (32 Mi floats = 128 MiB); above it the backward pass rebuilds them chunk by chunk.
-const MAX_CACHED_COLS: usize = 32 << 20;
+/// Convolution, bias and ReLU as one op, `max(conv(x, w) + b, 0)`: the bias and the ReLU are
+/// applied to the GEMM's output in place, and the backward pass sees one output tensor instead
+/// of three (candle's backward allocates, zeroes and adds a gradient buffer for every node:
+/// ≈ 14 % of the quickstart PPO pass, `perf`). The same f32 arithmetic as
+/// `relu(bias_add(conv(x, w), b))`, so results do not change.
+struct ConvBiasReluOp(ConvOp);
 
-impl CustomOp2 for ConvOp {
+impl CustomOp3 for ConvBiasReluOp {
     fn name(&self) -> &'static str {
-        "conv2d-im2col-nhwc"
+        "conv2d-bias-relu-im2col-nhwc"
     }
 
     fn cpu_fwd(
@@ -273,10 +277,48 @@ impl CustomOp2 for ConvOp {
         l1: &Layout,
         s2: &CpuStorage,
         l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let b = f32_slice(s3, l3)?;
+        if b.len() != l2.dims()[0] {
+            candle_core::bail!(
+                "conv bias relu: bias {:?} does not match weight {:?}",
+                l3.dims(),
+                l2.dims()
+            );
+        }
+        let (mut out, shape) = self
+            .0
+            .forward(f32_slice(s1, l1)?, l1, f32_slice(s2, l2)?, l2);
+        bias_relu_in_place(&mut out, b);
+        Ok((CpuStorage::F32(out), shape))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        weight: &Tensor,
+        b: &Tensor,
+        res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        // the ReLU's and the bias add's backward passes, then the convolution's
+        let gz = res.apply_op2_no_bwd(&grad.contiguous()?, &ReluBwdOp)?;
+        let gb = gz.apply_op1_no_bwd(&ColSumOp(b.elem_count()))?;
+        let (gx, gw) = self.0.bwd(x, weight, res, &gz)?;
+        Ok((gx, gw, Some(gb)))
+    }
+}
+
+/// Most column elements one convolution keeps from its forward pass for the backward pass
+/// (32 Mi floats = 128 MiB); above it the backward pass rebuilds them chunk by chunk.
+const MAX_CACHED_COLS: usize = 32 << 20;
+
+impl ConvOp {
+    /// The forward pass on `x` (NHWC) and the weight: the output and its shape.
+    fn forward(&self, x: &[f32], l1: &Layout, w: &[f32], l2: &Layout) -> (Vec<f32>, Shape) {
         let g = self.geom;
-        let x = f32_slice(s1, l1)?;
-        let w = f32_slice(s2, l2)?;
         let n = l1.dims()[0];
         let cout = l2.dims()[0];
         let (oh, ow) = g.out_hw();
@@ -311,7 +353,24 @@ impl CustomOp2 for ConvOp {
         {
             *c = cached;
         }
-        Ok((CpuStorage::F32(out), Shape::from((n, oh, ow, cout))))
+        (out, Shape::from((n, oh, ow, cout)))
+    }
+}
+
+impl CustomOp2 for ConvOp {
+    fn name(&self) -> &'static str {
+        "conv2d-im2col-nhwc"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let (out, shape) = self.forward(f32_slice(s1, l1)?, l1, f32_slice(s2, l2)?, l2);
+        Ok((CpuStorage::F32(out), shape))
     }
 
     fn bwd(
@@ -489,44 +548,67 @@ impl Conv2d {
     /// An explicit argument, not a thread-local flag: a rayon worker waiting inside one call can
     /// run another caller's job (another test, another thread's update) meanwhile.
     pub fn forward_t(&self, x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
-        let (_, h, w, c) = x.dims4()?;
-        let y = if !self.candle && x.device().is_cpu() && x.dtype() == DType::F32 {
-            let geom = ConvGeom {
-                h,
-                w,
-                c,
-                kh: self.kernel,
-                kw: self.kernel,
-                stride: self.stride,
-                pad: self.pad,
-            };
-            // the op reorders the weight itself (a tight loop; candle's strided permute copy
-            // of every weight was 17 % of a ResNet acting step)
-            let (x, weight) = if !train {
-                (x.detach(), self.weight.detach())
-            } else {
-                (x.clone(), self.weight.clone())
-            };
-            x.contiguous()?.apply_op2(
-                &weight.contiguous()?,
-                ConvOp {
-                    geom,
-                    input_grad: self.input_grad,
-                    cache: ((x.track_op() || weight.track_op())
-                        && !geom.is_pointwise()
-                        && x.dim(0)? * geom.rows_per_image() * geom.k() <= MAX_CACHED_COLS)
-                        .then(|| std::sync::Mutex::new(Vec::new())),
-                },
-            )?
-        } else {
-            x.permute((0, 3, 1, 2))?
+        let y = match self.im2col_op(x, train)? {
+            Some((x, weight, op)) => x.apply_op2(&weight, op)?,
+            None => x
+                .permute((0, 3, 1, 2))?
                 .conv2d(&self.weight, self.pad, self.stride, 1, 1)?
-                .permute((0, 2, 3, 1))?
+                .permute((0, 2, 3, 1))?,
         };
         match &self.bias {
             Some(b) => bias_add(&y, b),
             None => Ok(y),
         }
+    }
+
+    /// `relu(self.forward_t(x, train))`; on the im2col path with a bias, one fused op
+    /// (`ConvBiasReluOp`: same values, one output tensor instead of three).
+    pub fn forward_relu_t(&self, x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
+        match (&self.bias, self.im2col_op(x, train)?) {
+            (Some(b), Some((x, weight, op))) => {
+                let b = if train { b.clone() } else { b.detach() };
+                x.apply_op3(&weight, &b.contiguous()?, ConvBiasReluOp(op))
+            }
+            _ => relu(&self.forward_t(x, train)?),
+        }
+    }
+
+    /// The im2col op and its contiguous operands when it applies (an f32 CPU tensor and
+    /// `conv = im2col`), else `None` (candle's own `conv2d`).
+    fn im2col_op(
+        &self,
+        x: &Tensor,
+        train: bool,
+    ) -> candle_core::Result<Option<(Tensor, Tensor, ConvOp)>> {
+        if self.candle || !x.device().is_cpu() || x.dtype() != DType::F32 {
+            return Ok(None);
+        }
+        let (_, h, w, c) = x.dims4()?;
+        let geom = ConvGeom {
+            h,
+            w,
+            c,
+            kh: self.kernel,
+            kw: self.kernel,
+            stride: self.stride,
+            pad: self.pad,
+        };
+        // the op reorders the weight itself (a tight loop; candle's strided permute copy
+        // of every weight was 17 % of a ResNet acting step)
+        let (x, weight) = if !train {
+            (x.detach(), self.weight.detach())
+        } else {
+            (x.clone(), self.weight.clone())
+        };
+        let op = ConvOp {
+            geom,
+            input_grad: self.input_grad,
+            cache: ((x.track_op() || weight.track_op())
+                && !geom.is_pointwise()
+                && x.dim(0)? * geom.rows_per_image() * geom.k() <= MAX_CACHED_COLS)
+                .then(|| std::sync::Mutex::new(Vec::new())),
+        };
+        Ok(Some((x.contiguous()?, weight.contiguous()?, op)))
     }
 }
 
@@ -535,6 +617,71 @@ mod tests {
     use super::*;
     use crate::testutil::{GradTol, assert_grads_match, max_abs_diff};
     use candle_nn::VarMap;
+
+    /// The fused convolution + bias + ReLU gives bit for bit the values and gradients of the
+    /// three ops it replaces (`relu(forward_t(x))`), with and without autograd.
+    #[test]
+    fn fused_conv_bias_relu_equals_the_three_ops_bit_for_bit() -> candle_core::Result<()> {
+        let dev = Device::Cpu;
+        for &(k, s, p, cin, cout, hw, input_grad) in &[
+            (8, 4, 0, 4, 32, 64, false),
+            (4, 2, 0, 32, 64, 15, true),
+            (3, 1, 1, 5, 3, 7, true),
+            (1, 1, 0, 3, 2, 5, true),
+        ] {
+            let vm = VarMap::new();
+            let vb = VarBuilder::from_varmap(&vm, DType::F32, &dev);
+            let spec = ConvSpec {
+                cin,
+                cout,
+                kernel: k,
+                stride: s,
+                pad: p,
+                bias: true,
+                input_grad,
+                candle: false,
+            };
+            let conv = Conv2d::new(spec, vb.pp("c"))?;
+            let x =
+                candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (3, hw, hw, cin), &dev)?)?;
+            let ctx = format!("k{k} s{s} p{p} c{cin}");
+            let fused = conv.forward_relu_t(&x, true)?;
+            let three = relu(&conv.forward_t(&x, true)?)?;
+            let bits = |t: &Tensor| -> candle_core::Result<Vec<u32>> {
+                Ok(t.flatten_all()?
+                    .to_vec1::<f32>()?
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .collect())
+            };
+            assert_eq!(bits(&fused)?, bits(&three)?, "forward {ctx}");
+            assert_eq!(
+                bits(&conv.forward_relu_t(&x, false)?)?,
+                bits(&three)?,
+                "acting {ctx}"
+            );
+            let proj = Tensor::randn(0f32, 1.0, fused.shape(), &dev)?;
+            let g_fused = (fused * &proj)?.sum_all()?.backward()?;
+            let g_three = (three * &proj)?.sum_all()?.backward()?;
+            let mut vars = vec![("w", &conv.weight), ("b", conv.bias.as_ref().unwrap())];
+            if input_grad {
+                vars.push(("x", x.as_tensor()));
+            }
+            for (name, v) in vars {
+                let (a, b) = (g_fused.get(v).unwrap(), g_three.get(v).unwrap());
+                // ±0 may differ in sign (candle adds each gradient onto a zero buffer)
+                let norm = |t: &Tensor| -> candle_core::Result<Vec<u32>> {
+                    Ok(t.flatten_all()?
+                        .to_vec1::<f32>()?
+                        .iter()
+                        .map(|v| if *v == 0.0 { 0 } else { v.to_bits() })
+                        .collect())
+                };
+                assert_eq!(norm(a)?, norm(b)?, "gradient of {name} {ctx}");
+            }
+        }
+        Ok(())
+    }
 
     /// The im2col convolution and its gradients equal candle's own `conv2d` (NCHW).
     #[test]
