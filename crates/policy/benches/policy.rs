@@ -266,6 +266,8 @@ fn quickstart(c: &mut Criterion, conv: ConvImpl) {
 }
 
 fn benches(c: &mut Criterion) {
+    // docs/BENCHMARKS.md names the instruction set of every figure
+    println!("isa policy gemm kernels: {}", policy::gemm_isa());
     let full = std::env::var("POLICY_BENCH_FULL").is_ok_and(|v| v == "1");
     let small = PolicyConfig::named_cpu("baseline_rgb").unwrap();
     let mut resnet128 = PolicyConfig::named("baseline_rgb").unwrap();

@@ -284,6 +284,7 @@ def timeit(f, budget_s=3.0, min_iters=5, warmup=2):
 
 
 def main():
+    print(f"isa torch cpu capability: {torch.backends.cpu.get_cpu_capability()}", flush=True)
     threads = int(sys.argv[1])
     full = "--full" in sys.argv
     torch.set_num_threads(threads)
