@@ -256,7 +256,7 @@ pub struct TrainConfig {
 
 /// The preset configuration of `model`.
 pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
-    let named = PolicyConfig::named(model).map_err(|e| RuntimeError::Config(e.to_string()))?;
+    let named = PolicyConfig::named(model).map_err(RuntimeError::Model)?;
     let dataset = DatasetSource {
         root: PathBuf::from("data/hm3ds"),
         split: "train".into(),
@@ -432,7 +432,7 @@ impl TrainConfig {
         }
         if self.imitation.enabled() {
             task::scripted_agent(&self.imitation.teacher, self.imitation.oracle)
-                .map_err(|e| RuntimeError::Config(format!("imitation.teacher: {e}")))?;
+                .map_err(RuntimeError::Teacher)?;
             if self.imitation.warmup_num_mini_batch > self.num_envs {
                 return bad(
                     "imitation.warmup_num_mini_batch",
@@ -492,17 +492,11 @@ impl TrainConfig {
                 ),
             );
         }
-        self.policy
-            .validate()
-            .map_err(|e| RuntimeError::Config(format!("policy: {e}")))?;
-        self.ppo
-            .validate()
-            .map_err(|e| RuntimeError::Config(e.to_string()))?;
-        // a task field's message starts with its path under `task`: say the key as written
-        self.task.validate().map_err(|e| match e {
-            task::TaskError::Config(m) => RuntimeError::Config(format!("task.{m}")),
-            e => RuntimeError::Config(format!("task: {e}")),
-        })?;
+        self.policy.validate().map_err(RuntimeError::PolicyConfig)?;
+        self.ppo.validate().map_err(RuntimeError::PpoConfig)?;
+        // a task field's message starts with its path under `task`: the error says the key as
+        // written
+        self.task.validate().map_err(RuntimeError::TaskConfig)?;
         Ok(())
     }
 
@@ -523,8 +517,10 @@ impl TrainConfig {
 
     /// The configuration as TOML text (what `config.toml` holds).
     pub fn to_toml(&self) -> Result<String> {
-        toml::to_string_pretty(self)
-            .map_err(|e| RuntimeError::Config(format!("cannot write the config as toml: {e}")))
+        toml::to_string_pretty(self).map_err(|source| RuntimeError::ConfigWrite {
+            what: "the config",
+            source,
+        })
     }
 }
 
@@ -550,19 +546,23 @@ pub fn parse_override(s: &str) -> Result<(String, toml::Value)> {
 
 /// Reads a TOML config file as a value tree; errors name the file.
 pub fn read_config_file(path: &Path) -> Result<toml::Table> {
-    let text = std::fs::read_to_string(path).map_err(|e| RuntimeError::ConfigFile {
+    let text = std::fs::read_to_string(path).map_err(|source| RuntimeError::ConfigRead {
         path: path.to_path_buf(),
-        reason: e.to_string(),
+        source,
     })?;
     text.parse::<toml::Table>()
-        .map_err(|e| RuntimeError::ConfigFile {
+        .map_err(|source| RuntimeError::ConfigToml {
             path: path.to_path_buf(),
-            reason: format!("malformed toml: {}", one_line(&e.to_string())),
+            source: Box::new(source),
         })
 }
 
-fn one_line(s: &str) -> String {
-    s.split_whitespace().collect::<Vec<_>>().join(" ")
+/// An error's message on one line (the TOML parser's spans several).
+pub(crate) fn one_line(e: &impl std::fmt::Display) -> String {
+    e.to_string()
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// Lays `over` onto `base`: every key of `over` must exist in `base` (`origin` names where the
@@ -633,20 +633,25 @@ pub fn resolve_config(src: &ConfigSources) -> Result<TrainConfig> {
         .iter()
         .map(|s| parse_override(s))
         .collect::<Result<Vec<_>>>()?;
-    let str_of = |v: &toml::Value, what: &str| -> Result<String> {
+    // why a value is not the string it must be (the caller says where it came from)
+    let str_of = |v: &toml::Value, what: &str| -> std::result::Result<String, String> {
         v.as_str()
             .map(str::to_string)
-            .ok_or_else(|| RuntimeError::Config(format!("{what} must be a string, got {v}")))
+            .ok_or_else(|| format!("{what} must be a string, got {v}"))
     };
     // the preset and the model decide the base tree, so read them first
     let mut preset = src.preset;
     let mut model = src.model.clone();
     for (k, v) in sets.iter().rev() {
         if k == "model" && model.is_none() {
-            model = Some(str_of(v, "model")?);
+            model = Some(str_of(v, "model").map_err(RuntimeError::Config)?);
         }
         if k == "preset" && preset.is_none() {
-            preset = Some(str_of(v, "preset")?.parse().map_err(RuntimeError::Config)?);
+            preset = Some(
+                str_of(v, "preset")
+                    .and_then(|s| s.parse())
+                    .map_err(RuntimeError::Config)?,
+            );
         }
     }
     if let Some((path, t)) = &file {
@@ -657,28 +662,24 @@ pub fn resolve_config(src: &ConfigSources) -> Result<TrainConfig> {
         if model.is_none()
             && let Some(v) = t.get("model")
         {
-            model = Some(str_of(v, "model").map_err(|e| fe(e.to_string()))?);
+            model = Some(str_of(v, "model").map_err(fe)?);
         }
         if preset.is_none()
             && let Some(v) = t.get("preset")
         {
-            preset = Some(
-                str_of(v, "preset")
-                    .map_err(|e| fe(e.to_string()))?
-                    .parse()
-                    .map_err(fe)?,
-            );
+            preset = Some(str_of(v, "preset").and_then(|s| s.parse()).map_err(fe)?);
         }
     }
     let preset = preset.unwrap_or_default();
     let model = model.unwrap_or_else(|| "proximity_aux".to_string());
     let mut base = preset_config(preset, &model)?;
     if let Some(name) = &src.task_preset {
-        base.task = TaskConfig::preset(name)
-            .map_err(|e| RuntimeError::Config(format!("--task-preset: {e}")))?;
+        base.task = TaskConfig::preset(name).map_err(RuntimeError::TaskPreset)?;
     }
-    let mut tree = toml::Table::try_from(&base)
-        .map_err(|e| RuntimeError::Config(format!("preset does not serialise: {e}")))?;
+    let mut tree = toml::Table::try_from(&base).map_err(|source| RuntimeError::ConfigWrite {
+        what: "the preset",
+        source,
+    })?;
     if let Some((path, t)) = &file {
         merge(&mut tree, t, "", &path.display().to_string()).map_err(|e| match e {
             RuntimeError::UnknownKey { key, .. } => RuntimeError::ConfigFile {
@@ -694,17 +695,22 @@ pub fn resolve_config(src: &ConfigSources) -> Result<TrainConfig> {
     tree.insert("model".into(), toml::Value::String(model));
     tree.insert(
         "preset".into(),
-        toml::Value::try_from(preset).map_err(|e| RuntimeError::Config(e.to_string()))?,
+        toml::Value::try_from(preset).map_err(|source| RuntimeError::ConfigWrite {
+            what: "the preset's name",
+            source,
+        })?,
     );
     let origin = match &src.file {
         Some(p) => p.display().to_string(),
         None => "the command line".into(),
     };
-    let cfg: TrainConfig = toml::Value::Table(tree)
-        .try_into()
-        .map_err(|e: toml::de::Error| {
-            RuntimeError::Config(format!("{origin}: {}", one_line(&e.to_string())))
-        })?;
+    let cfg: TrainConfig =
+        toml::Value::Table(tree)
+            .try_into()
+            .map_err(|source: toml::de::Error| RuntimeError::ConfigValue {
+                origin,
+                source: Box::new(source),
+            })?;
     cfg.validate()?;
     Ok(cfg)
 }
@@ -794,8 +800,10 @@ pub fn check_resume_config(stored_file: &Path, cfg: &TrainConfig) -> Result<()> 
         ..ConfigSources::default()
     })?;
     let table = |c: &TrainConfig| {
-        toml::Table::try_from(c)
-            .map_err(|e| RuntimeError::Config(format!("config does not serialise: {e}")))
+        toml::Table::try_from(c).map_err(|source| RuntimeError::ConfigWrite {
+            what: "the config",
+            source,
+        })
     };
     let (stored_tree, new_tree) = (table(&stored)?, table(cfg)?);
     let mut changed = Vec::new();

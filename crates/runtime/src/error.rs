@@ -52,7 +52,7 @@ pub enum RuntimeError {
     /// A configuration value is unusable (the message names the key).
     #[error("config: {0}")]
     Config(String),
-    /// The config file is missing or malformed.
+    /// A value of the config file is unusable (the message names the key).
     #[error("config file {}: {reason}", path.display())]
     ConfigFile {
         /// The file.
@@ -60,6 +60,61 @@ pub enum RuntimeError {
         /// Why.
         reason: String,
     },
+    /// The config file cannot be read.
+    #[error("config file {}: {source}", path.display())]
+    ConfigRead {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The config file is not TOML.
+    #[error("config file {}: malformed toml: {}", path.display(), crate::config::one_line(source))]
+    ConfigToml {
+        /// The file.
+        path: PathBuf,
+        /// The parser's error (shown on one line).
+        #[source]
+        source: Box<toml::de::Error>,
+    },
+    /// The merged configuration does not fit [`crate::TrainConfig`] (a value of the wrong type).
+    #[error("config: {origin}: {}", crate::config::one_line(source))]
+    ConfigValue {
+        /// Where the values came from (the file, or `the command line`).
+        origin: String,
+        /// The deserialiser's error (shown on one line).
+        #[source]
+        source: Box<toml::de::Error>,
+    },
+    /// A configuration does not serialise as TOML.
+    #[error("config: {what} does not serialise as toml: {source}")]
+    ConfigWrite {
+        /// Which (`the config`, `the preset`, ...).
+        what: &'static str,
+        /// The serialiser's error.
+        #[source]
+        source: toml::ser::Error,
+    },
+    /// `model` names no policy configuration.
+    #[error("config: model: {0}")]
+    Model(#[source] policy::PolicyError),
+    /// The `policy` section is rejected by the policy crate.
+    #[error("config: policy: {0}")]
+    PolicyConfig(#[source] policy::PolicyError),
+    /// The `ppo` section is rejected by the ppo crate (its message names the key).
+    #[error("config: {0}")]
+    PpoConfig(#[source] ppo::PpoError),
+    /// The `task` section is rejected by the task crate (the message names the key under
+    /// `task.`).
+    #[error("config: {}", TaskKey(.0))]
+    TaskConfig(#[source] task::TaskError),
+    /// `--task-preset` names no task preset.
+    #[error("config: --task-preset: {0}")]
+    TaskPreset(#[source] task::TaskError),
+    /// `imitation.teacher` names no scripted agent.
+    #[error("config: imitation.teacher: {0}")]
+    Teacher(#[source] task::TaskError),
     /// An override or file names a key the configuration does not have.
     #[error("unknown config key `{key}` (from {origin})")]
     UnknownKey {
@@ -163,6 +218,19 @@ pub enum RuntimeError {
         /// The OS error.
         source: std::io::Error,
     },
+}
+
+/// A task config error as the key the user wrote: `task.{field} …` for a field's message
+/// (which starts with its path under the task), else `task: {error}`.
+struct TaskKey<'a>(&'a task::TaskError);
+
+impl std::fmt::Display for TaskKey<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.0 {
+            task::TaskError::Config(m) => write!(f, "task.{m}"),
+            e => write!(f, "task: {e}"),
+        }
+    }
 }
 
 /// Result of this crate.

@@ -32,9 +32,9 @@ pub enum SceneError {
     Gltf {
         /// The file.
         path: PathBuf,
-        /// The gltf crate's error.
+        /// The gltf crate's error (boxed: it is large).
         #[source]
-        source: gltf::Error,
+        source: Box<gltf::Error>,
     },
     /// A glTF / GLB file parses but its content is unusable (empty, a node cycle, a
     /// primitive without positions, ...).

@@ -89,7 +89,7 @@ pub fn load_gltf_bytes(path: &Path, bytes: &[u8], cfg: &LoadConfig) -> Result<Sc
     }
     let parse_err = |source| Error::Gltf {
         path: path.to_path_buf(),
-        source,
+        source: Box::new(source),
     };
     let gltf = gltf::Gltf::from_slice(bytes).map_err(parse_err)?;
     let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
