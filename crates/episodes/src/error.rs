@@ -35,7 +35,7 @@ pub enum EpisodesError {
     /// The JSON is malformed or lacks a field habitat's format requires.
     #[error("{}: invalid episode json: {source}", path.display())]
     Json {
-        /// The file (`<memory>` for [`crate::to_json`]).
+        /// The file (`<memory>` for `to_json`).
         path: PathBuf,
         /// serde's error, with line and column.
         #[source]
