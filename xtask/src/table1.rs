@@ -83,48 +83,45 @@ enum RunState {
     Done,
 }
 
-/// Environment steps of the last row of `metrics.jsonl` (0 when there is none).
-fn last_env_steps(metrics: &Path) -> anyhow::Result<u64> {
-    let Ok(text) = std::fs::read_to_string(metrics) else {
-        return Ok(0);
-    };
-    let Some(line) = text.lines().rev().find(|l| !l.trim().is_empty()) else {
-        return Ok(0);
-    };
-    let row: serde_json::Value = serde_json::from_str(line)
-        .with_context(|| format!("{}: last row is not JSON", metrics.display()))?;
-    Ok(env_steps(&row).unwrap_or(0))
+/// What `trainer --run-status` says of a run folder: the trainer is the one reader of run
+/// folders (the checkpoint `latest` names, the metrics rows); xtask never parses them.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+struct RunStatus {
+    /// The checkpoint `checkpoints/latest` names, when it exists.
+    latest: Option<PathBuf>,
+    /// Environment steps of the last metrics row.
+    env_steps: u64,
+    /// The metrics rows' update times summed, seconds.
+    time_total_s: f64,
 }
 
-/// A metrics row's `env_steps` (the trainer writes it as a JSON number, `80384.0`).
-fn env_steps(row: &serde_json::Value) -> Option<u64> {
-    let v = row["env_steps"].as_f64()?;
-    (v.is_finite() && v >= 0.0).then_some(v as u64)
-}
-
-/// The checkpoint `checkpoints/latest` names, if any.
-fn latest_checkpoint(run: &Path) -> Option<PathBuf> {
-    let dir = run.join("checkpoints");
-    // the trainer writes the checkpoint's stem (`ckpt-000157`); accept a full file name too
-    let name = std::fs::read_to_string(dir.join("latest")).ok()?;
-    let name = name.trim();
-    let p = if name.ends_with(".safetensors") {
-        dir.join(name)
-    } else {
-        dir.join(format!("{name}.safetensors"))
-    };
-    p.is_file().then_some(p)
-}
-
-fn run_state(run: &Path, total: u64) -> anyhow::Result<RunState> {
-    if latest_checkpoint(run).is_none() {
-        return Ok(RunState::Fresh);
+/// Asks `trainer` what the run folder `dir` holds.
+fn run_status(trainer: &Path, dir: &Path) -> anyhow::Result<RunStatus> {
+    let out = Command::new(trainer)
+        .arg("--run-status")
+        .arg(dir)
+        .output()
+        .with_context(|| format!("cannot start {}", trainer.display()))?;
+    if !out.status.success() {
+        bail!(
+            "trainer --run-status {}: {}",
+            dir.display(),
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
     }
-    Ok(if last_env_steps(&run.join("metrics.jsonl"))? >= total {
+    serde_json::from_slice(&out.stdout)
+        .with_context(|| format!("trainer --run-status {}: not a run status", dir.display()))
+}
+
+/// Where a run stands: fresh without a checkpoint, done when its metrics reach `total`.
+fn run_state(s: &RunStatus, total: u64) -> RunState {
+    if s.latest.is_none() {
+        RunState::Fresh
+    } else if s.env_steps >= total {
         RunState::Done
     } else {
         RunState::Resume
-    })
+    }
 }
 
 /// Total steps a run of `preset` trains for, as the trainer resolves it.
@@ -179,7 +176,7 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
         for seed in 0..a.seeds {
             let name = format!("{model}-{}-seed{seed}", a.preset);
             let dir = runs_dir.join(&name);
-            let state = run_state(&dir, total)?;
+            let state = run_state(&run_status(&trainer, &dir)?, total);
             let t0 = Instant::now();
             let mut cmd = Command::new(&trainer);
             match state {
@@ -207,7 +204,8 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
                     run_cmd(&mut cmd)?;
                 }
             }
-            let ckpt = latest_checkpoint(&dir)
+            let ckpt = run_status(&trainer, &dir)?
+                .latest
                 .with_context(|| format!("{}: no checkpoint after training", dir.display()))?;
             walls.push((name, seed, state, t0.elapsed().as_secs_f64()));
             checkpoints.push(ckpt);
@@ -239,11 +237,11 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
     };
     let mut rows = Vec::with_capacity(walls.len());
     for (name, _, state, _) in &walls {
-        let (steps, wall) = run_totals(&runs_dir.join(name).join("metrics.jsonl"))?;
+        let status = run_status(&trainer, &runs_dir.join(name))?;
         rows.push(RunRow {
             name: name.clone(),
-            steps,
-            wall_s: wall,
+            steps: status.env_steps,
+            wall_s: status.time_total_s,
             state: *state,
         });
     }
@@ -345,46 +343,25 @@ fn table1_markdown(rows: &[RunRow], seeds: u64, table_md: &str) -> String {
     md
 }
 
-/// (last `env_steps`, summed `time_total_s`) of a run's `metrics.jsonl`.
-fn run_totals(metrics: &Path) -> anyhow::Result<(u64, f64)> {
-    let text = std::fs::read_to_string(metrics)
-        .with_context(|| format!("cannot read {}", metrics.display()))?;
-    let mut steps = 0;
-    let mut wall = 0.0;
-    for line in text.lines().filter(|l| !l.trim().is_empty()) {
-        let row: serde_json::Value = serde_json::from_str(line)
-            .with_context(|| format!("{}: a row is not JSON", metrics.display()))?;
-        steps = env_steps(&row).unwrap_or(steps);
-        wall += row["time_total_s"].as_f64().unwrap_or(0.0);
-    }
-    Ok((steps, wall))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn run_state_follows_metrics_and_checkpoint() {
-        let dir = std::env::temp_dir().join(format!("xtask-table1-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(dir.join("checkpoints")).unwrap();
-        assert_eq!(run_state(&dir, 100).unwrap(), RunState::Fresh);
-        std::fs::write(dir.join("checkpoints/ckpt-000001.safetensors"), b"x").unwrap();
-        std::fs::write(dir.join("checkpoints/latest"), "ckpt-000001\n").unwrap();
-        std::fs::write(dir.join("metrics.jsonl"), "{\"env_steps\": 64}\n").unwrap();
-        assert_eq!(run_state(&dir, 100).unwrap(), RunState::Resume);
-        std::fs::write(
-            dir.join("metrics.jsonl"),
-            "{\"env_steps\": 64.0, \"time_total_s\": 1.5}\n{\"env_steps\": 128.0, \"time_total_s\": 2.0}\n",
+    fn run_state_follows_the_checkpoint_and_the_steps() {
+        let status = |latest: Option<&str>, env_steps| RunStatus {
+            latest: latest.map(PathBuf::from),
+            env_steps,
+            time_total_s: 0.0,
+        };
+        assert_eq!(run_state(&status(None, 500), 100), RunState::Fresh);
+        assert_eq!(run_state(&status(Some("c"), 64), 100), RunState::Resume);
+        assert_eq!(run_state(&status(Some("c"), 128), 100), RunState::Done);
+        let s: RunStatus = serde_json::from_str(
+            r#"{"latest":"runs/x/checkpoints/ckpt-000001.safetensors","env_steps":128,"time_total_s":3.5}"#,
         )
         .unwrap();
-        assert_eq!(run_state(&dir, 100).unwrap(), RunState::Done);
-        assert_eq!(run_totals(&dir.join("metrics.jsonl")).unwrap(), (128, 3.5));
-        std::fs::write(dir.join("metrics.jsonl"), "not json\n").unwrap();
-        let e = run_state(&dir, 100).unwrap_err().to_string();
-        assert!(e.contains("metrics.jsonl") && e.contains("not JSON"), "{e}");
-        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(run_state(&s, 128), RunState::Done);
     }
 
     #[test]

@@ -64,11 +64,18 @@ pub struct RankMeta<W> {
     pub window: W,
 }
 
-/// The checkpoint `run_dir/checkpoints/latest` names, if it exists.
+/// The checkpoint `run_dir/checkpoints/latest` names, if it exists: the one reader of
+/// `latest` (the trainer writes the checkpoint's stem, `ckpt-000157`; a full file name is
+/// accepted too).
 pub fn latest_checkpoint(run_dir: &Path) -> Option<PathBuf> {
     let dir = run_dir.join("checkpoints");
-    let stem = std::fs::read_to_string(dir.join("latest")).ok()?;
-    let p = dir.join(format!("{}.safetensors", stem.trim()));
+    let name = std::fs::read_to_string(dir.join("latest")).ok()?;
+    let name = name.trim();
+    let p = if name.ends_with(".safetensors") {
+        dir.join(name)
+    } else {
+        dir.join(format!("{name}.safetensors"))
+    };
     p.is_file().then_some(p)
 }
 

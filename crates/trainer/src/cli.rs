@@ -71,6 +71,10 @@ pub(crate) struct Cli {
     /// Print the resolved config and exit.
     #[arg(long)]
     pub print_config: bool,
+    /// Print what RUN_DIR holds (the checkpoint `latest` names, the metrics' last step count
+    /// and summed update time) as one JSON line and exit (`xtask table1` reads it).
+    #[arg(long, value_name = "RUN_DIR")]
+    pub run_status: Option<PathBuf>,
     /// Redraw the learning curve (RUN_DIR/curve.png) from RUN_DIR/metrics.jsonl and exit.
     #[arg(long, value_name = "RUN_DIR")]
     pub plot: Option<PathBuf>,
@@ -136,6 +140,11 @@ fn config_of(cli: &Cli) -> anyhow::Result<(TrainConfig, PathBuf, bool)> {
 
 /// Runs the command line: resolve the config, install the Ctrl-C / SIGTERM handler, train.
 pub(crate) fn run_cli(cli: Cli) -> anyhow::Result<()> {
+    if let Some(dir) = &cli.run_status {
+        let status = trainer::RunFolder::read(dir)?;
+        println!("{}", serde_json::to_string(&status)?);
+        return Ok(());
+    }
     if let Some(dir) = &cli.plot {
         let png = dir.join("curve.png");
         trainer::plot_curve(&dir.join("metrics.jsonl"), &png, None)?;

@@ -19,12 +19,13 @@ mod metrics;
 mod model;
 mod rollout;
 mod run;
-mod run_files;
+pub mod run_files;
 
 pub use metrics::{EpisodeMeans, MetricsLog, Window, plot_curve};
 pub use model::PolicyAdapter;
 pub use rollout::{RolloutTiming, group_ranges};
 pub use run::{TrainOptions, TrainSummary, evaluate, evaluate_logged, train};
+pub use run_files::{MetricsRecord, RunFolder};
 
 use std::path::PathBuf;
 
@@ -70,6 +71,13 @@ pub enum TrainError {
     },
     #[error("plot: {0}")]
     Plot(String),
+    /// A `metrics.jsonl` row is not a JSON object of numbers.
+    #[error("{}:{line}: not a metrics row: {source}", path.display())]
+    MetricsRow {
+        path: PathBuf,
+        line: usize,
+        source: serde_json::Error,
+    },
     /// Writing the TensorBoard event file failed.
     #[error(transparent)]
     TensorBoard(#[from] tblog::TblogError),

@@ -288,19 +288,19 @@ impl MetricsLog {
     }
 }
 
-/// Reads `(env_steps, key)` series from a `metrics.jsonl`.
-pub fn read_series(jsonl: &Path, keys: &[&str]) -> Result<Vec<Vec<(f64, f64)>>> {
+/// The learning curve's `(env_steps, value)` series of a `metrics.jsonl`: success, SPL, human
+/// collision and return (rows that do not parse, e.g. a line cut by a crash, are skipped).
+fn curve_series(jsonl: &Path) -> Result<[Vec<(f64, f64)>; 4]> {
     let text = std::fs::read_to_string(jsonl).map_err(TrainError::io(jsonl, ""))?;
-    let mut out = vec![Vec::new(); keys.len()];
-    for line in text.lines() {
-        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
-            continue;
-        };
-        let Some(x) = v.get("env_steps").and_then(serde_json::Value::as_f64) else {
-            continue;
-        };
-        for (k, s) in keys.iter().zip(out.iter_mut()) {
-            if let Some(y) = v.get(*k).and_then(serde_json::Value::as_f64) {
+    let mut out: [Vec<(f64, f64)>; 4] = Default::default();
+    for (_, row) in crate::run_files::metrics_records(&text) {
+        let Ok(r) = row else { continue };
+        let Some(x) = r.env_steps else { continue };
+        for (y, s) in [r.success, r.spl, r.human_collision, r.reward]
+            .into_iter()
+            .zip(out.iter_mut())
+        {
+            if let Some(y) = y {
                 s.push((x, y));
             }
         }
@@ -417,7 +417,7 @@ fn panel<DB: DrawingBackend>(
 /// collision over recent episodes, and the mean episode return; dashed lines mark the
 /// untrained policy's evaluation (`before`: success, human collision) when given.
 pub fn plot_curve(jsonl: &Path, png: &Path, before: Option<(f64, f64)>) -> Result<()> {
-    let s = read_series(jsonl, &["success", "spl", "human_collision", "reward"])?;
+    let s = curve_series(jsonl)?;
     plotting::write_png(png, (900, 700), |root| {
         let (top, bottom) = root.split_vertically(400);
         let base: Vec<(f64, RGBColor)> = match before {
