@@ -98,10 +98,15 @@ pub fn load_gltf_bytes(path: &Path, bytes: &[u8], cfg: &LoadConfig) -> Result<Sc
     let images = gltf::import_images(&gltf.document, Some(&base), &buffers).map_err(parse_err)?;
     let doc = gltf.document;
 
-    let mut out = SceneMesh::default();
-    let mut material_map: HashMap<Option<usize>, u32> = HashMap::new();
-    let mut texture_map: HashMap<usize, usize> = HashMap::new();
-    let mut vertex_map: HashMap<VertexKey, u32> = HashMap::new();
+    let mut mesh = MeshBuilder {
+        out: SceneMesh::default(),
+        up: cfg.up_axis,
+        buffers: &buffers,
+        images: &images,
+        material_map: HashMap::new(),
+        texture_map: HashMap::new(),
+        vertex_map: HashMap::new(),
+    };
 
     // Roots: the default scene, else the first scene, else every parentless node.
     let roots: Vec<gltf::Node> = match doc.default_scene().or_else(|| doc.scenes().next()) {
@@ -123,78 +128,181 @@ pub fn load_gltf_bytes(path: &Path, bytes: &[u8], cfg: &LoadConfig) -> Result<Sc
             return Err(gltf_err("node hierarchy deeper than 64 (cycle?)".into()));
         }
         let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
-        if let Some(mesh) = node.mesh() {
-            for prim in mesh.primitives() {
-                append_primitive(
-                    &mut out,
-                    &prim,
-                    node.index(),
-                    &mut vertex_map,
-                    world,
-                    cfg.up_axis,
-                    &buffers,
-                    &images,
-                    &mut material_map,
-                    &mut texture_map,
-                )
-                .map_err(gltf_err)?;
+        if let Some(m) = node.mesh() {
+            for prim in m.primitives() {
+                mesh.append_primitive(&prim, node.index(), world)
+                    .map_err(gltf_err)?;
             }
         }
         for child in node.children() {
             stack.push((child, world, depth + 1));
         }
     }
-    Ok(out)
+    Ok(mesh.out)
 }
 
 /// Primitives of one node that share their vertex accessors share their vertices.
 type VertexKey = (usize, usize, Option<usize>, Option<usize>);
 
-#[allow(clippy::too_many_arguments)]
-fn append_primitive(
-    out: &mut SceneMesh,
-    prim: &gltf::Primitive,
-    node: usize,
-    vertex_map: &mut HashMap<VertexKey, u32>,
-    world: Mat4,
+/// The mesh a glTF document's primitives are appended to, with what they share: materials,
+/// textures (by image) and vertices (by node and accessors).
+struct MeshBuilder<'a> {
+    out: SceneMesh,
     up: UpAxis,
-    buffers: &[gltf::buffer::Data],
-    images: &[gltf::image::Data],
-    material_map: &mut HashMap<Option<usize>, u32>,
-    texture_map: &mut HashMap<usize, usize>,
-) -> std::result::Result<(), String> {
+    buffers: &'a [gltf::buffer::Data],
+    images: &'a [gltf::image::Data],
+    material_map: HashMap<Option<usize>, u32>,
+    texture_map: HashMap<usize, usize>,
+    vertex_map: HashMap<VertexKey, u32>,
+}
+
+/// A primitive's vertex attributes (colours white and UVs 0 where the file has none).
+struct Attributes {
+    positions: Vec<[f32; 3]>,
+    colors: Vec<[f32; 4]>,
+    uvs: Vec<[f32; 2]>,
+}
+
+impl MeshBuilder<'_> {
+    /// Appends the triangles of one primitive of `node` placed by `world` (points and lines
+    /// carry no surface and are skipped); an error is the reason, without the file.
+    fn append_primitive(
+        &mut self,
+        prim: &gltf::Primitive,
+        node: usize,
+        world: Mat4,
+    ) -> std::result::Result<(), String> {
+        use gltf::mesh::Mode;
+        let mode = prim.mode();
+        if !matches!(
+            mode,
+            Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
+        ) {
+            return Ok(()); // points and lines carry no surface
+        }
+        let reader = prim.reader(|b| self.buffers.get(b.index()).map(|d| &d.0[..]));
+        let Some(positions) = reader.read_positions() else {
+            return Ok(());
+        };
+        let positions: Vec<[f32; 3]> = positions.collect();
+        let n = positions.len();
+        let colors: Vec<[f32; 4]> = match reader.read_colors(0) {
+            Some(c) => c.into_rgba_f32().collect(),
+            None => vec![[1.0; 4]; n],
+        };
+        let uvs: Vec<[f32; 2]> = match reader.read_tex_coords(0) {
+            Some(t) => t.into_f32().collect(),
+            None => vec![[0.0; 2]; n],
+        };
+        if colors.len() != n || uvs.len() != n {
+            return Err("vertex attribute counts differ".into());
+        }
+        let raw: Vec<u32> = match reader.read_indices() {
+            Some(i) => i.into_u32().collect(),
+            None => (0..n as u32).collect(),
+        };
+        if let Some(bad) = raw.iter().find(|&&i| i as usize >= n) {
+            return Err(format!("index {bad} out of range for {n} vertices"));
+        }
+        let tris = triangles(mode, &raw);
+        let flip = world.determinant() < 0.0;
+        let mat_index = self.material(&prim.material());
+        let attributes = Attributes {
+            positions,
+            colors,
+            uvs,
+        };
+        let v0 = self.vertices(prim, node, world, &attributes)?;
+        for t in tris {
+            if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+                continue;
+            }
+            let t = if flip { [t[0], t[2], t[1]] } else { t };
+            self.out.indices.push(t.map(|i| i + v0));
+            self.out.tri_material.push(mat_index);
+        }
+        Ok(())
+    }
+
+    /// The index of `mat` in the mesh's materials, added (with its base-colour texture) the
+    /// first time it is seen.
+    fn material(&mut self, mat: &gltf::Material) -> u32 {
+        let key = mat.index();
+        if let Some(&m) = self.material_map.get(&key) {
+            return m;
+        }
+        let pbr = mat.pbr_metallic_roughness();
+        let texture = match pbr.base_color_texture() {
+            Some(info) => {
+                let img_index = info.texture().source().index();
+                match self.texture_map.get(&img_index) {
+                    Some(&t) => Some(t),
+                    None => match self.images.get(img_index).and_then(to_rgba8) {
+                        Some(tex) => {
+                            self.out.textures.push(tex);
+                            let t = self.out.textures.len() - 1;
+                            self.texture_map.insert(img_index, t);
+                            Some(t)
+                        }
+                        None => None,
+                    },
+                }
+            }
+            None => None,
+        };
+        self.out.materials.push(Material {
+            base_color: pbr.base_color_factor(),
+            texture,
+        });
+        let m = (self.out.materials.len() - 1) as u32;
+        self.material_map.insert(key, m);
+        m
+    }
+
+    /// The index of the primitive's first vertex: its vertices in world coordinates (Y up),
+    /// appended unless a primitive of the same node with the same accessors already did.
+    fn vertices(
+        &mut self,
+        prim: &gltf::Primitive,
+        node: usize,
+        world: Mat4,
+        a: &Attributes,
+    ) -> std::result::Result<u32, String> {
+        let accessor = |s: gltf::Semantic| prim.get(&s).map(|a| a.index());
+        let key = (
+            node,
+            accessor(gltf::Semantic::Positions).unwrap_or(usize::MAX),
+            accessor(gltf::Semantic::Colors(0)),
+            accessor(gltf::Semantic::TexCoords(0)),
+        );
+        if let Some(&v0) = self.vertex_map.get(&key) {
+            return Ok(v0);
+        }
+        let out = &mut self.out;
+        let v0 = out.positions.len() as u32;
+        for (i, p) in a.positions.iter().enumerate() {
+            let w = self
+                .up
+                .to_y_up(world.transform_point3(Vec3::from_array(*p)));
+            if !w.is_finite() {
+                return Err(format!(
+                    "non-finite vertex: {} vertex {i} is {:?} in the file, {w} in the world",
+                    prim_name(prim, node),
+                    p
+                ));
+            }
+            out.positions.push(w);
+        }
+        out.colors.extend_from_slice(&a.colors);
+        out.uvs.extend(a.uvs.iter().map(|t| Vec2::from_array(*t)));
+        self.vertex_map.insert(key, v0);
+        Ok(v0)
+    }
+}
+
+/// The triangles of a triangle list, strip or fan over vertex indices `raw`.
+fn triangles(mode: gltf::mesh::Mode, raw: &[u32]) -> Vec<[u32; 3]> {
     use gltf::mesh::Mode;
-    let mode = prim.mode();
-    if !matches!(
-        mode,
-        Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
-    ) {
-        return Ok(()); // points and lines carry no surface
-    }
-    let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
-    let Some(positions) = reader.read_positions() else {
-        return Ok(());
-    };
-    let positions: Vec<[f32; 3]> = positions.collect();
-    let n = positions.len();
-    let colors: Vec<[f32; 4]> = match reader.read_colors(0) {
-        Some(c) => c.into_rgba_f32().collect(),
-        None => vec![[1.0; 4]; n],
-    };
-    let uvs: Vec<[f32; 2]> = match reader.read_tex_coords(0) {
-        Some(t) => t.into_f32().collect(),
-        None => vec![[0.0; 2]; n],
-    };
-    if colors.len() != n || uvs.len() != n {
-        return Err("vertex attribute counts differ".into());
-    }
-    let raw: Vec<u32> = match reader.read_indices() {
-        Some(i) => i.into_u32().collect(),
-        None => (0..n as u32).collect(),
-    };
-    if let Some(bad) = raw.iter().find(|&&i| i as usize >= n) {
-        return Err(format!("index {bad} out of range for {n} vertices"));
-    }
     let mut tris: Vec<[u32; 3]> = Vec::with_capacity(raw.len() / 3);
     match mode {
         Mode::Triangles => tris.extend(raw.chunks_exact(3).map(|c| [c[0], c[1], c[2]])),
@@ -213,81 +321,7 @@ fn append_primitive(
             }
         }
     }
-    let flip = world.determinant() < 0.0;
-
-    // material
-    let mat = prim.material();
-    let key = mat.index();
-    let mat_index = match material_map.get(&key) {
-        Some(&m) => m,
-        None => {
-            let pbr = mat.pbr_metallic_roughness();
-            let texture = match pbr.base_color_texture() {
-                Some(info) => {
-                    let img_index = info.texture().source().index();
-                    match texture_map.get(&img_index) {
-                        Some(&t) => Some(t),
-                        None => match images.get(img_index).and_then(to_rgba8) {
-                            Some(tex) => {
-                                out.textures.push(tex);
-                                let t = out.textures.len() - 1;
-                                texture_map.insert(img_index, t);
-                                Some(t)
-                            }
-                            None => None,
-                        },
-                    }
-                }
-                None => None,
-            };
-            out.materials.push(Material {
-                base_color: pbr.base_color_factor(),
-                texture,
-            });
-            let m = (out.materials.len() - 1) as u32;
-            material_map.insert(key, m);
-            m
-        }
-    };
-
-    let accessor = |s: gltf::Semantic| prim.get(&s).map(|a| a.index());
-    let key = (
-        node,
-        accessor(gltf::Semantic::Positions).unwrap_or(usize::MAX),
-        accessor(gltf::Semantic::Colors(0)),
-        accessor(gltf::Semantic::TexCoords(0)),
-    );
-    let v0 = match vertex_map.get(&key) {
-        Some(&v0) => v0,
-        None => {
-            let v0 = out.positions.len() as u32;
-            for (i, p) in positions.iter().enumerate() {
-                let w = up.to_y_up(world.transform_point3(Vec3::from_array(*p)));
-                if !w.is_finite() {
-                    return Err(format!(
-                        "non-finite vertex: {} vertex {i} is {:?} in the file, {w} in the \
-                         world",
-                        prim_name(prim, node),
-                        p
-                    ));
-                }
-                out.positions.push(w);
-            }
-            out.colors.extend_from_slice(&colors);
-            out.uvs.extend(uvs.iter().map(|t| Vec2::from_array(*t)));
-            vertex_map.insert(key, v0);
-            v0
-        }
-    };
-    for t in tris {
-        if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
-            continue;
-        }
-        let t = if flip { [t[0], t[2], t[1]] } else { t };
-        out.indices.push(t.map(|i| i + v0));
-        out.tri_material.push(mat_index);
-    }
-    Ok(())
+    tris
 }
 
 /// `node N primitive P`, for error messages.
