@@ -40,8 +40,8 @@ pub use collision::{
 };
 pub use error::{EncounterError, Result};
 pub use extract::{
-    Encounter, EncounterClass, EncounterConfig, angle_between, classify, extract_encounters,
-    extract_encounters_into, segments_intersect, step_hit_person,
+    Encounter, EncounterClass, EncounterConfig, TOUCH_TOLERANCE_M, angle_between, classify,
+    extract_encounters, extract_encounters_into, segments_intersect, step_hit_person,
 };
 pub use io::{parse_line, read_jsonl, read_jsonl_from, write_episode, write_jsonl};
 pub use stats::{ClassStats, EncounterAccumulator, EncounterReport, aggregate, analyse};

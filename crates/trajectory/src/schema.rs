@@ -87,7 +87,7 @@ pub struct TrajectoryStep {
 }
 
 /// One episode: a header and its steps. Serialised as one JSON object per line of a
-/// `.jsonl` file (see [`crate::read_jsonl`]).
+/// `.jsonl` file (`encounters::read_jsonl` reads one).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeLog {
     /// Schema version ([`SCHEMA_VERSION`]).
