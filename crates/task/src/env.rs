@@ -66,6 +66,24 @@ pub struct StepOutcome {
     pub info: StepInfo,
 }
 
+/// The agent's part of one step ([`Env::step`]).
+struct AgentMove {
+    from: Vec3,
+    to: Vec3,
+    /// Linear velocity asked for, m/s.
+    lin_vel: f32,
+    hit_navmesh: bool,
+    /// 3D distance moved, metres.
+    moved: f32,
+}
+
+/// The people's part of one step: the closest agent–person distance during it, and whether
+/// every person ends the step at least `psc_distance_m` away.
+struct PeopleDistances {
+    min_d: f32,
+    all_far: bool,
+}
+
 /// A SocialNav environment running one episode at a time.
 #[derive(Debug, Clone)]
 pub struct Env {
@@ -180,24 +198,75 @@ impl Env {
     }
 
     /// Advances one time step with `action = [lin_vel, ang_vel]` in `[-1, 1]²` (clipped;
-    /// `ang_vel > 0` turns clockwise).
+    /// `ang_vel > 0` turns clockwise): the agent moves, then the people; the goal distance,
+    /// termination and [`reward`] follow; then the step is recorded.
     pub fn step(&mut self, action: [f32; 2]) -> Result<StepOutcome> {
         if self.done {
             return Err(TaskError::EpisodeDone(self.spec.episode_id.clone()));
         }
-        let cfg = &self.cfg;
-        let navmesh = &self.scene.navmesh;
         let (a, clipped) = clip_action(action);
-        let dt = cfg.dt_s;
+        let agent = self.move_agent(a);
+        let people = self.move_people(agent.from, agent.to);
+        let cfg = &self.cfg;
+        let touched = people.min_d < cfg.human_collision_distance_m;
 
-        // Agent: translate along the current heading, filter through the navmesh with
-        // sliding, then turn (habitat's velocity-control integration order).
+        // Goal distance (a pure turn cannot change it).
+        let d_prev = self.d_goal;
+        if agent.moved > 0.0 {
+            let d = self.goal_field.distance(&self.scene.navmesh, agent.to);
+            if d.is_finite() {
+                self.d_goal = d;
+            }
+        }
+        let reached = self.d_goal < cfg.success_distance_m;
+        let (success, human_collision) = if cfg.success_beats_collision {
+            (reached, touched && !reached)
+        } else {
+            (reached && !touched, touched)
+        };
+        self.steps += 1;
+        let timeout = !success && !human_collision && self.steps >= cfg.max_steps;
+        let done = success || human_collision || timeout;
+        let moving_backwards = agent.lin_vel < 0.0;
+        let reward = reward(
+            &RewardEvents {
+                d_goal_before_m: d_prev,
+                d_goal_after_m: self.d_goal,
+                hit_navmesh: agent.hit_navmesh,
+                moving_backwards,
+                success,
+                human_collision,
+            },
+            &cfg.reward,
+        );
+        let info = StepInfo {
+            success,
+            hit_navmesh: agent.hit_navmesh,
+            moving_backwards,
+            human_collision,
+            timeout,
+            action_clipped: clipped,
+            distance_to_goal_m: self.d_goal,
+            min_person_distance_m: people.min_d,
+        };
+        self.done = done;
+        self.last = StepOutcome { reward, done, info };
+        self.record_step(a, agent.moved, people.all_far);
+        Ok(self.last)
+    }
+
+    /// The agent's move under the clipped action `a`: translate along the current heading,
+    /// filter through the navmesh with sliding, then turn (habitat's velocity-control
+    /// integration order). Updates the pose and velocity.
+    fn move_agent(&mut self, a: [f32; 2]) -> AgentMove {
+        let cfg = &self.cfg;
+        let dt = cfg.dt_s;
         let from = self.pose.position;
         let lin_vel = cfg.linear_velocity(a[0]);
         let asked = forward_from_yaw(self.pose.yaw_rad) * (lin_vel * dt);
         let asked_len = asked.length();
         let (to, hit_navmesh) = if asked_len > 0.0 {
-            let r = navmesh.try_step(from, from + asked);
+            let r = self.scene.navmesh.try_step(from, from + asked);
             let moved = planar_len(r.position - from);
             (r.position, moved < asked_len - cfg.hit_eps_m)
         } else {
@@ -206,13 +275,23 @@ impl Env {
         let yaw_rate = -a[1] * cfg.max_ang_vel_deg_s.to_radians();
         self.pose = Pose::new(to, wrap_angle(self.pose.yaw_rad + yaw_rate * dt));
         self.velocity = (to - from) / dt;
-        // SPL's p sums 3D distances between positions, as habitat-lab (a climb counts)
-        let moved = (to - from).length();
+        AgentMove {
+            from,
+            to,
+            lin_vel,
+            hit_navmesh,
+            // SPL's p sums 3D distances between positions, as habitat-lab (a climb counts)
+            moved: (to - from).length(),
+        }
+    }
 
-        // People move over the same interval; in reactive mode they see the agent's motion.
+    /// The people's move over the same interval (in reactive mode they see the agent's
+    /// motion `from → to`), and each one's distance to the agent during the step.
+    fn move_people(&mut self, from: Vec3, to: Vec3) -> PeopleDistances {
+        let cfg = &self.cfg;
         self.prev_people_pos.copy_from_slice(&self.people_pos);
         self.crowd.step(
-            navmesh,
+            &self.scene.navmesh,
             Some(&AgentDisc {
                 position: from,
                 velocity: self.velocity,
@@ -234,49 +313,12 @@ impl Env {
             self.step_dist[i] = d;
             min_d = min_d.min(d);
         }
-        let touched = min_d < cfg.human_collision_distance_m;
+        PeopleDistances { min_d, all_far }
+    }
 
-        // Goal distance (a pure turn cannot change it).
-        let d_prev = self.d_goal;
-        if moved > 0.0 {
-            let d = self.goal_field.distance(navmesh, to);
-            if d.is_finite() {
-                self.d_goal = d;
-            }
-        }
-        let reached = self.d_goal < cfg.success_distance_m;
-        let (success, human_collision) = if cfg.success_beats_collision {
-            (reached, touched && !reached)
-        } else {
-            (reached && !touched, touched)
-        };
-        self.steps += 1;
-        let timeout = !success && !human_collision && self.steps >= cfg.max_steps;
-        let done = success || human_collision || timeout;
-        let moving_backwards = lin_vel < 0.0;
-        let reward = reward(
-            &RewardEvents {
-                d_goal_before_m: d_prev,
-                d_goal_after_m: self.d_goal,
-                hit_navmesh,
-                moving_backwards,
-                success,
-                human_collision,
-            },
-            &cfg.reward,
-        );
-        let info = StepInfo {
-            success,
-            hit_navmesh,
-            moving_backwards,
-            human_collision,
-            timeout,
-            action_clipped: clipped,
-            distance_to_goal_m: self.d_goal,
-            min_person_distance_m: min_d,
-        };
-        self.done = done;
-        self.last = StepOutcome { reward, done, info };
+    /// Measures, observation, trajectory hash and log after the step that `self.last` holds.
+    fn record_step(&mut self, a: [f32; 2], moved: f32, all_far: bool) {
+        let StepOutcome { reward, done, info } = self.last;
         self.acc.add_step(moved, &info, all_far);
         self.obs.prev_action = a;
         self.update_observation();
@@ -298,7 +340,6 @@ impl Env {
                 }
             }
         }
-        Ok(self.last)
     }
 
     fn update_observation(&mut self) {
