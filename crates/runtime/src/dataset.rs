@@ -96,76 +96,15 @@ pub fn load_dataset(cfg: &DatasetSource, split: &str, task: &TaskConfig) -> Resu
     } else {
         resolve_data_path(&cfg.scenes_dir)
     };
-    let mut ids: Vec<String> = raw
-        .iter()
-        .map(|e| e.scene_id.clone())
-        .collect::<BTreeSet<_>>()
-        .into_iter()
-        .collect();
-    if cfg.max_scenes > 0 {
-        ids.truncate(cfg.max_scenes);
-    }
-    let keep: BTreeSet<&str> = ids.iter().map(String::as_str).collect();
-    let mut specs = Vec::new();
-    let mut rejections: Vec<(String, String)> = Vec::new();
-    let mut unstored = HashSet::new();
-    for e in &raw {
-        if !keep.contains(e.scene_id.as_str()) {
-            continue;
-        }
-        if cfg.max_geodesic_m > 0.0 && e.geodesic_distance_m() > cfg.max_geodesic_m {
-            continue;
-        }
-        if !e.stores_people() {
-            if cfg.people == PeopleMode::RequireStored {
-                return Err(bad(DatasetProblem::PeopleNotStored {
-                    episode_id: e.episode_id.clone(),
-                    scene_id: e.scene_id.clone(),
-                }));
-            }
-            unstored.insert((e.scene_id.clone(), e.episode_id.clone()));
-        }
-        if let Some(why) = e.format_problem() {
-            rejections.push((e.episode_id.clone(), why));
-            continue;
-        }
-        let goal = e
-            .goal_position()
-            .ok_or_else(|| bad(DatasetProblem::NoGoal(e.episode_id.clone())))?;
-        specs.push(EpisodeSpec {
-            episode_id: e.episode_id.clone(),
-            scene_id: e.scene_id.clone(),
-            start: e.start_pose(),
-            goal,
-            geodesic_distance_m: e.geodesic_distance_m(),
-            people: e.people_specs(),
-        });
-    }
-    if specs.is_empty() {
-        return Err(bad(DatasetProblem::NoneLeft {
-            max_geodesic_m: cfg.max_geodesic_m,
-            max_scenes: cfg.max_scenes,
-        }));
-    }
+    let Selected {
+        specs,
+        mut rejections,
+        unstored,
+    } = select_episodes(&raw, cfg).map_err(bad)?;
     let used: BTreeSet<&str> = specs.iter().map(|s| s.scene_id.as_str()).collect();
     let scenes = load_scenes(&scenes_dir, used, cfg.all_floors)?;
     let total = specs.len() + rejections.len();
-    let checked: Vec<(EpisodeSpec, Option<String>)> = specs
-        .into_par_iter()
-        .map(|s| {
-            let why = task::validate_episode(&scenes[&s.scene_id].navmesh, &s, task)
-                .err()
-                .map(|e| e.episode_problem().unwrap_or_else(|| e.to_string()));
-            (s, why)
-        })
-        .collect();
-    let mut episodes = Vec::with_capacity(checked.len());
-    for (s, why) in checked {
-        match why {
-            None => episodes.push(s),
-            Some(why) => rejections.push((s.episode_id, why)),
-        }
-    }
+    let mut episodes = validate_episodes(specs, &scenes, task, &mut rejections);
     if episodes.is_empty() {
         return Err(bad(DatasetProblem::AllRejected {
             total,
@@ -214,6 +153,106 @@ pub fn load_dataset(cfg: &DatasetSource, split: &str, task: &TaskConfig) -> Resu
         people_at_reset,
         people_note,
     })
+}
+
+/// The episodes of a split that pass the filters, before their scenes are loaded.
+struct Selected {
+    specs: Vec<EpisodeSpec>,
+    /// Episodes whose format is unusable: id and why.
+    rejections: Vec<(String, String)>,
+    /// `(scene, episode)` of the kept episodes that store no people.
+    unstored: HashSet<(String, String)>,
+}
+
+/// The episodes of `raw` in the first `max_scenes` scenes (by id) and within
+/// `max_geodesic_m`, as specs; episodes with a format problem are rejected.
+fn select_episodes(
+    raw: &[episodes::Episode],
+    cfg: &DatasetSource,
+) -> std::result::Result<Selected, DatasetProblem> {
+    let mut ids: Vec<String> = raw
+        .iter()
+        .map(|e| e.scene_id.clone())
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    if cfg.max_scenes > 0 {
+        ids.truncate(cfg.max_scenes);
+    }
+    let keep: BTreeSet<&str> = ids.iter().map(String::as_str).collect();
+    let mut specs = Vec::new();
+    let mut rejections: Vec<(String, String)> = Vec::new();
+    let mut unstored = HashSet::new();
+    for e in raw {
+        if !keep.contains(e.scene_id.as_str()) {
+            continue;
+        }
+        if cfg.max_geodesic_m > 0.0 && e.geodesic_distance_m() > cfg.max_geodesic_m {
+            continue;
+        }
+        if !e.stores_people() {
+            if cfg.people == PeopleMode::RequireStored {
+                return Err(DatasetProblem::PeopleNotStored {
+                    episode_id: e.episode_id.clone(),
+                    scene_id: e.scene_id.clone(),
+                });
+            }
+            unstored.insert((e.scene_id.clone(), e.episode_id.clone()));
+        }
+        if let Some(why) = e.format_problem() {
+            rejections.push((e.episode_id.clone(), why));
+            continue;
+        }
+        let goal = e
+            .goal_position()
+            .ok_or_else(|| DatasetProblem::NoGoal(e.episode_id.clone()))?;
+        specs.push(EpisodeSpec {
+            episode_id: e.episode_id.clone(),
+            scene_id: e.scene_id.clone(),
+            start: e.start_pose(),
+            goal,
+            geodesic_distance_m: e.geodesic_distance_m(),
+            people: e.people_specs(),
+        });
+    }
+    if specs.is_empty() {
+        return Err(DatasetProblem::NoneLeft {
+            max_geodesic_m: cfg.max_geodesic_m,
+            max_scenes: cfg.max_scenes,
+        });
+    }
+    Ok(Selected {
+        specs,
+        rejections,
+        unstored,
+    })
+}
+
+/// The specs that validate against their scene's navmesh (in parallel, kept in order); the
+/// others are appended to `rejections` with why.
+fn validate_episodes(
+    specs: Vec<EpisodeSpec>,
+    scenes: &HashMap<String, Arc<Scene>>,
+    task: &TaskConfig,
+    rejections: &mut Vec<(String, String)>,
+) -> Vec<EpisodeSpec> {
+    let checked: Vec<(EpisodeSpec, Option<String>)> = specs
+        .into_par_iter()
+        .map(|s| {
+            let why = task::validate_episode(&scenes[&s.scene_id].navmesh, &s, task)
+                .err()
+                .map(|e| e.episode_problem().unwrap_or_else(|| e.to_string()));
+            (s, why)
+        })
+        .collect();
+    let mut episodes = Vec::with_capacity(checked.len());
+    for (s, why) in checked {
+        match why {
+            None => episodes.push(s),
+            Some(why) => rejections.push((s.episode_id, why)),
+        }
+    }
+    episodes
 }
 
 /// Writes every rejected episode of `data` (split `split`) to stderr, one line each:
