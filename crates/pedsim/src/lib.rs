@@ -406,11 +406,17 @@ impl Crowd {
         self.time_s += f64::from(self.cfg.dt_s);
     }
 
+    /// One reactive step: preferred velocities, ORCA, then the navmesh-filtered move.
     fn step_reactive(&mut self, navmesh: &NavMesh, agent: Option<&AgentDisc>, turn_rate: f32) {
+        self.preferred_velocities(turn_rate);
+        self.avoid(agent);
+        self.advance(navmesh);
+    }
+
+    /// Each person's preferred velocity into `new_velocities` (turning first, with the step's
+    /// time budget).
+    fn preferred_velocities(&mut self, turn_rate: f32) {
         let dt = self.cfg.dt_s;
-        let orca_cfg = self.cfg.orca;
-        let r = self.cfg.person_radius_m;
-        // 1. Preferred velocities (turning first, with the step's time budget).
         let n = self.people.len();
         for i in 0..n {
             let p = &mut self.people[i];
@@ -438,7 +444,15 @@ impl Crowd {
             }
             self.new_velocities[i] = pref;
         }
-        // 2. ORCA against the other people (reciprocal) and the agent (full responsibility).
+    }
+
+    /// `new_velocities` through ORCA against the other people (reciprocal) and the agent
+    /// (full responsibility).
+    fn avoid(&mut self, agent: Option<&AgentDisc>) {
+        let dt = self.cfg.dt_s;
+        let orca_cfg = self.cfg.orca;
+        let r = self.cfg.person_radius_m;
+        let n = self.people.len();
         for i in 0..n {
             let me = orca::Disc {
                 position: planar2(self.poses[i].position),
@@ -480,7 +494,13 @@ impl Crowd {
             // A person turning in place prefers to stand still; ORCA may still push it aside.
             self.new_velocities[i] = v;
         }
-        // 3. Move (navmesh-filtered), advance the routes.
+    }
+
+    /// Moves everyone by `new_velocities` (navmesh-filtered) and advances the routes.
+    fn advance(&mut self, navmesh: &NavMesh) {
+        let dt = self.cfg.dt_s;
+        let orca_cfg = self.cfg.orca;
+        let n = self.people.len();
         for i in 0..n {
             let p = &mut self.people[i];
             let pose = &mut self.poses[i];
