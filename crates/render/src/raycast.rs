@@ -404,17 +404,29 @@ fn intersect_tile(
     }
 }
 
+/// One mesh as a tile sees it: the camera and the tile's side planes in the mesh's frame, and
+/// the instance id its hits carry.
+struct TileTarget<'a> {
+    mesh: &'a RtMesh,
+    cam: &'a LocalCam,
+    planes: &'a [Plane; 4],
+    inst: u32,
+}
+
 /// Traces a tile's rays through one mesh (nearest subtree first, skipping subtrees behind every
 /// ray's current hit).
 fn trace_tile(
-    mesh: &RtMesh,
-    cam: &LocalCam,
-    planes: &[Plane; 4],
+    target: &TileTarget<'_>,
     rays: &TileRays,
-    inst: u32,
     h: &mut TileHits,
     stack: &mut Vec<(u32, f32)>,
 ) {
+    let TileTarget {
+        mesh,
+        cam,
+        planes,
+        inst,
+    } = *target;
     let nodes = &mesh.bvh.nodes;
     let Some(root) = nodes.first() else {
         return;
@@ -597,7 +609,16 @@ impl RaycastRenderer {
                 let rig = CameraRig::new(&cam, &view.agent);
                 let scene = &scenes[view.scene.0];
                 let people = &people[range.clone()];
-                render_view(&cam, cols, rows, &rig, scene, human, people, frame);
+                let ctx = ViewCtx {
+                    cam: &cam,
+                    cols,
+                    rows,
+                    rig: &rig,
+                    scene,
+                    human,
+                    people,
+                };
+                render_view(&ctx, frame);
             });
         Ok(())
     }
@@ -632,27 +653,8 @@ struct TileRowOut<'a> {
 }
 
 /// Renders one camera, rayon over rows of tiles.
-#[allow(clippy::too_many_arguments)] // the parts of a `ViewCtx`, which borrows them
-fn render_view(
-    cam: &CameraConfig,
-    cols: &[f32],
-    rows: &[f32],
-    rig: &CameraRig,
-    scene: &RtScene,
-    human: &RtMesh,
-    people: &[PersonXf],
-    frame: &mut Frame,
-) {
-    let ctx = ViewCtx {
-        cam,
-        cols,
-        rows,
-        rig,
-        scene,
-        human,
-        people,
-    };
-    let w = cam.width as usize;
+fn render_view(ctx: &ViewCtx<'_>, frame: &mut Frame) {
+    let w = ctx.cam.width as usize;
     let tile_row = TILE * w;
     frame
         .rgb
@@ -664,7 +666,7 @@ fn render_view(
             STACK.with_borrow_mut(|stack| {
                 let mut out = TileRowOut { rgb, depth, mask };
                 for x0 in (0..w).step_by(TILE) {
-                    render_tile(&ctx, [x0, ty * TILE], stack, &mut out);
+                    render_tile(ctx, [x0, ty * TILE], stack, &mut out);
                 }
             });
         });
@@ -705,27 +707,38 @@ fn render_tile(
     // people first: they are near, and their hits let the scene skip what they hide
     for (k, p) in ctx.people.iter().enumerate() {
         let local = planes.map(|pl| p.plane_to_local(&pl));
-        trace_tile(
-            ctx.human,
-            &p.cam,
-            &local,
-            &rays,
-            k as u32 + 1,
-            &mut hits,
-            stack,
-        );
+        let target = TileTarget {
+            mesh: ctx.human,
+            cam: &p.cam,
+            planes: &local,
+            inst: k as u32 + 1,
+        };
+        trace_tile(&target, &rays, &mut hits, stack);
     }
     if let Some(mesh) = &ctx.scene.mesh {
-        trace_tile(
+        let target = TileTarget {
             mesh,
-            &world_cam(rig),
-            &planes,
-            &rays,
-            SCENE,
-            &mut hits,
-            stack,
-        );
+            cam: &world_cam(rig),
+            planes: &planes,
+            inst: SCENE,
+        };
+        trace_tile(&target, &rays, &mut hits, stack);
     }
+    shade_tile(ctx, &hits, [x0, y0], [x1, y1], out);
+}
+
+/// Writes the shaded pixels `[x0, x1) × [y0, y1)` of a traced tile (`origin = [x0, y0]`,
+/// `end = [x1, y1]`).
+fn shade_tile(
+    ctx: &ViewCtx<'_>,
+    hits: &TileHits,
+    origin: [usize; 2],
+    end: [usize; 2],
+    out: &mut TileRowOut<'_>,
+) {
+    let w = ctx.cam.width as usize;
+    let rig = ctx.rig;
+    let ([x0, y0], [x1, y1]) = (origin, end);
     for ly in 0..y1 - y0 {
         for lx in 0..x1 - x0 {
             let i = ly * TILE + lx;
@@ -812,7 +825,13 @@ mod tests {
             d: 1.0,
         };
         let mut stack = Vec::new();
-        trace_tile(&m, &cam, &[everywhere; 4], &rays, SCENE, &mut h, &mut stack);
+        let target = TileTarget {
+            mesh: &m,
+            cam: &cam,
+            planes: &[everywhere; 4],
+            inst: SCENE,
+        };
+        trace_tile(&target, &rays, &mut h, &mut stack);
         let (t, u, v, prim, inst) = h.get(0);
         assert_eq!(inst, SCENE);
         assert!((t - 2.0).abs() < 1e-5, "{t}");
