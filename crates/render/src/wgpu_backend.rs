@@ -427,7 +427,7 @@ impl WgpuRenderer {
     }
 
     /// Renders a batch (the [`Sensor::render`](crate::Sensor::render) contract) with the crate's
-    /// error type.
+    /// error type: cull and lay out the views, one render pass into the atlas, copy it back.
     pub fn render_batch(&mut self, views: &[View<'_>], out: &mut [Frame]) -> Result<()> {
         check_views(views, out, self.scenes.len())?;
         if views.is_empty() {
@@ -436,8 +436,25 @@ impl WgpuRenderer {
         let n = views.len();
         let people: usize = views.iter().map(|v| v.people.len()).sum();
         self.ensure_capacity(n, people)?;
-        let (w, h) = (self.camera.width, self.camera.height);
+        self.submitted_triangles = self.cull(views);
+        self.queue
+            .write_buffer(&self.camera_buf, 0, &self.camera_bytes);
+        self.queue
+            .write_buffer(&self.instance_buf, 0, bytemuck::cast_slice(&self.instances));
 
+        let atlas = self.atlas.as_ref().expect("ensured above");
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
+        self.encode_pass(views, atlas, &mut enc);
+        encode_copies(atlas, n, (self.camera.width, self.camera.height), &mut enc);
+        self.queue.submit([enc.finish()]);
+        self.read_back(out)
+    }
+
+    /// Per-camera uniforms, culling and instances of `views` into `camera_bytes`, `runs`,
+    /// `instances` and `draws`; returns the triangles that will be submitted.
+    fn cull(&mut self, views: &[View<'_>]) -> u64 {
         // per-camera uniforms, culling and instances
         self.camera_bytes.clear();
         self.instances.clear();
@@ -495,105 +512,69 @@ impl WgpuRenderer {
                 instances: first_inst..self.instances.len() as u32,
             });
         }
-        self.submitted_triangles = triangles;
-        self.queue
-            .write_buffer(&self.camera_buf, 0, &self.camera_bytes);
-        self.queue
-            .write_buffer(&self.instance_buf, 0, bytemuck::cast_slice(&self.instances));
+        triangles
+    }
 
-        let atlas = self.atlas.as_ref().expect("ensured above");
-        let mut enc = self
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
-        {
-            let att = |view, clear: wgpu::Color| {
-                Some(wgpu::RenderPassColorAttachment {
-                    view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(clear),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })
-            };
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("batch"),
-                // black, mask 0 in alpha
-                color_attachments: &[att(&atlas.views[0], wgpu::Color::TRANSPARENT)],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &atlas.views[1],
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Store,
-                    }),
-                    stencil_ops: None,
+    /// The batch's one render pass: each view in its atlas tile, its scene's visible runs,
+    /// then its people as instances of the humanoid.
+    fn encode_pass(&self, views: &[View<'_>], atlas: &Atlas, enc: &mut wgpu::CommandEncoder) {
+        let (w, h) = (self.camera.width, self.camera.height);
+        let att = |view, clear: wgpu::Color| {
+            Some(wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(clear),
+                    store: wgpu::StoreOp::Store,
+                },
+            })
+        };
+        let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("batch"),
+            // black, mask 0 in alpha
+            color_attachments: &[att(&atlas.views[0], wgpu::Color::TRANSPARENT)],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &atlas.views[1],
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Store,
                 }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.pipeline);
-            pass.set_vertex_buffer(1, self.instance_buf.slice(..));
-            let mut bound = None;
-            for (i, (v, d)) in views.iter().zip(&self.draws).enumerate() {
-                let (tx, ty) = (i as u32 % atlas.cols, i as u32 / atlas.cols);
-                let (x, y) = (tx * w, ty * h);
-                pass.set_viewport(x as f32, y as f32, w as f32, h as f32, 0.0, 1.0);
-                pass.set_scissor_rect(x, y, w, h);
-                pass.set_bind_group(0, &self.camera_group, &[(i as u64 * CAMERA_STRIDE) as u32]);
-                let scene = &self.scenes[v.scene.0];
-                if bound != Some(v.scene.0) {
-                    pass.set_bind_group(1, &scene.textures, &[]);
-                    pass.set_vertex_buffer(0, scene.vertices.slice(..));
-                    bound = Some(v.scene.0);
-                }
-                for &(a, b) in &self.runs[d.runs.clone()] {
-                    pass.draw(a..b, 0..1);
-                }
-                if !d.instances.is_empty() {
-                    let first = scene.humanoid_first;
-                    pass.draw(first..first + self.humanoid_vertices, d.instances.clone());
-                }
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&self.pipeline);
+        pass.set_vertex_buffer(1, self.instance_buf.slice(..));
+        let mut bound = None;
+        for (i, (v, d)) in views.iter().zip(&self.draws).enumerate() {
+            let (tx, ty) = (i as u32 % atlas.cols, i as u32 / atlas.cols);
+            let (x, y) = (tx * w, ty * h);
+            pass.set_viewport(x as f32, y as f32, w as f32, h as f32, 0.0, 1.0);
+            pass.set_scissor_rect(x, y, w, h);
+            pass.set_bind_group(0, &self.camera_group, &[(i as u64 * CAMERA_STRIDE) as u32]);
+            let scene = &self.scenes[v.scene.0];
+            if bound != Some(v.scene.0) {
+                pass.set_bind_group(1, &scene.textures, &[]);
+                pass.set_vertex_buffer(0, scene.vertices.slice(..));
+                bound = Some(v.scene.0);
+            }
+            for &(a, b) in &self.runs[d.runs.clone()] {
+                pass.draw(a..b, 0..1);
+            }
+            if !d.instances.is_empty() {
+                let first = scene.humanoid_first;
+                pass.draw(first..first + self.humanoid_vertices, d.instances.clone());
             }
         }
-        let used_rows = (n as u32).div_ceil(atlas.cols);
-        let extent = wgpu::Extent3d {
-            width: atlas.cols * w,
-            height: used_rows * h,
-            depth_or_array_layers: 1,
-        };
-        // depth can only be copied whole
-        for (k, (texture, aspect, extent)) in [
-            (&atlas.color, wgpu::TextureAspect::All, extent),
-            (
-                &atlas.zbuf,
-                wgpu::TextureAspect::DepthOnly,
-                atlas.zbuf.size(),
-            ),
-        ]
-        .into_iter()
-        .enumerate()
-        {
-            enc.copy_texture_to_buffer(
-                wgpu::TexelCopyTextureInfo {
-                    texture,
-                    mip_level: 0,
-                    origin: wgpu::Origin3d::ZERO,
-                    aspect,
-                },
-                wgpu::TexelCopyBufferInfo {
-                    buffer: &atlas.readback,
-                    layout: wgpu::TexelCopyBufferLayout {
-                        offset: atlas.offsets[k],
-                        bytes_per_row: Some(atlas.rows_bytes[k]),
-                        rows_per_image: None,
-                    },
-                },
-                extent,
-            );
-        }
-        self.queue.submit([enc.finish()]);
+    }
+
+    /// Maps the readback buffer and unpacks each view's colour, mask and depth into `out`.
+    fn read_back(&mut self, out: &mut [Frame]) -> Result<()> {
+        let atlas = self.atlas.as_ref().expect("ensured above");
+        let (w, h) = (self.camera.width, self.camera.height);
         let slice = atlas.readback.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
@@ -650,6 +631,46 @@ impl WgpuRenderer {
         }
         atlas.readback.unmap();
         Ok(())
+    }
+}
+
+/// Copies the used rows of the colour atlas and the whole depth atlas (depth can only be
+/// copied whole) into the readback buffer; `n` views of `(w, h)` pixels.
+fn encode_copies(atlas: &Atlas, n: usize, (w, h): (u32, u32), enc: &mut wgpu::CommandEncoder) {
+    let used_rows = (n as u32).div_ceil(atlas.cols);
+    let extent = wgpu::Extent3d {
+        width: atlas.cols * w,
+        height: used_rows * h,
+        depth_or_array_layers: 1,
+    };
+    for (k, (texture, aspect, extent)) in [
+        (&atlas.color, wgpu::TextureAspect::All, extent),
+        (
+            &atlas.zbuf,
+            wgpu::TextureAspect::DepthOnly,
+            atlas.zbuf.size(),
+        ),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        enc.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &atlas.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: atlas.offsets[k],
+                    bytes_per_row: Some(atlas.rows_bytes[k]),
+                    rows_per_image: None,
+                },
+            },
+            extent,
+        );
     }
 }
 
