@@ -514,22 +514,40 @@ fn check_extent(lo: Vec3, hi: Vec3, cfg: &NavMeshConfig) -> std::result::Result<
     Ok(())
 }
 
-fn recast_polygons(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<RawPolys> {
-    let nav_err = |reason: String| Error::Navmesh {
+// errors of the Recast build name the scene `mesh`; `Scene` renames it (`with_scene`)
+fn nav_err(reason: String) -> Error {
+    Error::Navmesh {
         scene: "mesh".into(),
         reason,
-    };
-    let step_err = |step: &'static str| {
-        move |e: Box<dyn std::error::Error + Send + Sync>| Error::NavmeshStep {
-            scene: "mesh".into(),
-            step,
-            source: e,
-        }
-    };
-    let no_floor = |reason: &str| Error::NoWalkableFloor {
+    }
+}
+
+fn step_err(step: &'static str) -> impl FnOnce(Box<dyn std::error::Error + Send + Sync>) -> Error {
+    move |e| Error::NavmeshStep {
+        scene: "mesh".into(),
+        step,
+        source: e,
+    }
+}
+
+fn no_floor(reason: &str) -> Error {
+    Error::NoWalkableFloor {
         scene: "mesh".into(),
         reason: reason.into(),
-    };
+    }
+}
+
+/// The navmesh polygons of `mesh` by Recast: walkable triangles, heightfield, regions,
+/// contours, polygons, then each polygon's detail triangles (its heights).
+fn recast_polygons(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<RawPolys> {
+    check_mesh(mesh)?;
+    let (pm, chf) = recast_polygon_mesh(mesh, cfg)?;
+    detailed_polygons(&pm, &chf, cfg)
+}
+
+/// `mesh` has triangles, finite vertices and indices within them (Recast indexes out of
+/// bounds otherwise).
+fn check_mesh(mesh: &SceneMesh) -> Result<()> {
     if mesh.indices.is_empty() {
         return Err(no_floor("the mesh has no triangles"));
     }
@@ -553,6 +571,15 @@ fn recast_polygons(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<RawPolys> {
             mesh.positions.len()
         )));
     }
+    Ok(())
+}
+
+/// Recast from the walkable triangles to the polygon mesh, with the compact heightfield its
+/// detail mesh samples.
+fn recast_polygon_mesh(
+    mesh: &SceneMesh,
+    cfg: &NavMeshConfig,
+) -> Result<(rerecast::PolygonNavmesh, rerecast::CompactHeightfield)> {
     let mut tm = rerecast::TriMesh {
         vertices: mesh.positions.iter().map(|p| Vec3A::from(*p)).collect(),
         indices: mesh
@@ -625,6 +652,16 @@ fn recast_polygons(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<RawPolys> {
     let pm = contours
         .into_polygon_mesh(6)
         .map_err(|e| step_err("polygon mesh")(e.into()))?;
+    Ok((pm, chf))
+}
+
+/// The polygon mesh's vertices in world metres, its polygons (3 corners or more) and each
+/// one's detail triangles on the spans.
+fn detailed_polygons(
+    pm: &rerecast::PolygonNavmesh,
+    chf: &rerecast::CompactHeightfield,
+    cfg: &NavMeshConfig,
+) -> Result<RawPolys> {
     let verts: Vec<Vec3> = pm
         .vertices
         .iter()
@@ -640,7 +677,7 @@ fn recast_polygons(mesh: &SceneMesh, cfg: &NavMeshConfig) -> Result<RawPolys> {
     // vertices one cell above the spans, we put them back on the spans as the polygon corners.
     // No samples (0): no detail mesh (rerecast's would index an empty hull), the corners' fan.
     let dm = if cfg.detail_sample_dist_m > 0.0 {
-        rerecast::DetailNavmesh::new(&pm, &chf, cfg.detail_sample_dist_m, cfg.detail_max_error_m)
+        rerecast::DetailNavmesh::new(pm, chf, cfg.detail_sample_dist_m, cfg.detail_max_error_m)
             .map_err(|e| step_err("detail mesh")(e.into()))?
     } else {
         rerecast::DetailNavmesh::default()
