@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::{Result, TrainError};
 use task::{EpisodeMetrics, FinishedEpisode as Finished};
+use trajectory::MeanStd;
 
 /// Means over a set of finished episodes.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -39,32 +40,22 @@ impl EpisodeMeans {
 
     /// The means over episodes given as their measures and returns, in that order.
     pub fn of_measures<'a>(eps: impl IntoIterator<Item = (&'a EpisodeMetrics, f32)>) -> Self {
-        let mut s = Self::default();
-        for (m, ret) in eps {
-            s.episodes += 1;
-            s.success += f64::from(u8::from(m.success));
-            s.spl += f64::from(m.spl);
-            s.human_collision += f64::from(u8::from(m.human_collision));
-            s.timeout += f64::from(u8::from(m.timeout));
-            s.psc += f64::from(m.psc);
-            s.ret += f64::from(ret);
-            s.steps += f64::from(m.steps);
+        let eps: Vec<(&EpisodeMetrics, f32)> = eps.into_iter().collect();
+        // trajectory's one aggregation; 0 for no episode
+        let mean = |f: &dyn Fn(&EpisodeMetrics, f32) -> f64| {
+            MeanStd::of(eps.iter().map(|(m, r)| f(m, *r))).map_or(0.0, |m| m.mean)
+        };
+        let rate = |b: bool| f64::from(u8::from(b));
+        Self {
+            episodes: eps.len(),
+            success: mean(&|m, _| rate(m.success)),
+            spl: mean(&|m, _| f64::from(m.spl)),
+            human_collision: mean(&|m, _| rate(m.human_collision)),
+            timeout: mean(&|m, _| rate(m.timeout)),
+            psc: mean(&|m, _| f64::from(m.psc)),
+            ret: mean(&|_, r| f64::from(r)),
+            steps: mean(&|m, _| f64::from(m.steps)),
         }
-        if s.episodes > 0 {
-            let k = s.episodes as f64;
-            for v in [
-                &mut s.success,
-                &mut s.spl,
-                &mut s.human_collision,
-                &mut s.timeout,
-                &mut s.psc,
-                &mut s.ret,
-                &mut s.steps,
-            ] {
-                *v /= k;
-            }
-        }
-        s
     }
 }
 

@@ -125,25 +125,24 @@ pub struct MeanStd {
 }
 
 impl MeanStd {
-    /// Mean ± std of the finite values of `values`; `None` when there are none.
+    /// Mean ± std of the finite values of `values`; `None` when there are none. The mean is
+    /// the plain sum in order (from `0.0`) over the count, the std the second pass over the
+    /// squared deviations: the one aggregation of every report (the trainer's evaluation and
+    /// training-window means are these means).
     pub fn of(values: impl IntoIterator<Item = f64>) -> Option<Self> {
-        let (mut n, mut mean, mut m2) = (0usize, 0.0f64, 0.0f64);
-        for x in values.into_iter().filter(|x| x.is_finite()) {
-            // Welford's update.
-            n += 1;
-            let d = x - mean;
-            mean += d / n as f64;
-            m2 += d * (x - mean);
+        let v: Vec<f64> = values.into_iter().filter(|x| x.is_finite()).collect();
+        let n = v.len();
+        if n == 0 {
+            return None;
         }
-        (n > 0).then(|| Self {
-            mean,
-            std: if n > 1 {
-                (m2 / (n - 1) as f64).sqrt()
-            } else {
-                0.0
-            },
-            n,
-        })
+        let mean = v.iter().fold(0.0f64, |a, x| a + x) / n as f64;
+        let std = if n > 1 {
+            let ss = v.iter().fold(0.0f64, |a, x| a + (x - mean) * (x - mean));
+            (ss / (n - 1) as f64).sqrt()
+        } else {
+            0.0
+        };
+        Some(Self { mean, std, n })
     }
 }
 

@@ -100,3 +100,15 @@ fn a_log_without_people_has_full_psc_and_no_minimum() {
     assert_eq!((m.psc, m.min_person_distance_m, m.steps), (1.0, None, 2));
     assert!(m.spl.is_nan(), "no ℓ, no SPL");
 }
+
+/// The one aggregation: the mean is the plain sum over the count (what the trainer's
+/// evaluation and training-window means always were), so a rate of 1 in 3 is the correctly
+/// rounded 1/3 (Welford's update gave 0.33333333333333337); the std is the sample std.
+#[test]
+fn means_are_the_sum_over_the_count() {
+    let m = trajectory::MeanStd::of([1.0, 0.0, 0.0]).unwrap();
+    assert_eq!((m.mean, m.n), (1.0 / 3.0, 3));
+    let m = trajectory::MeanStd::of([72.0, 74.0, 76.0, f64::NAN]).unwrap();
+    assert_eq!((m.mean, m.std, m.n), (74.0, 2.0, 3));
+    assert!(trajectory::MeanStd::of([f64::INFINITY]).is_none());
+}
