@@ -162,52 +162,138 @@ fn range(rng: &mut ChaCha8Rng, (a, b): (f32, f32)) -> f32 {
     if b > a { rng.random_range(a..=b) } else { a }
 }
 
-/// Generates house `seed` (deterministic).
+/// Generates house `seed` (deterministic): the rooms along a corridor, their doors, then
+/// each room's floor, ceiling, walls with door gaps, name and furniture.
 pub fn generate_house(seed: u64, cfg: &HouseConfig) -> House {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let lo = cfg.min_rooms.max(2);
     let hi = cfg.max_rooms.max(lo);
     let n = rng.random_range(lo..=hi);
-    let wc = range(&mut rng, cfg.corridor_width_m);
+    let plan = floor_plan(&mut rng, cfg, n);
+    let doors = place_doors(&mut rng, cfg, &plan);
+    let t = cfg.wall_thickness_m;
+
+    let mut b = Builder::default();
+    let ceiling_col = [0.92, 0.92, 0.90, 1.0];
+    let mut rooms = Vec::new();
+    let mut all: Vec<(Rect, Option<u8>)> = vec![(plan.corridor, None)];
+    all.extend(plan.rects.iter().map(|(r, row)| (*r, Some(*row))));
+    let mut kind_counts = [0usize; ROOM_KINDS.len()];
+    for (ri, (r, row)) in all.iter().enumerate() {
+        let floor_col = if row.is_none() {
+            jitter(&mut rng, [0.55, 0.50, 0.45], 0.05)
+        } else if rng.random_bool(0.5) {
+            jitter(&mut rng, [0.55, 0.38, 0.22], 0.08) // wood
+        } else {
+            jitter(&mut rng, [0.75, 0.75, 0.72], 0.08) // tiles
+        };
+        let wall_col = jitter(&mut rng, [0.82, 0.80, 0.74], 0.12);
+        b.quad_up(r.min, r.max, 0.0, floor_col);
+        if cfg.ceilings {
+            b.quad_down(r.min, r.max, cfg.wall_height_m, ceiling_col);
+        }
+        let h = t * 0.5;
+        walls(&mut b, r, &doors, wall_col, cfg);
+        let inner = r.inset(h);
+        let name = match row {
+            None => "corridor".to_string(),
+            Some(_) => {
+                let k = rng.random_range(0..ROOM_KINDS.len());
+                kind_counts[k] += 1;
+                format!("{} {}", ROOM_KINDS[k], kind_counts[k])
+            }
+        };
+        rooms.push(Room {
+            name,
+            min_xz: inner.min,
+            max_xz: inner.max,
+        });
+        if row.is_some() {
+            furnish(&mut rng, &mut b, cfg, inner, &doors, ri);
+        }
+    }
+    let doorways = doors.iter().map(Door::doorway).collect();
+    House {
+        mesh: b.finish(),
+        rooms,
+        doorways,
+    }
+}
+
+/// The rooms of a house along its corridor (`z` in `[zc0, zc1]`, from `x = 0` to `len`).
+struct FloorPlan {
+    /// Rooms with their row: 0 = north (z < 0), 1 = south, 2 = the end room.
+    rects: Vec<(Rect, u8)>,
+    corridor: Rect,
+    len: f32,
+    zc0: f32,
+    zc1: f32,
+    /// Corridor width.
+    wc: f32,
+}
+
+/// `n` rooms: north and south rows along the corridor and maybe an end room.
+fn floor_plan(rng: &mut ChaCha8Rng, cfg: &HouseConfig, n: usize) -> FloorPlan {
+    let wc = range(rng, cfg.corridor_width_m);
     let end_room = n >= 3 && rng.random_bool(cfg.end_room_prob);
     let row_rooms = n - end_room as usize;
     let k_north = row_rooms.div_ceil(2);
     let k_south = row_rooms - k_north;
-    let depth_n = range(&mut rng, cfg.room_size_m);
-    let depth_s = range(&mut rng, cfg.room_size_m);
+    let depth_n = range(rng, cfg.room_size_m);
+    let depth_s = range(rng, cfg.room_size_m);
     let zc0 = 0.0f32;
     let zc1 = wc;
 
-    // rooms: (rect, row) with row 0 = north (z < 0), 1 = south, 2 = end
     let mut rects: Vec<(Rect, u8)> = Vec::new();
     let mut x = 0.0f32;
     for _ in 0..k_north {
-        let w = range(&mut rng, cfg.room_size_m);
+        let w = range(rng, cfg.room_size_m);
         rects.push((Rect::new(x, zc0 - depth_n, x + w, zc0), 0));
         x += w;
     }
     let len_n = x;
     x = 0.0;
     for _ in 0..k_south {
-        let w = range(&mut rng, cfg.room_size_m);
+        let w = range(rng, cfg.room_size_m);
         rects.push((Rect::new(x, zc1, x + w, zc1 + depth_s), 1));
         x += w;
     }
     let len = len_n.max(x);
     let corridor = Rect::new(0.0, zc0, len, zc1);
     if end_room {
-        let w = range(&mut rng, cfg.room_size_m);
-        let d = range(&mut rng, cfg.room_size_m).max(wc + 1.0);
+        let w = range(rng, cfg.room_size_m);
+        let d = range(rng, cfg.room_size_m).max(wc + 1.0);
         let z0 = zc0 - rng.random_range(0.0..=(d - wc));
         rects.push((Rect::new(len, z0, len + w, z0 + d), 2));
     }
 
-    // doors
+    FloorPlan {
+        rects,
+        corridor,
+        len,
+        zc0,
+        zc1,
+        wc,
+    }
+}
+
+/// A door from each room into the corridor (the end room's in the corridor's end wall), and
+/// between neighbours of a row with `inner_door_prob`.
+fn place_doors(rng: &mut ChaCha8Rng, cfg: &HouseConfig, plan: &FloorPlan) -> Vec<Door> {
+    let FloorPlan {
+        rects,
+        len,
+        zc0,
+        zc1,
+        wc,
+        ..
+    } = plan;
+    let (len, zc0, zc1, wc) = (*len, *zc0, *zc1, *wc);
     let t = cfg.wall_thickness_m;
     let margin = 0.3 + t;
     let mut doors: Vec<Door> = Vec::new();
-    for (r, row) in &rects {
-        let dw = range(&mut rng, cfg.door_width_m);
+    for (r, row) in rects.iter() {
+        let dw = range(rng, cfg.door_width_m);
         match row {
             0 | 1 => {
                 let (a, b) = (r.min.x + margin, r.max.x.min(len) - margin - dw);
@@ -243,7 +329,7 @@ pub fn generate_house(seed: u64, cfg: &HouseConfig) -> House {
             if !rng.random_bool(cfg.inner_door_prob) {
                 continue;
             }
-            let dw = range(&mut rng, cfg.door_width_m);
+            let dw = range(rng, cfg.door_width_m);
             let (z0, z1) = (
                 a.min.y.max(b.min.y) + margin,
                 a.max.y.min(b.max.y) - margin - dw,
@@ -261,98 +347,63 @@ pub fn generate_house(seed: u64, cfg: &HouseConfig) -> House {
         }
     }
 
-    let mut b = Builder::default();
-    let ceiling_col = [0.92, 0.92, 0.90, 1.0];
-    let mut rooms = Vec::new();
-    let mut all: Vec<(Rect, Option<u8>)> = vec![(corridor, None)];
-    all.extend(rects.iter().map(|(r, row)| (*r, Some(*row))));
-    let mut kind_counts = [0usize; ROOM_KINDS.len()];
-    for (ri, (r, row)) in all.iter().enumerate() {
-        let floor_col = if row.is_none() {
-            jitter(&mut rng, [0.55, 0.50, 0.45], 0.05)
-        } else if rng.random_bool(0.5) {
-            jitter(&mut rng, [0.55, 0.38, 0.22], 0.08) // wood
-        } else {
-            jitter(&mut rng, [0.75, 0.75, 0.72], 0.08) // tiles
-        };
-        let wall_col = jitter(&mut rng, [0.82, 0.80, 0.74], 0.12);
-        b.quad_up(r.min, r.max, 0.0, floor_col);
-        if cfg.ceilings {
-            b.quad_down(r.min, r.max, cfg.wall_height_m, ceiling_col);
-        }
-        // four walls, each inset by t/2 into this rectangle, with door gaps
-        let h = t * 0.5;
-        let lines = [
-            (true, r.min.y, r.min.x, r.max.x, 1.0f32),
-            (true, r.max.y, r.min.x, r.max.x, -1.0),
-            (false, r.min.x, r.min.y, r.max.y, 1.0),
-            (false, r.max.x, r.min.y, r.max.y, -1.0),
-        ];
-        for (along_x, at, e0, e1, inward) in lines {
-            let mut gaps: Vec<(f32, f32)> = doors
-                .iter()
-                .filter(|d| d.along_x == along_x && (d.at - at).abs() < 1e-4)
-                .map(|d| (d.s0.max(e0), d.s1.min(e1)))
-                .filter(|(a, b)| b > a)
-                .collect();
-            gaps.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let mut s = e0;
-            let emit = |s0: f32, s1: f32, y0: f32, y1: f32, b: &mut Builder| {
-                if s1 - s0 < 1e-4 {
-                    return;
-                }
-                let (w0, w1) = (at, at + inward * h);
-                let rect = if along_x {
-                    Rect::new(s0, w0, s1, w1)
-                } else {
-                    Rect::new(w0, s0, w1, s1)
-                };
-                b.cuboid(rect, y0, y1, wall_col);
+    doors
+}
+
+/// The four walls of `r`, each inset by half the wall thickness into it, with gaps for the
+/// doors on them.
+fn walls(b: &mut Builder, r: &Rect, doors: &[Door], wall_col: [f32; 4], cfg: &HouseConfig) {
+    let t = cfg.wall_thickness_m;
+    let h = t * 0.5;
+    let lines = [
+        (true, r.min.y, r.min.x, r.max.x, 1.0f32),
+        (true, r.max.y, r.min.x, r.max.x, -1.0),
+        (false, r.min.x, r.min.y, r.max.y, 1.0),
+        (false, r.max.x, r.min.y, r.max.y, -1.0),
+    ];
+    for (along_x, at, e0, e1, inward) in lines {
+        let mut gaps: Vec<(f32, f32)> = doors
+            .iter()
+            .filter(|d| d.along_x == along_x && (d.at - at).abs() < 1e-4)
+            .map(|d| (d.s0.max(e0), d.s1.min(e1)))
+            .filter(|(a, b)| b > a)
+            .collect();
+        gaps.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut s = e0;
+        let emit = |s0: f32, s1: f32, y0: f32, y1: f32, b: &mut Builder| {
+            if s1 - s0 < 1e-4 {
+                return;
+            }
+            let (w0, w1) = (at, at + inward * h);
+            let rect = if along_x {
+                Rect::new(s0, w0, s1, w1)
+            } else {
+                Rect::new(w0, s0, w1, s1)
             };
-            for (g0, g1) in gaps {
-                emit(s, g0, 0.0, cfg.wall_height_m, &mut b);
-                emit(g0, g1, cfg.door_height_m, cfg.wall_height_m, &mut b);
-                s = g1;
-            }
-            emit(s, e1, 0.0, cfg.wall_height_m, &mut b);
-        }
-        let inner = r.inset(h);
-        let name = match row {
-            None => "corridor".to_string(),
-            Some(_) => {
-                let k = rng.random_range(0..ROOM_KINDS.len());
-                kind_counts[k] += 1;
-                format!("{} {}", ROOM_KINDS[k], kind_counts[k])
-            }
+            b.cuboid(rect, y0, y1, wall_col);
         };
-        rooms.push(Room {
-            name,
-            min_xz: inner.min,
-            max_xz: inner.max,
-        });
-        if row.is_some() {
-            furnish(&mut rng, &mut b, cfg, inner, &doors, ri);
+        for (g0, g1) in gaps {
+            emit(s, g0, 0.0, cfg.wall_height_m, b);
+            emit(g0, g1, cfg.door_height_m, cfg.wall_height_m, b);
+            s = g1;
         }
+        emit(s, e1, 0.0, cfg.wall_height_m, b);
     }
-    let doorways = doors
-        .iter()
-        .map(|d| {
-            let m = 0.5 * (d.s0 + d.s1);
-            Doorway {
-                center: if d.along_x {
-                    Vec3::new(m, 0.0, d.at)
-                } else {
-                    Vec3::new(d.at, 0.0, m)
-                },
-                width_m: d.s1 - d.s0,
-                along_x: d.along_x,
-            }
-        })
-        .collect();
-    House {
-        mesh: b.finish(),
-        rooms,
-        doorways,
+}
+
+impl Door {
+    /// The doorway a caller sees: the door's centre on the floor, width and orientation.
+    fn doorway(&self) -> Doorway {
+        let m = 0.5 * (self.s0 + self.s1);
+        Doorway {
+            center: if self.along_x {
+                Vec3::new(m, 0.0, self.at)
+            } else {
+                Vec3::new(self.at, 0.0, m)
+            },
+            width_m: self.s1 - self.s0,
+            along_x: self.along_x,
+        }
     }
 }
 
