@@ -38,111 +38,23 @@ impl NavMesh {
     }
 
     /// [`NavMesh::from_polygons`] with optional height triangles per polygon (`None`: each
-    /// polygon's own fan).
+    /// polygon's own fan): polygons oriented, the floor's islands kept, vertices compacted.
     fn from_parts(
         verts: Vec<Vec3>,
         polys: Vec<Vec<u32>>,
         detail: Option<Vec<Vec<[Vec3; 3]>>>,
         cfg: &NavMeshConfig,
     ) -> Result<NavMesh> {
-        let no_floor = |reason: &str| Error::NoWalkableFloor {
-            scene: "mesh".into(),
-            reason: reason.into(),
-        };
-        // orient CCW seen from above (x, z as a right-handed 2D frame), drop degenerate ones
-        let mut detail = detail.map(Vec::into_iter);
-        let (mut polys, mut detail): (Vec<Vec<u32>>, Vec<Vec<[Vec3; 3]>>) = polys
-            .into_iter()
-            .filter_map(|mut p| {
-                let tris = detail.as_mut().and_then(Iterator::next);
-                if p.len() < 3 || p.iter().any(|&i| i as usize >= verts.len()) {
-                    return None;
-                }
-                let a = signed_area(p.iter().map(|&i| verts[i as usize].xz()));
-                if a.abs() < 1e-8 {
-                    return None;
-                }
-                if a < 0.0 {
-                    p.reverse();
-                }
-                let tris = tris.filter(|t| !t.is_empty()).unwrap_or_else(|| {
-                    let v = |k: usize| verts[p[k] as usize];
-                    (1..p.len() - 1).map(|k| [v(0), v(k), v(k + 1)]).collect()
-                });
-                Some((p, tris))
-            })
-            .unzip();
+        let (polys, detail) = oriented_polygons(&verts, polys, detail);
         if polys.is_empty() {
-            return Err(no_floor("no walkable polygon for the agent"));
-        }
-        // islands on the raw soup, keep the floor
-        let nei = neighbours(&polys, verts.len());
-        let (comp, ncomp) = components(&polys, &nei);
-        let mut comp_area = vec![0.0f32; ncomp];
-        let mut comp_y = vec![(f32::INFINITY, f32::NEG_INFINITY); ncomp];
-        for (pi, p) in polys.iter().enumerate() {
-            let c = comp[pi] as usize;
-            comp_area[c] += signed_area(p.iter().map(|&i| verts[i as usize].xz()));
-            for &i in p {
-                let y = verts[i as usize].y;
-                comp_y[c].0 = comp_y[c].0.min(y);
-                comp_y[c].1 = comp_y[c].1.max(y);
-            }
-        }
-        let mut order: Vec<usize> = (0..ncomp).collect();
-        order.sort_by(|&a, &b| comp_area[b].total_cmp(&comp_area[a]).then(a.cmp(&b)));
-        let floor = order[0];
-        let (fy0, fy1) = comp_y[floor];
-        let mut kept: Vec<usize> = (0..polys.len())
-            .filter(|&pi| comp[pi] as usize == floor)
-            .collect();
-        if cfg.all_floors {
-            kept = (0..polys.len()).collect();
-        }
-        let others = if cfg.keep_all_floor_islands && !cfg.all_floors {
-            &order[1..]
-        } else {
-            &[][..]
-        };
-        for &c in others {
-            let (y0, y1) = comp_y[c];
-            if y0 < fy0 - cfg.floor_band_m || y1 > fy1 + cfg.floor_band_m {
-                continue;
-            }
-            let members: Vec<usize> = (0..polys.len())
-                .filter(|&pi| comp[pi] as usize == c)
-                .collect();
-            let overlaps = members.iter().any(|&a| {
-                kept.iter()
-                    .any(|&b| convex_overlap(&verts, &polys[a], &polys[b]))
+            return Err(Error::NoWalkableFloor {
+                scene: "mesh".into(),
+                reason: "no walkable polygon for the agent".into(),
             });
-            if !overlaps {
-                kept.extend(members);
-            }
         }
-        kept.sort_unstable();
-        // compact vertices
-        let mut remap = vec![NONE; verts.len()];
-        let mut new_verts = Vec::new();
-        let mut new_polys = Vec::with_capacity(kept.len());
-        let mut new_detail = Vec::with_capacity(kept.len());
-        for &pi in &kept {
-            new_detail.push(std::mem::take(&mut detail[pi]));
-            let p: Vec<u32> = polys[pi]
-                .iter()
-                .map(|&i| {
-                    if remap[i as usize] == NONE {
-                        remap[i as usize] = new_verts.len() as u32;
-                        new_verts.push(verts[i as usize]);
-                    }
-                    remap[i as usize]
-                })
-                .collect();
-            new_polys.push(p);
-        }
-        polys = new_polys;
-        let verts = new_verts;
-        Self::assemble(verts, polys, new_detail, cfg.clone())
+        let kept = floor_polygons(&verts, &polys, cfg);
+        let (verts, polys, detail) = compact(&verts, &polys, detail, &kept);
+        Self::assemble(verts, polys, detail, cfg.clone())
     }
 
     fn assemble(
@@ -272,6 +184,122 @@ impl NavMesh {
             layered,
         })
     }
+}
+
+/// The polygons oriented counter-clockwise seen from above (x, z as a right-handed 2D frame),
+/// degenerate ones (fewer than 3 corners, an index past `verts`, no area) dropped, each with
+/// its height triangles (given, else its own fan).
+#[allow(clippy::type_complexity)]
+fn oriented_polygons(
+    verts: &[Vec3],
+    polys: Vec<Vec<u32>>,
+    detail: Option<Vec<Vec<[Vec3; 3]>>>,
+) -> (Vec<Vec<u32>>, Vec<Vec<[Vec3; 3]>>) {
+    let mut detail = detail.map(Vec::into_iter);
+    polys
+        .into_iter()
+        .filter_map(|mut p| {
+            let tris = detail.as_mut().and_then(Iterator::next);
+            if p.len() < 3 || p.iter().any(|&i| i as usize >= verts.len()) {
+                return None;
+            }
+            let a = signed_area(p.iter().map(|&i| verts[i as usize].xz()));
+            if a.abs() < 1e-8 {
+                return None;
+            }
+            if a < 0.0 {
+                p.reverse();
+            }
+            let tris = tris.filter(|t| !t.is_empty()).unwrap_or_else(|| {
+                let v = |k: usize| verts[p[k] as usize];
+                (1..p.len() - 1).map(|k| [v(0), v(k), v(k + 1)]).collect()
+            });
+            Some((p, tris))
+        })
+        .unzip()
+}
+
+/// The polygons kept: the largest island (the floor) and, with `keep_all_floor_islands`, the
+/// other islands within `floor_band_m` of its heights that overlap none of it (every polygon
+/// with `all_floors`); sorted.
+fn floor_polygons(verts: &[Vec3], polys: &[Vec<u32>], cfg: &NavMeshConfig) -> Vec<usize> {
+    // islands on the raw soup
+    let nei = neighbours(polys, verts.len());
+    let (comp, ncomp) = components(polys, &nei);
+    let mut comp_area = vec![0.0f32; ncomp];
+    let mut comp_y = vec![(f32::INFINITY, f32::NEG_INFINITY); ncomp];
+    for (pi, p) in polys.iter().enumerate() {
+        let c = comp[pi] as usize;
+        comp_area[c] += signed_area(p.iter().map(|&i| verts[i as usize].xz()));
+        for &i in p {
+            let y = verts[i as usize].y;
+            comp_y[c].0 = comp_y[c].0.min(y);
+            comp_y[c].1 = comp_y[c].1.max(y);
+        }
+    }
+    let mut order: Vec<usize> = (0..ncomp).collect();
+    order.sort_by(|&a, &b| comp_area[b].total_cmp(&comp_area[a]).then(a.cmp(&b)));
+    let floor = order[0];
+    let (fy0, fy1) = comp_y[floor];
+    let mut kept: Vec<usize> = (0..polys.len())
+        .filter(|&pi| comp[pi] as usize == floor)
+        .collect();
+    if cfg.all_floors {
+        kept = (0..polys.len()).collect();
+    }
+    let others = if cfg.keep_all_floor_islands && !cfg.all_floors {
+        &order[1..]
+    } else {
+        &[][..]
+    };
+    for &c in others {
+        let (y0, y1) = comp_y[c];
+        if y0 < fy0 - cfg.floor_band_m || y1 > fy1 + cfg.floor_band_m {
+            continue;
+        }
+        let members: Vec<usize> = (0..polys.len())
+            .filter(|&pi| comp[pi] as usize == c)
+            .collect();
+        let overlaps = members.iter().any(|&a| {
+            kept.iter()
+                .any(|&b| convex_overlap(verts, &polys[a], &polys[b]))
+        });
+        if !overlaps {
+            kept.extend(members);
+        }
+    }
+    kept.sort_unstable();
+    kept
+}
+
+/// The `kept` polygons (and their height triangles) over the vertices they use, renumbered
+/// in order of first use.
+#[allow(clippy::type_complexity)]
+fn compact(
+    verts: &[Vec3],
+    polys: &[Vec<u32>],
+    mut detail: Vec<Vec<[Vec3; 3]>>,
+    kept: &[usize],
+) -> (Vec<Vec3>, Vec<Vec<u32>>, Vec<Vec<[Vec3; 3]>>) {
+    let mut remap = vec![NONE; verts.len()];
+    let mut new_verts = Vec::new();
+    let mut new_polys = Vec::with_capacity(kept.len());
+    let mut new_detail = Vec::with_capacity(kept.len());
+    for &pi in kept {
+        new_detail.push(std::mem::take(&mut detail[pi]));
+        let p: Vec<u32> = polys[pi]
+            .iter()
+            .map(|&i| {
+                if remap[i as usize] == NONE {
+                    remap[i as usize] = new_verts.len() as u32;
+                    new_verts.push(verts[i as usize]);
+                }
+                remap[i as usize]
+            })
+            .collect();
+        new_polys.push(p);
+    }
+    (new_verts, new_polys, new_detail)
 }
 
 /// Per polygon, per edge `i → i+1`: the neighbouring polygon sharing it, or `NONE`.
