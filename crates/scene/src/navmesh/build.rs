@@ -57,6 +57,8 @@ impl NavMesh {
         Self::assemble(verts, polys, detail, cfg.clone())
     }
 
+    /// The navmesh of compacted polygons: records, islands, cumulative areas, the grid, the
+    /// pathfinder and the edge links.
     fn assemble(
         verts: Vec<Vec3>,
         polys_in: Vec<Vec<u32>>,
@@ -91,44 +93,7 @@ impl NavMesh {
                 detail_count: detail_in[pi].len() as u32,
             });
         }
-        // islands: area, polygon lists with cumulative areas, radius about the vertex centroid
-        let mut island_polys: Vec<u32> = (0..polys.len() as u32).collect();
-        island_polys.sort_by_key(|&p| (polys[p as usize].island, p));
-        let mut islands = Vec::with_capacity(ncomp);
-        let mut island_cum = Vec::with_capacity(polys.len());
-        let mut start = 0usize;
-        for c in 0..ncomp as u32 {
-            let mut end = start;
-            let mut acc = 0.0f32;
-            let mut centroid = Vec3::ZERO;
-            let mut nv = 0usize;
-            while end < island_polys.len() && polys[island_polys[end] as usize].island == c {
-                let p = &polys[island_polys[end] as usize];
-                acc += p.area;
-                island_cum.push(acc);
-                for k in 0..p.count {
-                    centroid += verts[poly_verts[(p.first + k) as usize] as usize];
-                    nv += 1;
-                }
-                end += 1;
-            }
-            centroid /= nv.max(1) as f32;
-            let mut radius = 0.0f32;
-            for &pi in &island_polys[start..end] {
-                let p = &polys[pi as usize];
-                for k in 0..p.count {
-                    let v = verts[poly_verts[(p.first + k) as usize] as usize];
-                    radius = radius.max(v.distance(centroid));
-                }
-            }
-            islands.push(Island {
-                area_m2: acc,
-                radius_m: radius,
-                first: start as u32,
-                count: (end - start) as u32,
-            });
-            start = end;
-        }
+        let (islands, island_polys, island_cum) = islands(&verts, &poly_verts, &polys, ncomp);
         let largest = (0..islands.len())
             .max_by(|&a, &b| {
                 islands[a]
@@ -146,25 +111,7 @@ impl NavMesh {
         let grid = build_grid(&polys);
         let layered = any_overlap(&verts, &polys_in, &polys, &grid);
         let pathfinder = build_polyanya(&verts, &polys_in, layered)?;
-        let mut poly_nei_edge = vec![NONE; poly_nei.len()];
-        let mut vert_boundary = vec![false; verts.len()];
-        for (pi, p) in polys_in.iter().enumerate() {
-            let n = p.len();
-            for k in 0..n {
-                let slot = polys[pi].first as usize + k;
-                let q = poly_nei[slot];
-                if q == NONE {
-                    vert_boundary[p[k] as usize] = true;
-                    vert_boundary[p[(k + 1) % n] as usize] = true;
-                    continue;
-                }
-                let other = &polys_in[q as usize];
-                let m = other.len();
-                poly_nei_edge[slot] = (0..m)
-                    .find(|&e| other[e] == p[(k + 1) % n] && other[(e + 1) % m] == p[k])
-                    .map_or(NONE, |e| e as u32);
-            }
-        }
+        let (poly_nei_edge, vert_boundary) = edge_links(&polys_in, &polys, &poly_nei, verts.len());
         Ok(NavMesh {
             cfg,
             verts,
@@ -184,6 +131,84 @@ impl NavMesh {
             layered,
         })
     }
+}
+
+/// Islands (area, radius about the vertex centroid, their polygons) with the polygons sorted
+/// by island and each island's cumulative areas.
+fn islands(
+    verts: &[Vec3],
+    poly_verts: &[u32],
+    polys: &[Poly],
+    ncomp: usize,
+) -> (Vec<Island>, Vec<u32>, Vec<f32>) {
+    let mut island_polys: Vec<u32> = (0..polys.len() as u32).collect();
+    island_polys.sort_by_key(|&p| (polys[p as usize].island, p));
+    let mut islands = Vec::with_capacity(ncomp);
+    let mut island_cum = Vec::with_capacity(polys.len());
+    let mut start = 0usize;
+    for c in 0..ncomp as u32 {
+        let mut end = start;
+        let mut acc = 0.0f32;
+        let mut centroid = Vec3::ZERO;
+        let mut nv = 0usize;
+        while end < island_polys.len() && polys[island_polys[end] as usize].island == c {
+            let p = &polys[island_polys[end] as usize];
+            acc += p.area;
+            island_cum.push(acc);
+            for k in 0..p.count {
+                centroid += verts[poly_verts[(p.first + k) as usize] as usize];
+                nv += 1;
+            }
+            end += 1;
+        }
+        centroid /= nv.max(1) as f32;
+        let mut radius = 0.0f32;
+        for &pi in &island_polys[start..end] {
+            let p = &polys[pi as usize];
+            for k in 0..p.count {
+                let v = verts[poly_verts[(p.first + k) as usize] as usize];
+                radius = radius.max(v.distance(centroid));
+            }
+        }
+        islands.push(Island {
+            area_m2: acc,
+            radius_m: radius,
+            first: start as u32,
+            count: (end - start) as u32,
+        });
+        start = end;
+    }
+    (islands, island_polys, island_cum)
+}
+
+/// Per polygon edge, the index of the same edge in the neighbour across it (`NONE` on the
+/// boundary), and which vertices lie on the boundary.
+fn edge_links(
+    polys_in: &[Vec<u32>],
+    polys: &[Poly],
+    poly_nei: &[u32],
+    nverts: usize,
+) -> (Vec<u32>, Vec<bool>) {
+    let mut poly_nei_edge = vec![NONE; poly_nei.len()];
+    let mut vert_boundary = vec![false; nverts];
+    for (pi, p) in polys_in.iter().enumerate() {
+        let n = p.len();
+        for k in 0..n {
+            let slot = polys[pi].first as usize + k;
+            let q = poly_nei[slot];
+            if q == NONE {
+                vert_boundary[p[k] as usize] = true;
+                vert_boundary[p[(k + 1) % n] as usize] = true;
+                continue;
+            }
+            let other = &polys_in[q as usize];
+            let m = other.len();
+            poly_nei_edge[slot] = (0..m)
+                .find(|&e| other[e] == p[(k + 1) % n] && other[(e + 1) % m] == p[k])
+                .map_or(NONE, |e| e as u32);
+        }
+    }
+    (poly_nei_edge, vert_boundary)
 }
 
 /// The polygons oriented counter-clockwise seen from above (x, z as a right-handed 2D frame),
