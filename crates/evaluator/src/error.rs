@@ -48,7 +48,16 @@ pub enum EvalError {
         /// Why it is refused.
         reason: String,
     },
-    /// Serialising the report failed.
+    /// A trajectory log could not be read, checked or written (`encounters`).
+    #[error(transparent)]
+    Log(#[from] encounters::EncounterError),
+    /// The held-out sweep's TensorBoard event file could not be written.
+    #[error(transparent)]
+    TensorBoard(#[from] tblog::TblogError),
+    /// Serialising the report or the held-out rows failed.
+    #[error("report: {0}")]
+    Json(#[from] serde_json::Error),
+    /// The logs given to `evaluator score` cannot make a report.
     #[error("report: {0}")]
     Report(String),
     /// The headless-browser check of a report failed.

@@ -181,7 +181,7 @@ pub fn evaluate_all_checkpoints(
     }
     std::fs::create_dir_all(&out).map_err(io_err(&out))?;
     std::fs::write(out.join(REPORT_MARKER), b"").map_err(io_err(out.join(REPORT_MARKER)))?;
-    let mut tb = tblog::EventWriter::create(&out).map_err(|e| EvalError::Report(e.to_string()))?;
+    let mut tb = tblog::EventWriter::create(&out)?;
 
     let device = candle_core::Device::Cpu;
     let mut rows: Vec<HeldoutRow> = Vec::new();
@@ -226,8 +226,7 @@ pub fn evaluate_all_checkpoints(
                 .map(|(k, v)| (format!("heldout/{k}"), *v))
                 .collect();
             let refs: Vec<(&str, f64)> = tags.iter().map(|(t, v)| (t.as_str(), *v)).collect();
-            tb.scalars(row.env_steps as i64, &refs)
-                .map_err(|e| EvalError::Report(e.to_string()))?;
+            tb.scalars(row.env_steps as i64, &refs)?;
             finished |= meta.env_steps >= meta.config.total_steps;
             rows.push(row);
             rows.sort_by_key(|r| r.update);
@@ -262,7 +261,7 @@ fn write_rows(out: &Path, rows: &[HeldoutRow]) -> Result<()> {
         csv.push_str(",checkpoint\n");
     }
     for r in rows {
-        jsonl.push_str(&serde_json::to_string(r).map_err(|e| EvalError::Report(e.to_string()))?);
+        jsonl.push_str(&serde_json::to_string(r)?);
         jsonl.push('\n');
         let vals: Vec<String> = r.columns().iter().map(|c| format!("{}", c.1)).collect();
         csv.push_str(&vals.join(","));

@@ -282,8 +282,7 @@ pub fn write_report(
             )
             .as_bytes(),
         )?;
-        let json =
-            serde_json::to_string_pretty(report).map_err(|e| EvalError::Report(e.to_string()))?;
+        let json = serde_json::to_string_pretty(report)?;
         put("metrics.json", json.as_bytes())?;
         let table = markdown_table(report);
         put("table.md", table.as_bytes())?;
@@ -295,7 +294,7 @@ pub fn write_report(
         let f = std::fs::File::create(&tp).map_err(io_err(&tp))?;
         let mut w = BufWriter::new(f);
         for log in logs {
-            encounters::write_episode(&mut w, log).map_err(|e| EvalError::Report(e.to_string()))?;
+            encounters::write_episode(&mut w, log)?;
         }
         w.flush().map_err(io_err(&tp))?;
         Ok(())

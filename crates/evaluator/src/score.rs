@@ -17,7 +17,7 @@ use encounters::{EncounterConfig, EpisodeLog};
 
 use crate::error::{EvalError, Result};
 use crate::run::{EvalEpisodes, RunOutput};
-use crate::summary::{self, AgentInfo, Report};
+use crate::summary::{self, Report};
 use crate::{EvalOutcome, Figures, report, write_drawn_report};
 
 /// What to score and where the report goes.
@@ -88,7 +88,7 @@ pub fn score_logs(cfg: &ScoreConfig) -> Result<EvalOutcome> {
     let mut order: Vec<String> = Vec::new();
     let mut agents: HashMap<String, BTreeMap<u64, Vec<EpisodeLog>>> = HashMap::new();
     for path in &cfg.logs {
-        let logs = encounters::read_jsonl(path).map_err(|e| EvalError::Report(e.to_string()))?;
+        let logs = encounters::read_jsonl(path)?;
         if logs.is_empty() {
             return Err(EvalError::Report(format!(
                 "{}: holds no episode",
@@ -99,13 +99,7 @@ pub fn score_logs(cfg: &ScoreConfig) -> Result<EvalOutcome> {
             .file_stem()
             .map_or_else(|| "logs".into(), |s| s.to_string_lossy().into_owned());
         for log in logs {
-            log.validate().map_err(|why| {
-                EvalError::Report(format!(
-                    "{}: episode {}: {why}",
-                    path.display(),
-                    log.episode_id
-                ))
-            })?;
+            // read_jsonl has checked every episode against the schema (file:line: reason)
             let name = log.agent.clone().unwrap_or_else(|| stem.clone());
             if !agents.contains_key(&name) {
                 order.push(name.clone());
@@ -129,34 +123,19 @@ pub fn score_logs(cfg: &ScoreConfig) -> Result<EvalOutcome> {
             .into_iter()
             .map(|(seed, logs)| RunOutput::of_logs(seed, logs, cfg.psc_threshold_m))
             .collect();
-        let rs = runs
-            .iter()
-            .map(|r| summary::summarise_run(r, &cfg.encounter))
-            .collect();
         for r in &runs {
             per_run = per_run.max(r.logs.len());
             if !seeds.contains(&r.seed) {
                 seeds.push(r.seed);
             }
         }
-        let info = AgentInfo {
-            name: name.clone(),
-            kind: "logs".into(),
-            checkpoint: None,
-            model: None,
-            visibility: "the log's visible flags".into(),
-        };
-        let ccfg = encounters::CollisionConfig::default();
-        let episodes: Vec<summary::EpisodeRecord> = runs
-            .iter()
-            .enumerate()
-            .flat_map(|(i, r)| summary::episode_records(i, r, &ccfg))
-            .collect();
-        reports.push(summary::agent_report(
-            info,
-            rs,
-            summary::PooledEpisodes::of(&episodes, &ccfg),
-            runs.iter().flat_map(|r| r.logs.iter()),
+        reports.push(summary::summarise_agent(
+            name.clone(),
+            "logs",
+            None,
+            None,
+            "the log's visible flags",
+            &runs,
             &cfg.encounter,
         ));
         all_runs.push(runs);
