@@ -107,9 +107,8 @@ fn the_evaluation_numbers_are_its_logs_measures() {
         .map(|e| e.episode_id.as_str())
         .collect();
     assert_eq!(ids, split, "every episode logged, in split order");
-    let rate = |f: &dyn Fn(&task::EpisodeLog) -> bool| {
-        logs.iter().filter(|l| f(l)).count() as f64 / 5.0
-    };
+    let rate =
+        |f: &dyn Fn(&task::EpisodeLog) -> bool| logs.iter().filter(|l| f(l)).count() as f64 / 5.0;
     assert_eq!(rate(&|l| l.success), logged.success);
     assert_eq!(rate(&|l| l.human_collision), logged.human_collision);
     let steps: usize = logs.iter().map(|l| l.steps.len() - 1).sum();
