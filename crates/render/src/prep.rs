@@ -161,6 +161,20 @@ pub fn default_chunk_size(mesh: &SceneMesh) -> f32 {
 
 /// Validates and prepares a mesh, grouping triangles into cubic cells of side `chunk_m`.
 pub fn prepare(mesh: &SceneMesh, chunk_m: f32) -> Result<PreparedMesh> {
+    check_mesh(mesh, chunk_m)?;
+    let textures = TextureSet::build(mesh)?;
+    let keyed = cell_keys(mesh, chunk_m)?;
+    let (vertices, chunks) = chunk_vertices(mesh, &keyed);
+    Ok(PreparedMesh {
+        vertices,
+        chunks,
+        textures,
+    })
+}
+
+/// The per-vertex and per-triangle arrays agree in length, vertices are finite, materials
+/// name existing textures and the chunk size is positive.
+fn check_mesh(mesh: &SceneMesh, chunk_m: f32) -> Result<()> {
     let nv = mesh.positions.len();
     let bad = |what: &str, len: usize, want: usize| {
         Error::InvalidMesh(format!("{what} has {len} entries, expected {want}"))
@@ -199,10 +213,13 @@ pub fn prepare(mesh: &SceneMesh, chunk_m: f32) -> Result<PreparedMesh> {
             "chunk size {chunk_m} m is not positive"
         )));
     }
-    let textures = TextureSet::build(mesh)?;
-    let default_material = scene::Material::default();
+    Ok(())
+}
 
-    // cell key of every triangle
+/// The cell key of every triangle (by its centroid; x, then z, then y), sorted, with the
+/// triangle's index; a triangle naming a missing vertex or material is an error.
+fn cell_keys(mesh: &SceneMesh, chunk_m: f32) -> Result<Vec<(u64, u32)>> {
+    let nv = mesh.positions.len();
     let lo = mesh.bounds().map(|b| b.0).unwrap_or(Vec3::ZERO);
     let mut keyed: Vec<(u64, u32)> = Vec::with_capacity(mesh.indices.len());
     for (t, tri) in mesh.indices.iter().enumerate() {
@@ -231,10 +248,17 @@ pub fn prepare(mesh: &SceneMesh, chunk_m: f32) -> Result<PreparedMesh> {
     }
     keyed.sort_unstable();
 
+    Ok(keyed)
+}
+
+/// The triangles' vertices in key order (shaded, coloured by material and vertex), with one
+/// chunk (bounds, vertex range) per cell.
+fn chunk_vertices(mesh: &SceneMesh, keyed: &[(u64, u32)]) -> (Vec<Vertex>, Vec<Chunk>) {
+    let default_material = scene::Material::default();
     let mut vertices = Vec::with_capacity(keyed.len() * 3);
     let mut chunks: Vec<Chunk> = Vec::new();
     let mut last_key = None;
-    for &(key, t) in &keyed {
+    for &(key, t) in keyed {
         let tri = mesh.indices[t as usize];
         let p = tri.map(|i| mesh.positions[i as usize]);
         let material = mesh
@@ -269,11 +293,7 @@ pub fn prepare(mesh: &SceneMesh, chunk_m: f32) -> Result<PreparedMesh> {
         }
         chunk.count += 3;
     }
-    Ok(PreparedMesh {
-        vertices,
-        chunks,
-        textures,
-    })
+    (vertices, chunks)
 }
 
 /// sRGB-encoded byte → linear value.
