@@ -305,100 +305,111 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                 ..q
             }
         }
-        Preset::Quickstart => {
-            let mut policy = named.cpu();
-            // narrow layers: the quickstart is sized for 2 CPU cores (docs/bench/trainer.md)
-            policy.hidden = 64;
-            policy.visual_features = 64;
-            let ppo = PpoConfig {
-                num_steps: 64,
-                ppo_epoch: 2,
-                lr: 5e-4,
-                ..PpoConfig::default()
-            };
-            let task = TaskConfig {
-                max_steps: 200,
-                ..TaskConfig::paper()
-            };
-            TrainConfig {
-                preset,
-                run_name: String::new(),
-                runs_dir: PathBuf::from("runs"),
-                seed: 0,
-                num_envs: 8,
-                total_steps: 80_000,
-                checkpoint_interval: 20,
-                keep_checkpoints: 3,
-                log_interval: 10,
-                metrics_window: 100,
-                threads: 0,
-                backend: render::Backend::Auto,
-                overlap_rollout: false,
-                model: model.to_string(),
-                camera: CameraConfig {
-                    width: policy.image_size.1 as u32,
-                    height: policy.image_size.0 as u32,
-                    ..CameraConfig::default()
-                },
-                policy,
-                task,
-                ppo,
-                dataset: DatasetSource {
-                    max_geodesic_m: 8.0,
-                    ..dataset
-                },
-                eval: TrainEvalConfig {
-                    // the whole shipped val split (20 unseen houses): its first 50 episodes
-                    // would be 4 houses
-                    episodes: 300,
-                    split: "val".into(),
-                    max_geodesic_m: 0.0,
-                    at_start: true,
-                    at_end: true,
-                    deterministic: true,
-                    people: PeopleMode::Stored,
-                    videos: 2,
-                },
-                imitation: ImitationConfig::default(),
-            }
-        }
-        Preset::Paper => TrainConfig {
-            preset,
-            run_name: String::new(),
-            runs_dir: PathBuf::from("runs"),
-            seed: 0,
-            num_envs: 8,
-            total_steps: 100_000_000,
-            checkpoint_interval: 100,
-            keep_checkpoints: 5,
-            log_interval: 10,
-            metrics_window: 200,
-            threads: 0,
-            backend: render::Backend::Auto,
-            overlap_rollout: false,
-            model: model.to_string(),
-            camera: CameraConfig {
-                width: named.image_size.1 as u32,
-                height: named.image_size.0 as u32,
-                ..CameraConfig::default()
-            },
-            policy: named,
-            task: TaskConfig::paper(),
-            ppo: PpoConfig::default(),
-            dataset,
-            eval: TrainEvalConfig {
-                episodes: 100,
-                split: "val".into(),
-                max_geodesic_m: 0.0,
-                at_start: false,
-                at_end: true,
-                deterministic: true,
-                people: PeopleMode::Stored,
-                videos: 2,
-            },
-            imitation: ImitationConfig::default(),
-        },
+        Preset::Quickstart => quickstart(named, model, dataset),
+        Preset::Paper => paper(named, model, dataset),
     })
+}
+
+/// The quickstart preset (2 CPU cores): narrow CPU-sized layers, short rollouts, an 8 m
+/// curriculum and a 200-step timeout, 80 k steps.
+fn quickstart(named: PolicyConfig, model: &str, dataset: DatasetSource) -> TrainConfig {
+    let preset = Preset::Quickstart;
+    let mut policy = named.cpu();
+    // narrow layers: the quickstart is sized for 2 CPU cores (docs/bench/trainer.md)
+    policy.hidden = 64;
+    policy.visual_features = 64;
+    let ppo = PpoConfig {
+        num_steps: 64,
+        ppo_epoch: 2,
+        lr: 5e-4,
+        ..PpoConfig::default()
+    };
+    let task = TaskConfig {
+        max_steps: 200,
+        ..TaskConfig::paper()
+    };
+    TrainConfig {
+        preset,
+        run_name: String::new(),
+        runs_dir: PathBuf::from("runs"),
+        seed: 0,
+        num_envs: 8,
+        total_steps: 80_000,
+        checkpoint_interval: 20,
+        keep_checkpoints: 3,
+        log_interval: 10,
+        metrics_window: 100,
+        threads: 0,
+        backend: render::Backend::Auto,
+        overlap_rollout: false,
+        model: model.to_string(),
+        camera: CameraConfig {
+            width: policy.image_size.1 as u32,
+            height: policy.image_size.0 as u32,
+            ..CameraConfig::default()
+        },
+        policy,
+        task,
+        ppo,
+        dataset: DatasetSource {
+            max_geodesic_m: 8.0,
+            ..dataset
+        },
+        eval: TrainEvalConfig {
+            // the whole shipped val split (20 unseen houses): its first 50 episodes
+            // would be 4 houses
+            episodes: 300,
+            split: "val".into(),
+            max_geodesic_m: 0.0,
+            at_start: true,
+            at_end: true,
+            deterministic: true,
+            people: PeopleMode::Stored,
+            videos: 2,
+        },
+        imitation: ImitationConfig::default(),
+    }
+}
+
+/// The paper's preset: its network, task and PPO, 100 M steps.
+fn paper(named: PolicyConfig, model: &str, dataset: DatasetSource) -> TrainConfig {
+    let preset = Preset::Paper;
+    TrainConfig {
+        preset,
+        run_name: String::new(),
+        runs_dir: PathBuf::from("runs"),
+        seed: 0,
+        num_envs: 8,
+        total_steps: 100_000_000,
+        checkpoint_interval: 100,
+        keep_checkpoints: 5,
+        log_interval: 10,
+        metrics_window: 200,
+        threads: 0,
+        backend: render::Backend::Auto,
+        overlap_rollout: false,
+        model: model.to_string(),
+        camera: CameraConfig {
+            width: named.image_size.1 as u32,
+            height: named.image_size.0 as u32,
+            ..CameraConfig::default()
+        },
+        policy: named,
+        task: TaskConfig::paper(),
+        ppo: PpoConfig::default(),
+        dataset,
+        eval: TrainEvalConfig {
+            episodes: 100,
+            split: "val".into(),
+            max_geodesic_m: 0.0,
+            at_start: false,
+            at_end: true,
+            deterministic: true,
+            people: PeopleMode::Stored,
+            videos: 2,
+        },
+        imitation: ImitationConfig::default(),
+    }
 }
 
 impl TrainConfig {
