@@ -362,135 +362,169 @@ fn to_rgba8(img: &gltf::image::Data) -> Option<Texture> {
 /// Parses Wavefront OBJ text (`v` with optional `r g b`, `vt`, `f` polygons fan-triangulated,
 /// negative indices, `usemtl` with `Kd` colours from a sibling `mtllib`).
 pub fn load_obj_str(path: &Path, text: &str, cfg: &LoadConfig) -> Result<SceneMesh> {
-    let err = |line: usize, reason: String| Error::Obj {
-        path: path.to_path_buf(),
-        line,
-        reason,
-    };
-    let mut v: Vec<(Vec3, [f32; 4])> = Vec::new();
-    let mut vt: Vec<Vec2> = Vec::new();
-    let mut out = SceneMesh::default();
-    let mut corner_map: HashMap<(usize, Option<usize>), u32> = HashMap::new();
-    let mut mtl_colors: HashMap<String, [f32; 4]> = HashMap::new();
-    let mut mat_by_name: HashMap<String, u32> = HashMap::new();
-    let mut current_mat: Option<u32> = None;
-    let parse_f = |s: Option<&str>, line: usize| -> Result<f32> {
-        let s = s.ok_or_else(|| err(line, "missing number".into()))?;
-        s.parse::<f32>()
-            .map_err(|_| err(line, format!("bad number `{s}`")))
+    let mut obj = ObjReader {
+        up: cfg.up_axis,
+        ..ObjReader::default()
     };
     for (i, raw_line) in text.lines().enumerate() {
-        let ln = i + 1;
         let line = raw_line.split('#').next().unwrap_or("").trim();
         let mut it = line.split_whitespace();
         let Some(tag) = it.next() else { continue };
-        match tag {
-            "v" => {
-                let nums: Vec<&str> = it.collect();
-                let p = Vec3::new(
-                    parse_f(nums.first().copied(), ln)?,
-                    parse_f(nums.get(1).copied(), ln)?,
-                    parse_f(nums.get(2).copied(), ln)?,
-                );
-                let c = if nums.len() >= 6 {
-                    [
-                        parse_f(Some(nums[3]), ln)?,
-                        parse_f(Some(nums[4]), ln)?,
-                        parse_f(Some(nums[5]), ln)?,
-                        1.0,
-                    ]
-                } else {
-                    [1.0; 4]
-                };
-                if !p.is_finite() {
-                    return Err(err(
-                        ln,
-                        format!("non-finite vertex ({} {} {})", p.x, p.y, p.z),
-                    ));
-                }
-                v.push((cfg.up_axis.to_y_up(p), c));
-            }
-            "vt" => {
-                let u = parse_f(it.next(), ln)?;
-                let w = it
-                    .next()
-                    .map(|s| parse_f(Some(s), ln))
-                    .transpose()?
-                    .unwrap_or(0.0);
-                vt.push(Vec2::new(u, 1.0 - w));
-            }
+        let read = match tag {
+            "v" => obj.vertex(it),
+            "vt" => obj.tex_coord(it),
             "mtllib" => {
                 if let Some(name) = it.next() {
                     let mtl_path: PathBuf = path.parent().unwrap_or(Path::new(".")).join(name);
                     if let Ok(mtl) = std::fs::read_to_string(&mtl_path) {
-                        parse_mtl(&mtl, &mut mtl_colors);
+                        parse_mtl(&mtl, &mut obj.mtl_colors);
                     }
                 }
+                Ok(())
             }
             "usemtl" => {
-                let name = it.next().unwrap_or("").to_string();
-                let m = match mat_by_name.get(&name) {
-                    Some(&m) => m,
-                    None => {
-                        out.materials.push(Material {
-                            base_color: mtl_colors.get(&name).copied().unwrap_or([1.0; 4]),
-                            texture: None,
-                        });
-                        let m = (out.materials.len() - 1) as u32;
-                        mat_by_name.insert(name, m);
-                        m
-                    }
-                };
-                current_mat = Some(m);
+                obj.use_material(it.next().unwrap_or(""));
+                Ok(())
             }
-            "f" => {
-                let mut corners: Vec<u32> = Vec::with_capacity(4);
-                for tok in it {
-                    let mut parts = tok.split('/');
-                    let resolve = |s: &str, len: usize| -> Result<usize> {
-                        let k: i64 = s
-                            .parse()
-                            .map_err(|_| err(ln, format!("bad face index `{tok}`")))?;
-                        let idx = if k > 0 { k - 1 } else { len as i64 + k };
-                        if idx < 0 || idx as usize >= len {
-                            return Err(err(ln, format!("face index `{tok}` out of range")));
-                        }
-                        Ok(idx as usize)
-                    };
-                    let vi = resolve(parts.next().unwrap_or(""), v.len())?;
-                    let ti = match parts.next() {
-                        Some(s) if !s.is_empty() => Some(resolve(s, vt.len())?),
-                        _ => None,
-                    };
-                    let id = *corner_map.entry((vi, ti)).or_insert_with(|| {
-                        out.positions.push(v[vi].0);
-                        out.colors.push(v[vi].1);
-                        out.uvs.push(ti.map(|t| vt[t]).unwrap_or(Vec2::ZERO));
-                        (out.positions.len() - 1) as u32
-                    });
-                    corners.push(id);
-                }
-                if corners.len() < 3 {
-                    return Err(err(ln, "face with fewer than 3 corners".into()));
-                }
-                let m = match current_mat {
-                    Some(m) => m,
-                    None => {
-                        out.materials.push(Material::default());
-                        let m = (out.materials.len() - 1) as u32;
-                        current_mat = Some(m);
-                        m
-                    }
-                };
-                for k in 2..corners.len() {
-                    out.indices.push([corners[0], corners[k - 1], corners[k]]);
-                    out.tri_material.push(m);
-                }
-            }
-            _ => {}
-        }
+            "f" => obj.face(it),
+            _ => Ok(()),
+        };
+        read.map_err(|reason| Error::Obj {
+            path: path.to_path_buf(),
+            line: i + 1,
+            reason,
+        })?;
     }
-    Ok(out)
+    Ok(obj.out)
+}
+
+/// An OBJ file read so far: its vertices and texture coordinates, the mesh its faces make
+/// (one mesh vertex per distinct `v/vt` corner) and its materials.
+#[derive(Default)]
+struct ObjReader {
+    up: UpAxis,
+    v: Vec<(Vec3, [f32; 4])>,
+    vt: Vec<Vec2>,
+    out: SceneMesh,
+    corner_map: HashMap<(usize, Option<usize>), u32>,
+    mtl_colors: HashMap<String, [f32; 4]>,
+    mat_by_name: HashMap<String, u32>,
+    current_mat: Option<u32>,
+}
+
+/// A number of an OBJ line, or why not.
+fn obj_number(s: Option<&str>) -> std::result::Result<f32, String> {
+    let s = s.ok_or_else(|| "missing number".to_string())?;
+    s.parse::<f32>().map_err(|_| format!("bad number `{s}`"))
+}
+
+impl ObjReader {
+    /// `v x y z [r g b]`.
+    fn vertex<'a>(&mut self, it: impl Iterator<Item = &'a str>) -> std::result::Result<(), String> {
+        let nums: Vec<&str> = it.collect();
+        let p = Vec3::new(
+            obj_number(nums.first().copied())?,
+            obj_number(nums.get(1).copied())?,
+            obj_number(nums.get(2).copied())?,
+        );
+        let c = if nums.len() >= 6 {
+            [
+                obj_number(Some(nums[3]))?,
+                obj_number(Some(nums[4]))?,
+                obj_number(Some(nums[5]))?,
+                1.0,
+            ]
+        } else {
+            [1.0; 4]
+        };
+        if !p.is_finite() {
+            return Err(format!("non-finite vertex ({} {} {})", p.x, p.y, p.z));
+        }
+        self.v.push((self.up.to_y_up(p), c));
+        Ok(())
+    }
+
+    /// `vt u [v]` (v flipped: OBJ's origin is the bottom left).
+    fn tex_coord<'a>(
+        &mut self,
+        mut it: impl Iterator<Item = &'a str>,
+    ) -> std::result::Result<(), String> {
+        let u = obj_number(it.next())?;
+        let w = it
+            .next()
+            .map(|s| obj_number(Some(s)))
+            .transpose()?
+            .unwrap_or(0.0);
+        self.vt.push(Vec2::new(u, 1.0 - w));
+        Ok(())
+    }
+
+    /// `usemtl name`: the material of the faces that follow (added the first time, coloured by
+    /// the `mtllib`'s `Kd`).
+    fn use_material(&mut self, name: &str) {
+        let m = match self.mat_by_name.get(name) {
+            Some(&m) => m,
+            None => {
+                self.out.materials.push(Material {
+                    base_color: self.mtl_colors.get(name).copied().unwrap_or([1.0; 4]),
+                    texture: None,
+                });
+                let m = (self.out.materials.len() - 1) as u32;
+                self.mat_by_name.insert(name.to_string(), m);
+                m
+            }
+        };
+        self.current_mat = Some(m);
+    }
+
+    /// `f v[/vt[/vn]] …`: a polygon, fan-triangulated, in the current material (a default one
+    /// when none was named).
+    fn face<'a>(&mut self, it: impl Iterator<Item = &'a str>) -> std::result::Result<(), String> {
+        let mut corners: Vec<u32> = Vec::with_capacity(4);
+        for tok in it {
+            let mut parts = tok.split('/');
+            let resolve = |s: &str, len: usize| -> std::result::Result<usize, String> {
+                let k: i64 = s.parse().map_err(|_| format!("bad face index `{tok}`"))?;
+                let idx = if k > 0 { k - 1 } else { len as i64 + k };
+                if idx < 0 || idx as usize >= len {
+                    return Err(format!("face index `{tok}` out of range"));
+                }
+                Ok(idx as usize)
+            };
+            let vi = resolve(parts.next().unwrap_or(""), self.v.len())?;
+            let ti = match parts.next() {
+                Some(s) if !s.is_empty() => Some(resolve(s, self.vt.len())?),
+                _ => None,
+            };
+            let (out, v, vt) = (&mut self.out, &self.v, &self.vt);
+            let id = *self.corner_map.entry((vi, ti)).or_insert_with(|| {
+                out.positions.push(v[vi].0);
+                out.colors.push(v[vi].1);
+                out.uvs.push(ti.map(|t| vt[t]).unwrap_or(Vec2::ZERO));
+                (out.positions.len() - 1) as u32
+            });
+            corners.push(id);
+        }
+        if corners.len() < 3 {
+            return Err("face with fewer than 3 corners".into());
+        }
+        let m = match self.current_mat {
+            Some(m) => m,
+            None => {
+                self.out.materials.push(Material::default());
+                let m = (self.out.materials.len() - 1) as u32;
+                self.current_mat = Some(m);
+                m
+            }
+        };
+        for k in 2..corners.len() {
+            self.out
+                .indices
+                .push([corners[0], corners[k - 1], corners[k]]);
+            self.out.tri_material.push(m);
+        }
+        Ok(())
+    }
 }
 
 fn parse_mtl(text: &str, colors: &mut HashMap<String, [f32; 4]>) {
