@@ -4,7 +4,7 @@
 
 use candle_core::{Device, Tensor};
 use criterion::{Criterion, criterion_group, criterion_main};
-use ppo::toy::{MlpActorCritic, PointMass, PointMassConfig, point_mass_spec};
+use ppo::toy::{MlpActorCritic, MlpConfig, PointMass, PointMassConfig, point_mass_spec};
 use ppo::{ActorCritic, Adam, AdamConfig, PpoConfig, RolloutStorage, SingleProcess};
 use rand::{Rng, SeedableRng};
 use std::hint::black_box;
@@ -72,7 +72,7 @@ fn gae(c: &mut Criterion) {
 fn update(c: &mut Criterion) {
     let dev = Device::Cpu;
     let cfg = PpoConfig::default();
-    let model = MlpActorCritic::new("goal", 2, 2, 64, Some(("dist", 0.1)), 1, &dev).unwrap();
+    let model = MlpActorCritic::new(&MlpConfig::point_mass(64), 1, &dev).unwrap();
     let mut opt = Adam::new(model.named_vars(), AdamConfig::from(&cfg)).unwrap();
     let mut env = PointMass::new(
         PointMassConfig {

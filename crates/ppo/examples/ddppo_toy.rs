@@ -5,7 +5,7 @@
 //! exits non-zero when the ranks disagree.
 
 use candle_core::Device;
-use ppo::toy::{MlpActorCritic, PointMass, PointMassConfig, point_mass_spec};
+use ppo::toy::{MlpActorCritic, MlpConfig, PointMass, PointMassConfig, point_mass_spec};
 use ppo::{
     ActorCritic, Adam, AdamConfig, Communicator, MpiCommunicator, PpoConfig, RolloutStorage,
 };
@@ -25,7 +25,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let dev = Device::Cpu;
     // a different init per rank on purpose: broadcast_vars must make them equal
-    let model = MlpActorCritic::new("goal", 2, 2, 64, Some(("dist", 0.1)), 100 + rank, &dev)?;
+    let model = MlpActorCritic::new(&MlpConfig::point_mass(64), 100 + rank, &dev)?;
     ppo::broadcast_vars(&mut comm, &model.named_vars())?;
     let mut opt = Adam::new(model.named_vars(), AdamConfig::from(&cfg))?;
     let n = 4;

@@ -147,27 +147,59 @@ impl PointMass {
     }
 }
 
-fn seeded_linear(
-    rng: &mut ChaCha8Rng,
-    name: &str,
-    inp: usize,
-    out: usize,
-    scale: f32,
-    dev: &Device,
-    vars: &mut Vec<(String, Var)>,
-) -> Result<Linear> {
-    // PyTorch's default Linear init, U(±1/√in), optionally scaled down (output heads)
-    let bound = scale / (inp as f32).sqrt();
-    let w: Vec<f32> = (0..inp * out)
-        .map(|_| rng.random_range(-bound..bound))
-        .collect();
-    let b: Vec<f32> = (0..out).map(|_| rng.random_range(-bound..bound)).collect();
-    let w = Var::from_vec(w, (out, inp), dev)?;
-    let b = Var::from_vec(b, out, dev)?;
-    let lin = Linear::new(w.as_tensor().clone(), Some(b.as_tensor().clone()));
-    vars.push((format!("{name}.weight"), w));
-    vars.push((format!("{name}.bias"), b));
-    Ok(lin)
+/// Seeded layers on one device, collecting their variables by name.
+struct SeededInit<'a> {
+    rng: ChaCha8Rng,
+    dev: &'a Device,
+    vars: Vec<(String, Var)>,
+}
+
+impl SeededInit<'_> {
+    /// `name.weight` and `name.bias` of an `inp → out` layer: PyTorch's default Linear init,
+    /// U(±1/√in), optionally scaled down (output heads).
+    fn linear(&mut self, name: &str, inp: usize, out: usize, scale: f32) -> Result<Linear> {
+        let rng = &mut self.rng;
+        let bound = scale / (inp as f32).sqrt();
+        let w: Vec<f32> = (0..inp * out)
+            .map(|_| rng.random_range(-bound..bound))
+            .collect();
+        let b: Vec<f32> = (0..out).map(|_| rng.random_range(-bound..bound)).collect();
+        let w = Var::from_vec(w, (out, inp), self.dev)?;
+        let b = Var::from_vec(b, out, self.dev)?;
+        let lin = Linear::new(w.as_tensor().clone(), Some(b.as_tensor().clone()));
+        self.vars.push((format!("{name}.weight"), w));
+        self.vars.push((format!("{name}.bias"), b));
+        Ok(lin)
+    }
+}
+
+/// The shape of an [`MlpActorCritic`].
+#[derive(Debug, Clone, Copy)]
+pub struct MlpConfig<'a> {
+    /// The observation buffer it reads.
+    pub obs_name: &'a str,
+    /// Observation width.
+    pub obs_dim: usize,
+    /// Action width.
+    pub act_dim: usize,
+    /// Width of the hidden layers.
+    pub hidden: usize,
+    /// The auxiliary head's target buffer and loss coefficient, if any.
+    pub aux: Option<(&'a str, f32)>,
+}
+
+impl MlpConfig<'static> {
+    /// The [`PointMass`] task's network: 2-d goal in, 2-d action out, and the `dist`
+    /// auxiliary target at 0.1.
+    pub fn point_mass(hidden: usize) -> Self {
+        Self {
+            obs_name: "goal",
+            obs_dim: 2,
+            act_dim: 2,
+            hidden,
+            aux: Some(("dist", 0.1)),
+        }
+    }
 }
 
 /// Feed-forward Gaussian actor-critic: actor `obs → 64 → 64 → tanh μ`, state-independent
@@ -185,40 +217,36 @@ pub struct MlpActorCritic {
 }
 
 impl MlpActorCritic {
-    /// Seeded initialisation (candle's CPU RNG cannot be seeded). `aux`: (target name, coef).
-    pub fn new(
-        obs_name: &str,
-        obs_dim: usize,
-        act_dim: usize,
-        hidden: usize,
-        aux: Option<(&str, f32)>,
-        seed: u64,
-        device: &Device,
-    ) -> Result<Self> {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mut vars = Vec::new();
+    /// Seeded initialisation (candle's CPU RNG cannot be seeded).
+    pub fn new(cfg: &MlpConfig<'_>, seed: u64, device: &Device) -> Result<Self> {
+        let MlpConfig {
+            obs_name,
+            obs_dim,
+            act_dim,
+            hidden,
+            aux,
+        } = *cfg;
+        let mut init = SeededInit {
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            dev: device,
+            vars: Vec::new(),
+        };
         let actor = [
-            seeded_linear(&mut rng, "actor.0", obs_dim, hidden, 1.0, device, &mut vars)?,
-            seeded_linear(&mut rng, "actor.1", hidden, hidden, 1.0, device, &mut vars)?,
-            seeded_linear(
-                &mut rng, "actor.mu", hidden, act_dim, 0.01, device, &mut vars,
-            )?,
+            init.linear("actor.0", obs_dim, hidden, 1.0)?,
+            init.linear("actor.1", hidden, hidden, 1.0)?,
+            init.linear("actor.mu", hidden, act_dim, 0.01)?,
         ];
         let critic = [
-            seeded_linear(
-                &mut rng, "critic.0", obs_dim, hidden, 1.0, device, &mut vars,
-            )?,
-            seeded_linear(&mut rng, "critic.1", hidden, hidden, 1.0, device, &mut vars)?,
-            seeded_linear(&mut rng, "critic.v", hidden, 1, 1.0, device, &mut vars)?,
+            init.linear("critic.0", obs_dim, hidden, 1.0)?,
+            init.linear("critic.1", hidden, hidden, 1.0)?,
+            init.linear("critic.v", hidden, 1, 1.0)?,
         ];
         let log_std = Var::from_vec(vec![-0.5f32; act_dim], act_dim, device)?;
-        vars.push(("log_std".into(), log_std.clone()));
+        init.vars.push(("log_std".into(), log_std.clone()));
         let aux = match aux {
-            Some((name, coef)) => Some((
-                name.to_string(),
-                coef,
-                seeded_linear(&mut rng, "aux", hidden, 1, 1.0, device, &mut vars)?,
-            )),
+            Some((name, coef)) => {
+                Some((name.to_string(), coef, init.linear("aux", hidden, 1, 1.0)?))
+            }
             None => None,
         };
         Ok(Self {
@@ -227,7 +255,7 @@ impl MlpActorCritic {
             critic,
             log_std,
             aux,
-            vars,
+            vars: init.vars,
             device: device.clone(),
         })
     }

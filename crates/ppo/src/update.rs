@@ -603,7 +603,7 @@ fn host_clip_and_step(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::toy::{MlpActorCritic, PointMass, PointMassConfig, point_mass_spec};
+    use crate::toy::{MlpActorCritic, MlpConfig, PointMass, PointMassConfig, point_mass_spec};
     use crate::{AdamConfig, SingleProcess};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
@@ -624,7 +624,7 @@ mod tests {
             ..PpoConfig::default()
         };
         let n = 4;
-        let model = |seed| MlpActorCritic::new("goal", 2, 2, 16, Some(("dist", 0.1)), seed, &dev);
+        let model = |seed| MlpActorCritic::new(&MlpConfig::point_mass(16), seed, &dev);
         let (host_model, device_model) = (model(3)?, model(3)?);
         let mut host = Adam::new(host_model.named_vars(), AdamConfig::from(&cfg))?;
         let mut device =

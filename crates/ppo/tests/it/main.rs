@@ -10,7 +10,7 @@ mod storage;
 mod update;
 
 use candle_core::Device;
-use ppo::toy::{MlpActorCritic, PointMass, PointMassConfig, point_mass_spec};
+use ppo::toy::{MlpActorCritic, MlpConfig, PointMass, PointMassConfig, point_mass_spec};
 use ppo::{Adam, AdamConfig, PpoConfig, RolloutStorage};
 
 /// Everything one toy training run holds.
@@ -26,7 +26,7 @@ pub struct Run {
 pub fn toy_run(cfg: PpoConfig, num_envs: usize, seed: u64) -> Run {
     use rand::SeedableRng;
     let dev = Device::Cpu;
-    let model = MlpActorCritic::new("goal", 2, 2, 64, Some(("dist", 0.1)), seed, &dev).unwrap();
+    let model = MlpActorCritic::new(&MlpConfig::point_mass(64), seed, &dev).unwrap();
     let opt = Adam::new(ppo::ActorCritic::named_vars(&model), AdamConfig::from(&cfg)).unwrap();
     let env = PointMass::new(
         PointMassConfig {
