@@ -346,6 +346,14 @@ impl NavMesh {
     }
 }
 
+/// A search root: a point (the goal or a corner), its vertex id and its distance to the goal.
+#[derive(Debug, Clone, Copy)]
+struct Root {
+    pos: DVec2,
+    id: u32,
+    g: f64,
+}
+
 impl Builder<'_> {
     /// Everything in `poly` is visible from `root` (on its boundary): store a full candidate
     /// and push every edge but `skip` as a successor, unless this root was fanned here already.
@@ -362,7 +370,12 @@ impl Builder<'_> {
         let count = self.nav.polys[pi].count;
         for e in 0..count {
             if e != skip {
-                self.push(root, root_id, g, poly, e, 0.0, 1.0);
+                let root = Root {
+                    pos: root,
+                    id: root_id,
+                    g,
+                };
+                self.push(root, poly, e, [0.0, 1.0]);
             }
         }
     }
@@ -384,10 +397,15 @@ impl Builder<'_> {
         });
     }
 
-    /// Pushes the part `[t0, t1]` of edge `e` of `poly` (from its vertex `e` to `e + 1`) into the
-    /// neighbouring polygon, with `root`.
-    #[allow(clippy::too_many_arguments)]
-    fn push(&mut self, root: DVec2, root_id: u32, g: f64, poly: u32, e: u32, t0: f64, t1: f64) {
+    /// Pushes the part `t = [t0, t1]` of edge `e` of `poly` (from its vertex `e` to `e + 1`)
+    /// into the neighbouring polygon, with `root`.
+    fn push(&mut self, root: Root, poly: u32, e: u32, t: [f64; 2]) {
+        let Root {
+            pos: root,
+            id: root_id,
+            g,
+        } = root;
+        let [t0, t1] = t;
         let nav = self.nav;
         let p = &nav.polys[poly as usize];
         let slot = (p.first + e) as usize;
@@ -499,7 +517,12 @@ impl Builder<'_> {
             clip_ge(&mut t0, &mut t1, fb(p0), fb(p1));
             clip_ge(&mut t0, &mut t1, fa(p0), fa(p1));
             if t1 > t0 {
-                self.push(r, n.root_id, n.g, n.poly, e, t0, t1);
+                let root = Root {
+                    pos: r,
+                    id: n.root_id,
+                    g: n.g,
+                };
+                self.push(root, n.poly, e, [t0, t1]);
             }
         }
         // non-observable successors behind a corner at either end of the interval
@@ -540,7 +563,12 @@ impl Builder<'_> {
             *best = best.min(gc);
             self.store_full(n.poly, c, gc);
             for &(e, t0, t1) in &parts {
-                self.push(c, cid, gc, n.poly, e, t0, t1);
+                let root = Root {
+                    pos: c,
+                    id: cid,
+                    g: gc,
+                };
+                self.push(root, n.poly, e, [t0, t1]);
             }
         }
         self.parts = parts;
