@@ -24,7 +24,7 @@ pub mod run_files;
 pub use metrics::{EpisodeMeans, MetricsLog, Window, plot_curve};
 pub use model::PolicyAdapter;
 pub use rollout::{RolloutTiming, group_ranges};
-pub use run::{TrainOptions, TrainSummary, evaluate, evaluate_logged, train};
+pub use run::{EvalPlan, TrainOptions, TrainSummary, evaluate, evaluate_logged, train};
 pub use run_files::{MetricsRecord, RunFolder};
 
 use std::path::PathBuf;

@@ -51,18 +51,28 @@ fn eval_dataset(cfg: &TrainConfig, say: &dyn Fn(String), quiet: bool) -> Result<
     Ok(Arc::new(data))
 }
 
-/// Evaluates `policy` on the first `episodes` episodes of `data` (split order; all of them
-/// when there are fewer), with the Gaussian mean when `deterministic`; `cfg` gives the task,
-/// camera, backend and env count.
+/// What one trainer evaluation plays: the first `episodes` episodes of its split (split
+/// order; all of them when there are fewer), with the Gaussian mean when `deterministic`,
+/// environments and actions seeded from `seed`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EvalPlan {
+    /// Episodes to play.
+    pub episodes: usize,
+    /// Act with the Gaussian mean instead of sampling.
+    pub deterministic: bool,
+    /// The environments' and the actions' seed.
+    pub seed: u64,
+}
+
+/// Evaluates `policy` on `data` as `plan` says; `cfg` gives the task, camera, backend and env
+/// count.
 pub fn evaluate(
     policy: &Policy,
     cfg: &TrainConfig,
     data: Arc<Dataset>,
-    episodes: usize,
-    deterministic: bool,
-    seed: u64,
+    plan: EvalPlan,
 ) -> Result<EpisodeMeans> {
-    Ok(evaluate_logged(policy, cfg, data, episodes, deterministic, seed)?.0)
+    Ok(evaluate_logged(policy, cfg, data, plan)?.0)
 }
 
 /// [`evaluate`] (through `runtime::evaluate_policy`, the evaluator's road), and the episodes'
@@ -72,10 +82,13 @@ pub fn evaluate_logged(
     policy: &Policy,
     cfg: &TrainConfig,
     data: Arc<Dataset>,
-    episodes: usize,
-    deterministic: bool,
-    seed: u64,
+    plan: EvalPlan,
 ) -> Result<(EpisodeMeans, Vec<task::EpisodeLog>)> {
+    let EvalPlan {
+        episodes,
+        deterministic,
+        seed,
+    } = plan;
     let episodes = episodes.min(data.episodes.len());
     if episodes == 0 {
         return Ok((EpisodeMeans::default(), Vec::new()));
@@ -170,14 +183,12 @@ impl Run<'_> {
         let ed = eval_dataset(cfg, &|s| self.say(s), self.opts.quiet)?;
         let seed = cfg.seed ^ 0xe7a1;
         let videos = if when == "end" { cfg.eval.videos } else { 0 };
-        let (s, logs) = evaluate_logged(
-            &self.adapter.policy,
-            cfg,
-            ed.clone(),
-            cfg.eval.episodes,
-            cfg.eval.deterministic,
+        let plan = EvalPlan {
+            episodes: cfg.eval.episodes,
+            deterministic: cfg.eval.deterministic,
             seed,
-        )?;
+        };
+        let (s, logs) = evaluate_logged(&self.adapter.policy, cfg, ed.clone(), plan)?;
         self.say(format!(
             "eval ({label}, {} episodes, {:.0} s): success {:.3} spl {:.3} human collision {:.3} timeout {:.3}",
             s.episodes,

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use runtime::checkpoint::{RankMeta, RunMeta, rank_file};
 use runtime::{CHECKPOINT_FORMAT, TrainConfig, params_hash};
 
-pub use eval::{evaluate, evaluate_logged};
+pub use eval::{EvalPlan, evaluate, evaluate_logged};
 use eval::{read_before, stats_row};
 
 use crate::metrics::{EpisodeMeans, MetricsLog, Row, Window, plot_curve};

@@ -88,17 +88,47 @@ fn evaluation_runs_each_requested_episode_once_and_is_deterministic() {
     let data = Arc::new(runtime::load_dataset(&cfg.dataset, "val", &cfg.task).expect("val split"));
     let (_, policy) =
         runtime::build_policy(&cfg.policy, 1, &candle_core::Device::Cpu).expect("policy");
-    let s = trainer::evaluate(&policy, &cfg, data.clone(), 5, true, 0).expect("eval");
+    let s = trainer::evaluate(
+        &policy,
+        &cfg,
+        data.clone(),
+        trainer::EvalPlan {
+            episodes: 5,
+            deterministic: true,
+            seed: 0,
+        },
+    )
+    .expect("eval");
     assert_eq!(s.episodes, 5);
     assert_eq!(
         s.success + s.human_collision + s.timeout,
         1.0,
         "every episode ends one way: {s:?}"
     );
-    let all = trainer::evaluate(&policy, &cfg, data.clone(), 1000, true, 0).expect("eval all");
+    let all = trainer::evaluate(
+        &policy,
+        &cfg,
+        data.clone(),
+        trainer::EvalPlan {
+            episodes: 1000,
+            deterministic: true,
+            seed: 0,
+        },
+    )
+    .expect("eval all");
     assert_eq!(all.episodes, data.episodes.len());
     assert_eq!(
-        trainer::evaluate(&policy, &cfg, data, 5, true, 0).expect("eval again"),
+        trainer::evaluate(
+            &policy,
+            &cfg,
+            data,
+            trainer::EvalPlan {
+                episodes: 5,
+                deterministic: true,
+                seed: 0
+            }
+        )
+        .expect("eval again"),
         s
     );
 }
