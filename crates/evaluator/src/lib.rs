@@ -162,13 +162,18 @@ fn check_numbers(cfg: &EvalConfig) -> Result<()> {
     if cfg.seeds == 0 {
         return Err(EvalError::Config("seeds must be at least 1".into()));
     }
-    if !(cfg.psc_threshold_m.is_finite() && cfg.psc_threshold_m >= 0.0) {
-        return Err(EvalError::Config(format!(
-            "psc threshold {} m is not a non-negative number",
-            cfg.psc_threshold_m
-        )));
+    check_psc_threshold(cfg.psc_threshold_m)
+}
+
+/// A PSC threshold must be a non-negative number of metres.
+pub(crate) fn check_psc_threshold(m: f32) -> Result<()> {
+    if m.is_finite() && m >= 0.0 {
+        Ok(())
+    } else {
+        Err(EvalError::Config(format!(
+            "psc threshold {m} m is not a non-negative number"
+        )))
     }
-    Ok(())
 }
 
 /// The agents of `cfg` (the newest checkpoint under `runs_dir`, else every scripted agent,

@@ -66,63 +66,14 @@ impl Default for ScoreConfig {
 /// (and the episode); nothing is written then.
 pub fn score_logs(cfg: &ScoreConfig) -> Result<EvalOutcome> {
     let t0 = Instant::now();
-    if cfg.logs.is_empty() {
-        return Err(EvalError::Config(
-            "score: no trajectory log given (evaluator score FILE.jsonl…)".into(),
-        ));
-    }
-    if !(cfg.psc_threshold_m.is_finite() && cfg.psc_threshold_m >= 0.0) {
-        return Err(EvalError::Config(format!(
-            "psc threshold {} m is not a non-negative number",
-            cfg.psc_threshold_m
-        )));
-    }
-    if cfg.videos > 0 && cfg.scenes_dir.is_none() {
-        return Err(EvalError::Config(
-            "score: --videos needs --scenes-dir (the folder the logs' scene ids resolve against)"
-                .into(),
-        ));
-    }
+    check_score_config(cfg)?;
     report::check_out_dir(&cfg.out)?;
-    // agent → seed → logs, agents in order of first appearance
-    let mut order: Vec<String> = Vec::new();
-    let mut agents: HashMap<String, BTreeMap<u64, Vec<EpisodeLog>>> = HashMap::new();
-    for path in &cfg.logs {
-        let logs = encounters::read_jsonl(path)?;
-        if logs.is_empty() {
-            return Err(EvalError::Report(format!(
-                "{}: holds no episode",
-                path.display()
-            )));
-        }
-        let stem = path
-            .file_stem()
-            .map_or_else(|| "logs".into(), |s| s.to_string_lossy().into_owned());
-        for log in logs {
-            // read_jsonl has checked every episode against the schema (file:line: reason)
-            let name = log.agent.clone().unwrap_or_else(|| stem.clone());
-            if !agents.contains_key(&name) {
-                order.push(name.clone());
-            }
-            agents
-                .entry(name)
-                .or_default()
-                .entry(log.seed.unwrap_or(0))
-                .or_default()
-                .push(log);
-        }
-    }
-    let mut reports = Vec::with_capacity(order.len());
-    let mut all_runs: Vec<Vec<RunOutput>> = Vec::with_capacity(order.len());
+    let agents = read_agents(cfg)?;
+    let mut reports = Vec::with_capacity(agents.len());
+    let mut all_runs: Vec<Vec<RunOutput>> = Vec::with_capacity(agents.len());
     let mut seeds: Vec<u64> = Vec::new();
     let mut per_run = 0;
-    for name in &order {
-        let runs: Vec<RunOutput> = agents
-            .remove(name)
-            .unwrap_or_default()
-            .into_iter()
-            .map(|(seed, logs)| RunOutput::of_logs(seed, logs, cfg.psc_threshold_m))
-            .collect();
+    for (name, runs) in agents {
         for r in &runs {
             per_run = per_run.max(r.logs.len());
             if !seeds.contains(&r.seed) {
@@ -130,7 +81,7 @@ pub fn score_logs(cfg: &ScoreConfig) -> Result<EvalOutcome> {
             }
         }
         reports.push(summary::summarise_agent(
-            name.clone(),
+            name,
             "logs",
             None,
             None,
@@ -154,19 +105,8 @@ pub fn score_logs(cfg: &ScoreConfig) -> Result<EvalOutcome> {
         encounter_config: cfg.encounter,
         agents: reports,
     };
-    let scenes = match &cfg.scenes_dir {
-        Some(dir) => runtime::dataset::load_scenes(
-            &runtime::resolve_data_path(dir),
-            all_runs
-                .iter()
-                .flatten()
-                .flat_map(|r| r.logs.iter().map(|l| l.scene_id.as_str())),
-            false,
-        )?,
-        None => HashMap::new(),
-    };
     let data = EvalEpisodes {
-        scenes,
+        scenes: scored_scenes(cfg, &all_runs)?,
         episodes: Vec::new(),
         rejected: 0,
         root: PathBuf::new(),
@@ -192,5 +132,85 @@ pub fn score_logs(cfg: &ScoreConfig) -> Result<EvalOutcome> {
         report,
         episodes,
         wall_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// What `cfg` must hold before anything is read: some logs, a sensible PSC threshold, the
+/// scenes when videos are asked for.
+fn check_score_config(cfg: &ScoreConfig) -> Result<()> {
+    if cfg.logs.is_empty() {
+        return Err(EvalError::Config(
+            "score: no trajectory log given (evaluator score FILE.jsonl…)".into(),
+        ));
+    }
+    crate::check_psc_threshold(cfg.psc_threshold_m)?;
+    if cfg.videos > 0 && cfg.scenes_dir.is_none() {
+        return Err(EvalError::Config(
+            "score: --videos needs --scenes-dir (the folder the logs' scene ids resolve against)"
+                .into(),
+        ));
+    }
+    Ok(())
+}
+
+/// Every log of `cfg.logs` (each file read and checked against the schema by `read_jsonl`),
+/// grouped into agents (the `agent` field, else the file stem; in order of first appearance)
+/// and their runs (by `seed`, 0 without one; in seed order).
+fn read_agents(cfg: &ScoreConfig) -> Result<Vec<(String, Vec<RunOutput>)>> {
+    let mut order: Vec<String> = Vec::new();
+    let mut agents: HashMap<String, BTreeMap<u64, Vec<EpisodeLog>>> = HashMap::new();
+    for path in &cfg.logs {
+        let logs = encounters::read_jsonl(path)?;
+        if logs.is_empty() {
+            return Err(EvalError::Report(format!(
+                "{}: holds no episode",
+                path.display()
+            )));
+        }
+        let stem = path
+            .file_stem()
+            .map_or_else(|| "logs".into(), |s| s.to_string_lossy().into_owned());
+        for log in logs {
+            let name = log.agent.clone().unwrap_or_else(|| stem.clone());
+            if !agents.contains_key(&name) {
+                order.push(name.clone());
+            }
+            agents
+                .entry(name)
+                .or_default()
+                .entry(log.seed.unwrap_or(0))
+                .or_default()
+                .push(log);
+        }
+    }
+    Ok(order
+        .into_iter()
+        .map(|name| {
+            let runs = agents
+                .remove(&name)
+                .unwrap_or_default()
+                .into_iter()
+                .map(|(seed, logs)| RunOutput::of_logs(seed, logs, cfg.psc_threshold_m))
+                .collect();
+            (name, runs)
+        })
+        .collect())
+}
+
+/// The scenes the logs name, loaded from `cfg.scenes_dir` (none without it: maps without
+/// walls, no videos).
+fn scored_scenes(
+    cfg: &ScoreConfig,
+    runs: &[Vec<RunOutput>],
+) -> Result<HashMap<String, std::sync::Arc<scene::Scene>>> {
+    Ok(match &cfg.scenes_dir {
+        Some(dir) => runtime::dataset::load_scenes(
+            &runtime::resolve_data_path(dir),
+            runs.iter()
+                .flatten()
+                .flat_map(|r| r.logs.iter().map(|l| l.scene_id.as_str())),
+            false,
+        )?,
+        None => HashMap::new(),
     })
 }
