@@ -424,59 +424,72 @@ pub fn make_plots(
     enc: &EncounterConfig,
     maps_per_class: usize,
 ) -> Result<Vec<Plot>> {
-    let mut plots = Vec::new();
+    let mut plots = class_bars(report)?;
+    plots.extend(completion_plots(report, enc)?);
+    plots.extend(encounter_maps(report, runs, data, enc, maps_per_class)?);
+    Ok(plots)
+}
+
+/// One value per encounter class for each agent, by `f` of its pooled class statistics.
+fn per_class(
+    report: &Report,
+    f: &dyn Fn(&encounters::ClassStats) -> Option<f64>,
+) -> Vec<(String, Vec<Option<f64>>)> {
+    report
+        .agents
+        .iter()
+        .map(|a| {
+            let v = EncounterClass::ALL
+                .iter()
+                .map(|c| f(a.encounters.pooled.class(*c)))
+                .collect();
+            (a.name.clone(), v)
+        })
+        .collect()
+}
+
+/// The bar charts of encounters per class and of their survival rate.
+fn class_bars(report: &Report) -> Result<Vec<Plot>> {
     let cats: Vec<&str> = EncounterClass::ALL.iter().map(|c| c.label()).collect();
-    let counts: Vec<(String, Vec<Option<f64>>)> = report
-        .agents
-        .iter()
-        .map(|a| {
-            let v = EncounterClass::ALL
-                .iter()
-                .map(|c| Some(a.encounters.pooled.class(*c).count as f64))
-                .collect();
-            (a.name.clone(), v)
-        })
-        .collect();
-    plots.push(Plot {
-        file: "encounter_counts.png".into(),
-        title: "Encounters per class".into(),
-        caption: format!(
-            "Number of encounters of each class over all {} run(s) of each agent.",
-            report.seeds.len()
-        ),
-        bytes: plot::grouped_bars(
-            "encounter_counts.png",
-            "Encounters per class (all runs)",
-            "encounters",
-            &cats,
-            &counts,
-            None,
-        )?,
-    });
-    let esr: Vec<(String, Vec<Option<f64>>)> = report
-        .agents
-        .iter()
-        .map(|a| {
-            let v = EncounterClass::ALL
-                .iter()
-                .map(|c| a.encounters.pooled.class(*c).esr)
-                .collect();
-            (a.name.clone(), v)
-        })
-        .collect();
-    plots.push(Plot {
-        file: "encounter_esr.png".into(),
-        title: "Encounter Survival Rate per class".into(),
-        caption: "Share of encounters without a human collision (pooled over runs); n/a = no encounter of that class.".into(),
-        bytes: plot::grouped_bars(
-            "encounter_esr.png",
-            "Encounter Survival Rate (ESR) per class, pooled over all runs",
-            "ESR",
-            &cats,
-            &esr,
-            Some(1.0),
-        )?,
-    });
+    let counts = per_class(report, &|c| Some(c.count as f64));
+    let esr = per_class(report, &|c| c.esr);
+    Ok(vec![
+        Plot {
+            file: "encounter_counts.png".into(),
+            title: "Encounters per class".into(),
+            caption: format!(
+                "Number of encounters of each class over all {} run(s) of each agent.",
+                report.seeds.len()
+            ),
+            bytes: plot::grouped_bars(
+                "encounter_counts.png",
+                "Encounters per class (all runs)",
+                "encounters",
+                &cats,
+                &counts,
+                None,
+            )?,
+        },
+        Plot {
+            file: "encounter_esr.png".into(),
+            title: "Encounter Survival Rate per class".into(),
+            caption: "Share of encounters without a human collision (pooled over runs); n/a = no encounter of that class.".into(),
+            bytes: plot::grouped_bars(
+                "encounter_esr.png",
+                "Encounter Survival Rate (ESR) per class, pooled over all runs",
+                "ESR",
+                &cats,
+                &esr,
+                Some(1.0),
+            )?,
+        },
+    ])
+}
+
+/// AD / ALV against encounter completion, one figure per main class (the blind corner's even
+/// without an encounter).
+fn completion_plots(report: &Report, enc: &EncounterConfig) -> Result<Vec<Plot>> {
+    let mut plots = Vec::new();
     for class in MAIN_CLASSES {
         let curves: Vec<plot::CurveSeries<'_>> = report
             .agents
@@ -514,7 +527,19 @@ pub fn make_plots(
             file,
         });
     }
-    // sample maps: the first encounters of each class, scanning agents, runs, episodes
+    Ok(plots)
+}
+
+/// Sample maps: the first `maps_per_class` encounters of each main class, scanning agents,
+/// runs and episodes in order.
+fn encounter_maps(
+    report: &Report,
+    runs: &[Vec<RunOutput>],
+    data: &EvalEpisodes,
+    enc: &EncounterConfig,
+    maps_per_class: usize,
+) -> Result<Vec<Plot>> {
+    let mut plots = Vec::new();
     for class in MAIN_CLASSES {
         let mut found = 0;
         'scan: for (ai, agent_runs) in runs.iter().enumerate() {
