@@ -97,28 +97,13 @@ fn the_evaluation_numbers_are_its_logs_measures() {
     let data = Arc::new(runtime::load_dataset(&cfg.dataset, "val", &cfg.task).expect("val"));
     let (_, policy) =
         runtime::build_policy(&cfg.policy, 1, &candle_core::Device::Cpu).expect("policy");
-    let plain = trainer::evaluate(
-        &policy,
-        &cfg,
-        data.clone(),
-        trainer::EvalPlan {
-            episodes: 5,
-            deterministic: false,
-            seed: 3,
-        },
-    )
-    .expect("eval");
-    let (logged, logs) = trainer::evaluate_logged(
-        &policy,
-        &cfg,
-        data.clone(),
-        trainer::EvalPlan {
-            episodes: 5,
-            deterministic: false,
-            seed: 3,
-        },
-    )
-    .expect("eval");
+    let plan = trainer::EvalPlan {
+        episodes: 5,
+        deterministic: false,
+        seed: 3,
+    };
+    let plain = trainer::evaluate(&policy, &cfg, data.clone(), plan).expect("eval");
+    let (logged, logs) = trainer::evaluate_logged(&policy, &cfg, data.clone(), plan).expect("eval");
     assert_eq!(plain, logged);
     let ids: Vec<&str> = logs.iter().map(|l| l.episode_id.as_str()).collect();
     let split: Vec<&str> = data.episodes[..5]
