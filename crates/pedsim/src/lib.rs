@@ -483,9 +483,11 @@ impl Crowd {
                     )
                 }));
             let v = orca::solve(
-                &me,
-                pref,
-                self.people[i].spec.speed_mps,
+                &orca::Mover {
+                    disc: &me,
+                    pref,
+                    max_speed: self.people[i].spec.speed_mps,
+                },
                 others,
                 &orca_cfg,
                 dt,

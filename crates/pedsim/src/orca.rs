@@ -68,17 +68,28 @@ fn det(a: Vec2, b: Vec2) -> f32 {
     a.x * b.y - a.y * b.x
 }
 
-/// The new velocity of `me` given its preferred velocity and its neighbours, each with its
+/// The disc that moves, the velocity it would like and its top speed.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Mover<'a> {
+    pub disc: &'a Disc,
+    pub pref: Vec2,
+    pub max_speed: f32,
+}
+
+/// The new velocity of the mover given its preferred velocity and its neighbours, each with its
 /// share of the avoidance responsibility (0.5 reciprocal, 1.0 for a non-reactive neighbour).
 pub(crate) fn solve(
-    me: &Disc,
-    pref: Vec2,
-    max_speed: f32,
+    mover: &Mover<'_>,
     others: impl Iterator<Item = (Disc, f32)>,
     cfg: &OrcaConfig,
     dt: f32,
     scratch: &mut Scratch,
 ) -> Vec2 {
+    let Mover {
+        disc: me,
+        pref,
+        max_speed,
+    } = *mover;
     let inv_tau = 1.0 / cfg.time_horizon_s;
     let lines = &mut scratch.lines;
     lines.clear();
@@ -275,9 +286,11 @@ mod tests {
     fn alone_keeps_preferred_velocity() {
         let mut s = Scratch::default();
         let v = solve(
-            &disc(0.0, 0.0, 0.0, 0.0),
-            Vec2::new(0.3, 0.1),
-            0.5,
+            &Mover {
+                disc: &disc(0.0, 0.0, 0.0, 0.0),
+                pref: Vec2::new(0.3, 0.1),
+                max_speed: 0.5,
+            },
             std::iter::empty(),
             &OrcaConfig::default(),
             1.0,
@@ -290,9 +303,11 @@ mod tests {
     fn preferred_velocity_is_capped_at_max_speed() {
         let mut s = Scratch::default();
         let v = solve(
-            &disc(0.0, 0.0, 0.0, 0.0),
-            Vec2::new(3.0, 4.0),
-            0.5,
+            &Mover {
+                disc: &disc(0.0, 0.0, 0.0, 0.0),
+                pref: Vec2::new(3.0, 4.0),
+                max_speed: 0.5,
+            },
             std::iter::empty(),
             &OrcaConfig::default(),
             1.0,
@@ -309,18 +324,22 @@ mod tests {
         let a = disc(0.0, 0.0, 0.5, 0.0);
         let b = disc(1.5, 0.0, -0.5, 0.0);
         let va = solve(
-            &a,
-            Vec2::new(0.5, 0.0),
-            0.5,
+            &Mover {
+                disc: &a,
+                pref: Vec2::new(0.5, 0.0),
+                max_speed: 0.5,
+            },
             [(b, 0.5)].into_iter(),
             &cfg,
             1.0,
             &mut s,
         );
         let vb = solve(
-            &b,
-            Vec2::new(-0.5, 0.0),
-            0.5,
+            &Mover {
+                disc: &b,
+                pref: Vec2::new(-0.5, 0.0),
+                max_speed: 0.5,
+            },
             [(a, 0.5)].into_iter(),
             &cfg,
             1.0,
@@ -342,18 +361,22 @@ mod tests {
         let a = disc(0.0, 0.0, 0.0, 0.0);
         let agent = disc(0.8, 0.0, -0.25, 0.0);
         let half = solve(
-            &a,
-            Vec2::ZERO,
-            0.5,
+            &Mover {
+                disc: &a,
+                pref: Vec2::ZERO,
+                max_speed: 0.5,
+            },
             [(agent, 0.5)].into_iter(),
             &cfg,
             1.0,
             &mut s,
         );
         let full = solve(
-            &a,
-            Vec2::ZERO,
-            0.5,
+            &Mover {
+                disc: &a,
+                pref: Vec2::ZERO,
+                max_speed: 0.5,
+            },
             [(agent, 1.0)].into_iter(),
             &cfg,
             1.0,
@@ -376,9 +399,11 @@ mod tests {
             disc(0.0, -0.45, 0.0, 0.0),
         ];
         let v = solve(
-            &me,
-            Vec2::X * 0.5,
-            0.5,
+            &Mover {
+                disc: &me,
+                pref: Vec2::X * 0.5,
+                max_speed: 0.5,
+            },
             ns.iter().map(|d| (*d, 0.5)),
             &cfg,
             1.0,
