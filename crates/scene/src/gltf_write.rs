@@ -19,75 +19,10 @@ pub fn glb_bytes(mesh: &SceneMesh) -> Vec<u8> {
         });
         return glb_container(doc, Vec::new());
     }
-    let mut bin: Vec<u8> = Vec::new();
-    let mut views: Vec<serde_json::Value> = Vec::new();
-    let mut accessors: Vec<serde_json::Value> = Vec::new();
-    let mut push_view = |bin: &mut Vec<u8>, bytes: &[u8], target: Option<u32>| -> usize {
-        while !bin.len().is_multiple_of(4) {
-            bin.push(0);
-        }
-        let offset = bin.len();
-        bin.extend_from_slice(bytes);
-        let mut v = json!({"buffer": 0, "byteOffset": offset, "byteLength": bytes.len()});
-        if let Some(t) = target {
-            v["target"] = json!(t);
-        }
-        views.push(v);
-        views.len() - 1
-    };
-    let n = mesh.positions.len();
-    let f32s =
-        |it: &mut dyn Iterator<Item = f32>| -> Vec<u8> { it.flat_map(f32::to_le_bytes).collect() };
-    let pos = f32s(&mut mesh.positions.iter().flat_map(|p| p.to_array()));
-    let (lo, hi) = mesh.bounds().unwrap_or_default();
-    let v_pos = push_view(&mut bin, &pos, Some(34962));
-    accessors.push(
-        json!({"bufferView": v_pos, "componentType": 5126, "count": n, "type": "VEC3",
-        "min": lo.to_array(), "max": hi.to_array()}),
-    );
-    let col = f32s(&mut mesh.colors.iter().flat_map(|c| *c));
-    let v_col = push_view(&mut bin, &col, Some(34962));
-    accessors.push(json!({"bufferView": v_col, "componentType": 5126, "count": n, "type": "VEC4"}));
-    let uv = f32s(&mut mesh.uvs.iter().flat_map(|t| t.to_array()));
-    let v_uv = push_view(&mut bin, &uv, Some(34962));
-    accessors.push(json!({"bufferView": v_uv, "componentType": 5126, "count": n, "type": "VEC2"}));
-
-    let nmat = mesh.materials.len().max(1);
-    let mut primitives = Vec::new();
-    for m in 0..nmat {
-        let idx: Vec<u8> = mesh
-            .indices
-            .iter()
-            .zip(&mesh.tri_material)
-            .filter(|(_, tm)| **tm as usize == m || (mesh.materials.is_empty()))
-            .flat_map(|(t, _)| t.iter().flat_map(|i| i.to_le_bytes()))
-            .collect();
-        if idx.is_empty() {
-            continue;
-        }
-        let v = push_view(&mut bin, &idx, Some(34963));
-        accessors.push(json!({"bufferView": v, "componentType": 5125, "count": idx.len() / 4, "type": "SCALAR"}));
-        let mut prim = json!({"attributes": {"POSITION": 0, "COLOR_0": 1, "TEXCOORD_0": 2},
-            "indices": accessors.len() - 1, "mode": 4});
-        if !mesh.materials.is_empty() {
-            prim["material"] = json!(m);
-        }
-        primitives.push(prim);
-    }
-    let mut images = Vec::new();
-    for t in &mesh.textures {
-        let mut png = Vec::new();
-        let enc = image::codecs::png::PngEncoder::new(&mut png);
-        use image::ImageEncoder;
-        if enc
-            .write_image(&t.rgba8, t.width, t.height, image::ExtendedColorType::Rgba8)
-            .is_err()
-        {
-            png.clear();
-        }
-        let v = push_view(&mut bin, &png, None);
-        images.push(json!({"bufferView": v, "mimeType": "image/png"}));
-    }
+    let mut buf = GlbBuffer::default();
+    buf.vertex_accessors(mesh);
+    let primitives = buf.primitives(mesh);
+    let images = buf.images(mesh);
     let materials: Vec<serde_json::Value> = mesh
         .materials
         .iter()
@@ -99,6 +34,11 @@ pub fn glb_bytes(mesh: &SceneMesh) -> Vec<u8> {
             json!({"pbrMetallicRoughness": pbr, "doubleSided": false})
         })
         .collect();
+    let GlbBuffer {
+        mut bin,
+        views,
+        accessors,
+    } = buf;
     while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
@@ -125,6 +65,102 @@ pub fn glb_bytes(mesh: &SceneMesh) -> Vec<u8> {
         );
     }
     glb_container(doc, bin)
+}
+
+/// The binary chunk of a GLB being written, with its buffer views and accessors.
+#[derive(Default)]
+struct GlbBuffer {
+    bin: Vec<u8>,
+    views: Vec<serde_json::Value>,
+    accessors: Vec<serde_json::Value>,
+}
+
+impl GlbBuffer {
+    /// Appends `bytes` (4-byte aligned) as a buffer view; returns its index.
+    fn push_view(&mut self, bytes: &[u8], target: Option<u32>) -> usize {
+        let bin = &mut self.bin;
+        while !bin.len().is_multiple_of(4) {
+            bin.push(0);
+        }
+        let offset = bin.len();
+        bin.extend_from_slice(bytes);
+        let mut v = json!({"buffer": 0, "byteOffset": offset, "byteLength": bytes.len()});
+        if let Some(t) = target {
+            v["target"] = json!(t);
+        }
+        self.views.push(v);
+        self.views.len() - 1
+    }
+
+    /// Accessors 0, 1, 2: `POSITION` (with its bounds), `COLOR_0`, `TEXCOORD_0`.
+    fn vertex_accessors(&mut self, mesh: &SceneMesh) {
+        let n = mesh.positions.len();
+        let f32s = |it: &mut dyn Iterator<Item = f32>| -> Vec<u8> {
+            it.flat_map(f32::to_le_bytes).collect()
+        };
+        let pos = f32s(&mut mesh.positions.iter().flat_map(|p| p.to_array()));
+        let (lo, hi) = mesh.bounds().unwrap_or_default();
+        let v_pos = self.push_view(&pos, Some(34962));
+        self.accessors.push(
+            json!({"bufferView": v_pos, "componentType": 5126, "count": n, "type": "VEC3",
+            "min": lo.to_array(), "max": hi.to_array()}),
+        );
+        let col = f32s(&mut mesh.colors.iter().flat_map(|c| *c));
+        let v_col = self.push_view(&col, Some(34962));
+        self.accessors
+            .push(json!({"bufferView": v_col, "componentType": 5126, "count": n, "type": "VEC4"}));
+        let uv = f32s(&mut mesh.uvs.iter().flat_map(|t| t.to_array()));
+        let v_uv = self.push_view(&uv, Some(34962));
+        self.accessors
+            .push(json!({"bufferView": v_uv, "componentType": 5126, "count": n, "type": "VEC2"}));
+    }
+
+    /// One primitive per material (one in all without materials), each with its index
+    /// accessor, over the shared vertex accessors.
+    fn primitives(&mut self, mesh: &SceneMesh) -> Vec<serde_json::Value> {
+        let nmat = mesh.materials.len().max(1);
+        let mut primitives = Vec::new();
+        for m in 0..nmat {
+            let idx: Vec<u8> = mesh
+                .indices
+                .iter()
+                .zip(&mesh.tri_material)
+                .filter(|(_, tm)| **tm as usize == m || (mesh.materials.is_empty()))
+                .flat_map(|(t, _)| t.iter().flat_map(|i| i.to_le_bytes()))
+                .collect();
+            if idx.is_empty() {
+                continue;
+            }
+            let v = self.push_view(&idx, Some(34963));
+            self.accessors.push(json!({"bufferView": v, "componentType": 5125, "count": idx.len() / 4, "type": "SCALAR"}));
+            let mut prim = json!({"attributes": {"POSITION": 0, "COLOR_0": 1, "TEXCOORD_0": 2},
+                "indices": self.accessors.len() - 1, "mode": 4});
+            if !mesh.materials.is_empty() {
+                prim["material"] = json!(m);
+            }
+            primitives.push(prim);
+        }
+        primitives
+    }
+
+    /// The textures as embedded PNG images (an empty image where encoding fails).
+    fn images(&mut self, mesh: &SceneMesh) -> Vec<serde_json::Value> {
+        let mut images = Vec::new();
+        for t in &mesh.textures {
+            let mut png = Vec::new();
+            let enc = image::codecs::png::PngEncoder::new(&mut png);
+            use image::ImageEncoder;
+            if enc
+                .write_image(&t.rgba8, t.width, t.height, image::ExtendedColorType::Rgba8)
+                .is_err()
+            {
+                png.clear();
+            }
+            let v = self.push_view(&png, None);
+            images.push(json!({"bufferView": v, "mimeType": "image/png"}));
+        }
+        images
+    }
 }
 
 fn glb_container(doc: serde_json::Value, bin: Vec<u8>) -> Vec<u8> {
