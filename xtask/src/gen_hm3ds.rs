@@ -369,32 +369,24 @@ mod plots {
         plotting::write_png(path, (W, H), |root| {
             let (left, right, top, bottom) = (70i32, 20i32, 48i32, 44i32);
             let plot = root.margin(top as u32, bottom as u32, left as u32, right as u32);
-            let mut chart = ChartBuilder::on(&plot)
-                .build_cartesian_2d(x0..x1, 0u32..y1)
-                .map_err(|e| e.to_string())?;
+            let mut chart = ChartBuilder::on(&plot).build_cartesian_2d(x0..x1, 0u32..y1)?;
             let bar = RGBColor(70, 110, 180);
-            chart
-                .draw_series(counts.iter().enumerate().map(|(i, &c)| {
-                    let a = x0 + i as f32 * width;
-                    Rectangle::new([(a, 0), (a + width * 0.92, c)], bar.filled())
-                }))
-                .map_err(|e| e.to_string())?;
+            chart.draw_series(counts.iter().enumerate().map(|(i, &c)| {
+                let a = x0 + i as f32 * width;
+                Rectangle::new([(a, 0), (a + width * 0.92, c)], bar.filled())
+            }))?;
             // backend (whole-image) pixel of a data point
             let to_px = |x: f32, y: u32| chart.backend_coord(&(x, y));
             let black = RGBColor(0, 0, 0);
             let (ox, oy) = to_px(x0, 0);
             let (ex, _) = to_px(x1, 0);
             let (_, ey) = to_px(x0, y1);
-            let err = |e| format!("{e}");
-            root.draw(&PathElement::new(vec![(ox, oy), (ex, oy)], black))
-                .map_err(err)?;
-            root.draw(&PathElement::new(vec![(ox, oy), (ox, ey)], black))
-                .map_err(err)?;
+            root.draw(&PathElement::new(vec![(ox, oy), (ex, oy)], black))?;
+            root.draw(&PathElement::new(vec![(ox, oy), (ox, ey)], black))?;
             let mut x = x0;
             while x <= x1 + step * 0.01 {
                 let (px, py) = to_px(x, 0);
-                root.draw(&PathElement::new(vec![(px, py), (px, py + 5)], black))
-                    .map_err(err)?;
+                root.draw(&PathElement::new(vec![(px, py), (px, py + 5)], black))?;
                 let s = fmt_tick(x, step);
                 plotting::caption(root, &s, (px - (s.len() as i32 * 8) / 2, py + 9), 1, &black);
                 x += step;
@@ -402,8 +394,7 @@ mod plots {
             let mut y = 0u32;
             while y <= y1 {
                 let (px, py) = to_px(x0, y);
-                root.draw(&PathElement::new(vec![(px - 5, py), (px, py)], black))
-                    .map_err(err)?;
+                root.draw(&PathElement::new(vec![(px - 5, py), (px, py)], black))?;
                 let s = y.to_string();
                 plotting::caption(root, &s, (px - 9 - s.len() as i32 * 8, py - 4), 1, &black);
                 y += ystep as u32;
@@ -411,8 +402,8 @@ mod plots {
             plotting::caption(root, title, (10, 8), 2, &black);
             plotting::caption(root, "episodes", (8, top - 18), 1, &black);
             Ok(())
-        })
-        .map_err(|e| anyhow::anyhow!("plot {}: {e}", path.display()))
+        })?;
+        Ok(())
     }
 
     fn fmt_tick(x: f32, step: f32) -> String {

@@ -45,7 +45,7 @@ pub fn check_report(
         path: html.to_path_buf(),
         reason,
     };
-    let abs = std::fs::canonicalize(html).map_err(|e| fail(format!("cannot open: {e}")))?;
+    let abs = std::fs::canonicalize(html).map_err(crate::error::io_err(html))?;
     let browser = browser
         .map(Path::to_path_buf)
         .or_else(|| std::env::var_os("CHROMIUM").map(PathBuf::from))
@@ -55,7 +55,7 @@ pub fn check_report(
         std::process::id(),
         Instant::now().elapsed().as_nanos()
     ));
-    std::fs::create_dir_all(&profile).map_err(|e| fail(format!("{}: {e}", profile.display())))?;
+    std::fs::create_dir_all(&profile).map_err(crate::error::io_err(&profile))?;
     let url = format!("file://{}", abs.display());
     let mut child = Command::new(&browser)
         .args([
@@ -76,11 +76,9 @@ pub fn check_report(
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .map_err(|e| {
-            fail(format!(
-                "cannot start {} ({e}); install it with `apt-get install -y chromium` or set $CHROMIUM",
-                browser.display()
-            ))
+        .map_err(|source| EvalError::Browser {
+            browser: browser.clone(),
+            source,
         })?;
     // Drain both pipes on threads so a chatty browser cannot block on a full pipe.
     let mut so = child.stdout.take();
@@ -113,7 +111,7 @@ pub fn check_report(
                 )));
             }
             Ok(None) => std::thread::sleep(Duration::from_millis(50)),
-            Err(e) => return Err(fail(format!("waiting for {}: {e}", browser.display()))),
+            Err(source) => return Err(EvalError::BrowserWait { browser, source }),
         }
     };
     let dom = out_t.join().unwrap_or_default();

@@ -24,14 +24,9 @@ pub enum EvalError {
     /// An episode finished without the trajectory log the evaluator asked for.
     #[error("episode {0}: no trajectory log")]
     NoLog(String),
-    /// A plot could not be drawn.
-    #[error("plot {name}: {reason}")]
-    Plot {
-        /// The plot's file name.
-        name: String,
-        /// Why.
-        reason: String,
-    },
+    /// A plot could not be drawn (`plotting`; the message names the plot).
+    #[error(transparent)]
+    Plot(#[from] plotting::PlotError),
     /// Reading or writing a file failed.
     #[error("{}: {source}", path.display())]
     Io {
@@ -60,6 +55,35 @@ pub enum EvalError {
     /// The logs given to `evaluator score` cannot make a report.
     #[error("report: {0}")]
     Report(String),
+    /// A line of a JSON-lines file is not the record it should be.
+    #[error("{}:{line}: {source}", path.display())]
+    JsonLine {
+        /// The file.
+        path: PathBuf,
+        /// The line (from 1).
+        line: usize,
+        /// The parser's error.
+        source: serde_json::Error,
+    },
+    /// The headless browser could not be started.
+    #[error(
+        "cannot start {} ({source}); install it with `apt-get install -y chromium` or set $CHROMIUM",
+        browser.display()
+    )]
+    Browser {
+        /// The browser binary tried.
+        browser: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// Waiting for the headless browser failed.
+    #[error("waiting for {}: {source}", browser.display())]
+    BrowserWait {
+        /// The browser binary.
+        browser: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
     /// The headless-browser check of a report failed.
     #[error("report check {}: {reason}", path.display())]
     Check {

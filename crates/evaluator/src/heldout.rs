@@ -294,10 +294,14 @@ fn write_rows(out: &Path, rows: &[HeldoutRow]) -> Result<()> {
 pub fn read_rows(path: &Path) -> Result<Vec<HeldoutRow>> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
     text.lines()
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| {
-            serde_json::from_str(l)
-                .map_err(|e| EvalError::Report(format!("{}: {e}", path.display())))
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            serde_json::from_str(l).map_err(|source| EvalError::JsonLine {
+                path: path.to_path_buf(),
+                line: i + 1,
+                source,
+            })
         })
         .collect()
 }

@@ -9,10 +9,10 @@ use encounters::{Encounter, EncounterClass, EpisodeLog};
 use glam::Vec3;
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use plotting::FAMILY;
 pub use plotting::PALETTE;
+use plotting::{FAMILY, PlotError};
 
-use crate::error::{EvalError, Result};
+use crate::error::Result;
 
 fn agent_colour(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
@@ -39,25 +39,17 @@ const VIRIDIS: [(u8, u8, u8); 5] = [
 /// Magma-like ramp (person track: dark red → orange → light).
 const PERSON: [(u8, u8, u8); 4] = [(120, 0, 20), (200, 30, 40), (245, 120, 30), (250, 200, 90)];
 
-fn perr(name: &str) -> impl Fn(String) -> EvalError + '_ {
-    move |reason| EvalError::Plot {
-        name: name.to_string(),
-        reason,
-    }
-}
-
 /// Draws with `f` on a white `w × h` canvas and returns the PNG bytes.
 fn render_png(
     name: &str,
     size: (u32, u32),
-    f: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> std::result::Result<(), String>,
+    f: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> PlotResult,
 ) -> Result<Vec<u8>> {
-    plotting::render_png(name, size, f).map_err(perr(name))
+    Ok(plotting::render_png(name, size, f)?)
 }
 
-fn s<E: std::fmt::Display>(e: E) -> String {
-    e.to_string()
-}
+/// What a drawing step returns: plotters' errors convert with `?`.
+type PlotResult<T = ()> = std::result::Result<T, PlotError>;
 
 /// Grouped bars: one group per category, one bar per series (`None` = no bar, marked "n/a").
 pub fn grouped_bars(
@@ -83,8 +75,7 @@ pub fn grouped_bars(
             .margin(12)
             .x_label_area_size(36)
             .y_label_area_size(56)
-            .build_cartesian_2d(0.0..categories.len() as f64, 0.0..axis_top)
-            .map_err(s)?;
+            .build_cartesian_2d(0.0..categories.len() as f64, 0.0..axis_top)?;
         chart
             .configure_mesh()
             .disable_x_mesh()
@@ -101,8 +92,7 @@ pub fn grouped_bars(
                 }
             })
             .label_style((FAMILY, 13))
-            .draw()
-            .map_err(s)?;
+            .draw()?;
         let k = series.len().max(1) as f64;
         let group = 0.8;
         let bw = group / k;
@@ -114,7 +104,7 @@ pub fn grouped_bars(
                     Rectangle::new([(x0, 0.0), (x0 + bw * 0.92, v)], c.filled())
                 })
             });
-            chart.draw_series(rects).map_err(s)?;
+            chart.draw_series(rects)?;
             // value labels
             let texts = vals.iter().enumerate().map(|(ci, v)| {
                 let x = ci as f64 + 0.1 + (si as f64 + 0.46) * bw;
@@ -134,7 +124,7 @@ pub fn grouped_bars(
                     ),
                 )
             });
-            chart.draw_series(texts).map_err(s)?;
+            chart.draw_series(texts)?;
         }
         // category names under the axis, in the label area
         for (ci, c) in categories.iter().enumerate() {
@@ -149,8 +139,7 @@ pub fn grouped_bars(
                         plotters::style::text_anchor::HPos::Center,
                         plotters::style::text_anchor::VPos::Top,
                     )),
-            ))
-            .map_err(s)?;
+            ))?;
         }
         Ok(())
     })
@@ -188,18 +177,16 @@ pub fn alv_axis(curves: &[&[Option<f64>]]) -> (f64, f64) {
 fn legend_strip(
     foot: &DrawingArea<BitMapBackend<'_>, Shift>,
     entries: impl Iterator<Item = (usize, String)>,
-) -> std::result::Result<(), String> {
+) -> PlotResult {
     let mut x = 60i32;
     for (colour, text) in entries {
         let c = agent_colour(colour);
-        foot.draw(&Rectangle::new([(x, 6), (x + 14, 18)], c.filled()))
-            .map_err(s)?;
+        foot.draw(&Rectangle::new([(x, 6), (x + 14, 18)], c.filled()))?;
         foot.draw(&Text::new(
             text.clone(),
             (x + 20, 5),
             (FAMILY, 13).into_font().color(&BLACK),
-        ))
-        .map_err(s)?;
+        ))?;
         x += 34 + 8 * text.chars().count() as i32;
     }
     Ok(())
@@ -241,7 +228,7 @@ pub fn completion_curves(
 ) -> Result<Vec<u8>> {
     render_png(name, (980, 430), |canvas| {
         let title = format!("{}: AD and ALV vs encounter completion", class.label());
-        let canvas = canvas.titled(&title, (FAMILY, 20)).map_err(s)?;
+        let canvas = canvas.titled(&title, (FAMILY, 20))?;
         let (_, ch) = canvas.dim_in_pixel();
         let (root, foot) = canvas.split_vertically(ch - 28);
         let mut x = 60i32;
@@ -251,15 +238,13 @@ pub fn completion_curves(
             foot.draw(&PathElement::new(
                 vec![(x, 12), (x + 22, 12)],
                 c.stroke_width(3),
-            ))
-            .map_err(s)?;
+            ))?;
             let text = format!("{label} (n = {count})");
             foot.draw(&Text::new(
                 text.clone(),
                 (x + 28, 5),
                 (FAMILY, 13).into_font().color(&BLACK),
-            ))
-            .map_err(s)?;
+            ))?;
             x += 40 + 8 * text.len() as i32;
         }
         if agents.is_empty() {
@@ -267,8 +252,7 @@ pub fn completion_curves(
                 "no encounters of this class",
                 (60, 5),
                 (FAMILY, 13).into_font().color(&BLACK),
-            ))
-            .map_err(s)?;
+            ))?;
         }
         let (left, right) = root.split_horizontally(490);
         let alv_curves: Vec<&[Option<f64>]> = agents.iter().map(|a| a.alv).collect();
@@ -285,8 +269,7 @@ pub fn completion_curves(
                 .margin(10)
                 .x_label_area_size(36)
                 .y_label_area_size(50)
-                .build_cartesian_2d(0.0..100.0, y)
-                .map_err(s)?;
+                .build_cartesian_2d(0.0..100.0, y)?;
             chart
                 .configure_mesh()
                 .x_desc("encounter completion (%)")
@@ -296,8 +279,7 @@ pub fn completion_curves(
                     "ALV: normalised linear velocity"
                 })
                 .label_style((FAMILY, 12))
-                .draw()
-                .map_err(s)?;
+                .draw()?;
             for a in agents {
                 let curve = if is_ad { a.ad } else { a.alv };
                 let bins = curve.len().max(1) as f64;
@@ -307,12 +289,8 @@ pub fn completion_curves(
                     .filter_map(|(b, v)| v.map(|v| ((b as f64 + 0.5) * 100.0 / bins, v)))
                     .collect();
                 let c = agent_colour(a.colour);
-                chart
-                    .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
-                    .map_err(s)?;
-                chart
-                    .draw_series(pts.iter().map(|p| Circle::new(*p, 3, c.filled())))
-                    .map_err(s)?;
+                chart.draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))?;
+                chart.draw_series(pts.iter().map(|p| Circle::new(*p, 3, c.filled())))?;
             }
         }
         Ok(())
@@ -398,7 +376,7 @@ pub fn encounter_map(
                 .x_label_area_size(30)
                 .y_label_area_size(44)
                 .build_cartesian_2d(x0..x1, z1..z0)
-                .map_err(s)
+                .map_err(PlotError::from)
         };
         // one metre is as many pixels across as down (the canvas height is clamped, so the
         // extent is widened to the plotting area's own aspect): squares stay square
@@ -411,20 +389,17 @@ pub fn encounter_map(
             .x_desc("x (m)")
             .y_desc("z (m)")
             .label_style((FAMILY, 11))
-            .draw()
-            .map_err(s)?;
+            .draw()?;
         let wall = RGBColor(60, 60, 60);
-        chart
-            .draw_series(walls.iter().map(|(a, b)| {
-                PathElement::new(
-                    vec![
-                        (f64::from(a.x), f64::from(a.z)),
-                        (f64::from(b.x), f64::from(b.z)),
-                    ],
-                    wall.stroke_width(2),
-                )
-            }))
-            .map_err(s)?;
+        chart.draw_series(walls.iter().map(|(a, b)| {
+            PathElement::new(
+                vec![
+                    (f64::from(a.x), f64::from(a.z)),
+                    (f64::from(b.x), f64::from(b.z)),
+                ],
+                wall.stroke_width(2),
+            )
+        }))?;
         let pt = |p: [f32; 3]| (f64::from(p[0]), f64::from(p[2]));
         // whole tracks, faint
         let agent_all: Vec<(f64, f64)> = log.steps.iter().map(|st| pt(st.agent.position)).collect();
@@ -433,39 +408,31 @@ pub fn encounter_map(
             .iter()
             .filter_map(|st| st.people.get(e.person).map(|p| pt(p.position)))
             .collect();
-        chart
-            .draw_series(LineSeries::new(
-                agent_all,
-                RGBColor(59, 82, 139).mix(0.25).stroke_width(2),
-            ))
-            .map_err(s)?;
-        chart
-            .draw_series(LineSeries::new(
-                person_all,
-                RGBColor(200, 30, 40).mix(0.2).stroke_width(2),
-            ))
-            .map_err(s)?;
+        chart.draw_series(LineSeries::new(
+            agent_all,
+            RGBColor(59, 82, 139).mix(0.25).stroke_width(2),
+        ))?;
+        chart.draw_series(LineSeries::new(
+            person_all,
+            RGBColor(200, 30, 40).mix(0.2).stroke_width(2),
+        ))?;
         // the encounter, coloured by time
         let steps = &log.steps[e.t1..=e.t2];
         let frac = |k: usize| k as f64 / span.max(1) as f64;
         for k in 1..steps.len() {
             let (a0, a1) = (pt(steps[k - 1].agent.position), pt(steps[k].agent.position));
-            chart
-                .draw_series(std::iter::once(PathElement::new(
-                    vec![a0, a1],
-                    ramp(&VIRIDIS, frac(k)).stroke_width(4),
-                )))
-                .map_err(s)?;
+            chart.draw_series(std::iter::once(PathElement::new(
+                vec![a0, a1],
+                ramp(&VIRIDIS, frac(k)).stroke_width(4),
+            )))?;
             if let (Some(p0), Some(p1)) = (
                 steps[k - 1].people.get(e.person),
                 steps[k].people.get(e.person),
             ) {
-                chart
-                    .draw_series(std::iter::once(PathElement::new(
-                        vec![pt(p0.position), pt(p1.position)],
-                        ramp(&PERSON, frac(k)).stroke_width(3),
-                    )))
-                    .map_err(s)?;
+                chart.draw_series(std::iter::once(PathElement::new(
+                    vec![pt(p0.position), pt(p1.position)],
+                    ramp(&PERSON, frac(k)).stroke_width(3),
+                )))?;
             }
         }
         // markers: circles at t1, squares at t2; hollow when the person is not visible
@@ -477,16 +444,12 @@ pub fn encounter_map(
             let a = pt(st.agent.position);
             let ca = ramp(&VIRIDIS, frac(k));
             if k == 0 {
-                chart
-                    .draw_series(std::iter::once(Circle::new(a, 6, ca.filled())))
-                    .map_err(s)?;
+                chart.draw_series(std::iter::once(Circle::new(a, 6, ca.filled())))?;
             } else {
-                chart
-                    .draw_series(std::iter::once(Rectangle::new(
-                        [(a.0 - r, a.1 - r), (a.0 + r, a.1 + r)],
-                        ca.filled(),
-                    )))
-                    .map_err(s)?;
+                chart.draw_series(std::iter::once(Rectangle::new(
+                    [(a.0 - r, a.1 - r), (a.0 + r, a.1 + r)],
+                    ca.filled(),
+                )))?;
             }
             if let Some(p) = st.people.get(e.person) {
                 let q = pt(p.position);
@@ -497,28 +460,22 @@ pub fn encounter_map(
                     cp.stroke_width(2)
                 };
                 if k == 0 {
-                    chart
-                        .draw_series(std::iter::once(Circle::new(q, 6, style)))
-                        .map_err(s)?;
+                    chart.draw_series(std::iter::once(Circle::new(q, 6, style)))?;
                 } else {
-                    chart
-                        .draw_series(std::iter::once(Rectangle::new(
-                            [(q.0 - r, q.1 - r), (q.0 + r, q.1 + r)],
-                            style,
-                        )))
-                        .map_err(s)?;
+                    chart.draw_series(std::iter::once(Rectangle::new(
+                        [(q.0 - r, q.1 - r), (q.0 + r, q.1 + r)],
+                        style,
+                    )))?;
                 }
             }
         }
         if let Some(g) = log.goal_position {
             let g = pt(g);
-            chart
-                .draw_series(std::iter::once(Cross::new(
-                    g,
-                    7,
-                    RGBColor(0, 140, 60).stroke_width(3),
-                )))
-                .map_err(s)?;
+            chart.draw_series(std::iter::once(Cross::new(
+                g,
+                7,
+                RGBColor(0, 140, 60).stroke_width(3),
+            )))?;
         }
         // legend along the bottom
         let legend = format!(
@@ -530,8 +487,7 @@ pub fn encounter_map(
             legend,
             (12, 6),
             (FAMILY, 12).into_font().color(&BLACK),
-        ))
-        .map_err(s)?;
+        ))?;
         Ok(())
     })
 }
@@ -580,12 +536,10 @@ pub struct HeldoutSeries {
 /// per series with ± std bars; NaN points are left out.
 pub fn heldout_curve(name: &str, series: &[HeldoutSeries]) -> Result<Vec<u8>> {
     render_png(name, (1200, 420), |canvas| {
-        let canvas = canvas
-            .titled(
-                "Held-out curve: every checkpoint on the held-out split",
-                (FAMILY, 20),
-            )
-            .map_err(s)?;
+        let canvas = canvas.titled(
+            "Held-out curve: every checkpoint on the held-out split",
+            (FAMILY, 20),
+        )?;
         let (_, ch) = canvas.dim_in_pixel();
         let (root, foot) = canvas.split_vertically(ch - 28);
         let mut x = 60i32;
@@ -594,14 +548,12 @@ pub fn heldout_curve(name: &str, series: &[HeldoutSeries]) -> Result<Vec<u8>> {
             foot.draw(&PathElement::new(
                 vec![(x, 12), (x + 22, 12)],
                 c.stroke_width(3),
-            ))
-            .map_err(s)?;
+            ))?;
             foot.draw(&Text::new(
                 sr.label.clone(),
                 (x + 28, 5),
                 (FAMILY, 13).into_font().color(&BLACK),
-            ))
-            .map_err(s)?;
+            ))?;
             x += 40 + 8 * sr.label.len() as i32;
         }
         let x_max = series
@@ -621,8 +573,7 @@ pub fn heldout_curve(name: &str, series: &[HeldoutSeries]) -> Result<Vec<u8>> {
                 .margin(10)
                 .x_label_area_size(36)
                 .y_label_area_size(44)
-                .build_cartesian_2d(0.0..x_max * 1.02, 0.0..1.0)
-                .map_err(s)?;
+                .build_cartesian_2d(0.0..x_max * 1.02, 0.0..1.0)?;
             chart
                 .configure_mesh()
                 .x_desc("training steps")
@@ -637,8 +588,7 @@ pub fn heldout_curve(name: &str, series: &[HeldoutSeries]) -> Result<Vec<u8>> {
                     }
                 })
                 .label_style((FAMILY, 12))
-                .draw()
-                .map_err(s)?;
+                .draw()?;
             for (i, sr) in series.iter().enumerate() {
                 let c = agent_colour(i);
                 let pts: Vec<(f64, f64, f64)> = sr
@@ -647,23 +597,17 @@ pub fn heldout_curve(name: &str, series: &[HeldoutSeries]) -> Result<Vec<u8>> {
                     .map(|p| (p.env_steps, pick(p).0, pick(p).1))
                     .filter(|(_, m, _)| m.is_finite())
                     .collect();
-                chart
-                    .draw_series(LineSeries::new(
-                        pts.iter().map(|p| (p.0, p.1)),
-                        c.stroke_width(2),
-                    ))
-                    .map_err(s)?;
-                chart
-                    .draw_series(pts.iter().map(|p| Circle::new((p.0, p.1), 3, c.filled())))
-                    .map_err(s)?;
-                chart
-                    .draw_series(pts.iter().filter(|p| p.2 > 0.0).map(|p| {
-                        PathElement::new(
-                            vec![(p.0, (p.1 - p.2).max(0.0)), (p.0, (p.1 + p.2).min(1.0))],
-                            c.stroke_width(1),
-                        )
-                    }))
-                    .map_err(s)?;
+                chart.draw_series(LineSeries::new(
+                    pts.iter().map(|p| (p.0, p.1)),
+                    c.stroke_width(2),
+                ))?;
+                chart.draw_series(pts.iter().map(|p| Circle::new((p.0, p.1), 3, c.filled())))?;
+                chart.draw_series(pts.iter().filter(|p| p.2 > 0.0).map(|p| {
+                    PathElement::new(
+                        vec![(p.0, (p.1 - p.2).max(0.0)), (p.0, (p.1 + p.2).min(1.0))],
+                        c.stroke_width(1),
+                    )
+                }))?;
             }
         }
         Ok(())

@@ -9,10 +9,14 @@
 //!   file, atomically (the one PNG path of the trainer's curve and xtask's histograms);
 //! - [`label`]: one line of text at a pixel position (for hand-laid-out panels), and
 //!   [`caption`], the same at a tick or title scale where text is decoration;
-//! - [`PALETTE`]: the series colours.
+//! - [`PALETTE`]: the series colours;
+//! - [`PlotError`]: what a plot fails with — plotters' own error kept as the source, never as
+//!   text; `?` converts any drawing area's error.
 //!
 //! Must not know: anything of the simulator, the learner or the report (it is a leaf).
 
+use std::error::Error as StdError;
+use std::path::PathBuf;
 use std::sync::Once;
 
 use plotters::coord::Shift;
@@ -46,27 +50,82 @@ pub const PALETTE: [RGBColor; 7] = [
     RGBColor(120, 120, 120),
 ];
 
+/// What drawing or writing a plot fails with; messages are one line.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PlotError {
+    /// plotters could not draw (a drawing area's error, of any backend, kept as the source).
+    #[error("drawing: {0}")]
+    Draw(#[source] Box<dyn StdError + Send + Sync + 'static>),
+    /// A pixel buffer does not hold `width × height` pixels.
+    #[error("canvas {width}x{height} does not match its pixel buffer")]
+    Canvas {
+        /// Width in pixels.
+        width: u32,
+        /// Height in pixels.
+        height: u32,
+    },
+    /// Encoding the image (PNG, GIF) failed.
+    #[error("encoding: {0}")]
+    Encode(#[from] image::ImageError),
+    /// Writing the file failed.
+    #[error("cannot write {}: {source}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The plot `name` failed (the error that stopped it as the source).
+    #[error("plot {name}: {source}")]
+    Named {
+        /// The plot (its file or title).
+        name: String,
+        /// Why.
+        source: Box<PlotError>,
+    },
+}
+
+impl<E: StdError + Send + Sync + 'static> From<DrawingAreaErrorKind<E>> for PlotError {
+    fn from(e: DrawingAreaErrorKind<E>) -> Self {
+        PlotError::Draw(Box::new(e))
+    }
+}
+
+impl PlotError {
+    /// This error as the failure of the plot `name`.
+    pub fn named(self, name: impl Into<String>) -> PlotError {
+        PlotError::Named {
+            name: name.into(),
+            source: Box::new(self),
+        }
+    }
+}
+
 /// Draws with `f` on a white `w × h` canvas and returns the PNG bytes; an error names `name`.
 pub fn render_png(
     name: &str,
     (w, h): (u32, u32),
-    f: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
-) -> Result<Vec<u8>, String> {
+    f: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), PlotError>,
+) -> Result<Vec<u8>, PlotError> {
     register_font();
-    let fail = |e: String| format!("plot {name}: {e}");
-    let mut buf = vec![255u8; (w as usize) * (h as usize) * 3];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
-        f(&root).map_err(fail)?;
-        root.present().map_err(|e| fail(e.to_string()))?;
-    }
-    let img =
-        image::RgbImage::from_raw(w, h, buf).ok_or_else(|| fail("canvas size mismatch".into()))?;
-    let mut png = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .map_err(|e| fail(e.to_string()))?;
-    Ok(png)
+    let draw = || -> Result<Vec<u8>, PlotError> {
+        let mut buf = vec![255u8; (w as usize) * (h as usize) * 3];
+        {
+            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+            root.fill(&WHITE)?;
+            f(&root)?;
+            root.present()?;
+        }
+        let img = image::RgbImage::from_raw(w, h, buf).ok_or(PlotError::Canvas {
+            width: w,
+            height: h,
+        })?;
+        let mut png = Vec::new();
+        img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
+        Ok(png)
+    };
+    draw().map_err(|e| e.named(name))
 }
 
 /// One line of `text` with its top-left corner at pixel `(x, y)`, `size_px` high, in the
@@ -77,14 +136,17 @@ pub fn label<DB: DrawingBackend>(
     (x, y): (i32, i32),
     size_px: u32,
     color: &RGBColor,
-) -> Result<(), String> {
+) -> Result<(), PlotError>
+where
+    DB::ErrorType: 'static,
+{
     register_font();
     area.draw(&Text::new(
         text.to_string(),
         (x, y),
         (FAMILY, f64::from(size_px)).into_font().color(color),
-    ))
-    .map_err(|e| e.to_string())
+    ))?;
+    Ok(())
 }
 
 /// [`render_png`] into the file `path`, atomically (a temporary file beside it renamed over
@@ -92,13 +154,16 @@ pub fn label<DB: DrawingBackend>(
 pub fn write_png(
     path: &std::path::Path,
     size: (u32, u32),
-    f: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
-) -> Result<(), String> {
+    f: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), PlotError>,
+) -> Result<(), PlotError> {
     let png = render_png(&path.display().to_string(), size, f)?;
     let mut name = path.file_name().unwrap_or_default().to_os_string();
     name.push(".tmp");
     let tmp = path.with_file_name(name);
-    let fail = |e: std::io::Error| format!("cannot write {}: {e}", path.display());
+    let fail = |source: std::io::Error| PlotError::Write {
+        path: path.to_path_buf(),
+        source,
+    };
     std::fs::write(&tmp, &png).map_err(fail)?;
     std::fs::rename(&tmp, path).map_err(|e| {
         let _ = std::fs::remove_file(&tmp);
@@ -115,7 +180,9 @@ pub fn caption<DB: DrawingBackend>(
     (x, y): (i32, i32),
     scale: i32,
     color: &RGBColor,
-) {
+) where
+    DB::ErrorType: 'static,
+{
     let size = if scale > 1 { 18 } else { 13 };
     let _ = label(area, s, (x, y - 2), size, color);
 }

@@ -124,12 +124,12 @@ pub enum RenderError {
     #[error("readback: {0}")]
     Readback(#[from] ReadbackError),
     /// Drawing or encoding an episode video failed.
-    #[error("{name}: {reason}")]
+    #[error("{name}: {source}")]
     Video {
         /// Which video (`video of episode …`).
         name: String,
         /// Why.
-        reason: String,
+        source: video::VideoError,
     },
 }
 

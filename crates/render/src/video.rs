@@ -17,7 +17,7 @@ use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, RgbaImage};
 use plotters::prelude::*;
 use scene::{Pose, Scene};
-use task::sensor::{CameraConfig, Frame, SceneHandle, Sensor, View};
+use task::sensor::{CameraConfig, Frame, SceneHandle, Sensor, SensorError, View};
 
 use crate::{Error, Result};
 
@@ -149,10 +149,26 @@ impl VideoConfig {
     }
 }
 
-fn verr(name: &str) -> impl Fn(String) -> Error + '_ {
-    move |reason| Error::Video {
+/// Why a video could not be made (inside [`Error::Video`], which names the video).
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum VideoError {
+    /// The camera frames could not be rendered.
+    #[error(transparent)]
+    Sensor(#[from] SensorError),
+    /// A frame's map or captions could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] plotting::PlotError),
+    /// The GIF could not be encoded.
+    #[error("gif: {0}")]
+    Encode(#[from] image::ImageError),
+}
+
+/// The error of the video `name`.
+fn verr<E: Into<VideoError>>(name: &str) -> impl Fn(E) -> Error + '_ {
+    move |e| Error::Video {
         name: name.to_string(),
-        reason,
+        source: e.into(),
     }
 }
 
@@ -192,8 +208,7 @@ pub fn episode_gif(
     let mut gif = Vec::new();
     {
         let mut enc = GifEncoder::new_with_speed(&mut gif, 30);
-        enc.set_repeat(Repeat::Infinite)
-            .map_err(|e| verr(name)(e.to_string()))?;
+        enc.set_repeat(Repeat::Infinite).map_err(verr(name))?;
         let delay = Delay::from_numer_denom_ms(cfg.frame_ms, 1);
         for t in frame_steps(log.steps.len(), cfg.max_frames) {
             let st = &log.steps[t];
@@ -203,12 +218,10 @@ pub fn episode_gif(
                 agent: st.agent,
                 people: &people,
             };
-            sensor
-                .render(&[view], &mut frame)
-                .map_err(|e| verr(name)(e.to_string()))?;
+            sensor.render(&[view], &mut frame).map_err(verr(name))?;
             let img = compose(name, &frame[0], &cam, &walls, log, t, (w, h), k)?;
             enc.encode_frame(image::Frame::from_parts(img, 0, 0, delay))
-                .map_err(|e| verr(name)(e.to_string()))?;
+                .map_err(verr(name))?;
         }
     }
     Ok(gif)
@@ -278,10 +291,16 @@ fn compose(
             &RGBColor(255, 200, 0),
         )
         .map_err(verr(name))?;
-        root.present().map_err(|e| verr(name)(e.to_string()))?;
+        root.present()
+            .map_err(plotting::PlotError::from)
+            .map_err(verr(name))?;
     }
-    let rgb = image::RgbImage::from_raw(cw, ch, buf)
-        .ok_or_else(|| verr(name)("frame size mismatch".into()))?;
+    let rgb = image::RgbImage::from_raw(cw, ch, buf).ok_or_else(|| {
+        verr(name)(plotting::PlotError::Canvas {
+            width: cw,
+            height: ch,
+        })
+    })?;
     Ok(image::DynamicImage::ImageRgb8(rgb).to_rgba8())
 }
 
@@ -291,9 +310,11 @@ fn draw_map<DB: DrawingBackend>(
     walls: &[(Vec3, Vec3)],
     log: &EpisodeTrack,
     t: usize,
-) -> std::result::Result<(), String> {
-    let s = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
-    area.fill(&RGBColor(245, 245, 240)).map_err(s)?;
+) -> std::result::Result<(), plotting::PlotError>
+where
+    DB::ErrorType: 'static,
+{
+    area.fill(&RGBColor(245, 245, 240))?;
     let (mut lo, mut hi) = (
         (f64::INFINITY, f64::INFINITY),
         (f64::NEG_INFINITY, f64::NEG_INFINITY),
@@ -319,31 +340,24 @@ fn draw_map<DB: DrawingBackend>(
     let half_x = half_z * aspect;
     let mut chart = ChartBuilder::on(area)
         .margin(2)
-        .build_cartesian_2d((cx - half_x)..(cx + half_x), (cz + half_z)..(cz - half_z))
-        .map_err(s)?;
+        .build_cartesian_2d((cx - half_x)..(cx + half_x), (cz + half_z)..(cz - half_z))?;
     let v2 = |v: Vec3| (f64::from(v.x), f64::from(v.z));
-    chart
-        .draw_series(
-            walls
-                .iter()
-                .map(|(a, b)| PathElement::new(vec![v2(*a), v2(*b)], RGBColor(60, 60, 60))),
-        )
-        .map_err(s)?;
+    chart.draw_series(
+        walls
+            .iter()
+            .map(|(a, b)| PathElement::new(vec![v2(*a), v2(*b)], RGBColor(60, 60, 60))),
+    )?;
     let path: Vec<(f64, f64)> = log.steps[..=t]
         .iter()
         .map(|st| v2(st.agent.position))
         .collect();
-    chart
-        .draw_series(LineSeries::new(path, RGBColor(0, 114, 178).stroke_width(3)))
-        .map_err(s)?;
+    chart.draw_series(LineSeries::new(path, RGBColor(0, 114, 178).stroke_width(3)))?;
     if let Some(g) = log.goal {
-        chart
-            .draw_series(std::iter::once(Cross::new(
-                v2(g),
-                8,
-                RGBColor(0, 140, 60).stroke_width(2),
-            )))
-            .map_err(s)?;
+        chart.draw_series(std::iter::once(Cross::new(
+            v2(g),
+            8,
+            RGBColor(0, 140, 60).stroke_width(2),
+        )))?;
     }
     let st = &log.steps[t];
     for p in &st.people {
@@ -352,31 +366,25 @@ fn draw_map<DB: DrawingBackend>(
         } else {
             RGBColor(230, 120, 0)
         };
-        chart
-            .draw_series(std::iter::once(Circle::new(
-                v2(p.pose.position),
-                6,
-                c.filled(),
-            )))
-            .map_err(s)?;
+        chart.draw_series(std::iter::once(Circle::new(
+            v2(p.pose.position),
+            6,
+            c.filled(),
+        )))?;
     }
     // the agent, with a heading tick
     let a = v2(st.agent.position);
     let yaw = f64::from(st.agent.yaw_rad);
     let tip = (a.0 - 0.5 * yaw.sin(), a.1 - 0.5 * yaw.cos());
-    chart
-        .draw_series(std::iter::once(PathElement::new(
-            vec![a, tip],
-            RGBColor(0, 60, 120).stroke_width(2),
-        )))
-        .map_err(s)?;
-    chart
-        .draw_series(std::iter::once(Circle::new(
-            a,
-            6,
-            RGBColor(0, 60, 120).filled(),
-        )))
-        .map_err(s)?;
+    chart.draw_series(std::iter::once(PathElement::new(
+        vec![a, tip],
+        RGBColor(0, 60, 120).stroke_width(2),
+    )))?;
+    chart.draw_series(std::iter::once(Circle::new(
+        a,
+        6,
+        RGBColor(0, 60, 120).filled(),
+    )))?;
     Ok(())
 }
 
@@ -406,7 +414,7 @@ pub fn episode_videos(
             None => {
                 let h = sensor
                     .add_scene(&scene.mesh)
-                    .map_err(|e| verr("episode videos")(e.to_string()))?;
+                    .map_err(verr("episode videos"))?;
                 handles.insert(log.scene_id.as_str(), h);
                 h
             }

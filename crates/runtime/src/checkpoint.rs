@@ -169,6 +169,14 @@ pub fn prune(dir: &Path, keep: usize) -> Result<()> {
     Ok(())
 }
 
+/// [`RuntimeError::Weights`] of the file `path`.
+fn weights_err(path: &Path) -> impl FnOnce(WeightsError) -> RuntimeError + '_ {
+    move |source| RuntimeError::Weights {
+        path: path.to_path_buf(),
+        source: Box::new(source),
+    }
+}
+
 /// Loads a main file and checks it: the format tag, every value finite (weights and, when
 /// `with_optimizer`, the optimizer's moments) and the weights' [`params_hash`]. A failure is
 /// [`RuntimeError::Checkpoint`] naming the file (or `ppo`'s error, which names it too).
@@ -184,7 +192,8 @@ pub fn load_main(path: &Path, device: &Device) -> Result<ppo::Checkpoint<RunMeta
             ck.meta.format
         )));
     }
-    verify_weights(&ck.tensors, ck.optimizer.as_ref(), ck.meta.params_hash).map_err(bad)?;
+    verify_weights(&ck.tensors, ck.optimizer.as_ref(), ck.meta.params_hash)
+        .map_err(weights_err(path))?;
     Ok(ck)
 }
 
@@ -216,7 +225,7 @@ pub fn load_rank<W: serde::de::DeserializeOwned>(
             main.display()
         )));
     }
-    check_finite(&rk.tensors).map_err(bad)?;
+    check_finite(&rk.tensors).map_err(weights_err(&rp))?;
     Ok(rk)
 }
 
@@ -408,8 +417,11 @@ pub fn load_policy(path: &Path, device: &Device) -> Result<LoadedPolicy> {
         return Err(bad("no such file".into()));
     }
     let ck = load_main(path, device)?;
-    let config: TrainConfig = toml::from_str(&ck.meta.config)
-        .map_err(|e| bad(format!("stored config: {}", one_line(&e.to_string()))))?;
+    let config: TrainConfig =
+        toml::from_str(&ck.meta.config).map_err(|source| RuntimeError::StoredConfig {
+            path: path.to_path_buf(),
+            source: Box::new(source),
+        })?;
     let (varmap, policy) = build_policy(&config.policy, config.seed, device)?;
     ppo::assign_vars(&named_vars(&varmap), &ck.tensors)?;
     Ok(LoadedPolicy {
@@ -419,10 +431,6 @@ pub fn load_policy(path: &Path, device: &Device) -> Result<LoadedPolicy> {
         update: ck.meta.update,
         env_steps: ck.meta.env_steps,
     })
-}
-
-fn one_line(s: &str) -> String {
-    s.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
 /// Builds the policy with weights drawn from `seed` (same seed → same weights, any machine):
@@ -477,15 +485,51 @@ impl Fnv {
     }
 }
 
+/// Why a checkpoint's tensors are refused (inside [`RuntimeError::Weights`], which names the
+/// file).
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum WeightsError {
+    /// A tensor's values could not be read as f32.
+    #[error("tensor {name:?}: {source}")]
+    Read {
+        /// The tensor.
+        name: String,
+        /// candle's error.
+        source: candle_core::Error,
+    },
+    /// A tensor holds NaN or infinite values.
+    #[error("tensor {name:?} holds {bad} non-finite value(s) of {total}")]
+    NonFinite {
+        /// The tensor.
+        name: String,
+        /// How many values are not finite.
+        bad: usize,
+        /// How many values it holds.
+        total: usize,
+    },
+    /// The weights do not hash to the metadata's `params_hash`.
+    #[error(
+        "weights do not match their params_hash (computed {computed:016x}, stored {stored:016x}): \
+         the file is corrupt"
+    )]
+    Hash {
+        /// The hash of the weights as loaded.
+        computed: u64,
+        /// The hash the metadata stores.
+        stored: u64,
+    },
+}
+
 /// Checks a checkpoint's weights as loaded (`tensors`, by name, and the optimizer's moments
 /// when given): every value finite, and the weights' [`params_hash`] equal to `expected` (the
-/// metadata's `params_hash`). The reason on failure, e.g. flipped data bytes or NaN weights;
-/// the caller names the file.
+/// metadata's `params_hash`); e.g. flipped data bytes or NaN weights are refused. The caller
+/// names the file.
 pub fn verify_weights(
     tensors: &BTreeMap<String, Tensor>,
     optimizer: Option<&AdamState>,
     expected: u64,
-) -> std::result::Result<(), String> {
+) -> std::result::Result<(), WeightsError> {
     let mut h = Fnv::default();
     for (name, t) in tensors {
         let v = finite_values(name, t)?;
@@ -499,17 +543,16 @@ pub fn verify_weights(
         }
     }
     if h.0 != expected {
-        return Err(format!(
-            "weights do not match their params_hash (computed {:016x}, stored {expected:016x}): \
-             the file is corrupt",
-            h.0
-        ));
+        return Err(WeightsError::Hash {
+            computed: h.0,
+            stored: expected,
+        });
     }
     Ok(())
 }
 
-/// Every value of every tensor is finite (the reason, naming the tensor, otherwise).
-pub fn check_finite(tensors: &BTreeMap<String, Tensor>) -> std::result::Result<(), String> {
+/// Every value of every tensor is finite (the tensor that is not, otherwise).
+pub fn check_finite(tensors: &BTreeMap<String, Tensor>) -> std::result::Result<(), WeightsError> {
     for (name, t) in tensors {
         finite_values(name, t)?;
     }
@@ -517,17 +560,21 @@ pub fn check_finite(tensors: &BTreeMap<String, Tensor>) -> std::result::Result<(
 }
 
 /// `t`'s values as f32, when all are finite.
-fn finite_values(name: &str, t: &Tensor) -> std::result::Result<Vec<f32>, String> {
+fn finite_values(name: &str, t: &Tensor) -> std::result::Result<Vec<f32>, WeightsError> {
     let v = t
         .flatten_all()
         .and_then(|t| t.to_dtype(DType::F32))
         .and_then(|t| t.to_vec1::<f32>())
-        .map_err(|e| format!("tensor {name:?}: {e}"))?;
+        .map_err(|source| WeightsError::Read {
+            name: name.to_string(),
+            source,
+        })?;
     match v.iter().filter(|x| !x.is_finite()).count() {
         0 => Ok(v),
-        bad => Err(format!(
-            "tensor {name:?} holds {bad} non-finite value(s) of {}",
-            v.len()
-        )),
+        bad => Err(WeightsError::NonFinite {
+            name: name.to_string(),
+            bad,
+            total: v.len(),
+        }),
     }
 }

@@ -194,6 +194,24 @@ pub enum RuntimeError {
         /// Why it cannot be used.
         reason: String,
     },
+    /// A checkpoint's tensors are refused: unreadable, not finite, or not the weights its
+    /// metadata hashed.
+    #[error("checkpoint {}: {source}", path.display())]
+    Weights {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with them.
+        source: Box<crate::checkpoint::WeightsError>,
+    },
+    /// A checkpoint's stored configuration does not parse as this build's [`crate::TrainConfig`].
+    #[error("checkpoint {}: stored config: {}", path.display(), crate::config::one_line(source))]
+    StoredConfig {
+        /// The file.
+        path: PathBuf,
+        /// The deserialiser's error (shown on one line).
+        #[source]
+        source: Box<toml::de::Error>,
+    },
     /// A resume found no checkpoint in the run folder.
     #[error("resume: {}: no checkpoint (checkpoints/ckpt-*.safetensors) to resume from", run_dir.display())]
     NoCheckpoint {

@@ -30,8 +30,8 @@ pub mod evaluation;
 
 pub use batch::{Acted, Batch, play_episodes, split_quotas};
 pub use checkpoint::{
-    CHECKPOINT_FORMAT, LoadedPolicy, RankMeta, RunMeta, build_policy, latest_checkpoint,
-    load_policy, named_vars, newest_checkpoint, params_hash, verify_weights,
+    CHECKPOINT_FORMAT, LoadedPolicy, RankMeta, RunMeta, WeightsError, build_policy,
+    latest_checkpoint, load_policy, named_vars, newest_checkpoint, params_hash, verify_weights,
 };
 pub use config::{
     ConfigSources, DatasetSource, ImitationConfig, PeopleMode, Preset, RESUME_MAY_CHANGE,

@@ -69,8 +69,9 @@ pub enum TrainError {
         doing: &'static str,
         source: std::io::Error,
     },
-    #[error("plot: {0}")]
-    Plot(String),
+    /// The learning curve could not be drawn (`plotting`; the message names the file).
+    #[error(transparent)]
+    Plot(#[from] plotting::PlotError),
     /// A `metrics.jsonl` row is not a JSON object of numbers.
     #[error("{}:{line}: not a metrics row: {source}", path.display())]
     MetricsRow {

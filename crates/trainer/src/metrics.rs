@@ -320,9 +320,11 @@ fn panel<DB: DrawingBackend>(
     title: &str,
     series: &[Series<'_>],
     baselines: &[(f64, RGBColor)],
-) -> std::result::Result<(), String> {
-    let err = |e: String| e;
-    area.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+) -> std::result::Result<(), plotting::PlotError>
+where
+    DB::ErrorType: 'static,
+{
+    area.fill(&WHITE)?;
     let (w, h) = area.dim_in_pixel();
     let (l, r, t, b) = (70i32, 20i32, 40i32, 40i32);
     let x_max = series
@@ -354,12 +356,10 @@ fn panel<DB: DrawingBackend>(
     area.draw(&Rectangle::new(
         [(l, t), (l + pw, t + ph)],
         BLACK.stroke_width(1),
-    ))
-    .map_err(|e| err(e.to_string()))?;
+    ))?;
     for i in 0..=4 {
         let y = y_lo + (y_hi - y_lo) * f64::from(i) / 4.0;
-        area.draw(&PathElement::new(vec![(l, py(y)), (l + pw, py(y))], grey))
-            .map_err(|e| err(e.to_string()))?;
+        area.draw(&PathElement::new(vec![(l, py(y)), (l + pw, py(y))], grey))?;
         let s = fmt_num(y);
         plotting::caption(area, &s, (l - 8 - 8 * s.len() as i32, py(y) - 4), 1, &BLACK);
         let x = x_max * f64::from(i) / 4.0;
@@ -380,8 +380,7 @@ fn panel<DB: DrawingBackend>(
             area.draw(&PathElement::new(
                 vec![(x, py(*y)), ((x + 6).min(l + pw), py(*y))],
                 c.stroke_width(2),
-            ))
-            .map_err(|e| err(e.to_string()))?;
+            ))?;
             x += 12;
         }
     }
@@ -391,14 +390,12 @@ fn panel<DB: DrawingBackend>(
             continue;
         }
         let pts: Vec<(i32, i32)> = s.iter().map(|&(x, y)| (px(x), py(y))).collect();
-        area.draw(&PathElement::new(pts, c.stroke_width(2)))
-            .map_err(|e| err(e.to_string()))?;
+        area.draw(&PathElement::new(pts, c.stroke_width(2)))?;
         lx -= 8 * name.len() as i32 + 24;
         area.draw(&Rectangle::new(
             [(lx, t + 8), (lx + 12, t + 14)],
             c.filled(),
-        ))
-        .map_err(|e| err(e.to_string()))?;
+        ))?;
         plotting::caption(area, name, (lx + 16, t + 7), 1, c);
     }
     Ok(())
@@ -434,6 +431,6 @@ pub fn plot_curve(jsonl: &Path, png: &Path, before: Option<(f64, f64)>) -> Resul
             &[],
         )?;
         Ok(())
-    })
-    .map_err(TrainError::Plot)
+    })?;
+    Ok(())
 }

@@ -384,8 +384,11 @@ impl ActCtx<'_> {
             let labels = g.batch.teacher_actions().ok_or_else(|| {
                 TrainError::Config("the teacher drives but the batch has no teacher".into())
             })?;
-            let noise = rand_distr::Normal::new(0.0f32, std.max(0.0))
-                .map_err(|e| TrainError::Config(format!("imitation.warmup_noise_std: {e}")))?;
+            let noise = rand_distr::Normal::new(0.0f32, std.max(0.0)).map_err(|_| {
+                TrainError::Config(format!(
+                    "imitation.warmup_noise_std: {std} is not a finite standard deviation"
+                ))
+            })?;
             for (a, &l) in out.actions.iter_mut().zip(labels) {
                 *a = l + rand::Rng::sample(rng, noise);
             }

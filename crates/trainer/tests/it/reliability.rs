@@ -77,17 +77,26 @@ fn a_checkpoint_with_nan_weights_or_flipped_bytes_is_rejected_naming_the_file() 
     let good = std::fs::read(&ck).unwrap();
     nan_weights(&ck);
     let e = train(&cfg, &opts(&dir, true, 1)).expect_err("NaN weights");
+    let TrainError::Runtime(runtime::RuntimeError::Weights { path, source }) = &e else {
+        panic!("not a weights error: {e:?}");
+    };
+    assert_eq!(path, &ck);
     assert!(
-        matches!(
-            e,
-            TrainError::Runtime(runtime::RuntimeError::Checkpoint { .. })
-        ),
-        "{e:?}"
+        matches!(**source, runtime::WeightsError::NonFinite { bad: 1.., .. }),
+        "{source:?}"
     );
     one_line_naming(&e.to_string(), &ck, "non-finite");
     std::fs::write(&ck, &good).unwrap();
     flip_a_data_bit(&ck);
     let e = train(&cfg, &opts(&dir, true, 1)).expect_err("flipped bytes");
+    assert!(
+        matches!(
+            &e,
+            TrainError::Runtime(runtime::RuntimeError::Weights { source, .. })
+                if matches!(**source, runtime::WeightsError::Hash { .. })
+        ),
+        "{e:?}"
+    );
     one_line_naming(&e.to_string(), &ck, "params_hash");
     // nothing was renamed: there was nothing to fall back to
     assert!(ck.is_file());
