@@ -365,3 +365,107 @@ fn edge_rule_segments_touching_within_a_micrometre_intersect() {
     assert!(x((0.0, 0.0), (1.0, 0.0), (1.0 + 5e-7, 0.0), (2.0, 0.0)));
     assert!(!x((0.0, 0.0), (1.0, 0.0), (1.0 + 5e-6, 0.0), (2.0, 0.0)));
 }
+
+// ---- every class rule at its boundary, from both sides --------------------------------------
+// Each case is classified on the whole interval (`classify`, so only the class rules act) of a
+// 31-step log: the agent walks −Z from the origin, the person's displacement makes angle `deg`
+// with the agent's. A rule is pinned when the value just inside its threshold gives the class
+// and the value just outside does not: doubling or halving any slack, `T_min`, `T_blind` or the
+// blind-corner gap fails one of these assertions.
+
+const STEPS: usize = 30;
+
+/// The person's track at `deg` from the agent's direction, centred on `centre`.
+fn person_at(deg: f32, centre: (f32, f32)) -> Track {
+    let (s, c) = deg.to_radians().sin_cos();
+    // agent direction (0, −1); rotated by `deg`: (sin, −cos)
+    let step = (0.1 * s, -0.1 * c);
+    let half = STEPS as f32 / 2.0;
+    line(
+        (centre.0 - half * step.0, centre.1 - half * step.1),
+        step,
+        STEPS,
+    )
+}
+
+fn class_at(deg: f32, crossing: bool) -> EncounterClass {
+    // crossing: both tracks centred on the agent's mid-point, so the segments intersect at any
+    // angle; else 2.5 m to the side of the agent's path, so they never do
+    let centre = if crossing { (0.0, -1.5) } else { (2.5, -1.5) };
+    let s = Scenario::new(
+        line((0.0, 0.0), (0.0, -0.1), STEPS),
+        vec![person_at(deg, centre)],
+    );
+    let log = build(&s);
+    let e = encounters::classify(&log, &EncounterConfig::default(), 0, 0, STEPS);
+    assert!(
+        (e.delta_rad.to_degrees() - deg.abs()).abs() < 0.05,
+        "{deg}°: Δ = {}°",
+        e.delta_rad.to_degrees()
+    );
+    assert_eq!(e.intersect, crossing, "{deg}°");
+    e.class
+}
+
+#[test]
+fn every_angular_slack_holds_just_inside_and_fails_just_outside() {
+    use EncounterClass::*;
+    // slack = 0.2π = 36°
+    let cases = [
+        // intersection: |Δ − 90°| ≤ 36° and the paths cross, on both sides of 90°
+        (90.0 - 35.5, true, Intersection),
+        (90.0 - 36.5, true, Other),
+        (90.0 + 35.5, true, Intersection),
+        (90.0 + 36.5, true, Other),
+        (90.0, false, Other),
+        // frontal: |Δ − 180°| ≤ 36°
+        (180.0 - 35.5, false, Frontal),
+        (180.0 - 36.5, false, Other),
+        (179.0, false, Frontal),
+        // following: Δ ≤ 36°
+        (35.5, false, PersonFollowing),
+        (36.5, false, Other),
+        (1.0, false, PersonFollowing),
+    ];
+    for (deg, crossing, want) in cases {
+        assert_eq!(class_at(deg, crossing), want, "{deg}°, crossing {crossing}");
+    }
+    // the person turning the other way round gives the same Δ and the same class
+    assert_eq!(class_at(-(180.0 - 35.5), false), Frontal);
+    assert_eq!(class_at(-35.5, false), PersonFollowing);
+    assert_eq!(class_at(-36.5, false), Other);
+}
+
+/// A head-on interval whose person is hidden for the first `hidden` steps, with a geodesic
+/// `gap` metres longer than the straight line at `t1`, classified on the whole interval.
+fn blind(hidden: usize, gap: f32) -> Encounter {
+    let vis = move |t: usize, _: usize| t >= hidden;
+    let geo = move |t: usize, _: usize, e: f32| if t == 0 { e + gap } else { e };
+    let mut s = Scenario::new(
+        line((0.0, 0.0), (0.0, -0.1), STEPS),
+        vec![person_at(180.0, (2.5, -1.5))],
+    );
+    s.visible = &vis;
+    s.geodesic = &geo;
+    encounters::classify(&build(&s), &EncounterConfig::default(), 0, 0, STEPS)
+}
+
+#[test]
+fn the_blind_corner_rule_at_its_distance_gap_and_blind_steps() {
+    use EncounterClass::*;
+    // d_diff(t1) > 0.5 m: 0.52 m is a corner, 0.48 m and exactly 0.5 m are not
+    assert_eq!(blind(4, 0.52).class, BlindCorner);
+    assert_eq!(blind(4, 0.48).class, Other);
+    assert_eq!(blind(4, 0.5).class, Other);
+    // T_blind = 4: hidden at steps 0–3 is blinded; hidden at 0–2 only is not (head-on again)
+    let e = blind(4, 1.0);
+    assert!(e.blinded && e.seen);
+    assert_eq!(e.class, BlindCorner);
+    let e = blind(3, 1.0);
+    assert!(!e.blinded);
+    assert_eq!(e.class, Frontal);
+    // never seen: blinded but no corner
+    let e = blind(STEPS + 1, 1.0);
+    assert!(e.blinded && !e.seen);
+    assert_eq!(e.class, Other);
+}
