@@ -204,7 +204,6 @@ pub fn encounter_map(
     })
 }
 
-
 /// Size of the encounter maps' title text, pixels.
 pub const MAP_TITLE_PX: u32 = 16;
 /// Height of one title line, pixels.

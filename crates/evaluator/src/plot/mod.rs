@@ -303,7 +303,6 @@ pub fn completion_curves(
     })
 }
 
-
 /// One checkpoint of a held-out curve: training steps and `(mean, std)` of each metric.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HeldoutPoint {

@@ -7,7 +7,6 @@ use encounters::{CollisionClass, MeanCi, MeanStd, RateCi};
 
 use super::{DISTANCE_EDGES_M, Report, SCORED_LOGS};
 
-
 /// `mean ± std` with `scale` and `p` decimals; no spread when it comes from one run, and the
 /// run count in brackets when it differs from the table's `runs` (a class seen in only some
 /// runs), so a cell never shows a "± 0.0" that no spread was measured for.

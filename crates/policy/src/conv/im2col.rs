@@ -11,8 +11,7 @@ use crate::gemm::{MatRef, sgemm};
 mod kernels;
 
 use kernels::{
-    col2im, give_back_columns, im2col, take_columns, weight_from_rows, weight_rows,
-    with_scratch,
+    col2im, give_back_columns, im2col, take_columns, weight_from_rows, weight_rows, with_scratch,
 };
 
 /// Largest column buffer (f32 elements) built at once: 4 Mi floats = 16 MiB. Below glibc's

@@ -23,8 +23,7 @@ fn device_resident_update_matches_the_host_update() -> Result<()> {
     let model = |seed| MlpActorCritic::new(&MlpConfig::point_mass(16), seed, &dev);
     let (host_model, device_model) = (model(3)?, model(3)?);
     let mut host = Adam::new(host_model.named_vars(), AdamConfig::from(&cfg))?;
-    let mut device =
-        Adam::new_device_resident(device_model.named_vars(), AdamConfig::from(&cfg))?;
+    let mut device = Adam::new_device_resident(device_model.named_vars(), AdamConfig::from(&cfg))?;
     let mut env = PointMass::new(
         PointMassConfig {
             num_envs: n,

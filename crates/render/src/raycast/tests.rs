@@ -79,8 +79,7 @@ fn brute_force(tris: &[[Vec3; 3]], eye: Vec3, d: Vec3, far: f32) -> Option<(f32,
         let q = s.cross(e1);
         let v = d.dot(q) / det;
         let tt = e2.dot(q) / det;
-        if u >= 0.0 && v >= 0.0 && u + v <= 1.0 && tt > NEAR_M && tt < best.map_or(far, |b| b.0)
-        {
+        if u >= 0.0 && v >= 0.0 && u + v <= 1.0 && tt > NEAR_M && tt < best.map_or(far, |b| b.0) {
             best = Some((tt, k));
         }
     }

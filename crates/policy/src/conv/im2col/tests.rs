@@ -26,8 +26,7 @@ fn fused_conv_bias_relu_equals_the_three_ops_bit_for_bit() -> candle_core::Resul
             candle: false,
         };
         let conv = Conv2d::new(spec, vb.pp("c"))?;
-        let x =
-            candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (3, hw, hw, cin), &dev)?)?;
+        let x = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (3, hw, hw, cin), &dev)?)?;
         let ctx = format!("k{k} s{s} p{p} c{cin}");
         let fused = conv.forward_relu_t(&x, true)?;
         let three = relu(&conv.forward_t(&x, true)?)?;
@@ -96,8 +95,7 @@ fn im2col_conv_matches_candle_conv2d_and_gradients() -> candle_core::Result<()> 
             },
             vb.pp("c"),
         )?;
-        let xn =
-            candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (2, cin, hw, hw), &dev)?)?;
+        let xn = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (2, cin, hw, hw), &dev)?)?;
         let x_nhwc = xn.permute((0, 2, 3, 1))?;
         let y = conv.forward(&x_nhwc)?;
         let y_ref = xn
