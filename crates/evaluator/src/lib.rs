@@ -136,24 +136,39 @@ pub fn evaluate(cfg: &EvalConfig) -> Result<EvalOutcome> {
         encounter_config: cfg.encounter,
         agents: reports,
     };
-    write_drawn_report(
+    let fig = Figures {
+        encounter: &cfg.encounter,
+        maps_per_class: cfg.maps_per_class,
+        videos: cfg.videos,
+        backend: cfg.backend,
+        videos_of: cfg.videos_of,
+    };
+    conclude(
         &cfg.out,
-        &report,
-        &all_runs,
-        &data,
-        &Figures {
-            encounter: &cfg.encounter,
-            maps_per_class: cfg.maps_per_class,
-            videos: cfg.videos,
-            backend: cfg.backend,
-            videos_of: cfg.videos_of,
-        },
-    )?;
+        report,
+        (&all_runs, &data),
+        &fig,
+        total as usize,
+        t0,
+    )
+}
+
+/// Writes the report folder of `report` (its figures drawn from `runs` over `data`) and
+/// returns the outcome: the one ending of `evaluate` and `evaluator score`.
+pub(crate) fn conclude(
+    out: &std::path::Path,
+    report: Report,
+    (runs, data): (&[Vec<RunOutput>], &EvalEpisodes),
+    fig: &Figures<'_>,
+    episodes: usize,
+    t0: Instant,
+) -> Result<EvalOutcome> {
+    write_drawn_report(out, &report, runs, data, fig)?;
     Ok(EvalOutcome {
-        out: cfg.out.clone(),
+        out: out.to_path_buf(),
         table_md: summary::markdown_table(&report),
         report,
-        episodes: total as usize,
+        episodes,
         wall_s: t0.elapsed().as_secs_f64(),
     })
 }

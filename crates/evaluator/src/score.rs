@@ -18,7 +18,7 @@ use encounters::{EncounterConfig, EpisodeLog};
 use crate::error::{EvalError, Result};
 use crate::run::{EvalEpisodes, RunOutput};
 use crate::summary::{self, Report};
-use crate::{EvalOutcome, Figures, report, write_drawn_report};
+use crate::{EvalOutcome, Figures, report};
 
 /// What to score and where the report goes.
 #[derive(Debug, Clone, PartialEq)]
@@ -112,27 +112,15 @@ pub fn score_logs(cfg: &ScoreConfig) -> Result<EvalOutcome> {
         root: PathBuf::new(),
         people_at_reset: Default::default(),
     };
-    write_drawn_report(
-        &cfg.out,
-        &report,
-        &all_runs,
-        &data,
-        &Figures {
-            encounter: &cfg.encounter,
-            maps_per_class: cfg.maps_per_class,
-            videos: cfg.videos,
-            backend: cfg.backend,
-            videos_of: cfg.videos_of,
-        },
-    )?;
+    let fig = Figures {
+        encounter: &cfg.encounter,
+        maps_per_class: cfg.maps_per_class,
+        videos: cfg.videos,
+        backend: cfg.backend,
+        videos_of: cfg.videos_of,
+    };
     let episodes = all_runs.iter().flatten().map(|r| r.logs.len()).sum();
-    Ok(EvalOutcome {
-        out: cfg.out.clone(),
-        table_md: summary::markdown_table(&report),
-        report,
-        episodes,
-        wall_s: t0.elapsed().as_secs_f64(),
-    })
+    crate::conclude(&cfg.out, report, (&all_runs, &data), &fig, episodes, t0)
 }
 
 /// What `cfg` must hold before anything is read: some logs, a sensible PSC threshold, the

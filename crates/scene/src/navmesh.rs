@@ -69,6 +69,42 @@ struct Island {
     count: u32,
 }
 
+/// The cell lists of an `nx × nz` grid in compressed rows: `starts` (`nx·nz + 1` offsets into
+/// `items`, cell `z·nx + x`) and `items`, where item `i` (of `n`) is listed, in order, in every
+/// cell of its inclusive cell rectangle `cells(i) = (x0, z0, x1, z1)`. The one bucketing of the
+/// navmesh's polygon grid and the scene's triangle grid.
+pub(crate) fn cell_lists(
+    (nx, nz): (u32, u32),
+    n: usize,
+    cells: impl Fn(usize) -> (u32, u32, u32, u32),
+) -> (Vec<u32>, Vec<u32>) {
+    let ncell = (nx * nz) as usize;
+    let each_cell = |i: usize, f: &mut dyn FnMut(usize)| {
+        let (x0, z0, x1, z1) = cells(i);
+        for z in z0..=z1 {
+            for x in x0..=x1 {
+                f((z * nx + x) as usize);
+            }
+        }
+    };
+    let mut starts = vec![0u32; ncell + 1];
+    for i in 0..n {
+        each_cell(i, &mut |c| starts[c + 1] += 1);
+    }
+    for c in 0..ncell {
+        starts[c + 1] += starts[c];
+    }
+    let mut fill = starts.clone();
+    let mut items = vec![0u32; starts[ncell] as usize];
+    for i in 0..n {
+        each_cell(i, &mut |c| {
+            items[fill[c] as usize] = i as u32;
+            fill[c] += 1;
+        });
+    }
+    (starts, items)
+}
+
 /// Uniform grid over the xz bounds: each cell lists the polygons whose box touches it.
 #[derive(Debug, Clone)]
 struct Grid {

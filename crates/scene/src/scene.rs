@@ -99,7 +99,6 @@ impl TriGrid {
         let nx = (ext.x / cell).ceil() as u32 + 1;
         let nz = (ext.y / cell).ceil() as u32 + 1;
         let origin = lo - Vec2::splat(1e-3);
-        let n = (nx * nz) as usize;
         let tri_range = |t: usize| {
             let [a, b, c] = mesh.triangle(t);
             let mn = a.min(b).min(c);
@@ -114,38 +113,17 @@ impl TriGrid {
                 (mn.y, mx.y),
             )
         };
-        let mut counts = vec![0u32; n + 1];
-        let mut y_range = Vec::with_capacity(mesh.triangle_count());
-        for t in 0..mesh.triangle_count() {
-            let (x0, z0, x1, z1, yr) = tri_range(t);
-            y_range.push(yr);
-            for z in z0..=z1 {
-                for x in x0..=x1 {
-                    counts[(z * nx + x) as usize + 1] += 1;
-                }
-            }
-        }
-        for i in 0..n {
-            counts[i + 1] += counts[i];
-        }
-        let mut fill = counts.clone();
-        let mut items = vec![0u32; counts[n] as usize];
-        for t in 0..mesh.triangle_count() {
+        let y_range = (0..mesh.triangle_count()).map(|t| tri_range(t).4).collect();
+        let (starts, items) = crate::navmesh::cell_lists((nx, nz), mesh.triangle_count(), |t| {
             let (x0, z0, x1, z1, _) = tri_range(t);
-            for z in z0..=z1 {
-                for x in x0..=x1 {
-                    let c = (z * nx + x) as usize;
-                    items[fill[c] as usize] = t as u32;
-                    fill[c] += 1;
-                }
-            }
-        }
+            (x0, z0, x1, z1)
+        });
         TriGrid {
             origin,
             cell,
             nx,
             nz,
-            starts: counts,
+            starts,
             items,
             y_range,
         }

@@ -3,7 +3,7 @@
 
 use glam::{Vec2, Vec3, Vec3A, Vec3Swizzles};
 
-use super::{Grid, Island, NONE, NavMesh, NavMeshConfig, Poly, signed_area};
+use super::{Grid, Island, NONE, NavMesh, NavMeshConfig, Poly, cell_lists, signed_area};
 use crate::error::{Error, Result};
 use crate::mesh::SceneMesh;
 
@@ -416,8 +416,6 @@ fn build_grid(polys: &[Poly]) -> Grid {
     let nx = ((ext.x / cell).ceil() as u32).max(1) + 1;
     let nz = ((ext.y / cell).ceil() as u32).max(1) + 1;
     let origin = lo - Vec2::splat(1e-3);
-    let ncell = (nx * nz) as usize;
-    let mut counts = vec![0u32; ncell + 1];
     let range = |p: &Poly| {
         let a = ((p.min - origin) / cell).floor().max(Vec2::ZERO);
         let b = ((p.max - origin) / cell).floor();
@@ -428,35 +426,13 @@ fn build_grid(polys: &[Poly]) -> Grid {
             (b.y as u32).min(nz - 1),
         )
     };
-    for p in polys {
-        let (x0, z0, x1, z1) = range(p);
-        for z in z0..=z1 {
-            for x in x0..=x1 {
-                counts[(z * nx + x) as usize + 1] += 1;
-            }
-        }
-    }
-    for i in 0..ncell {
-        counts[i + 1] += counts[i];
-    }
-    let mut fill = counts.clone();
-    let mut items = vec![0u32; counts[ncell] as usize];
-    for (pi, p) in polys.iter().enumerate() {
-        let (x0, z0, x1, z1) = range(p);
-        for z in z0..=z1 {
-            for x in x0..=x1 {
-                let c = (z * nx + x) as usize;
-                items[fill[c] as usize] = pi as u32;
-                fill[c] += 1;
-            }
-        }
-    }
+    let (starts, items) = cell_lists((nx, nz), polys.len(), |i| range(&polys[i]));
     Grid {
         origin,
         cell,
         nx,
         nz,
-        starts: counts,
+        starts,
         items,
     }
 }
