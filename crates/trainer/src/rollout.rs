@@ -188,116 +188,135 @@ impl Collector {
     /// Fills the storage up to its length (or until DD-PPO preempts the rollout), pushing every
     /// finished episode into `window`, and returns the bootstrap values (N) of the observation
     /// after the last collected step.
-    #[allow(clippy::too_many_arguments)]
     pub fn collect(
         &mut self,
-        policy: &Policy,
+        acting: Acting<'_>,
         storage: &mut RolloutStorage,
         rng: &mut ChaCha8Rng,
-        comm: &mut impl Communicator,
-        cfg: &PpoConfig,
+        preempt: Preemption<'_, impl Communicator>,
         window: &mut Window,
-        dev: &Device,
     ) -> Result<(Vec<f32>, RolloutTiming)> {
         let t_wall = Instant::now();
-        let mut tm = RolloutTiming::default();
         self.load_from(storage);
         let k = self.groups.len();
         let ctx = ActCtx {
-            policy,
-            dev,
+            policy: acting.policy,
+            dev: acting.dev,
             teacher_drives: self.teacher_drives,
         };
-        // acted[g]: the output of group g's last act (its actions for the step it is at)
-        let mut acted: Vec<Acted> = (0..k).map(|_| Acted::default()).collect();
-        let mut boot: Vec<Option<Vec<f32>>> = vec![None; k];
+        let mut st = InFlight {
+            acted: (0..k).map(|_| Acted::default()).collect(),
+            boot: vec![None; k],
+            tm: RolloutTiming::default(),
+        };
         let t0 = Instant::now();
-        acted[0] = ctx.act(&mut self.groups[0], rng)?;
-        tm.inference += t0.elapsed().as_secs_f64();
+        st.acted[0] = ctx.act(&mut self.groups[0], rng)?;
+        st.tm.inference += t0.elapsed().as_secs_f64();
         while !storage.is_full() {
             let last = storage.step() + 1 == storage.spec().num_steps;
-            // the acts of this step, kept for the insert (acted[0] is replaced in phase k−1
-            // by group 0's next act when k = 2)
-            let mut this_step: Vec<Acted> = Vec::with_capacity(k);
-            for gi in 0..k {
-                let next = (gi + 1) % k;
-                if k == 1 {
-                    let st = self.groups[0].batch.step(&acted[0].actions)?;
-                    tm.render += st.render_s;
-                    tm.env += st.env_s;
-                    this_step.push(std::mem::take(&mut acted[0]));
-                    if !last {
-                        let t0 = Instant::now();
-                        acted[0] = ctx.act(&mut self.groups[0], rng)?;
-                        tm.inference += t0.elapsed().as_secs_f64();
-                    }
-                    continue;
-                }
-                // step group gi on a worker thread while acting on group `next`
-                let actions = std::mem::take(&mut acted[gi]);
-                let (stepping, acting) = pair_mut(&mut self.groups, gi, next);
-                // group `next` acts for this step when it comes after gi, else for the next
-                // step (or, after the last step, its bootstrap value: no action drawn)
-                let bootstrap = next < gi && last;
-                let (st, out) = std::thread::scope(|s| {
-                    let worker = s.spawn(|| stepping.batch.step(&actions.actions));
-                    let t0 = Instant::now();
-                    let out = if bootstrap {
-                        ctx.value(acting).map(|values| Acted {
-                            values,
-                            ..Acted::default()
-                        })
-                    } else {
-                        ctx.act(acting, rng)
-                    };
-                    let dt = t0.elapsed().as_secs_f64();
-                    let st = match worker.join() {
-                        Ok(st) => st.map_err(TrainError::from),
-                        Err(_) => Err(TrainError::WorkerPanicked),
-                    };
-                    (st, out.map(|o| (o, dt)))
-                });
-                let st = st?;
-                let (out, dt) = out?;
-                tm.inference += dt;
-                tm.render += st.render_s;
-                tm.env += st.env_s;
-                this_step.push(actions);
-                if bootstrap {
-                    boot[next] = Some(out.values);
-                } else {
-                    acted[next] = out;
-                }
-            }
+            let this_step = self.step_groups(&ctx, &mut st, last, rng)?;
             self.insert(storage, &this_step)?;
             for g in &self.groups {
                 for (_, f) in g.batch.venv().finished_episodes() {
                     window.push(f.clone());
                 }
             }
-            if ppo::should_preempt(comm, cfg, storage.step())? {
+            if ppo::should_preempt(preempt.comm, preempt.cfg, storage.step())? {
                 break;
             }
         }
-        // bootstrap values of the observation after the last step. Group 0's came from an act
-        // on it already when the overlap computed it, or when DD-PPO preempted the rollout after
-        // group 0's next act (a sampled act's value is the same; that act also advanced the
-        // group's recurrent state, so a fresh `value` would start from the wrong one)
+        let next_value = self.bootstrap_values(&ctx, &mut st)?;
+        st.tm.wall = t_wall.elapsed().as_secs_f64();
+        Ok((next_value, st.tm))
+    }
+
+    /// Steps every group once with the actions in `st.acted`, acting for the next step as it
+    /// goes (with two groups, one steps on a worker thread while the policy acts on the other);
+    /// returns the acts of this step, for the insert.
+    fn step_groups(
+        &mut self,
+        ctx: &ActCtx<'_>,
+        st: &mut InFlight,
+        last: bool,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Vec<Acted>> {
+        let k = self.groups.len();
+        let tm = &mut st.tm;
+        // the acts of this step, kept for the insert (acted[0] is replaced in phase k−1 by
+        // group 0's next act when k = 2)
+        let mut this_step: Vec<Acted> = Vec::with_capacity(k);
+        for gi in 0..k {
+            let next = (gi + 1) % k;
+            if k == 1 {
+                let out = self.groups[0].batch.step(&st.acted[0].actions)?;
+                tm.render += out.render_s;
+                tm.env += out.env_s;
+                this_step.push(std::mem::take(&mut st.acted[0]));
+                if !last {
+                    let t0 = Instant::now();
+                    st.acted[0] = ctx.act(&mut self.groups[0], rng)?;
+                    tm.inference += t0.elapsed().as_secs_f64();
+                }
+                continue;
+            }
+            // step group gi on a worker thread while acting on group `next`
+            let actions = std::mem::take(&mut st.acted[gi]);
+            let (stepping, acting) = pair_mut(&mut self.groups, gi, next);
+            // group `next` acts for this step when it comes after gi, else for the next step
+            // (or, after the last step, its bootstrap value: no action drawn)
+            let bootstrap = next < gi && last;
+            let (stepped, out) = std::thread::scope(|s| {
+                let worker = s.spawn(|| stepping.batch.step(&actions.actions));
+                let t0 = Instant::now();
+                let out = if bootstrap {
+                    ctx.value(acting).map(|values| Acted {
+                        values,
+                        ..Acted::default()
+                    })
+                } else {
+                    ctx.act(acting, rng)
+                };
+                let dt = t0.elapsed().as_secs_f64();
+                let stepped = match worker.join() {
+                    Ok(r) => r.map_err(TrainError::from),
+                    Err(_) => Err(TrainError::WorkerPanicked),
+                };
+                (stepped, out.map(|o| (o, dt)))
+            });
+            let stepped = stepped?;
+            let (out, dt) = out?;
+            tm.inference += dt;
+            tm.render += stepped.render_s;
+            tm.env += stepped.env_s;
+            this_step.push(actions);
+            if bootstrap {
+                st.boot[next] = Some(out.values);
+            } else {
+                st.acted[next] = out;
+            }
+        }
+        Ok(this_step)
+    }
+
+    /// The bootstrap values of the observation after the last step. Group 0's came from an act
+    /// on it already when the overlap computed it, or when DD-PPO preempted the rollout after
+    /// group 0's next act (a sampled act's value is the same; that act also advanced the
+    /// group's recurrent state, so a fresh `value` would start from the wrong one).
+    fn bootstrap_values(&self, ctx: &ActCtx<'_>, st: &mut InFlight) -> Result<Vec<f32>> {
         let t0 = Instant::now();
         let mut next_value = Vec::with_capacity(self.num_envs);
-        for (gi, (b, g)) in boot.iter_mut().zip(&self.groups).enumerate() {
+        for (gi, (b, g)) in st.boot.iter_mut().zip(&self.groups).enumerate() {
             let v = match b.take() {
                 Some(v) => v,
-                None if gi == 0 && !acted[0].values.is_empty() => {
-                    std::mem::take(&mut acted[0].values)
+                None if gi == 0 && !st.acted[0].values.is_empty() => {
+                    std::mem::take(&mut st.acted[0].values)
                 }
                 None => ctx.value(g)?,
             };
             next_value.extend(v);
         }
-        tm.inference += t0.elapsed().as_secs_f64();
-        tm.wall = t_wall.elapsed().as_secs_f64();
-        Ok((next_value, tm))
+        st.tm.inference += t0.elapsed().as_secs_f64();
+        Ok(next_value)
     }
 
     /// Sets every group's acting buffers from the storage's current row.
@@ -363,6 +382,33 @@ impl Collector {
         })?;
         Ok(())
     }
+}
+
+/// What a rollout acts with: the policy and its device.
+#[derive(Clone, Copy)]
+pub struct Acting<'a> {
+    /// The policy.
+    pub policy: &'a Policy,
+    /// Its device.
+    pub dev: &'a Device,
+}
+
+/// When DD-PPO preempts a rollout: the communicator and the PPO settings (`sync_frac`).
+pub struct Preemption<'a, C> {
+    /// The ranks' communicator.
+    pub comm: &'a mut C,
+    /// The PPO settings.
+    pub cfg: &'a PpoConfig,
+}
+
+/// A rollout in progress: each group's pending act, the bootstrap values computed early, and
+/// the time spent so far.
+struct InFlight {
+    /// acted[g]: the output of group g's last act (its actions for the step it is at).
+    acted: Vec<Acted>,
+    /// Bootstrap values a group computed during the last step (overlapped rollout).
+    boot: Vec<Option<Vec<f32>>>,
+    tm: RolloutTiming,
 }
 
 /// What acting needs besides the group: the policy and its device.

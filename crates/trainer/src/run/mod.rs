@@ -23,7 +23,7 @@ use eval::{read_before, stats_row};
 
 use crate::metrics::{EpisodeMeans, MetricsLog, Row, Window, plot_curve};
 use crate::model::PolicyAdapter;
-use crate::rollout::{Collector, RolloutTiming};
+use crate::rollout::{Acting, Collector, Preemption, RolloutTiming};
 use crate::{Result, TrainError};
 
 /// How to run [`train`] (everything that is not the experiment itself).
@@ -249,13 +249,17 @@ impl<'a> Run<'a> {
         self.collector
             .set_teacher_drives(cloning.then_some(cfg.imitation.warmup_noise_std));
         let out = self.collector.collect(
-            &self.adapter.policy,
+            Acting {
+                policy: &self.adapter.policy,
+                dev: &self.dev,
+            },
             &mut self.storage,
             &mut self.rng_act,
-            comm,
-            &cfg.ppo,
+            Preemption {
+                comm,
+                cfg: &cfg.ppo,
+            },
             &mut self.window,
-            &self.dev,
         )?;
         comm.finish_rollout()?;
         Ok(out)
