@@ -55,6 +55,13 @@ pub struct PpoConfig {
     pub sync_frac: f32,
     /// DD-PPO preemption only applies once this fraction of the rollout is collected.
     pub short_rollout_frac: f32,
+    /// **+** Partial-episode bootstrapping: a step that ends its episode by the time limit
+    /// (neither success nor a collision) gets `γ · V` added to its reward, `V` the value the
+    /// policy gave that step's observation, so a timeout is not scored as a terminal state
+    /// (Pardo et al., "Time limits in reinforcement learning", 2018). The value of the last
+    /// observation stands for the one the timeout cut off a step later. Off (`false`) in every
+    /// preset: neither the paper nor habitat does it.
+    pub bootstrap_timeouts: bool,
 }
 
 impl Default for PpoConfig {
@@ -81,6 +88,7 @@ impl Default for PpoConfig {
             use_linear_clip_decay: false,
             sync_frac: 0.6,
             short_rollout_frac: 0.25,
+            bootstrap_timeouts: false,
         }
     }
 }

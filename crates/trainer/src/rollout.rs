@@ -72,6 +72,8 @@ pub struct Collector {
     /// Step with the batches' teacher actions (imitation's warm-up), with this much
     /// Gaussian noise added (`None`: the policy's own actions).
     teacher_drives: Option<f32>,
+    /// `Some(γ)`: partial-episode bootstrapping at timeouts (`ppo.bootstrap_timeouts`).
+    timeout_bootstrap: Option<f32>,
 }
 
 impl std::fmt::Debug for Collector {
@@ -143,6 +145,7 @@ impl Collector {
             rewards: vec![0.0; num_envs],
             masks: vec![0.0; num_envs],
             teacher_drives: None,
+            timeout_bootstrap: None,
         })
     }
 
@@ -154,6 +157,13 @@ impl Collector {
     /// policy drive.
     pub fn set_teacher_drives(&mut self, noise_std: Option<f32>) {
         self.teacher_drives = noise_std;
+    }
+
+    /// `Some(γ)`: a step that ends its episode by the time limit is stored with `γ · V` added
+    /// to its reward, `V` the value of that step's observation ([`bootstrap_timeouts`];
+    /// `ppo.bootstrap_timeouts`); `None` (the default) stores the environment's reward.
+    pub fn set_timeout_bootstrap(&mut self, gamma: Option<f32>) {
+        self.timeout_bootstrap = gamma;
     }
 
     /// Every environment's state in environment order (what `task::VecEnv::restore` takes).
@@ -367,6 +377,15 @@ impl Collector {
             self.values[o..o + m].copy_from_slice(&a.values);
             self.rewards[o..o + m].copy_from_slice(g.batch.rewards());
             self.masks[o..o + m].copy_from_slice(g.batch.masks());
+            if let Some(gamma) = self.timeout_bootstrap {
+                let timed_out = g
+                    .batch
+                    .venv()
+                    .finished_episodes()
+                    .filter(|(_, f)| f.metrics.timeout)
+                    .map(|(i, _)| i);
+                bootstrap_timeouts(&mut self.rewards[o..o + m], &a.values, timed_out, gamma);
+            }
         }
         let o: Vec<&[f32]> = self.obs.iter().map(Vec::as_slice).collect();
         let x: Vec<&[f32]> = self.aux.iter().map(Vec::as_slice).collect();
@@ -381,6 +400,21 @@ impl Collector {
             masks: &self.masks,
         })?;
         Ok(())
+    }
+}
+
+/// Partial-episode bootstrapping: `rewards[i] += γ · values[i]` for every environment `i` whose
+/// episode the last step ended by the time limit (`values`: the policy's values of the step's
+/// observations), so the return of a timed-out step estimates what the cut-off episode would
+/// have earned instead of treating the timeout as a terminal state.
+pub fn bootstrap_timeouts(
+    rewards: &mut [f32],
+    values: &[f32],
+    timed_out: impl IntoIterator<Item = usize>,
+    gamma: f32,
+) {
+    for i in timed_out {
+        rewards[i] += gamma * values[i];
     }
 }
 
@@ -568,6 +602,92 @@ mod tests {
         assert!(
             prev.iter().any(|b| *b != 0),
             "the previous action is encoded"
+        );
+    }
+
+    /// Partial-episode bootstrapping (`ppo.bootstrap_timeouts`): with a 2-step time limit every
+    /// episode times out; the stored rewards of the bootstrapped rollout equal the plain
+    /// rollout's plus `γ · V` exactly at the steps that ended an episode by the limit, and
+    /// are the same bits everywhere else (same environments, policy and RNG).
+    #[test]
+    fn bootstrapped_timeouts_add_the_discounted_value_exactly_where_an_episode_timed_out() {
+        let mut cfg = preset_config(Preset::Quickstart, "baseline").unwrap();
+        cfg.dataset.max_scenes = 1;
+        cfg.policy.image_size = (36, 36);
+        (cfg.camera.width, cfg.camera.height) = (36, 36);
+        cfg.task.max_steps = 2;
+        let data = Arc::new(load_dataset(&cfg.dataset, "train", &cfg.task).unwrap());
+        let sectors = cfg.task.proximity.compass_sectors;
+        let dev = Device::Cpu;
+        let (_vars, policy) = runtime::build_policy(&cfg.policy, 3, &dev).unwrap();
+        let (nb, hs, n, steps) = (cfg.policy.num_beliefs(), cfg.policy.hidden, 3, 5);
+        let gamma = cfg.ppo.gamma;
+        let rollout = |bootstrap: Option<f32>| {
+            let sensor = render::RaycastRenderer::new(cfg.camera).unwrap();
+            let source = Arc::new(SampledEpisodes(data.clone()));
+            let venv = VecEnv::new(&cfg.task, n, source, 7, Some(Box::new(sensor))).unwrap();
+            let batch = Batch::new(venv, &cfg.policy, sectors).unwrap();
+            let encoder = batch.encoder().clone();
+            let mut collector = Collector::new(vec![batch], false, nb, hs).unwrap();
+            collector.set_timeout_bootstrap(bootstrap);
+            let mut storage = RolloutStorage::new(StorageSpec {
+                num_envs: n,
+                num_steps: steps,
+                obs: encoder.obs_specs(),
+                aux: encoder.aux_specs(),
+                action_dim: policy::ACTION_DIM,
+                num_beliefs: nb,
+                hidden_size: hs,
+            })
+            .unwrap();
+            let (o, a) = collector.first_rows();
+            storage.set_first(&o, &a, &vec![0.0; nb * n * hs]).unwrap();
+            let mut rng: rand_chacha::ChaCha8Rng = rand::SeedableRng::seed_from_u64(1);
+            let mut window = crate::metrics::Window::new(100);
+            collector
+                .collect(
+                    super::Acting {
+                        policy: &policy,
+                        dev: &dev,
+                    },
+                    &mut storage,
+                    &mut rng,
+                    super::Preemption {
+                        comm: &mut ppo::SingleProcess,
+                        cfg: &cfg.ppo,
+                    },
+                    &mut window,
+                )
+                .unwrap();
+            let st = window.stats();
+            let timeouts = (st.timeout * st.episodes as f64).round() as usize;
+            (
+                storage.rewards().to_vec(),
+                storage.values().to_vec(),
+                timeouts,
+            )
+        };
+        let (plain, values, timeouts) = rollout(None);
+        let (again, _, _) = rollout(None);
+        let (boot, boot_values, boot_timeouts) = rollout(Some(gamma));
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&plain), bits(&again), "the rollout is deterministic");
+        assert_eq!(bits(&values), bits(&boot_values), "same values");
+        assert_eq!(timeouts, boot_timeouts);
+        assert!(
+            timeouts >= n,
+            "{timeouts} timeouts in {steps} steps of {n} envs"
+        );
+        let mut changed = 0;
+        for (k, (p, b)) in plain.iter().zip(&boot).enumerate() {
+            if p.to_bits() != b.to_bits() {
+                changed += 1;
+                assert_eq!(b.to_bits(), (p + gamma * values[k]).to_bits(), "cell {k}");
+            }
+        }
+        assert_eq!(
+            changed, timeouts,
+            "one bootstrapped reward per timed-out episode"
         );
     }
 

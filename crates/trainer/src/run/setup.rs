@@ -56,7 +56,7 @@ impl<'a> Run<'a> {
             world,
         };
         let sensors = rollout_sensors(cfg, &envs.ranges, &say)?;
-        let (collector, start) = match resume {
+        let (mut collector, start) = match resume {
             Some(r) => {
                 let (states, start) = learner.restore(r, rank, n, &mut storage, &say)?;
                 let collector =
@@ -76,6 +76,7 @@ impl<'a> Run<'a> {
                 (collector, Start::fresh(cfg))
             }
         };
+        collector.set_timeout_bootstrap(cfg.ppo.bootstrap_timeouts.then_some(cfg.ppo.gamma));
         let log = if root {
             Some(MetricsLog::open(
                 &opts.run_dir,
