@@ -4,7 +4,8 @@
     scripts/code-stats.py [--list]
 
 Counts, per crate and in total, over every `.rs` file under crates/*/src and xtask/src
-(skipping tests/, benches/ and every `#[cfg(test)]` item, e.g. `mod tests { ... }`):
+(skipping tests/, benches/, every `#[cfg(test)]` item, e.g. `mod tests { ... }`, and the
+`tests.rs` files such an item names, `#[cfg(test)] mod tests;`):
 
 - fn>60, fn>100: functions whose body spans more than 60 / 100 lines (from the `fn` line to
   the closing brace, both included; a nested fn or closure counts inside its parent too);
@@ -214,7 +215,8 @@ def main():
     items = []
     for f in files:
         rel = f.relative_to(ROOT)
-        if "tests" in rel.parts or "benches" in rel.parts:
+        # a module's test file (`#[cfg(test)] mod tests;` → foo/tests.rs) is test code too
+        if "tests" in rel.parts or "benches" in rel.parts or rel.name == "tests.rs":
             continue
         s = remove_cfg_test(strip(f.read_text()))
         c = stats.setdefault(crate_of(f), dict.fromkeys(
