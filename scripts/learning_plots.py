@@ -69,7 +69,8 @@ def seeds(out, groups):
             mean = [sum(v) / len(v) for v in zip(*ys)]
             lo = [min(v) for v in zip(*ys)]
             hi = [max(v) for v in zip(*ys)]
-            (line,) = a.plot(grid, mean, label=f"{label} ({len(runs)} seeds)")
+            k = len(runs)
+            (line,) = a.plot(grid, mean, label=f"{label} ({k} seed{'s' if k > 1 else ''})")
             a.fill_between(grid, lo, hi, color=line.get_color(), alpha=0.15)
     ax[0].set_xlabel("env steps")
     ax[1].set_xlabel("loop wall-clock (s)")
