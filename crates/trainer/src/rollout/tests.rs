@@ -26,6 +26,31 @@ fn same(a: &PolicyInput, b: &PolicyInput, what: &str) {
     assert_eq!(bits(&a.masks), bits(&b.masks), "{what}: masks");
 }
 
+/// A rollout storage of `(num_envs, num_steps)` for `collector`'s environments, its first row
+/// set from their current observations and zero recurrent states (as the trainer's setup does).
+fn fresh_storage(
+    collector: &mut Collector,
+    encoder: &runtime::ObsEncoder,
+    (num_envs, num_steps): (usize, usize),
+    (nb, hs): (usize, usize),
+) -> RolloutStorage {
+    let mut storage = RolloutStorage::new(StorageSpec {
+        num_envs,
+        num_steps,
+        obs: encoder.obs_specs(),
+        aux: encoder.aux_specs(),
+        action_dim: policy::ACTION_DIM,
+        num_beliefs: nb,
+        hidden_size: hs,
+    })
+    .unwrap();
+    let (o, a) = collector.first_rows();
+    storage
+        .set_first(&o, &a, &vec![0.0; nb * num_envs * hs])
+        .unwrap();
+    storage
+}
+
 /// Issue 15: the observation that trains is the one that evaluates. The same environments
 /// (same seed) give the same `PolicyInput` bit for bit through the training path (the
 /// rollout's collector → the rollout storage's row → `ObsEncoder::input`), the evaluation
@@ -53,18 +78,7 @@ fn one_observation_gives_one_policy_input_for_training_and_evaluation() {
     let train = Batch::new(venv(), &cfg.policy, sectors).unwrap();
     let encoder = train.encoder().clone();
     let mut collector = Collector::new(vec![train], false, nb, hs).unwrap();
-    let mut storage = RolloutStorage::new(StorageSpec {
-        num_envs: 3,
-        num_steps: 4,
-        obs: encoder.obs_specs(),
-        aux: encoder.aux_specs(),
-        action_dim: policy::ACTION_DIM,
-        num_beliefs: nb,
-        hidden_size: hs,
-    })
-    .unwrap();
-    let (o, a) = collector.first_rows();
-    storage.set_first(&o, &a, &vec![0.0; nb * 3 * hs]).unwrap();
+    let storage = fresh_storage(&mut collector, &encoder, (3, 4), (nb, hs));
     let rows: Vec<&[f32]> = (0..encoder.obs_specs().len())
         .map(|i| storage.current_obs(i))
         .collect();
@@ -132,18 +146,7 @@ fn bootstrapped_timeouts_add_the_discounted_value_exactly_where_an_episode_timed
         let encoder = batch.encoder().clone();
         let mut collector = Collector::new(vec![batch], false, nb, hs).unwrap();
         collector.set_timeout_bootstrap(bootstrap);
-        let mut storage = RolloutStorage::new(StorageSpec {
-            num_envs: n,
-            num_steps: steps,
-            obs: encoder.obs_specs(),
-            aux: encoder.aux_specs(),
-            action_dim: policy::ACTION_DIM,
-            num_beliefs: nb,
-            hidden_size: hs,
-        })
-        .unwrap();
-        let (o, a) = collector.first_rows();
-        storage.set_first(&o, &a, &vec![0.0; nb * n * hs]).unwrap();
+        let mut storage = fresh_storage(&mut collector, &encoder, (n, steps), (nb, hs));
         let mut rng: rand_chacha::ChaCha8Rng = rand::SeedableRng::seed_from_u64(1);
         let mut window = crate::metrics::Window::new(100);
         collector
