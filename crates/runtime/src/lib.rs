@@ -64,3 +64,26 @@ pub fn compute_device() -> candle_core::Device {
         candle_core::Device::Cpu
     }
 }
+
+/// Makes `threads` (> 0) the thread count of every compute pool in the process, as
+/// `TrainConfig::threads` promises: candle sizes its GEMM parallelism and its element-wise
+/// worker pool from `RAYON_NUM_THREADS` / `CANDLE_NUM_THREADS` (or the physical core count),
+/// never from the rayon pool a caller builds, so without this a `threads = 1` run still
+/// splits every matrix product in two and keeps a second candle worker spinning between ops
+/// (docs/bench/trainer.md). Variables the user set are kept. `threads = 0` changes nothing.
+///
+/// # Safety
+/// It writes the process environment: call it before the process starts any other thread
+/// (the binaries do, right after reading their configuration).
+#[allow(unsafe_code)]
+pub unsafe fn set_compute_threads(threads: usize) {
+    if threads == 0 {
+        return;
+    }
+    for var in ["RAYON_NUM_THREADS", "CANDLE_NUM_THREADS"] {
+        if std::env::var_os(var).is_none() {
+            // SAFETY: the caller guarantees no other thread reads or writes the environment
+            unsafe { std::env::set_var(var, threads.to_string()) };
+        }
+    }
+}

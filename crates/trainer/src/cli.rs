@@ -156,6 +156,11 @@ pub(crate) fn run_cli(cli: Cli) -> anyhow::Result<()> {
         print!("{}", cfg.to_toml()?);
         return Ok(());
     }
+    // SAFETY: nothing has started a thread yet (the Ctrl-C handler's comes next)
+    #[allow(unsafe_code)]
+    unsafe {
+        runtime::set_compute_threads(cfg.threads)
+    };
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
