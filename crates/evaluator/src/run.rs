@@ -55,6 +55,7 @@ pub fn load_episodes(
         // the evaluator resamples people itself (`run_episodes`, per seed and episode)
         people: runtime::PeopleMode::Stored,
         all_floors,
+        curriculum: Vec::new(),
     };
     let data = runtime::load_dataset(&cfg, split, task)?;
     // every rejected episode once, with its reason (the report keeps the count)

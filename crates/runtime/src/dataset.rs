@@ -11,7 +11,7 @@ use rayon::prelude::*;
 use scene::{Scene, SceneConfig};
 use task::{EpisodeRequest, EpisodeSource, EpisodeSpec, SceneEpisode, TaskConfig};
 
-use crate::config::{DatasetSource, PeopleMode, resolve_data_path};
+use crate::config::{CurriculumStage, DatasetSource, PeopleMode, resolve_data_path};
 use crate::{DatasetProblem, Result, RuntimeError};
 
 /// Validated episodes of one split and their scenes.
@@ -264,14 +264,71 @@ pub fn report_rejections(split: &str, data: &Dataset) {
 }
 
 /// Training source: every request draws an episode uniformly (with replacement) from the
-/// request's RNG, so environments do not march through the split in file order.
+/// request's RNG, so environments do not march through the split in file order. With a
+/// staged curriculum ([`DatasetSource::curriculum`]) the draw is from the episodes of the
+/// stage the request's `env_steps` fall in; the source itself never changes, so the draw
+/// depends on the request alone.
 #[derive(Debug, Clone)]
-pub struct SampledEpisodes(pub Arc<Dataset>);
+pub struct SampledEpisodes {
+    data: Arc<Dataset>,
+    /// `(until_steps, indices into data.episodes)` per stage, in order.
+    stages: Vec<(u64, Vec<usize>)>,
+}
+
+impl SampledEpisodes {
+    /// Draws from all of `data`'s episodes.
+    pub fn new(data: Arc<Dataset>) -> Self {
+        Self {
+            data,
+            stages: Vec::new(),
+        }
+    }
+
+    /// Draws from `data` under the staged `curriculum`; a stage no episode of `data` fits is
+    /// an error naming it.
+    pub fn staged(data: Arc<Dataset>, curriculum: &[CurriculumStage]) -> Result<Self> {
+        let stages = curriculum
+            .iter()
+            .enumerate()
+            .map(|(k, st)| {
+                let within: Vec<usize> = (0..data.episodes.len())
+                    .filter(|&i| data.episodes[i].geodesic_distance_m <= st.max_geodesic_m)
+                    .collect();
+                if within.is_empty() {
+                    return Err(RuntimeError::Config(format!(
+                        "dataset.curriculum: stage {k} (max_geodesic_m {}) keeps none of the \
+                         split's {} episodes",
+                        st.max_geodesic_m,
+                        data.episodes.len()
+                    )));
+                }
+                Ok((st.until_steps, within))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Self { data, stages })
+    }
+
+    /// The dataset drawn from.
+    pub fn dataset(&self) -> &Arc<Dataset> {
+        &self.data
+    }
+
+    /// Episodes each stage draws from, `(until_steps, count)`, in order (empty without a
+    /// curriculum; after the last stage every episode of the dataset).
+    pub fn stage_sizes(&self) -> Vec<(u64, usize)> {
+        self.stages.iter().map(|(u, v)| (*u, v.len())).collect()
+    }
+}
 
 impl EpisodeSource for SampledEpisodes {
-    fn episode(&self, _req: &EpisodeRequest, rng: &mut ChaCha8Rng) -> task::Result<SceneEpisode> {
-        let spec = self.0.episodes[rng.random_range(0..self.0.episodes.len())].clone();
-        self.0.episode(spec, rng)
+    fn episode(&self, req: &EpisodeRequest, rng: &mut ChaCha8Rng) -> task::Result<SceneEpisode> {
+        let stage = self.stages.iter().find(|(until, _)| req.env_steps < *until);
+        let index = match stage {
+            Some((_, within)) => within[rng.random_range(0..within.len())],
+            None => rng.random_range(0..self.data.episodes.len()),
+        };
+        let spec = self.data.episodes[index].clone();
+        self.data.episode(spec, rng)
     }
 }
 

@@ -34,9 +34,9 @@ pub use checkpoint::{
     latest_checkpoint, load_policy, named_vars, newest_checkpoint, params_hash, verify_weights,
 };
 pub use config::{
-    ConfigSources, DatasetSource, ImitationConfig, PeopleMode, Preset, RESUME_MAY_CHANGE,
-    TrainConfig, TrainEvalConfig, check_resume_config, parse_override, preset_config,
-    resolve_config, resolve_data_path, workspace_root,
+    ConfigSources, CurriculumStage, DatasetSource, ImitationConfig, PeopleMode, Preset,
+    RESUME_MAY_CHANGE, TrainConfig, TrainEvalConfig, check_resume_config, parse_override,
+    preset_config, resolve_config, resolve_data_path, workspace_root,
 };
 pub use dataset::{Dataset, OrderedEpisodes, SampledEpisodes, has_split, load_dataset};
 pub use encoder::{

@@ -30,6 +30,10 @@ pub struct EpisodeRequest {
     pub num_envs: usize,
     /// Episodes this environment has finished so far (0 for its first episode).
     pub episode_count: u64,
+    /// The run's environment steps when the episode is drawn: this environment's steps so far
+    /// times `num_envs` (every environment of a vector steps together), what a curriculum
+    /// keyed on training progress reads (`runtime::SampledEpisodes`).
+    pub env_steps: u64,
 }
 
 /// Yields episodes deterministically from the request and an RNG seeded from

@@ -48,6 +48,10 @@ pub struct EnvState {
     pub actions: Vec<[f32; 2]>,
     /// Sum of the current episode's rewards.
     pub ret: f32,
+    /// Steps the environment has taken in the run, all episodes (0 in checkpoints written
+    /// before it was recorded).
+    #[serde(default)]
+    pub steps: u64,
 }
 
 /// An episode that ended in the last step: its measures and its return.
@@ -79,6 +83,8 @@ struct Slot {
     /// Actions of the current episode (for [`VecEnv::states`]).
     actions: Vec<[f32; 2]>,
     ret: f32,
+    /// Steps taken in the run, all episodes.
+    steps: u64,
     /// Reward and mask (1 − done) of the last step; 0 and 1 while inactive.
     reward: f32,
     mask: f32,
@@ -123,6 +129,7 @@ impl VecEnv {
             episode_count: 0,
             actions: Vec::new(),
             ret: 0.0,
+            steps: 0,
         };
         let range = EnvRange {
             first: 0,
@@ -152,10 +159,13 @@ impl VecEnv {
             .map(|(i, st)| {
                 let index = range.first + i;
                 let mut rng = episode_rng(seed, index, st.episode_count);
+                // the episode was drawn before its actions were taken
+                let drawn_at = st.steps.saturating_sub(st.actions.len() as u64);
                 let req = EpisodeRequest {
                     env_index: index,
                     num_envs: range.total,
                     episode_count: st.episode_count,
+                    env_steps: drawn_at * range.total as u64,
                 };
                 let ep = source.episode(&req, &mut rng)?;
                 let mut env = Env::new(cfg.clone(), ep.scene, ep.spec)?;
@@ -176,6 +186,7 @@ impl VecEnv {
                     episode_count: st.episode_count,
                     actions: st.actions.clone(),
                     ret: st.ret,
+                    steps: st.steps.max(st.actions.len() as u64),
                     reward: 0.0,
                     mask: 1.0,
                     active: true,
@@ -209,6 +220,7 @@ impl VecEnv {
                 episode_count: s.episode_count,
                 actions: s.actions.clone(),
                 ret: s.ret,
+                steps: s.steps,
             })
             .collect()
     }
@@ -380,6 +392,7 @@ impl Slot {
         self.reward = self.outcome.reward;
         self.ret += self.outcome.reward;
         self.actions.push(action);
+        self.steps += 1;
         self.mask = if self.outcome.done { 0.0 } else { 1.0 };
         if self.outcome.done {
             self.finished = Some(FinishedEpisode {
@@ -395,6 +408,7 @@ impl Slot {
                 env_index: self.index,
                 num_envs: total,
                 episode_count: self.episode_count,
+                env_steps: self.steps * total as u64,
             };
             let ep = source.episode(&req, &mut self.rng)?;
             self.env.reset_to(ep.scene, ep.spec)?;

@@ -104,6 +104,23 @@ pub struct DatasetSource {
     /// habitat); must match how the episodes were generated (`gen-hm3ds --all-floors`).
     #[serde(default)]
     pub all_floors: bool,
+    /// A staged curriculum over training progress (empty = none): while the run's
+    /// environment steps are below a stage's `until_steps` (the first such stage), training
+    /// draws only episodes within that stage's `max_geodesic_m`; after the last stage,
+    /// `max_geodesic_m` above applies. Keyed on the environment steps when an episode is
+    /// drawn, so it is the same on any thread count and after a resume.
+    #[serde(default)]
+    pub curriculum: Vec<CurriculumStage>,
+}
+
+/// One stage of [`DatasetSource::curriculum`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CurriculumStage {
+    /// The stage lasts until the run has taken this many environment steps.
+    pub until_steps: u64,
+    /// Longest geodesic start–goal distance of its episodes, metres (> 0).
+    pub max_geodesic_m: f32,
 }
 
 /// The evaluation run before and after training (the "before / after" numbers).
@@ -283,6 +300,29 @@ impl TrainConfig {
         }
         if self.total_steps == 0 {
             return bad("total_steps", "must be at least 1".into());
+        }
+        let mut last_until = 0;
+        for (k, stage) in self.dataset.curriculum.iter().enumerate() {
+            if stage.until_steps <= last_until {
+                return bad(
+                    "dataset.curriculum",
+                    format!(
+                        "stage {k}'s until_steps {} must exceed the previous stage's {last_until} \
+                         (stages run in order of training progress)",
+                        stage.until_steps
+                    ),
+                );
+            }
+            if !(stage.max_geodesic_m.is_finite() && stage.max_geodesic_m > 0.0) {
+                return bad(
+                    "dataset.curriculum",
+                    format!(
+                        "stage {k}'s max_geodesic_m {} is not a distance > 0 m",
+                        stage.max_geodesic_m
+                    ),
+                );
+            }
+            last_until = stage.until_steps;
         }
         if self.ppo.num_mini_batch > self.num_envs {
             return bad(

@@ -22,6 +22,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
         max_geodesic_m: 0.0,
         people: PeopleMode::Stored,
         all_floors: false,
+        curriculum: Vec::new(),
     };
     Ok(match preset {
         Preset::Reference => {

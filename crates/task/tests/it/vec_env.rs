@@ -133,3 +133,71 @@ fn a_failing_source_is_reported() {
     let err = VecEnv::new(&TaskConfig::paper(), 2, Arc::new(Broken), 0, None).unwrap_err();
     assert!(err.to_string().contains("no episodes here"));
 }
+
+/// Every request carries the run's environment steps when its episode is drawn (this
+/// environment's steps × the vector's size), and a restore asks for the in-progress episode
+/// at the steps it was first drawn at, not the steps at the save: what a curriculum keyed on
+/// training progress needs to stay the same across a resume.
+#[test]
+fn requests_carry_the_environment_steps_at_the_draw_and_a_restore_repeats_them() {
+    use std::sync::Mutex;
+    struct Recording {
+        inner: Arc<EpisodeList>,
+        seen: Mutex<Vec<task::EpisodeRequest>>,
+    }
+    impl EpisodeSource for Recording {
+        fn episode(
+            &self,
+            req: &task::EpisodeRequest,
+            rng: &mut rand_chacha::ChaCha8Rng,
+        ) -> task::Result<task::SceneEpisode> {
+            self.seen.lock().unwrap().push(*req);
+            self.inner.episode(req, rng)
+        }
+    }
+    let cfg = TaskConfig {
+        max_steps: 3,
+        ..TaskConfig::paper()
+    };
+    let rec = Arc::new(Recording {
+        inner: list(5),
+        seen: Mutex::new(Vec::new()),
+    });
+    let mut v = VecEnv::new(&cfg, 2, rec.clone(), 1, None).unwrap();
+    for _ in 0..5 {
+        v.step(&[[0.0, 0.0]; 2]).unwrap();
+    }
+    let draws: Vec<(usize, u64, u64)> = rec
+        .seen
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|r| (r.env_index, r.episode_count, r.env_steps))
+        .collect();
+    // first episodes at 0 steps; the second ones drawn when each env ended its third step
+    assert_eq!(draws, vec![(0, 0, 0), (1, 0, 0), (0, 1, 6), (1, 1, 6)]);
+    let states = v.states();
+    assert_eq!(states[0].steps, 5);
+    assert_eq!(states[0].actions.len(), 2);
+    rec.seen.lock().unwrap().clear();
+    let range = task::EnvRange { first: 0, total: 2 };
+    let mut w = VecEnv::restore(&cfg, &states, rec.clone(), 1, range, None).unwrap();
+    let again: Vec<u64> = rec
+        .seen
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|r| r.env_steps)
+        .collect();
+    assert_eq!(
+        again,
+        vec![6, 6],
+        "drawn at 3 steps × 2 envs, not at the save's 5 × 2"
+    );
+    assert_eq!(w.states(), states);
+    w.step(&[[0.0, 0.0]; 2]).unwrap();
+    v.step(&[[0.0, 0.0]; 2]).unwrap();
+    assert_eq!(w.states(), v.states());
+    // the third episodes, drawn at 6 steps each
+    assert_eq!(rec.seen.lock().unwrap().last().unwrap().env_steps, 12);
+}

@@ -67,7 +67,7 @@ fn one_observation_gives_one_policy_input_for_training_and_evaluation() {
     let sectors = cfg.task.proximity.compass_sectors;
     let venv = || {
         let sensor = render::RaycastRenderer::new(cfg.camera).unwrap();
-        let source = Arc::new(SampledEpisodes(data.clone()));
+        let source = Arc::new(SampledEpisodes::new(data.clone()));
         VecEnv::new(&cfg.task, 3, source, 11, Some(Box::new(sensor))).unwrap()
     };
     let dev = Device::Cpu;
@@ -140,7 +140,7 @@ fn bootstrapped_timeouts_add_the_discounted_value_exactly_where_an_episode_timed
     let gamma = cfg.ppo.gamma;
     let rollout = |bootstrap: Option<f32>| {
         let sensor = render::RaycastRenderer::new(cfg.camera).unwrap();
-        let source = Arc::new(SampledEpisodes(data.clone()));
+        let source = Arc::new(SampledEpisodes::new(data.clone()));
         let venv = VecEnv::new(&cfg.task, n, source, 7, Some(Box::new(sensor))).unwrap();
         let batch = Batch::new(venv, &cfg.policy, sectors).unwrap();
         let encoder = batch.encoder().clone();
@@ -210,7 +210,7 @@ fn a_teacher_labels_every_state_with_the_oracles_action() {
     let sectors = cfg.task.proximity.compass_sectors;
     let venv = |n: usize| {
         let sensor = render::RaycastRenderer::new(cfg.camera).unwrap();
-        let source = Arc::new(SampledEpisodes(data.clone()));
+        let source = Arc::new(SampledEpisodes::new(data.clone()));
         VecEnv::new(&cfg.task, n, source, 5, Some(Box::new(sensor))).unwrap()
     };
     let oracle_cfg = task::OracleConfig::default();

@@ -36,6 +36,7 @@ fn eval_dataset(cfg: &TrainConfig, say: &dyn Fn(String), quiet: bool) -> Result<
     let dcfg = runtime::DatasetSource {
         max_geodesic_m: cfg.eval.max_geodesic_m,
         people: cfg.eval.people,
+        curriculum: Vec::new(),
         ..cfg.dataset.clone()
     };
     let data = load_dataset(&dcfg, &split, &cfg.task)?;

@@ -11,7 +11,7 @@ use ppo::{Adam, AdamConfig, Communicator, RolloutStorage, StorageSpec};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use runtime::checkpoint::{Resumable, rank_file};
-use runtime::{Batch, Dataset, SampledEpisodes, TrainConfig, build_policy, load_dataset};
+use runtime::{Batch, SampledEpisodes, TrainConfig, build_policy, load_dataset};
 use task::{EnvRange, VecEnv};
 
 use super::{Run, TrainOptions, say_on};
@@ -48,7 +48,7 @@ impl<'a> Run<'a> {
         let mut storage = rollout_storage(cfg, nb, hs)?;
         let envs = RolloutEnvs {
             cfg,
-            source: Arc::new(SampledEpisodes(data)),
+            source: Arc::new(data),
             // one environment pool (and sensor) per rollout group (rollout.rs: two groups
             // overlap stepping and rendering with inference)
             ranges: group_ranges(n, cfg.overlap_rollout),
@@ -68,6 +68,7 @@ impl<'a> Run<'a> {
                     episode_count: 0,
                     actions: Vec::new(),
                     ret: 0.0,
+                    steps: 0,
                 };
                 let pools = envs.batches(&vec![fresh; n], sensors)?;
                 let mut collector = Collector::new(pools, cfg.overlap_rollout, nb, hs)?;
@@ -185,7 +186,7 @@ fn training_split(
     cfg: &TrainConfig,
     list_rejected: bool,
     say: &dyn Fn(String),
-) -> Result<Arc<Dataset>> {
+) -> Result<SampledEpisodes> {
     let data = Arc::new(load_dataset(&cfg.dataset, &cfg.dataset.split, &cfg.task)?);
     say(format!(
         "dataset: {} split {}: {} episodes over {} scenes ({} rejected by validation)",
@@ -198,7 +199,28 @@ fn training_split(
     if list_rejected {
         runtime::dataset::report_rejections(&cfg.dataset.split, &data);
     }
-    Ok(data)
+    let total = data.episodes.len();
+    let source = SampledEpisodes::staged(data, &cfg.dataset.curriculum)?;
+    let stages = source.stage_sizes();
+    if !stages.is_empty() {
+        let parts: Vec<String> = cfg
+            .dataset
+            .curriculum
+            .iter()
+            .zip(&stages)
+            .map(|(st, (until, n))| {
+                format!(
+                    "<= {} m until {until} steps ({n} episodes)",
+                    st.max_geodesic_m
+                )
+            })
+            .collect();
+        say(format!(
+            "curriculum: {}, then all {total} episodes",
+            parts.join(", ")
+        ));
+    }
+    Ok(source)
 }
 
 /// The policy (the same on every rank), its optimizer and this rank's random streams.

@@ -230,6 +230,7 @@ fn the_reference_task_resamples_the_trainers_people_at_every_reset() {
         env_index: 0,
         num_envs: 1,
         episode_count: count,
+        env_steps: 0,
     };
     let draw = |count: u64, seed: u64| {
         src.episode(
@@ -249,4 +250,114 @@ fn the_reference_task_resamples_the_trainers_people_at_every_reset() {
     assert_ne!(a.people, a_again.people, "each reset draws anew");
     assert_eq!(a.people, draw(0, 1).people, "from the episode's own stream");
     assert_eq!(b.episode_id, stored.episodes[1].episode_id);
+}
+
+/// Issue 24: a staged curriculum, written as a `--set` or in a file, round-trips through the
+/// stored TOML; stages out of order or of no distance are one-line errors naming the key.
+#[test]
+fn a_staged_curriculum_parses_round_trips_and_rejects_bad_stages() {
+    let set = "dataset.curriculum=[{until_steps=100000, max_geodesic_m=8.0}, \
+               {until_steps=200000, max_geodesic_m=12.0}]";
+    let cfg = resolve_config(&sources(None, &[set])).unwrap();
+    let stages: Vec<(u64, f32)> = cfg
+        .dataset
+        .curriculum
+        .iter()
+        .map(|s| (s.until_steps, s.max_geodesic_m))
+        .collect();
+    assert_eq!(stages, vec![(100_000, 8.0), (200_000, 12.0)]);
+    let stored = tmp("curriculum.toml", &cfg.to_toml().unwrap());
+    assert_eq!(
+        resolve_config(&sources(Some(stored), &[])).unwrap(),
+        cfg,
+        "the stored config reads back"
+    );
+    for (bad, why) in [
+        (
+            "dataset.curriculum=[{until_steps=200000, max_geodesic_m=8.0}, {until_steps=100000, max_geodesic_m=12.0}]",
+            "must exceed",
+        ),
+        (
+            "dataset.curriculum=[{until_steps=0, max_geodesic_m=8.0}]",
+            "must exceed",
+        ),
+        (
+            "dataset.curriculum=[{until_steps=1000, max_geodesic_m=0.0}]",
+            "not a distance",
+        ),
+    ] {
+        let e = resolve_config(&sources(None, &[bad]))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("dataset.curriculum") && e.contains(why),
+            "{bad}: {e}"
+        );
+        assert_eq!(e.lines().count(), 1, "{e}");
+    }
+}
+
+/// Issue 24: the training sampler draws from the stage the request's environment steps fall
+/// in, and from every episode after the last stage; without a curriculum it draws exactly
+/// what it always drew (one uniform index from the request's RNG).
+#[test]
+fn the_staged_sampler_draws_within_each_stage_then_from_everything() {
+    use rand::{Rng, SeedableRng};
+    use task::{EpisodeRequest, EpisodeSource};
+    let cfg = resolve_config(&ConfigSources::default()).unwrap();
+    let dataset = runtime::DatasetSource {
+        max_geodesic_m: 0.0,
+        ..cfg.dataset.clone()
+    };
+    let data = std::sync::Arc::new(
+        runtime::load_dataset(&dataset, "test", &task::TaskConfig::paper()).unwrap(),
+    );
+    let stage = |until_steps, max_geodesic_m| runtime::CurriculumStage {
+        until_steps,
+        max_geodesic_m,
+    };
+    let staged =
+        runtime::SampledEpisodes::staged(data.clone(), &[stage(1000, 4.0), stage(2000, 8.0)])
+            .unwrap();
+    let within = |m: f32| {
+        data.episodes
+            .iter()
+            .filter(|e| e.geodesic_distance_m <= m)
+            .count()
+    };
+    assert_eq!(
+        staged.stage_sizes(),
+        vec![(1000, within(4.0)), (2000, within(8.0))]
+    );
+    let draw = |src: &runtime::SampledEpisodes, env_steps: u64, seed: u64| {
+        let req = EpisodeRequest {
+            env_index: 0,
+            num_envs: 1,
+            episode_count: 0,
+            env_steps,
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        src.episode(&req, &mut rng)
+            .unwrap()
+            .spec
+            .geodesic_distance_m
+    };
+    let longest = |steps: u64| {
+        (0..200)
+            .map(|s| draw(&staged, steps, s))
+            .fold(0.0, f32::max)
+    };
+    assert!(longest(0) <= 4.0 && longest(999) <= 4.0);
+    assert!(longest(1000) <= 8.0 && longest(1999) <= 8.0 && longest(1000) > 4.0);
+    assert!(longest(2000) > 8.0, "after the last stage every episode");
+    let plain = runtime::SampledEpisodes::new(data.clone());
+    for seed in 0..20 {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let i = rng.random_range(0..data.episodes.len());
+        assert_eq!(draw(&plain, 5, seed), data.episodes[i].geodesic_distance_m);
+    }
+    let e = runtime::SampledEpisodes::staged(data, &[stage(10, 0.01)])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("stage 0") && e.contains("keeps none"), "{e}");
 }

@@ -46,6 +46,7 @@ fn an_episode_without_stored_people_gets_people_spawned_at_reset_and_says_so() {
             env_index: 0,
             num_envs: 1,
             episode_count: k,
+            env_steps: 0,
         };
         let ep = source.episode(&req, &mut rng).unwrap();
         let people = &ep.spec.people;
