@@ -8,6 +8,8 @@
 #   git worktree add /tmp/wt-old OLD_COMMIT && (cd /tmp/wt-old && cargo build --release -p trainer)
 #   cargo build --release -p trainer
 #   bash scripts/trainer-ab.sh /tmp/wt-old/target/release/trainer target/release/trainer 5 40
+#
+# AB_ARGS adds trainer arguments to both sides, e.g. AB_ARGS="--set threads=1".
 set -euo pipefail
 A=${1:?usage: trainer-ab.sh A_BIN B_BIN [ROUNDS] [UPDATES]}
 B=${2:?usage: trainer-ab.sh A_BIN B_BIN [ROUNDS] [UPDATES]}
@@ -19,7 +21,7 @@ for r in $(seq 1 "$ROUNDS"); do
     bin=$A
     [ "$who" = b ] && bin=$B
     line=$("$bin" --run-name "ab-$who" --overwrite --no-progress --backend raycast \
-      --updates "$UPDATES" --set eval.episodes=0 2>&1 | grep '^done:')
+      --updates "$UPDATES" --set eval.episodes=0 ${AB_ARGS:-} 2>&1 | grep '^done:')
     echo "round $r $who: $line"
   done
 done
