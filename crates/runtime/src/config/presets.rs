@@ -47,13 +47,17 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
             }
         }
         Preset::Cpu => {
-            // the quickstart trained 6x longer (docs/LEARNING.md: its 8 m curriculum and
-            // 200-step training timeout kept; without the curriculum 80 k steps learn nothing);
-            // Table 1 scores its checkpoints under the paper's rules (`evaluator --task-preset
-            // paper`, 500 steps) whatever it trained with
+            // the quickstart's RGB-D network trained longer (docs/LEARNING.md: its 8 m
+            // curriculum and 200-step training timeout kept; without the curriculum 80 k steps
+            // learn nothing); Table 1 scores its checkpoints under the paper's rules
+            // (`evaluator --task-preset paper`, 500 steps) whatever it trained with
             let q = preset_config(Preset::Quickstart, model)?;
             TrainConfig {
                 preset,
+                policy: PolicyConfig {
+                    rgb: true,
+                    ..q.policy.clone()
+                },
                 total_steps: 500_000,
                 checkpoint_interval: 50,
                 eval: TrainEvalConfig {
@@ -68,14 +72,17 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
     })
 }
 
-/// The quickstart preset (2 CPU cores): narrow CPU-sized layers, short rollouts, an 8 m
-/// curriculum and a 200-step timeout, 80 k steps.
+/// The quickstart preset (2 CPU cores, ≤ 10 minutes): narrow CPU-sized layers on depth
+/// alone, short rollouts, an 8 m curriculum and a 200-step timeout, 300 k steps.
 fn quickstart(named: PolicyConfig, model: &str, dataset: DatasetSource) -> TrainConfig {
     let preset = Preset::Quickstart;
     let mut policy = named.cpu();
     // narrow layers: the quickstart is sized for 2 CPU cores (docs/bench/trainer.md)
     policy.hidden = 64;
     policy.visual_features = 64;
+    // depth alone: 80 k steps do not learn to use the three colour channels, and without
+    // them a step costs 1.5x less (docs/LEARNING.md §8, §10), so 300 k steps fit 10 minutes
+    policy.rgb = false;
     let ppo = PpoConfig {
         num_steps: 64,
         ppo_epoch: 2,
@@ -92,7 +99,7 @@ fn quickstart(named: PolicyConfig, model: &str, dataset: DatasetSource) -> Train
         runs_dir: PathBuf::from("runs"),
         seed: 0,
         num_envs: 8,
-        total_steps: 80_000,
+        total_steps: 300_000,
         checkpoint_interval: 20,
         keep_checkpoints: 3,
         log_interval: 10,

@@ -29,7 +29,12 @@ fn default_is_the_quickstart_and_round_trips_through_toml() {
         (cfg.num_envs, cfg.policy.image_size, cfg.camera.width),
         (8, (64, 64), 64)
     );
-    assert!(cfg.policy.rgb && cfg.policy.depth && cfg.policy.aux.len() == 5);
+    // depth alone, 300 k steps (issue 24: what fits 10 minutes on 2 cores and learns most);
+    // the cpu preset keeps the RGB-D network
+    assert!(!cfg.policy.rgb && cfg.policy.depth && cfg.policy.aux.len() == 5);
+    assert_eq!(cfg.total_steps, 300_000);
+    let cpu = runtime::preset_config(Preset::Cpu, "proximity_aux").unwrap();
+    assert!(cpu.policy.rgb && cpu.policy.depth && cpu.total_steps == 500_000);
     let back: TrainConfig = toml::from_str(&cfg.to_toml().unwrap()).unwrap();
     assert_eq!(back, cfg);
     // a resolved config.toml given back as --config resolves to itself
