@@ -308,11 +308,6 @@ impl SampledEpisodes {
         Ok(Self { data, stages })
     }
 
-    /// The dataset drawn from.
-    pub fn dataset(&self) -> &Arc<Dataset> {
-        &self.data
-    }
-
     /// Episodes each stage draws from, `(until_steps, count)`, in order (empty without a
     /// curriculum; after the last stage every episode of the dataset).
     pub fn stage_sizes(&self) -> Vec<(u64, usize)> {

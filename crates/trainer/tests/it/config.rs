@@ -214,20 +214,25 @@ fn the_reference_presets_carry_the_authors_task_policy_and_ppo() {
     assert!(e.contains("--task-preset") && e.contains("nope"), "{e}");
 }
 
+/// The shipped test split at every distance (the default dataset without its training
+/// curriculum), validated against `task`.
+fn test_split(task: &task::TaskConfig) -> runtime::Dataset {
+    let cfg = resolve_config(&ConfigSources::default()).unwrap();
+    let dataset = runtime::DatasetSource {
+        max_geodesic_m: 0.0,
+        ..cfg.dataset
+    };
+    runtime::load_dataset(&dataset, "test", task).unwrap()
+}
+
 /// Issue 18: under the reference task the trainer's episodes get fresh people at every reset
 /// (stored people become resampled ones; each draw is the episode's own RNG stream).
 #[test]
 fn the_reference_task_resamples_the_trainers_people_at_every_reset() {
     use rand::SeedableRng;
     use task::{EpisodeRequest, EpisodeSource};
-    let cfg = resolve_config(&ConfigSources::default()).unwrap();
-    let dataset = runtime::DatasetSource {
-        max_geodesic_m: 0.0,
-        ..cfg.dataset.clone()
-    };
-    let stored = runtime::load_dataset(&dataset, "test", &task::TaskConfig::paper()).unwrap();
-    let reference =
-        runtime::load_dataset(&dataset, "test", &task::TaskConfig::reference()).unwrap();
+    let stored = test_split(&task::TaskConfig::paper());
+    let reference = test_split(&task::TaskConfig::reference());
     assert_eq!(stored.people, runtime::PeopleMode::Stored);
     assert_eq!(reference.people, runtime::PeopleMode::Resample);
     let src = runtime::OrderedEpisodes(std::sync::Arc::new(reference));
@@ -309,14 +314,7 @@ fn a_staged_curriculum_parses_round_trips_and_rejects_bad_stages() {
 fn the_staged_sampler_draws_within_each_stage_then_from_everything() {
     use rand::{Rng, SeedableRng};
     use task::{EpisodeRequest, EpisodeSource};
-    let cfg = resolve_config(&ConfigSources::default()).unwrap();
-    let dataset = runtime::DatasetSource {
-        max_geodesic_m: 0.0,
-        ..cfg.dataset.clone()
-    };
-    let data = std::sync::Arc::new(
-        runtime::load_dataset(&dataset, "test", &task::TaskConfig::paper()).unwrap(),
-    );
+    let data = std::sync::Arc::new(test_split(&task::TaskConfig::paper()));
     let stage = |until_steps, max_geodesic_m| runtime::CurriculumStage {
         until_steps,
         max_geodesic_m,
