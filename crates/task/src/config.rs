@@ -212,6 +212,7 @@ impl TaskConfig {
             ("reward.backwards_penalty", r.backwards_penalty),
             ("reward.success_reward", r.success_reward),
             ("reward.human_collision_penalty", r.human_collision_penalty),
+            ("reward.risk_penalty", r.risk_penalty),
             ("spawn.min_geodesic_m", s.min_geodesic_m),
             ("spawn.min_agent_distance_m", s.min_agent_distance_m),
         ];

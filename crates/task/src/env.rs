@@ -228,6 +228,9 @@ impl Env {
         let timeout = !success && !human_collision && self.steps >= cfg.max_steps;
         let done = success || human_collision || timeout;
         let moving_backwards = agent.lin_vel < 0.0;
+        // the new state's observation (its Risk target is a reward term)
+        self.obs.prev_action = a;
+        self.update_observation();
         let reward = reward(
             &RewardEvents {
                 d_goal_before_m: d_prev,
@@ -236,8 +239,9 @@ impl Env {
                 moving_backwards,
                 success,
                 human_collision,
+                risk: self.obs.proximity.risk,
             },
-            &cfg.reward,
+            &self.cfg.reward,
         );
         let info = StepInfo {
             success,
@@ -320,8 +324,6 @@ impl Env {
     fn record_step(&mut self, a: [f32; 2], moved: f32, all_far: bool) {
         let StepOutcome { reward, done, info } = self.last;
         self.acc.add_step(moved, &info, all_far);
-        self.obs.prev_action = a;
-        self.update_observation();
         self.hash.add_state(&self.pose, a, self.crowd.poses());
         self.hash.add_outcome(reward, &info);
         if self.log.is_some() {

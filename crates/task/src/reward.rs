@@ -2,11 +2,13 @@
 //!
 //! ```text
 //! r = -(d_t - d_{t-1}) - slack - hit·hit_navmesh - back·moving_backwards
-//!     + success·S - collision·C
+//!     + success·S - collision·C - risk_penalty·risk_t
 //! ```
 //!
 //! (Yokoyama et al. 2021; the reference uses the same, with `C = 0`: a human collision just
-//! ends the episode.) [`crate::Env::step`] fills a [`RewardEvents`] and calls [`reward`]; a
+//! ends the episode.) The last term is an option off in every preset: the Risk target of the
+//! step's new state (`proximity::risk`, `clamp(1 − d/D_r, 0, 1)` of the nearest person) turned
+//! into a per-step cost, so that the agent is paid to keep its distance before a collision. [`crate::Env::step`] fills a [`RewardEvents`] and calls [`reward`]; a
 //! change of the reward is a change of this file.
 
 /// The reward's weights (the paper's values by default).
@@ -23,6 +25,8 @@ pub struct RewardConfig {
     pub success_reward: f32,
     /// Extra penalty on a human collision (0 in the paper: the episode just ends).
     pub human_collision_penalty: f32,
+    /// Weight of the per-step risk cost, `risk_penalty·risk_t` (0 in the paper).
+    pub risk_penalty: f32,
 }
 
 impl Default for RewardConfig {
@@ -33,6 +37,7 @@ impl Default for RewardConfig {
             backwards_penalty: 0.02,
             success_reward: 10.0,
             human_collision_penalty: 0.0,
+            risk_penalty: 0.0,
         }
     }
 }
@@ -52,6 +57,8 @@ pub struct RewardEvents {
     pub success: bool,
     /// The step ended in a human collision.
     pub human_collision: bool,
+    /// The Risk target after the step, in `[0, 1]` (`proximity::risk`).
+    pub risk: f32,
 }
 
 /// The reward of one step (the formula of this module's docs, evaluated in its order).
@@ -63,6 +70,7 @@ pub fn reward(ev: &RewardEvents, r: &RewardConfig) -> f32 {
         - term(ev.moving_backwards, r.backwards_penalty)
         + term(ev.success, r.success_reward)
         - term(ev.human_collision, r.human_collision_penalty)
+        - r.risk_penalty * ev.risk
 }
 
 #[cfg(test)]
@@ -80,6 +88,7 @@ mod tests {
         moving_backwards: false,
         success: false,
         human_collision: false,
+        risk: 0.0,
     };
 
     #[test]
@@ -122,5 +131,16 @@ mod tests {
             ..STILL
         };
         assert_eq!(reward(&ev, &r), -0.002 - 1.5);
+        let r = RewardConfig {
+            risk_penalty: 0.5,
+            ..RewardConfig::default()
+        };
+        let ev = RewardEvents {
+            risk: 0.25,
+            ..STILL
+        };
+        assert_eq!(reward(&ev, &r), -0.002 - 0.125);
+        // off by default: the risk changes nothing
+        check(ev, -0.002);
     }
 }

@@ -206,7 +206,7 @@ fn presets_by_name_carry_the_rules_of_their_source() {
 #[test]
 fn every_task_config_field_is_checked_for_range_and_finiteness() {
     type Change = fn(&mut TaskConfig, f32);
-    let fields: [(&str, Change); 30] = [
+    let fields: [(&str, Change); 31] = [
         ("agent_radius_m", |c, v| c.agent_radius_m = v),
         ("agent_height_m", |c, v| c.agent_height_m = v),
         ("max_lin_vel_mps", |c, v| c.max_lin_vel_mps = v),
@@ -233,6 +233,7 @@ fn every_task_config_field_is_checked_for_range_and_finiteness() {
         ("reward.human_collision_penalty", |c, v| {
             c.reward.human_collision_penalty = v;
         }),
+        ("reward.risk_penalty", |c, v| c.reward.risk_penalty = v),
         ("people.turn_speed_deg_s", |c, v| {
             c.people.turn_speed_deg_s = v
         }),
