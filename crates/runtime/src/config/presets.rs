@@ -47,15 +47,17 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
             }
         }
         Preset::Cpu => {
-            // the quickstart's RGB-D network trained longer (docs/LEARNING.md: its 8 m
-            // curriculum and 200-step training timeout kept; without the curriculum 80 k steps
-            // learn nothing); Table 1 scores its checkpoints under the paper's rules
-            // (`evaluator --task-preset paper`, 500 steps) whatever it trained with
+            // the quickstart's network trained longer, on the named model's own input (RGB-D
+            // for proximity_aux, depth alone for baseline: the quickstart's depth-only choice is
+            // not the cpu preset's); its 8 m curriculum and 200-step training timeout kept
+            // (docs/LEARNING.md: without the curriculum 80 k steps learn nothing); Table 1
+            // scores its checkpoints under the paper's rules (`evaluator --task-preset paper`,
+            // 500 steps) whatever it trained with
             let q = preset_config(Preset::Quickstart, model)?;
             TrainConfig {
                 preset,
                 policy: PolicyConfig {
-                    rgb: true,
+                    rgb: named.rgb,
                     ..q.policy.clone()
                 },
                 total_steps: 500_000,

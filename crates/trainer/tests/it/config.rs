@@ -35,6 +35,11 @@ fn default_is_the_quickstart_and_round_trips_through_toml() {
     assert_eq!(cfg.total_steps, 300_000);
     let cpu = runtime::preset_config(Preset::Cpu, "proximity_aux").unwrap();
     assert!(cpu.policy.rgb && cpu.policy.depth && cpu.total_steps == 500_000);
+    // ... on each model's own input: Table 1's baseline row is depth alone at every scale
+    let cpu = runtime::preset_config(Preset::Cpu, "baseline").unwrap();
+    assert!(!cpu.policy.rgb && cpu.policy.depth && cpu.policy.aux.is_empty());
+    let cpu = runtime::preset_config(Preset::Cpu, "baseline_rgb").unwrap();
+    assert!(cpu.policy.rgb && cpu.policy.depth);
     let back: TrainConfig = toml::from_str(&cfg.to_toml().unwrap()).unwrap();
     assert_eq!(back, cfg);
     // a resolved config.toml given back as --config resolves to itself
