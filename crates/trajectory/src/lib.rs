@@ -20,4 +20,7 @@ pub use metrics::{EpisodeMetrics, EpisodeStart, StepFacts, Tally, episode_metric
 pub use schema::{
     EpisodeLog, LOG_V1, PersonRecord, PoseRecord, SCHEMA_VERSION, SimulatorFacts, TrajectoryStep,
 };
-pub use stats::{MeanCi, MeanStd, RateCi, Z95, t95};
+pub use stats::{
+    MeanCi, MeanStd, RateCi, TwoProportion, Welch, Z95, normal_two_sided_p, student_t_two_sided_p,
+    t95,
+};

@@ -1,11 +1,12 @@
-//! `table.md`: the report's numbers as Markdown tables (navigation, pooled by goal distance,
-//! collision kinds, encounters).
+//! `table.md`: the report's numbers as Markdown tables (navigation, model comparisons, pooled
+//! by goal distance, collision kinds, encounters).
 
 use std::fmt::Write as _;
 
 use encounters::{CollisionClass, MeanCi, MeanStd, RateCi};
+use trajectory::{TwoProportion, Welch};
 
-use super::{DISTANCE_EDGES_M, Report, SCORED_LOGS};
+use super::{AgentReport, DISTANCE_EDGES_M, Report, RunSummary, SCORED_LOGS};
 
 /// `mean ± std` with `scale` and `p` decimals; no spread when it comes from one run, and the
 /// run count in brackets when it differs from the table's `runs` (a class seen in only some
@@ -66,6 +67,87 @@ fn mean_ci(m: &Option<MeanCi>) -> String {
             )
         },
     )
+}
+
+/// A p value to three decimals, or `< 0.001`.
+fn p_value(p: f64) -> String {
+    if p < 0.001 {
+        "< 0.001".into()
+    } else {
+        format!("{p:.3}")
+    }
+}
+
+/// The agents a comparison tests: learned (not scripted) rows with at least two runs, so that
+/// a spread over runs exists.
+fn compared(r: &Report) -> Vec<&AgentReport> {
+    r.agents
+        .iter()
+        .filter(|a| a.kind != "scripted" && a.runs.len() >= 2)
+        .collect()
+}
+
+/// `table.md`'s model comparisons: every compared row against the first (Table 1's
+/// `--models baseline,proximity_aux` puts the baseline first) on Success, SPL and
+/// H-Collision: the difference of the means, Welch's t over the runs, and the two-proportion z
+/// over the pooled episodes for the rates. Nothing when fewer than two rows qualify.
+fn comparisons(s: &mut String, r: &Report) {
+    let rows = compared(r);
+    let Some((first, others)) = rows.split_first() else {
+        return;
+    };
+    if others.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "## Model comparisons (each row against {}; two-sided tests)\n\n\
+         Difference of the means in points; Welch's t over the runs (the spread over \
+         independently trained runs or seeds: the test to trust), and the two-proportion z over \
+         the pooled episodes, which counts every episode of every run as independent and so \
+         overstates the evidence when runs differ.\n",
+        first.name
+    );
+    s.push_str("| Agent | Runs | Metric | Difference (points) | Welch's t over runs (df), p | Pooled z over episodes, p |\n");
+    s.push_str("|---|---|---|---|---|---|\n");
+    type Of = fn(&RunSummary) -> f64;
+    let metrics: [(&str, Of, fn(&AgentReport) -> Option<RateCi>); 3] = [
+        ("Success ↑", |r| r.success, |a| a.pooled.all.success),
+        ("SPL ↑", |r| r.spl, |_| None),
+        (
+            "H-Collision ↓",
+            |r| r.human_collision,
+            |a| a.pooled.all.human_collision,
+        ),
+    ];
+    for a in others {
+        for (label, of, pooled) in &metrics {
+            let runs = |x: &AgentReport| x.runs.iter().map(of).collect::<Vec<f64>>();
+            let (mine, theirs) = (runs(a), runs(first));
+            let diff = MeanStd::of(mine.iter().copied())
+                .zip(MeanStd::of(theirs.iter().copied()))
+                .map_or_else(
+                    || "–".into(),
+                    |(m, t)| format!("{:+.1}", 100.0 * (m.mean - t.mean)),
+                );
+            let welch = Welch::of(&mine, &theirs).map_or_else(
+                || "–".into(),
+                |w| format!("{:.2} ({:.1}), {}", w.t, w.df, p_value(w.p)),
+            );
+            let z = pooled(a)
+                .zip(pooled(first))
+                .and_then(|(m, t)| TwoProportion::of(&m, &t))
+                .map_or_else(|| "–".into(), |z| format!("{:.2}, {}", z.z, p_value(z.p)));
+            let _ = writeln!(
+                s,
+                "| {} | {} vs {} | {label} | {diff} | {welch} | {z} |",
+                a.name,
+                a.runs.len(),
+                first.runs.len()
+            );
+        }
+    }
+    s.push('\n');
 }
 
 /// The pooled tables of `table.md`: every run's episodes by goal distance with 95 % intervals,
@@ -148,8 +230,9 @@ fn pooled_tables(s: &mut String, r: &Report) {
     s.push('\n');
 }
 
-/// `table.md`: the Table-1 rows (mean ± std over runs), the pooled tables (95 % intervals over
-/// episodes, by goal distance; the kinds of human collision) and the encounter table.
+/// `table.md`: the Table-1 rows (mean ± std over runs), the model comparisons, the pooled
+/// tables (95 % intervals over episodes, by goal distance; the kinds of human collision) and
+/// the encounter table.
 pub fn markdown_table(r: &Report) -> String {
     let mut s = String::new();
     let runs = r.seeds.len();
@@ -202,6 +285,7 @@ pub fn markdown_table(r: &Report) -> String {
             .collect::<Vec<_>>()
             .join(", ")
     );
+    comparisons(&mut s, r);
     pooled_tables(&mut s, r);
     let _ = writeln!(
         s,

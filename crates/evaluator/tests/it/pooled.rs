@@ -299,3 +299,48 @@ fn table_md_shows_the_per_distance_rows_with_intervals() {
         path.display()
     );
 }
+
+/// Issue 24's "with the test you used for significance": a second learned row against the
+/// first, worked by hand. `hand_made` succeeds in 2/3 and 0/3 episodes of its two runs; `other`
+/// (its copy with other outcomes) in 3/3 and 2/3, so 5/6 pooled against 2/6.
+#[test]
+fn table_md_tests_each_learned_row_against_the_first() {
+    let mut r = report();
+    let mut other = r.agents[0].clone();
+    other.name = "other".into();
+    for (run, (succ, spl, coll)) in other
+        .runs
+        .iter_mut()
+        .zip([(1.0, 0.9, 0.0), (2.0 / 3.0, 0.5, 1.0 / 3.0)])
+    {
+        (run.success, run.spl, run.human_collision) = (succ, spl, coll);
+    }
+    other.pooled.all.success = encounters::RateCi::wilson(5, 6);
+    other.pooled.all.human_collision = encounters::RateCi::wilson(1, 6);
+    r.agents.push(other);
+    let md = markdown_table(&r);
+    assert!(
+        md.contains("## Model comparisons (each row against hand_made"),
+        "{md}"
+    );
+    // success per run 1, 2/3 against 2/3, 0: se² = (1/18)/2 + (2/9)/2 = 5/36
+    let se2 = 5.0 / 36.0;
+    let t = 0.5 / f64::sqrt(se2);
+    let df = se2 * se2 / ((1.0f64 / 36.0).powi(2) + (1.0f64 / 9.0).powi(2));
+    let p = trajectory::student_t_two_sided_p(t, df);
+    // 5/6 against 2/6 pooled: p̄ = 7/12, se = √(p̄(1 − p̄)·(1/6 + 1/6))
+    let z = 0.5 / f64::sqrt(7.0 / 12.0 * 5.0 / 12.0 / 3.0);
+    let pz = trajectory::normal_two_sided_p(z);
+    let row = format!(
+        "| other | 2 vs 2 | Success ↑ | +50.0 | {t:.2} ({df:.1}), {p:.3} | {z:.2}, {pz:.3} |"
+    );
+    assert!(md.contains(&row), "want {row} in\n{md}");
+    assert!((t - 1.3416).abs() < 1e-4 && (z - 1.7566).abs() < 1e-4);
+    // SPL has no pooled test; H-collision does
+    assert!(md.contains("| other | 2 vs 2 | SPL ↑ |"), "{md}");
+    let spl_row = md.lines().find(|l| l.contains("| SPL ↑ |")).unwrap();
+    assert!(spl_row.ends_with("| – |"), "{spl_row}");
+    assert!(md.contains("| other | 2 vs 2 | H-Collision ↓ |"), "{md}");
+    // one learned row (the snapshot's report) compares nothing
+    assert!(!markdown_table(&report()).contains("Model comparisons"));
+}
