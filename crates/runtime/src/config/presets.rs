@@ -91,9 +91,17 @@ fn quickstart(named: PolicyConfig, model: &str, dataset: DatasetSource) -> Train
         lr: 5e-4,
         ..PpoConfig::default()
     };
+    let paper = TaskConfig::paper();
     let task = TaskConfig {
         max_steps: 200,
-        ..TaskConfig::paper()
+        // the Risk target as a per-step cost (SPEC §1): 24.3 against 19.7 % test success
+        // over 5 seeds at 300 k steps (Welch p 0.06, pooled p 0.002; docs/LEARNING.md §11);
+        // the paper's reward has none
+        reward: task::reward::RewardConfig {
+            risk_penalty: 0.1,
+            ..paper.reward
+        },
+        ..paper
     };
     TrainConfig {
         preset,

@@ -33,8 +33,15 @@ fn default_is_the_quickstart_and_round_trips_through_toml() {
     // the cpu preset keeps the RGB-D network
     assert!(!cfg.policy.rgb && cfg.policy.depth && cfg.policy.aux.len() == 5);
     assert_eq!(cfg.total_steps, 300_000);
+    // the CPU presets price the Risk target (docs/LEARNING.md §11); the published ones do not
+    assert_eq!(cfg.task.reward.risk_penalty, 0.1);
+    for p in [Preset::Paper, Preset::Reference] {
+        let published = runtime::preset_config(p, "proximity_aux").unwrap();
+        assert_eq!(published.task.reward.risk_penalty, 0.0, "{p:?}");
+    }
     let cpu = runtime::preset_config(Preset::Cpu, "proximity_aux").unwrap();
     assert!(cpu.policy.rgb && cpu.policy.depth && cpu.total_steps == 500_000);
+    assert_eq!(cpu.task.reward.risk_penalty, 0.1);
     // ... on each model's own input: Table 1's baseline row is depth alone at every scale
     let cpu = runtime::preset_config(Preset::Cpu, "baseline").unwrap();
     assert!(!cpu.policy.rgb && cpu.policy.depth && cpu.policy.aux.is_empty());
