@@ -57,6 +57,10 @@ struct Args {
     /// Draw fresh people per (seed, episode) in the evaluation.
     #[arg(long)]
     resample_people: bool,
+    /// Renderer of every run's training and evaluation: auto, wgpu or raycast. A run is scored
+    /// on the renderer it trained on: at CPU scale the learned result moves with the pixels.
+    #[arg(long, value_name = "NAME", default_value = "auto")]
+    backend: String,
     /// Report folder.
     #[arg(long, value_name = "DIR", default_value = "report-table1")]
     out: PathBuf,
@@ -194,6 +198,7 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
                         &format!("runs_dir={:?}", runs_dir.display().to_string()),
                     ]);
                     cmd.args(["--run-name", &name, "--total-steps", &total.to_string()]);
+                    cmd.args(["--backend", &a.backend]);
                     cmd.args(a.sets.iter().flat_map(|s| ["--set", s.as_str()]));
                     if dir.exists() {
                         // a folder with nothing to resume from (killed before its first
@@ -226,6 +231,7 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
     if a.resample_people {
         cmd.arg("--resample-people");
     }
+    cmd.args(["--backend", &a.backend]);
     cmd.arg("--out").arg(&a.out).arg("--quiet");
     run_cmd(&mut cmd)?;
 
@@ -279,6 +285,7 @@ fn heldout_curves(
             let dir = runs_dir.join(format!("{model}-{}-seed{seed}", a.preset));
             let mut cmd = Command::new(evaluator);
             cmd.arg("--checkpoint").arg(&dir).arg("--all-checkpoints");
+            cmd.args(["--backend", &a.backend]);
             cmd.args(["--task-preset", &a.task_preset, "--split", split]);
             cmd.args(["--seeds", &a.eval_seeds.to_string(), "--quiet"]);
             run_cmd(&mut cmd)?;
@@ -399,6 +406,7 @@ mod tests {
             "--preset",
             "--split",
             "--task-preset",
+            "--backend",
             "--out",
         ] {
             assert!(help.contains(opt), "{opt} missing from:\n{help}");
