@@ -214,7 +214,7 @@ impl TwoProportion {
         let (na, nb) = (a.n as f64, b.n as f64);
         let pooled = (a.k + b.k) as f64 / (na + nb);
         let se = (pooled * (1.0 - pooled) * (1.0 / na + 1.0 / nb)).sqrt();
-        if !(se > 0.0) {
+        if se.is_nan() || se <= 0.0 {
             return None;
         }
         let diff = a.rate - b.rate;
@@ -235,7 +235,7 @@ pub fn normal_two_sided_p(z: f64) -> f64 {
 /// `P(|T| ≥ |t|)` for Student's T with `df > 0` degrees of freedom (fractional allowed, as
 /// Welch's): the regularized incomplete beta `I_{df/(df + t²)}(df/2, 1/2)`.
 pub fn student_t_two_sided_p(t: f64, df: f64) -> f64 {
-    if t.is_nan() || !(df > 0.0) {
+    if t.is_nan() || df.is_nan() || df <= 0.0 {
         return f64::NAN;
     }
     if t.is_infinite() {

@@ -110,8 +110,10 @@ fn comparisons(s: &mut String, r: &Report) {
     );
     s.push_str("| Agent | Runs | Metric | Difference (points) | Welch's t over runs (df), p | Pooled z over episodes, p |\n");
     s.push_str("|---|---|---|---|---|---|\n");
-    type Of = fn(&RunSummary) -> f64;
-    let metrics: [(&str, Of, fn(&AgentReport) -> Option<RateCi>); 3] = [
+    // each metric: its per-run value, and its pooled rate where it is one
+    type PerRun = fn(&RunSummary) -> f64;
+    type Pooled = fn(&AgentReport) -> Option<RateCi>;
+    let metrics: [(&str, PerRun, Pooled); 3] = [
         ("Success ↑", |r| r.success, |a| a.pooled.all.success),
         ("SPL ↑", |r| r.spl, |_| None),
         (
