@@ -1,9 +1,9 @@
 //! The AVX-512 GEMM kernels (feature `avx512`, chosen at run time) against the AVX2 path:
 //! one seeded quickstart-sized forward + backward pass, every output and every gradient
 //! compared with `test_data/isa_golden.json`, recorded on the AVX2 path
-//! (`UPDATE_ISA_GOLDEN=1 cargo test -p policy --no-default-features --test it isa`). On the AVX2
-//! path the test reproduces the file to rounding; on an AVX-512 CPU it shows the two kernel
-//! families agree within float tolerance (they sum in another order).
+//! (`UPDATE_ISA_GOLDEN=1 cargo test -p policy --no-default-features --test it isa`). On an
+//! AVX-512 CPU it shows the two kernel families agree within float tolerance (they sum in
+//! another order); on the AVX2 path of another CPU, that the same kernels agree across CPUs.
 
 use std::collections::BTreeMap;
 
@@ -111,13 +111,13 @@ fn avx512_kernels_agree_with_the_avx2_path() {
         "every parameter has a gradient: {}",
         got.len()
     );
-    // the kernels sum in another order: sums agree to 1e-4 of the summed magnitude (measured
-    // on a Xeon with AVX-512F: 2.3e-7 at worst); the AVX2 path reproduces its own file
-    let (tol_sum, tol_abs) = if isa == "avx512f" {
-        (1e-4, 1e-4)
-    } else {
-        (1e-9, 1e-9)
-    };
+    // the kernels sum in another order: sums agree to 1e-4 of the summed magnitude. Measured
+    // at worst: 2.3e-7 with AVX-512F on an Intel Xeon; 2.9e-7 on the AVX2 path of an AMD EPYC
+    // (family 25), against this file recorded on the AVX2 path of an Intel Xeon: `gemm` sizes
+    // its blocks from the CPU's caches, so even one instruction set sums in another order on
+    // another CPU (regression: the AVX2 path was held to 1e-9, which only the recording CPU
+    // meets)
+    let (tol_sum, tol_abs) = (1e-4, 1e-4);
     let mut worst = (0.0f64, String::new());
     for (name, g) in &got {
         let w = want[name];
