@@ -6,10 +6,12 @@
 //! ```
 //!
 //! (Yokoyama et al. 2021; the reference uses the same, with `C = 0`: a human collision just
-//! ends the episode.) The last term is an option off in every preset: the Risk target of the
-//! step's new state (`proximity::risk`, `clamp(1 − d/D_r, 0, 1)` of the nearest person) turned
-//! into a per-step cost, so that the agent is paid to keep its distance before a collision. [`crate::Env::step`] fills a [`RewardEvents`] and calls [`reward`]; a
-//! change of the reward is a change of this file.
+//! ends the episode.) The last term is an option, 0 by default and in the published presets
+//! (the CPU presets set it, SPEC §1): the Risk target of the step's new state
+//! (`proximity::risk`, `clamp(1 − d/D_r, 0, 1)` of the nearest person) turned into a per-step
+//! cost, so that the agent pays for closing in on a person before any collision.
+//! [`crate::Env::step`] fills a [`RewardEvents`] and calls [`reward`]; a change of the reward is
+//! a change of this file.
 
 /// The reward's weights (the paper's values by default).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
