@@ -1,7 +1,9 @@
 //! Acting (batch 16) and training (16 envs × 32 steps, forward + backward) of the policy, and the
 //! PPO-update pass of the trainer's quickstart config (`quickstart/train64x4`).
 //!
-//! Run with `RAYON_NUM_THREADS=1` and `=2`; PyTorch's numbers come from `benches/torch_ref.py`
+//! Run with `RAYON_NUM_THREADS=1` and `=2`; the 1-thread run adds `dp2/quickstart/*/train64x4`,
+//! the same PPO pass data-parallel on two cores as the trainer's `ppo.data_parallel = 2` runs
+//! it (compare it with the 2-thread figures). PyTorch's numbers come from `benches/torch_ref.py`
 //! (same networks). `POLICY_BENCH_FULL=1` adds candle's own conv2d on the ResNet training step
 //! (slow: tens of seconds an iteration) and the 224×224 ResNet.
 //!
@@ -262,6 +264,78 @@ fn quickstart(c: &mut Criterion, conv: ConvImpl) {
             black_box(loss.backward().unwrap());
         },
     );
+    // the same pass data-parallel, as the trainer runs it with `ppo.data_parallel = 2`: two
+    // shards of 64 × 2, each on its own one-thread pool, at once, then the gradients summed. It
+    // uses two cores; run it with RAYON_NUM_THREADS=1 (what the trainer sets for candle in a
+    // data-parallel run: a GEMM split for two threads inside a one-thread pool runs slower), and
+    // set it beside the 2-thread figures
+    if threads != "1" {
+        g.finish();
+        return;
+    }
+    let pools: Vec<rayon::ThreadPool> = (0..2)
+        .map(|_| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(1)
+                .build()
+                .unwrap()
+        })
+        .collect();
+    let halves: Vec<(PolicyInput, Tensor, Tensor, AuxTargets)> = (0..2)
+        .map(|h| {
+            let cut = |x: &Tensor| x.narrow(1, h * n / 2, n / 2).unwrap().contiguous().unwrap();
+            let inp = PolicyInput {
+                rgb: seq.rgb.as_ref().map(cut),
+                depth: seq.depth.as_ref().map(cut),
+                goal: cut(&seq.goal),
+                prev_action: cut(&seq.prev_action),
+                masks: cut(&seq.masks),
+            };
+            let h0 = p.initial_hidden(n / 2).unwrap();
+            let t = AuxTargets {
+                risk: targets.risk.as_ref().map(cut),
+                compass: targets.compass.as_ref().map(cut),
+            };
+            (inp, h0, cut(&actions), t)
+        })
+        .collect();
+    let pass = |(seq, h0, actions, targets): &(PolicyInput, Tensor, Tensor, AuxTargets),
+                rng: &mut ChaCha8Rng| {
+        let ev = p.evaluate_actions(seq, h0, actions).unwrap();
+        let mut loss = (ev.log_prob.mean_all().unwrap().neg().unwrap()
+            + ev.value.sqr().unwrap().mean_all().unwrap()
+            - ev.entropy.mean_all().unwrap().affine(0.01, 0.0).unwrap())
+        .unwrap();
+        for (_, l, coef) in p
+            .aux_losses(&ev, actions, &seq.masks, targets, rng)
+            .unwrap()
+        {
+            loss = (loss + l.affine(coef, 0.0).unwrap()).unwrap();
+        }
+        loss.affine(0.5, 0.0).unwrap().backward().unwrap()
+    };
+    let vars = vm.all_vars();
+    timed(&mut g, format!("dp2/quickstart/{tag}/train64x4"), || {
+        let grads: Vec<_> = std::thread::scope(|s| {
+            let jobs: Vec<_> = pools
+                .iter()
+                .zip(&halves)
+                .enumerate()
+                .map(|(i, (pool, half))| {
+                    let pass = &pass;
+                    s.spawn(move || {
+                        let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
+                        pool.install(|| pass(half, &mut rng))
+                    })
+                })
+                .collect();
+            jobs.into_iter().map(|j| j.join().unwrap()).collect()
+        });
+        for v in &vars {
+            let a = grads[0].get(v).unwrap();
+            black_box((a + grads[1].get(v).unwrap()).unwrap());
+        }
+    });
     g.finish();
 }
 

@@ -62,6 +62,17 @@ pub struct PpoConfig {
     /// observation stands for the one the timeout cut off a step later. Off (`false`) in every
     /// preset: neither the paper nor habitat does it.
     pub bootstrap_timeouts: bool,
+    /// **+** Data-parallel minibatches: each minibatch's environment sequences are split into
+    /// this many shards, each evaluated and differentiated at once on its own one-thread pool
+    /// (its GEMMs unsplit), and the shards' gradients summed before clipping and Adam. Each
+    /// shard's loss is weighted by its share of the minibatch's samples, so the per-sample
+    /// means (surrogate, value, entropy, imitation) are the unsharded ones; a model's own
+    /// normalisers (the auxiliary losses' masked means) are then per shard. The model draws
+    /// each shard's randomness from a generator seeded by the update's RNG
+    /// ([`crate::ActorCritic::evaluate_shard`]). 1 = off (every preset); the shard count is
+    /// capped by the minibatch's environments. Same result on any machine load, not the
+    /// same bits as 1 (another summation order and other random draws).
+    pub data_parallel: usize,
 }
 
 impl Default for PpoConfig {
@@ -89,6 +100,7 @@ impl Default for PpoConfig {
             sync_frac: 0.6,
             short_rollout_frac: 0.25,
             bootstrap_timeouts: false,
+            data_parallel: 1,
         }
     }
 }
@@ -144,6 +156,7 @@ impl PpoConfig {
             ("ppo_epoch", self.ppo_epoch),
             ("num_mini_batch", self.num_mini_batch),
             ("num_steps", self.num_steps),
+            ("data_parallel", self.data_parallel),
         ] {
             if v == 0 {
                 return Err(Error::invalid(format!("ppo.{name}"), "must be at least 1"));

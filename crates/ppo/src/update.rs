@@ -2,8 +2,11 @@
 //! weighted auxiliary losses; global gradient-norm clipping; Adam; gradient averaging over
 //! DD-PPO ranks.
 
+use std::sync::{Arc, Mutex, PoisonError};
+
 use candle_core::{DType, Device, Tensor, Var};
-use rand::Rng;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::{Adam, Communicator, Error, MiniBatch, PpoConfig, Result, RolloutStorage};
@@ -29,11 +32,30 @@ pub struct Evaluated {
     pub imitation_loss: Option<Tensor>,
 }
 
-/// A recurrent (or feed-forward) actor-critic the update can train.
-pub trait ActorCritic {
+/// A recurrent (or feed-forward) actor-critic the update can train. `Sync`, since a
+/// data-parallel update (`PpoConfig::data_parallel`) evaluates shards on several threads at once.
+pub trait ActorCritic: Sync {
     /// Re-evaluates a minibatch of whole sequences (starting from `batch.hidden`, resetting the
     /// state where `batch.masks` is 0) with gradients attached.
     fn evaluate(&self, batch: &MiniBatch) -> Result<Evaluated>;
+
+    /// [`ActorCritic::evaluate`] for one shard of a data-parallel minibatch, with any
+    /// randomness (dropout, subsampling) drawn from `rng` (seeded from
+    /// [`ActorCritic::shard_seeds`]) instead of the model's own generator, so that shards run
+    /// at once and the update stays deterministic. The default ignores `rng` and calls
+    /// `evaluate` (a model without randomness).
+    fn evaluate_shard(&self, batch: &MiniBatch, rng: &mut ChaCha8Rng) -> Result<Evaluated> {
+        let _ = rng;
+        self.evaluate(batch)
+    }
+
+    /// Seeds of the generators of one minibatch's `n` data-parallel shards, drawn from the
+    /// model's own generator (checkpointed with it), so that the update's own RNG, which
+    /// shuffles the minibatches, runs the same with and without shards. The default: zeros
+    /// (a model without randomness).
+    fn shard_seeds(&self, n: usize) -> Vec<u64> {
+        vec![0; n]
+    }
 
     /// Every trainable variable with a unique name (e.g. candle `VarMap` keys); the optimizer
     /// sorts them by name.
@@ -172,47 +194,227 @@ impl<M: ActorCritic + ?Sized, C: Communicator> Update<'_, M, C> {
         let mut means = StatsMean::default();
         for _ in 0..self.cfg.ppo_epoch {
             for group in storage.env_groups(self.cfg.num_mini_batch, rng)? {
-                let mb = storage.minibatch(&group, &adv, &device)?;
-                means.add(&self.minibatch_step(&mb, &device)?);
+                let shards = self.cfg.data_parallel.clamp(1, group.len());
+                let pass = if shards == 1 {
+                    let mb = storage.minibatch(&group, &adv, &device)?;
+                    let ctx = self.pass_context(&device);
+                    ctx.pass(&mb, 1.0, None)?
+                } else {
+                    self.sharded_pass(storage, &group, &adv, shards, &device)?
+                };
+                means.add(&self.step(pass)?);
             }
         }
         Ok(means.finish(storage.step() * storage.spec().num_envs))
     }
 
-    /// One optimizer step on one minibatch: the model's outputs, the loss, its statistics
-    /// (checked for NaN/inf), then the gradient step.
-    fn minibatch_step(&mut self, mb: &MiniBatch, device: &Device) -> Result<StepStats> {
+    fn pass_context<'c>(&'c self, device: &'c Device) -> PassContext<'c, M> {
+        PassContext {
+            model: self.model,
+            cfg: self.cfg,
+            objective: self.objective,
+            vars: self.opt.vars(),
+            device,
+        }
+    }
+
+    /// One minibatch as `shards` shards of its environments (contiguous, as even as the count
+    /// allows), each evaluated and differentiated on its own one-thread pool at once, with its
+    /// loss weighted by its share of the samples; the statistics are the weighted sums and the
+    /// gradients the sum, in shard order (so the result does not depend on timing).
+    fn sharded_pass(
+        &self,
+        storage: &RolloutStorage,
+        group: &[usize],
+        adv: &[f32],
+        shards: usize,
+        device: &Device,
+    ) -> Result<Pass> {
+        let (base, extra) = (group.len() / shards, group.len() % shards);
+        let mut parts = Vec::with_capacity(shards);
+        let mut start = 0;
+        for i in 0..shards {
+            let len = base + usize::from(i < extra);
+            parts.push(storage.minibatch(&group[start..start + len], adv, device)?);
+            start += len;
+        }
+        let seeds = self.model.shard_seeds(shards);
+        if seeds.len() != shards {
+            return Err(Error::shape(
+                "model shard_seeds",
+                format!("{shards} seeds"),
+                seeds.len(),
+            ));
+        }
+        let samples: usize = parts.iter().map(MiniBatch::num_samples).sum();
+        let weights: Vec<f64> = parts
+            .iter()
+            .map(|p| p.num_samples() as f64 / samples as f64)
+            .collect();
+        let pools = shard_pools(shards)?;
+        let ctx = self.pass_context(device);
+        let outs: Vec<Result<Pass>> = std::thread::scope(|s| {
+            let jobs: Vec<_> = parts
+                .iter()
+                .zip(&seeds)
+                .zip(&weights)
+                .zip(&pools)
+                .map(|(((mb, &seed), &w), pool)| {
+                    let ctx = &ctx;
+                    s.spawn(move || {
+                        pool.install(|| {
+                            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                            ctx.pass(mb, w, Some(&mut rng))
+                        })
+                    })
+                })
+                .collect();
+            jobs.into_iter()
+                .map(|j| j.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+                .collect()
+        });
+        let mut acc: Option<Pass> = None;
+        for (out, &w) in outs.into_iter().zip(&weights) {
+            let p = out?;
+            acc = Some(match acc {
+                None => p.scaled(w),
+                Some(a) => a.plus(p, w)?,
+            });
+        }
+        acc.ok_or_else(|| Error::invalid("ppo.data_parallel", "no shard"))
+    }
+
+    /// Gradient norm, clipping and Adam for one pass: on the optimizer's device for one
+    /// process with device-resident moments, else through host buffers (averaged over DD-PPO
+    /// ranks). A pass with non-finite terms applies nothing on any rank.
+    fn step(&mut self, pass: Pass) -> Result<StepStats> {
+        let Pass {
+            mut stats,
+            bad,
+            grads,
+        } = pass;
+        stats.values[7] = if self.comm.world_size() == 1 && self.opt.is_device_resident() {
+            match grads {
+                Some(g) if bad.is_empty() => device_step(self.opt, g, self.cfg)?,
+                _ => {
+                    return Err(Error::NonFinite {
+                        what: bad.join(", "),
+                    });
+                }
+            }
+        } else {
+            host_step(self.opt, grads, bad, self.cfg, &mut *self.comm)?
+        } as f32;
+        Ok(stats)
+    }
+}
+
+/// What a pass over one minibatch (or one shard of it) needs: the model, the loss's settings
+/// and the variables differentiated.
+struct PassContext<'a, M: ?Sized> {
+    model: &'a M,
+    cfg: &'a PpoConfig,
+    objective: Objective,
+    vars: &'a [(String, Var)],
+    device: &'a Device,
+}
+
+impl<M: ActorCritic + ?Sized> PassContext<'_, M> {
+    /// The model's outputs, the loss, its statistics (checked for NaN/inf) and, when every
+    /// term is finite, the gradients of `weight ×` the loss. `rng`: a shard's generator
+    /// ([`ActorCritic::evaluate_shard`]); `None` evaluates with the model's own.
+    fn pass(&self, mb: &MiniBatch, weight: f64, rng: Option<&mut ChaCha8Rng>) -> Result<Pass> {
         let cfg = self.cfg;
-        let eval = self.model.evaluate(mb)?;
+        let eval = match rng {
+            Some(r) => self.model.evaluate_shard(mb, r)?,
+            None => self.model.evaluate(mb)?,
+        };
         let s = Samples::new(&eval, mb)?;
         let loss = ppo_loss(&s, cfg)?;
         let aux = match model_scalar(&eval.aux_loss, "model output aux_loss")? {
             Some(a) => a.affine(f64::from(cfg.aux_loss_coef), 0.0)?,
-            None => Tensor::zeros((), DType::F32, device)?,
+            None => Tensor::zeros((), DType::F32, self.device)?,
         };
         let imitation = model_scalar(&eval.imitation_loss, "model output imitation_loss")?;
         let total = total_loss(&loss, imitation, &aux, cfg, self.objective)?;
-        let mut stats = step_stats(&s, &loss, &total, aux, &eval.aux_terms, cfg)?;
+        let stats = step_stats(&s, &loss, &total, aux, &eval.aux_terms, cfg)?;
         let bad = non_finite_terms(&stats);
-        stats.values[7] = self.clip_and_step(&total, bad)? as f32;
-        Ok(stats)
+        let grads = if bad.is_empty() {
+            let total = if weight == 1.0 {
+                total
+            } else {
+                total.affine(weight, 0.0)?
+            };
+            Some(gradients(self.vars, &total)?)
+        } else {
+            None
+        };
+        Ok(Pass { stats, bad, grads })
+    }
+}
+
+/// One pass's statistics, non-finite terms and gradients (in the optimizer's order; `None`
+/// when a term is not finite, then no backward ran).
+struct Pass {
+    stats: StepStats,
+    bad: Vec<String>,
+    grads: Option<Vec<Tensor>>,
+}
+
+impl Pass {
+    /// The first shard's pass with its statistics weighted by `w` (its gradients already are).
+    fn scaled(mut self, w: f64) -> Self {
+        for v in &mut self.stats.values[..7] {
+            *v = (f64::from(*v) * w) as f32;
+        }
+        for (_, v) in &mut self.stats.aux_terms {
+            *v = (f64::from(*v) * w) as f32;
+        }
+        self
     }
 
-    /// Backward, gradient norm, clipping and Adam: on the optimizer's device for one process
-    /// with device-resident moments, else through host buffers (averaged over DD-PPO ranks).
-    /// `bad` names this rank's non-finite terms (then nothing is applied on any rank).
-    fn clip_and_step(&mut self, total: &Tensor, bad: Vec<String>) -> Result<f64> {
-        if self.comm.world_size() == 1 && self.opt.is_device_resident() {
-            if !bad.is_empty() {
-                return Err(Error::NonFinite {
-                    what: bad.join(", "),
-                });
-            }
-            device_clip_and_step(self.opt, total, self.cfg)
-        } else {
-            host_clip_and_step(self.opt, total, bad, self.cfg, &mut *self.comm)
+    /// This pass plus the next shard's, its statistics weighted by `w`, its gradients added.
+    fn plus(mut self, next: Pass, w: f64) -> Result<Self> {
+        let next = next.scaled(w);
+        for (a, b) in self.stats.values[..7].iter_mut().zip(&next.stats.values) {
+            *a += b;
         }
+        for ((_, a), (_, b)) in self.stats.aux_terms.iter_mut().zip(&next.stats.aux_terms) {
+            *a += b;
+        }
+        for b in next.bad {
+            if !self.bad.contains(&b) {
+                self.bad.push(b);
+            }
+        }
+        self.grads = match (self.grads, next.grads) {
+            (Some(a), Some(b)) => Some(
+                a.iter()
+                    .zip(&b)
+                    .map(|(x, y)| x + y)
+                    .collect::<candle_core::Result<Vec<_>>>()?,
+            ),
+            _ => None,
+        };
+        Ok(self)
     }
+}
+
+/// One-thread pools for the shards of a data-parallel update, made once and kept for the
+/// process (a shard's GEMMs then run unsplit: `rayon::current_num_threads()` is 1 inside).
+fn shard_pools(n: usize) -> Result<Vec<Arc<rayon::ThreadPool>>> {
+    static POOLS: Mutex<Vec<Arc<rayon::ThreadPool>>> = Mutex::new(Vec::new());
+    let mut pools = POOLS.lock().unwrap_or_else(PoisonError::into_inner);
+    while pools.len() < n {
+        let i = pools.len();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .thread_name(move |_| format!("ppo-shard-{i}"))
+            .build()
+            .map_err(|e| Error::invalid("ppo.data_parallel", format!("shard pool: {e}")))?;
+        pools.push(Arc::new(pool));
+    }
+    Ok(pools[..n].to_vec())
 }
 
 /// Running sums of the minibatch steps' statistics (f64, in step order).
@@ -469,7 +671,7 @@ fn model_scalar(t: &Option<Tensor>, what: &str) -> Result<Option<Tensor>> {
 
 mod clip;
 
-use clip::{device_clip_and_step, host_clip_and_step};
+use clip::{device_step, gradients, host_step};
 
 #[cfg(test)]
 mod tests;

@@ -72,18 +72,26 @@ pub fn compute_device() -> candle_core::Device {
 /// splits every matrix product in two and keeps a second candle worker spinning between ops
 /// (docs/bench/trainer.md). Variables the user set are kept. `threads = 0` changes nothing.
 ///
+/// With `data_parallel` > 1 (`ppo.data_parallel`: minibatch shards on their own one-thread
+/// pools) candle gets one thread instead, whatever `threads` is: its element-wise pool is one
+/// process-wide pool behind a lock, which the shards would queue for (and its worker spin
+/// between their ops), and a GEMM split for two threads inside a one-thread shard pool runs
+/// slower than an unsplit one (docs/bench/policy.md). The caller then sizes rayon's global
+/// pool itself (the trainer: `threads`, or one thread per core).
+///
 /// # Safety
 /// It writes the process environment: call it before the process starts any other thread
 /// (the binaries do, right after reading their configuration).
 #[allow(unsafe_code)]
-pub unsafe fn set_compute_threads(threads: usize) {
-    if threads == 0 {
+pub unsafe fn set_compute_threads(threads: usize, data_parallel: usize) {
+    let candle = if data_parallel > 1 { 1 } else { threads };
+    if candle == 0 {
         return;
     }
     for var in ["RAYON_NUM_THREADS", "CANDLE_NUM_THREADS"] {
         if std::env::var_os(var).is_none() {
             // SAFETY: the caller guarantees no other thread reads or writes the environment
-            unsafe { std::env::set_var(var, threads.to_string()) };
+            unsafe { std::env::set_var(var, candle.to_string()) };
         }
     }
 }

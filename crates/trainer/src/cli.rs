@@ -159,7 +159,7 @@ pub(crate) fn run_cli(cli: Cli) -> anyhow::Result<()> {
     // SAFETY: nothing has started a thread yet (the Ctrl-C handler's comes next)
     #[allow(unsafe_code)]
     unsafe {
-        runtime::set_compute_threads(cfg.threads)
+        runtime::set_compute_threads(cfg.threads, cfg.ppo.data_parallel)
     };
     let stop = Arc::new(AtomicBool::new(false));
     {

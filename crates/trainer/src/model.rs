@@ -7,6 +7,7 @@ use candle_core::{Tensor, Var};
 use candle_nn::VarMap;
 use policy::{AuxTargets, Policy, PolicyInput};
 use ppo::{ActorCritic, Evaluated, MiniBatch};
+use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use runtime::{AuxField, ObsField};
 
@@ -97,6 +98,29 @@ impl PolicyAdapter {
 
 impl ActorCritic for PolicyAdapter {
     fn evaluate(&self, batch: &MiniBatch) -> ppo::Result<Evaluated> {
+        self.evaluate_with(batch, &mut self.rng())
+    }
+
+    /// A data-parallel shard: the same pass, its dropout / subsample / negatives drawn from
+    /// the shard's own generator (the adapter's, checkpointed, is left alone).
+    fn evaluate_shard(&self, batch: &MiniBatch, rng: &mut ChaCha8Rng) -> ppo::Result<Evaluated> {
+        self.evaluate_with(batch, rng)
+    }
+
+    fn shard_seeds(&self, n: usize) -> Vec<u64> {
+        let mut rng = self.rng();
+        (0..n).map(|_| rng.random()).collect()
+    }
+
+    fn named_vars(&self) -> Vec<(String, Var)> {
+        runtime::named_vars(&self.varmap)
+    }
+}
+
+impl PolicyAdapter {
+    /// [`ActorCritic::evaluate`] with the randomness drawn from `rng` (dropout first, then the
+    /// auxiliary losses' subsample and negatives).
+    fn evaluate_with(&self, batch: &MiniBatch, rng: &mut ChaCha8Rng) -> ppo::Result<Evaluated> {
         let t = batch.num_steps;
         let get = |name: &str| {
             batch
@@ -116,7 +140,7 @@ impl ActorCritic for PolicyAdapter {
         // (the reference's 0.1; none in the paper preset, which then draws nothing from the RNG)
         let out = self
             .policy
-            .evaluate_actions_dropout(&input, &batch.hidden, &batch.actions, &mut self.rng())
+            .evaluate_actions_dropout(&input, &batch.hidden, &batch.actions, rng)
             .map_err(ppo::PpoError::model)?;
         let (aux_loss, mut aux_terms) = if self.policy.config().aux.is_empty() {
             (None, Vec::new())
@@ -127,13 +151,7 @@ impl ActorCritic for PolicyAdapter {
             };
             let losses = self
                 .policy
-                .aux_losses(
-                    &out,
-                    &batch.actions,
-                    &batch.masks,
-                    &targets,
-                    &mut self.rng(),
-                )
+                .aux_losses(&out, &batch.actions, &batch.masks, &targets, rng)
                 .map_err(ppo::PpoError::model)?;
             let mut total: Option<Tensor> = None;
             let mut terms = Vec::with_capacity(losses.len());
@@ -166,9 +184,5 @@ impl ActorCritic for PolicyAdapter {
             aux_terms,
             imitation_loss,
         })
-    }
-
-    fn named_vars(&self) -> Vec<(String, Var)> {
-        runtime::named_vars(&self.varmap)
     }
 }

@@ -32,19 +32,23 @@ pub(super) fn clip_scale(norm: f64, cfg: &PpoConfig) -> f32 {
     if coef < 1.0 { coef as f32 } else { 1.0 }
 }
 
-/// Backward, norm, clipping and the Adam step with every tensor on the optimizer's device
-/// (one process, device-resident moments): the only copy to the host is the vector of
-/// per-variable squared norms. Returns the gradient norm before clipping.
-pub(super) fn device_clip_and_step(opt: &mut Adam, total: &Tensor, cfg: &PpoConfig) -> Result<f64> {
+/// Backward: the gradients of `total` in the optimizer's (sorted) variable order, as f32, a
+/// variable without one getting zeros.
+pub(super) fn gradients(vars: &[(String, Var)], total: &Tensor) -> Result<Vec<Tensor>> {
     let store = total.backward()?;
-    let grads = opt
-        .vars()
+    Ok(vars
         .iter()
         .map(|(_, v)| match store.get(v.as_tensor()) {
             Some(g) => g.to_dtype(DType::F32),
             None => v.as_tensor().zeros_like(),
         })
-        .collect::<candle_core::Result<Vec<_>>>()?;
+        .collect::<candle_core::Result<Vec<_>>>()?)
+}
+
+/// Norm, clipping and the Adam step with every tensor on the optimizer's device (one process,
+/// device-resident moments): the only copy to the host is the vector of per-variable squared
+/// norms. Returns the gradient norm before clipping.
+pub(super) fn device_step(opt: &mut Adam, grads: Vec<Tensor>, cfg: &PpoConfig) -> Result<f64> {
     let sq = grads
         .iter()
         .map(|g| g.sqr()?.sum_all())
@@ -62,28 +66,28 @@ pub(super) fn device_clip_and_step(opt: &mut Adam, total: &Tensor, cfg: &PpoConf
     Ok(norm)
 }
 
-/// Backward, then the gradients as host buffers in the optimizer's (sorted) order: the
-/// averaging over ranks, the norm, the clipping and the fused host Adam step (adam.rs) all run
-/// over them, with no per-variable candle ops. Returns the gradient norm before clipping.
-pub(super) fn host_clip_and_step(
+/// The gradients (`None` when this rank's loss had the non-finite terms `bad`) as host
+/// buffers in the optimizer's (sorted) order: the averaging over ranks, the norm, the
+/// clipping and the fused host Adam step (adam.rs) all run over them, with no per-variable
+/// candle ops. Returns the gradient norm before clipping.
+pub(super) fn host_step(
     opt: &mut Adam,
-    total: &Tensor,
+    grads: Option<Vec<Tensor>>,
     bad: Vec<String>,
     cfg: &PpoConfig,
     comm: &mut impl Communicator,
 ) -> Result<f64> {
-    let local_bad = !bad.is_empty();
     let vars = opt.vars();
-    let mut grads: Vec<Vec<f32>> = Vec::with_capacity(vars.len());
-    if !local_bad {
-        let store = total.backward()?;
-        for (_, v) in vars {
-            grads.push(match store.get(v.as_tensor()) {
-                Some(g) => g.flatten_all()?.to_dtype(DType::F32)?.to_vec1::<f32>()?,
-                None => vec![0.0; v.elem_count()],
-            });
-        }
-    }
+    let grads = match grads {
+        Some(g) if bad.is_empty() => Some(
+            g.iter()
+                .map(|g| g.flatten_all()?.to_vec1::<f32>())
+                .collect::<candle_core::Result<Vec<_>>>()?,
+        ),
+        _ => None,
+    };
+    let local_bad = grads.is_none();
+    let grads = grads.unwrap_or_default();
     let sq = |g: &[f32]| g.iter().map(|&x| f64::from(x) * f64::from(x)).sum::<f64>();
 
     let (grads, norm_sq): (Vec<Vec<f32>>, f64) = if comm.world_size() > 1 {

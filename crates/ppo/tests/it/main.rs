@@ -2,6 +2,7 @@
 //! checkpoints and resumption.
 
 mod checkpoint;
+mod data_parallel;
 #[cfg(feature = "distributed")]
 mod ddppo;
 mod gae;

@@ -1,4 +1,4 @@
-use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use candle_core::{DType, Device, Tensor, Var};
 use ppo::toy::point_mass_spec;
@@ -23,7 +23,7 @@ struct Probe {
     wp: Var,
     we: Var,
     mode: Mode,
-    calls: Cell<usize>,
+    calls: AtomicUsize,
 }
 
 impl Probe {
@@ -34,23 +34,21 @@ impl Probe {
             wp: Var::zeros(1, DType::F32, &dev).unwrap(),
             we: Var::zeros(1, DType::F32, &dev).unwrap(),
             mode,
-            calls: Cell::new(0),
+            calls: AtomicUsize::new(0),
         }
     }
 }
 
 impl ActorCritic for Probe {
     fn evaluate(&self, b: &MiniBatch) -> ppo::Result<Evaluated> {
-        self.calls.set(self.calls.get() + 1);
+        let call = self.calls.fetch_add(1, Ordering::Relaxed) + 1;
         let shape = b.old_values.shape().clone();
         let mut value = self
             .wv
             .as_tensor()
             .reshape((1, 1, 1))?
             .broadcast_as(shape.clone())?;
-        if self.mode == Mode::NanLoss
-            || (self.mode == Mode::NanOnSecondCall && self.calls.get() == 2)
-        {
+        if self.mode == Mode::NanLoss || (self.mode == Mode::NanOnSecondCall && call == 2) {
             value = value.affine(f64::NAN, 0.0)?;
         }
         let wp = self.wp.as_tensor().reshape((1, 1, 1))?;

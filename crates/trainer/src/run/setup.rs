@@ -33,10 +33,18 @@ impl<'a> Run<'a> {
         let root = comm.is_root();
         let pb = progress_bar(cfg, opts, root);
         let say = |s: String| say_on(&pb, root && !opts.quiet, s);
-        if cfg.threads > 0 {
+        // a data-parallel run gives candle one thread (runtime::set_compute_threads), so rayon's
+        // default pool size, read from the same variable, would be 1: size it here
+        let pool = match cfg.threads {
+            0 if cfg.ppo.data_parallel > 1 => {
+                std::thread::available_parallelism().map_or(1, usize::from)
+            }
+            n => n,
+        };
+        if pool > 0 {
             // fails harmlessly when the global pool already exists (second run in one process)
             let _ = rayon::ThreadPoolBuilder::new()
-                .num_threads(cfg.threads)
+                .num_threads(pool)
                 .build_global();
         }
         let resume = open_run_folder(cfg, opts, (rank, world, root), &say)?;

@@ -132,3 +132,35 @@ fn evaluation_runs_each_requested_episode_once_and_is_deterministic() {
         s
     );
 }
+
+/// A data-parallel run (`ppo.data_parallel`: each minibatch of 4 environments in 2 shards on
+/// their own threads) is deterministic and resumes exactly: the shards' generators are seeded
+/// from the adapter's checkpointed RNG. It trains a different run from the unsharded one (other
+/// dropout / subsample draws), so the test can fail.
+#[test]
+fn data_parallel_runs_repeat_and_resume_exactly() {
+    let mut cfg = tiny_config();
+    cfg.num_envs = 4;
+    cfg.ppo.num_mini_batch = 1;
+    cfg.ppo.data_parallel = 2;
+    let a = run_dir("dp-straight");
+    let straight = train(&cfg, &opts(&a, false, 3)).expect("3 updates");
+    let again = run_dir("dp-again");
+    let repeat = train(&cfg, &opts(&again, false, 3)).expect("3 updates again");
+    assert_eq!(
+        repeat.params_hash, straight.params_hash,
+        "not deterministic"
+    );
+    let b = run_dir("dp-resumed");
+    train(&cfg, &opts(&b, false, 2)).expect("2 updates");
+    let resumed = train(&cfg, &opts(&b, true, 1)).expect("resume 1 update");
+    assert_eq!(resumed.updates, 3);
+    assert_eq!(
+        resumed.params_hash, straight.params_hash,
+        "resume is not exact"
+    );
+    cfg.ppo.data_parallel = 1;
+    let c = run_dir("dp-off");
+    let unsharded = train(&cfg, &opts(&c, false, 3)).expect("3 updates unsharded");
+    assert_ne!(unsharded.params_hash, straight.params_hash);
+}
