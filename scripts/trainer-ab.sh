@@ -9,7 +9,9 @@
 #   cargo build --release -p trainer
 #   bash scripts/trainer-ab.sh /tmp/wt-old/target/release/trainer target/release/trainer 5 40
 #
-# AB_ARGS adds trainer arguments to both sides, e.g. AB_ARGS="--set threads=1".
+# AB_ARGS adds trainer arguments to both sides, e.g. AB_ARGS="--set threads=1"; A_ARGS and
+# B_ARGS to one side, so one binary can be set against itself:
+#   B_ARGS="--set ppo.data_parallel=2" bash scripts/trainer-ab.sh target/release/trainer target/release/trainer 3 80
 set -euo pipefail
 A=${1:?usage: trainer-ab.sh A_BIN B_BIN [ROUNDS] [UPDATES]}
 B=${2:?usage: trainer-ab.sh A_BIN B_BIN [ROUNDS] [UPDATES]}
@@ -19,9 +21,13 @@ cd "$(dirname "$0")/.."
 for r in $(seq 1 "$ROUNDS"); do
   for who in a b; do
     bin=$A
-    [ "$who" = b ] && bin=$B
+    side=${A_ARGS:-}
+    if [ "$who" = b ]; then
+      bin=$B
+      side=${B_ARGS:-}
+    fi
     line=$("$bin" --run-name "ab-$who" --overwrite --no-progress --backend raycast \
-      --updates "$UPDATES" --set eval.episodes=0 ${AB_ARGS:-} 2>&1 | grep '^done:')
+      --updates "$UPDATES" --set eval.episodes=0 ${AB_ARGS:-} $side 2>&1 | grep '^done:')
     echo "round $r $who: $line"
   done
 done

@@ -62,6 +62,8 @@ fn a_failed_evaluation_leaves_the_previous_report_untouched() {
 /// rollouts, one PPO epoch, the ray caster, the test dataset's `val` split (one scene).
 fn tiny_image_config() -> runtime::TrainConfig {
     let mut c = runtime::preset_config(runtime::Preset::Quickstart, "proximity_aux").unwrap();
+    // RL alone: the quickstart's imitation warm-up is the trainer's to test
+    c.imitation = runtime::ImitationConfig::default();
     c.num_envs = 2;
     c.policy.image_size = (36, 36);
     c.camera.width = 36;

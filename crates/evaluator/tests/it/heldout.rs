@@ -9,6 +9,8 @@ use crate::{dataset, scratch};
 /// A three-update run of a tiny depth-only policy, a checkpoint after every update.
 fn three_checkpoint_run(dir: &std::path::Path) -> std::path::PathBuf {
     let mut c = runtime::preset_config(runtime::Preset::Quickstart, "baseline").unwrap();
+    // RL alone: the quickstart's imitation warm-up is the trainer's to test
+    c.imitation = runtime::ImitationConfig::default();
     c.num_envs = 2;
     c.policy.image_size = (36, 36);
     c.camera.width = 36;

@@ -11,6 +11,8 @@ use crate::{dataset, scratch};
 /// A one-update run of a tiny depth-only policy with a 30-step training timeout.
 fn tiny_checkpoint(dir: &std::path::Path, seed: u64) -> PathBuf {
     let mut c = runtime::preset_config(runtime::Preset::Quickstart, "baseline").unwrap();
+    // RL alone: the quickstart's imitation warm-up is the trainer's to test
+    c.imitation = runtime::ImitationConfig::default();
     c.seed = seed;
     c.num_envs = 2;
     c.policy.image_size = (36, 36);

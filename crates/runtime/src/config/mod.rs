@@ -152,8 +152,9 @@ pub struct TrainEvalConfig {
     pub videos: usize,
 }
 
-/// Imitation of a scripted teacher (a warm start for CPU-sized runs; off in every preset:
-/// `paper` and `reference` stay pure RL as published). The teacher
+/// Imitation of a scripted teacher (a warm start for CPU-sized runs: on in the `quickstart`
+/// preset, [`ImitationConfig::warm_start`]; off in `cpu`, and `paper` and `reference` stay pure
+/// RL as published). The teacher
 /// (`task::scripted_agent`: `oracle`, `oracle_yield`, …, which read privileged state) labels
 /// every training step with the action it would take, and the policy's Gaussian mean μ is
 /// pulled towards it by the imitation loss `mean ‖μ(s) − a_teacher(s)‖²` (both in `[-1, 1]²`):
@@ -174,8 +175,9 @@ pub struct ImitationConfig {
     pub coef: f32,
     /// Environment steps driven by the teacher, trained by behaviour cloning.
     pub warmup_steps: u64,
-    /// Minibatches per epoch of a warm-up update (0 = `ppo.num_mini_batch`): more, smaller
-    /// minibatches give more Adam steps for the same compute, which cloning needs.
+    /// Minibatches per epoch of a warm-up update (0 = `ppo.num_mini_batch`), at most one per
+    /// environment (a run with fewer environments uses `num_envs`): more, smaller minibatches
+    /// give more Adam steps for the same compute, which cloning needs.
     pub warmup_num_mini_batch: usize,
     /// Learning rate of the warm-up updates (0 = `ppo.lr`).
     pub warmup_lr: f64,
@@ -206,6 +208,24 @@ impl Default for ImitationConfig {
 }
 
 impl ImitationConfig {
+    /// The quickstart preset's warm start (= `data/configs/imitation.toml`, docs/LEARNING.md
+    /// §7, §12): the blind shortest-path `oracle` drives the first 24 576 steps with N(0, 0.5²)
+    /// noise on its actions and the policy clones it (8 minibatches per epoch, lr 1e-3); then
+    /// PPO takes over, the imitation weight falling from 1 to 0 over the next 24 576 steps.
+    /// 31.6 ± 3.7 % test success over 4 seeds against 24.3 ± 3.5 % without it (Welch p 0.02).
+    pub fn warm_start() -> Self {
+        Self {
+            teacher: "oracle".into(),
+            coef: 1.0,
+            warmup_steps: 24_576,
+            warmup_num_mini_batch: 8,
+            warmup_lr: 1e-3,
+            warmup_noise_std: 0.5,
+            anneal_steps: 24_576,
+            oracle: task::OracleConfig::default(),
+        }
+    }
+
     /// Whether the run imitates.
     pub fn enabled(&self) -> bool {
         !self.teacher.is_empty()
@@ -336,15 +356,6 @@ impl TrainConfig {
         if self.imitation.enabled() {
             task::scripted_agent(&self.imitation.teacher, self.imitation.oracle)
                 .map_err(RuntimeError::Teacher)?;
-            if self.imitation.warmup_num_mini_batch > self.num_envs {
-                return bad(
-                    "imitation.warmup_num_mini_batch",
-                    format!(
-                        "{} exceeds num_envs {} (minibatches split the environments)",
-                        self.imitation.warmup_num_mini_batch, self.num_envs
-                    ),
-                );
-            }
             if !(self.imitation.warmup_lr.is_finite() && self.imitation.warmup_lr >= 0.0) {
                 return bad(
                     "imitation.warmup_lr",

@@ -66,6 +66,9 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
                     at_start: false,
                     ..q.eval.clone()
                 },
+                // the quickstart's imitation warm-up is measured at 300 k steps on depth only
+                // (docs/LEARNING.md §12), not at this preset's scale: pure RL as in session 11
+                imitation: ImitationConfig::default(),
                 ..q
             }
         }
@@ -142,7 +145,7 @@ fn quickstart(named: PolicyConfig, model: &str, dataset: DatasetSource) -> Train
             people: PeopleMode::Stored,
             videos: 2,
         },
-        imitation: ImitationConfig::default(),
+        imitation: ImitationConfig::warm_start(),
     }
 }
 

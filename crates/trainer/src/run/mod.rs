@@ -285,7 +285,8 @@ impl<'a> Run<'a> {
         };
         let im = &cfg.imitation;
         if cloning && im.warmup_num_mini_batch > 0 {
-            pcfg.num_mini_batch = im.warmup_num_mini_batch;
+            // at most one minibatch per environment (the quickstart's 8 on fewer environments)
+            pcfg.num_mini_batch = im.warmup_num_mini_batch.min(cfg.num_envs);
         }
         self.opt.set_lr(if cloning && im.warmup_lr > 0.0 {
             im.warmup_lr

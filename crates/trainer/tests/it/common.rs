@@ -33,6 +33,8 @@ pub fn dataset() -> &'static Path {
 pub fn tiny_config() -> TrainConfig {
     let mut c = preset_config(Preset::Quickstart, "proximity_aux").expect("preset");
     c.num_envs = 2;
+    // RL alone: the quickstart's imitation warm-up is tested in imitation.rs
+    c.imitation = runtime::ImitationConfig::default();
     c.policy.image_size = (36, 36);
     c.camera.width = 36;
     c.camera.height = 36;

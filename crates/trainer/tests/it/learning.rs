@@ -45,6 +45,8 @@ pub(crate) fn easy_dataset() -> &'static Path {
 /// episodes before and after `total_steps` steps.
 pub(crate) fn easy_config(seed: u64, total_steps: u64, eval_episodes: usize) -> TrainConfig {
     let mut c = preset_config(Preset::Quickstart, "baseline").expect("preset");
+    // the guard is for RL itself: no imitation warm-up
+    c.imitation = runtime::ImitationConfig::default();
     c.seed = seed;
     c.num_envs = 8;
     c.policy.image_size = (36, 36);
