@@ -212,7 +212,8 @@ impl ImitationConfig {
     /// §7, §12): the blind shortest-path `oracle` drives the first 24 576 steps with N(0, 0.5²)
     /// noise on its actions and the policy clones it (8 minibatches per epoch, lr 1e-3); then
     /// PPO takes over, the imitation weight falling from 1 to 0 over the next 24 576 steps.
-    /// 31.6 ± 3.7 % test success over 4 seeds against 24.3 ± 3.5 % without it (Welch p 0.02).
+    /// 30.8 ± 3.8 % test success over 5 seeds against 24.3 ± 3.5 % without it (Welch's
+    /// t = 2.82, p = 0.02).
     pub fn warm_start() -> Self {
         Self {
             teacher: "oracle".into(),
