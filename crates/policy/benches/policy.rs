@@ -245,22 +245,31 @@ fn quickstart(c: &mut Criterion, conv: ConvImpl) {
         risk: Some(risk),
         compass: Some(compass),
     };
+    // the pass's loss (PPO-like terms + the weighted aux losses) over one batch of sequences
+    let loss_of = |seq: &PolicyInput,
+                   h0: &Tensor,
+                   actions: &Tensor,
+                   targets: &AuxTargets,
+                   rng: &mut ChaCha8Rng| {
+        let ev = p.evaluate_actions(seq, h0, actions).unwrap();
+        let mut loss = (ev.log_prob.mean_all().unwrap().neg().unwrap()
+            + ev.value.sqr().unwrap().mean_all().unwrap()
+            - ev.entropy.mean_all().unwrap().affine(0.01, 0.0).unwrap())
+        .unwrap();
+        for (_, l, coef) in p
+            .aux_losses(&ev, actions, &seq.masks, targets, rng)
+            .unwrap()
+        {
+            loss = (loss + l.affine(coef, 0.0).unwrap()).unwrap();
+        }
+        loss
+    };
     g.measurement_time(Duration::from_secs(3));
     timed(
         &mut g,
         format!("{threads}t/quickstart/{tag}/train64x4"),
         || {
-            let ev = p.evaluate_actions(&seq, &h0, &actions).unwrap();
-            let mut loss = (ev.log_prob.mean_all().unwrap().neg().unwrap()
-                + ev.value.sqr().unwrap().mean_all().unwrap()
-                - ev.entropy.mean_all().unwrap().affine(0.01, 0.0).unwrap())
-            .unwrap();
-            for (_, l, coef) in p
-                .aux_losses(&ev, &actions, &seq.masks, &targets, &mut rng)
-                .unwrap()
-            {
-                loss = (loss + l.affine(coef, 0.0).unwrap()).unwrap();
-            }
+            let loss = loss_of(&seq, &h0, &actions, &targets, &mut rng);
             black_box(loss.backward().unwrap());
         },
     );
@@ -301,17 +310,7 @@ fn quickstart(c: &mut Criterion, conv: ConvImpl) {
         .collect();
     let pass = |(seq, h0, actions, targets): &(PolicyInput, Tensor, Tensor, AuxTargets),
                 rng: &mut ChaCha8Rng| {
-        let ev = p.evaluate_actions(seq, h0, actions).unwrap();
-        let mut loss = (ev.log_prob.mean_all().unwrap().neg().unwrap()
-            + ev.value.sqr().unwrap().mean_all().unwrap()
-            - ev.entropy.mean_all().unwrap().affine(0.01, 0.0).unwrap())
-        .unwrap();
-        for (_, l, coef) in p
-            .aux_losses(&ev, actions, &seq.masks, targets, rng)
-            .unwrap()
-        {
-            loss = (loss + l.affine(coef, 0.0).unwrap()).unwrap();
-        }
+        let loss = loss_of(seq, h0, actions, targets, rng);
         loss.affine(0.5, 0.0).unwrap().backward().unwrap()
     };
     let vars = vm.all_vars();
