@@ -19,6 +19,13 @@
 //!
 //! Every loss uses a random `subsample` share of the start steps `(t, n)` that have at least
 //! one valid prediction (at least one when any exists); with none, the loss is a zero scalar.
+//!
+//! A data-parallel shard ([`Policy::aux_losses_sharded`], [`AuxShards`]) computes the same
+//! losses over its own environments, with the minibatch's normalisers (each mean divides by
+//! the valid predictions of every shard) and CPC|A's negatives drawn from every shard's rows
+//! (the other shards' visual embeddings detached), so the shards' weighted sum is the whole
+//! minibatch's loss in distribution; only the gradient through a negative of another shard's
+//! row is missing.
 
 use candle_core::{DType, Device, Module, Tensor};
 use candle_nn::{Linear, VarBuilder};
@@ -167,12 +174,102 @@ fn rows(x: &Tensor, idx: &[u32]) -> candle_core::Result<Tensor> {
     x.index_select(&ids, 0)
 }
 
-/// `Σ mask · err / Σ mask` with `err (k, M, D)` and a 0/1 mask `(k, M)`.
-fn masked_mean(err: &Tensor, mask: &[f32], k: usize, m: usize) -> candle_core::Result<Tensor> {
+/// The masked sum `Σ mask · err` of `err (k, M, D)` with a 0/1 mask `(k, M)`, and its
+/// normaliser `D · Σ mask`.
+fn masked_sum(err: &Tensor, mask: &[f32], k: usize, m: usize) -> candle_core::Result<Masked> {
     let d = err.dim(2)?;
     let count: f32 = mask.iter().sum();
     let mask = Tensor::from_slice(mask, (k, m, 1), err.device())?;
-    err.broadcast_mul(&mask)?.sum_all()? / (f64::from(count) * d as f64).max(1.0)
+    Ok(Masked {
+        sum: err.broadcast_mul(&mask)?.sum_all()?,
+        denom: f64::from(count) * d as f64,
+        factor: 1.0,
+        zero: false,
+    })
+}
+
+/// One head's loss before its normaliser: `factor · sum / max(denom, 1)`, the masked mean
+/// over the valid predictions once `denom` is the whole minibatch's.
+struct Masked {
+    sum: Tensor,
+    denom: f64,
+    factor: f64,
+    /// No valid start: `sum` is the (zero) loss as it is.
+    zero: bool,
+}
+
+impl Masked {
+    /// The loss with normaliser `denom` (this segment's own, or the minibatch's over all
+    /// shards), times `scale` (1, or `1 / weight` for a shard whose loss the update weights).
+    fn finish(self, denom: f64, scale: f64) -> candle_core::Result<Tensor> {
+        if self.zero {
+            return Ok(self.sum);
+        }
+        let mean = (self.sum / denom.max(1.0))?;
+        let mean = if self.factor == 1.0 {
+            mean
+        } else {
+            (mean * self.factor)?
+        };
+        if scale == 1.0 {
+            Ok(mean)
+        } else {
+            mean.affine(scale, 0.0)
+        }
+    }
+}
+
+/// The other shards of a data-parallel minibatch, as [`Policy::aux_losses_sharded`] sees them
+/// (the trainer links it to `ppo`'s shard exchange).
+pub trait AuxShards {
+    /// This shard's place among the shards (`0..count`).
+    fn index(&self) -> usize;
+    /// This shard's share of the minibatch's samples: its losses are multiplied by it
+    /// afterwards, so losses normalised over the whole minibatch are divided by it here.
+    fn weight(&self) -> f64;
+    /// Every shard's `tensors` (detached), in shard order, once every shard has called it;
+    /// every shard calls it the same number of times.
+    fn all_gather(&self, tensors: Vec<Tensor>) -> Result<Vec<Vec<Tensor>>>;
+}
+
+/// CPC|A's negatives of a shard: every shard's visual rows in shard order, this shard's own
+/// `visual` (with its gradient) in its place, the others' detached.
+fn negative_pool(visual: &Tensor, shards: &dyn AuxShards) -> Result<Tensor> {
+    let parts = shards.all_gather(vec![visual.detach()])?;
+    let mut rows = Vec::with_capacity(parts.len());
+    for (i, mut part) in parts.into_iter().enumerate() {
+        if i == shards.index() {
+            rows.push(visual.clone());
+        } else {
+            rows.push(part.pop().ok_or_else(|| {
+                PolicyError::Shards(format!("shard {i} sent no visual embeddings"))
+            })?);
+        }
+    }
+    Ok(Tensor::cat(&rows, 0)?)
+}
+
+/// The heads' normalisers summed over every shard (in shard order).
+fn global_denominators(local: &[f64], shards: &dyn AuxShards, dev: &Device) -> Result<Vec<f64>> {
+    let mine = Tensor::from_slice(local, local.len(), dev)?;
+    let mut total = vec![0.0f64; local.len()];
+    for (i, mut part) in shards.all_gather(vec![mine])?.into_iter().enumerate() {
+        let got = part
+            .pop()
+            .ok_or_else(|| PolicyError::Shards(format!("shard {i} sent no normalisers")))?
+            .to_vec1::<f64>()?;
+        if got.len() != total.len() {
+            return Err(PolicyError::Shards(format!(
+                "shard {i} sent {} normalisers, expected {}",
+                got.len(),
+                total.len()
+            )));
+        }
+        for (t, g) in total.iter_mut().zip(got) {
+            *t += g;
+        }
+    }
+    Ok(total)
 }
 
 /// What every head reads of a rollout segment: its size, and the actions and visual
@@ -265,9 +362,9 @@ impl Starts {
         (0..self.k).flat_map(|j| self.at(j + d0)).collect()
     }
 
-    /// The masked mean of `err (k, M, D)` over the valid predictions.
-    fn masked_mean(&self, err: &Tensor) -> candle_core::Result<Tensor> {
-        masked_mean(err, &self.mask, self.k, self.m())
+    /// The masked sum of `err (k, M, D)` over the valid predictions and its normaliser.
+    fn masked_sum(&self, err: &Tensor) -> candle_core::Result<Masked> {
+        masked_sum(err, &self.mask, self.k, self.m())
     }
 }
 
@@ -316,7 +413,7 @@ impl Regressor {
         h0: Tensor,
         target: &Tensor,
         offset: usize,
-    ) -> Result<Tensor> {
+    ) -> Result<Masked> {
         let (k, m) = (s.k, s.m());
         let acts = rows(&seg.actions, &s.seq_idx(0))?; // k*M, 2
         let gi = self
@@ -331,15 +428,23 @@ impl Regressor {
         }
         let pred = Tensor::stack(&preds, 0)?; // k, M, D
         let tgt = rows(target, &s.seq_idx(offset))?.reshape((k, m, target.dim(1)?))?;
-        Ok(s.masked_mean(&(pred - tgt)?.sqr()?)?)
+        Ok(s.masked_sum(&(pred - tgt)?.sqr()?)?)
     }
 }
 
 impl Cpca {
     /// CPC|A-k: the query GRU from `h0` over `a_t …`; after `a_{t+j}` the classifier scores
-    /// φ^v at `t + j + 1` (positive) against φ^v of a random row (negative, from `rng`);
-    /// ½ (BCE(pos, 1) + BCE(neg, 0)) over the valid predictions.
-    fn loss(&self, seg: &Segment, s: &Starts, h0: Tensor, rng: &mut ChaCha8Rng) -> Result<Tensor> {
+    /// φ^v at `t + j + 1` (positive) against a random row of `negatives` (φ^v of the segment,
+    /// or of every shard's; drawn from `rng`); ½ (BCE(pos, 1) + BCE(neg, 0)) over the valid
+    /// predictions.
+    fn loss(
+        &self,
+        seg: &Segment,
+        negatives: &Tensor,
+        s: &Starts,
+        h0: Tensor,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Masked> {
         let (k, m) = (s.k, s.m());
         let acts = rows(&seg.actions, &s.seq_idx(0))?;
         let gi = self
@@ -354,9 +459,11 @@ impl Cpca {
         }
         let q = Tensor::cat(&queries, 0)?; // k*M, H
         let pos = rows(&seg.visual, &s.seq_idx(1))?;
-        let tn = seg.t_len * seg.n;
-        let neg_idx: Vec<u32> = (0..k * m).map(|_| rng.random_range(0..tn) as u32).collect();
-        let neg = rows(&seg.visual, &neg_idx)?;
+        let pool = negatives.dim(0)?;
+        let neg_idx: Vec<u32> = (0..k * m)
+            .map(|_| rng.random_range(0..pool) as u32)
+            .collect();
+        let neg = rows(negatives, &neg_idx)?;
         let score = |v: &Tensor| -> candle_core::Result<Tensor> {
             let x = Tensor::cat(&[&q, v], 1)?;
             self.fc2
@@ -365,7 +472,10 @@ impl Cpca {
         };
         let lp = softplus(&score(&pos)?.neg()?)?;
         let ln = softplus(&score(&neg)?)?;
-        Ok((s.masked_mean(&(lp + ln)?)? * 0.5)?)
+        Ok(Masked {
+            factor: 0.5,
+            ..s.masked_sum(&(lp + ln)?)?
+        })
     }
 }
 
@@ -373,7 +483,7 @@ impl Gid {
     /// GID-k: the trajectory GRU (width `hidden`) reads φ^v at `t+1 … t+j+1`; the predictor on
     /// `h0 ⊕ trajectory` gives the action `a_{t+j}` (clipped to [−1, 1]); MSE over the valid
     /// predictions.
-    fn loss(&self, seg: &Segment, s: &Starts, h0: Tensor, hidden: usize) -> Result<Tensor> {
+    fn loss(&self, seg: &Segment, s: &Starts, h0: Tensor, hidden: usize) -> Result<Masked> {
         let (k, m) = (s.k, s.m());
         let vis = rows(&seg.visual, &s.seq_idx(1))?; // k*M, V
         let gi = self.traj.input_gates(&vis)?.reshape((k, m, ()))?;
@@ -389,7 +499,7 @@ impl Gid {
         let pred = self.fc2.forward(&self.fc1.forward(&x)?.relu()?)?.tanh()?;
         let tgt = rows(&seg.actions, &s.seq_idx(0))?.clamp(-1f32, 1f32)?;
         let err = (pred - tgt)?.sqr()?.reshape((k, m, ACTION_DIM))?;
-        Ok(s.masked_mean(&err)?)
+        Ok(s.masked_sum(&err)?)
     }
 }
 
@@ -426,6 +536,24 @@ impl Policy {
         targets: &AuxTargets,
         rng: &mut ChaCha8Rng,
     ) -> Result<Vec<(AuxTask, Tensor, f64)>> {
+        self.aux_losses_sharded(out, actions, masks, targets, rng, None)
+    }
+
+    /// [`Policy::aux_losses`] of one shard of a data-parallel minibatch (`shards`; `None` is
+    /// the whole minibatch, as `aux_losses`): the segment is the shard's environments, each
+    /// mean is normalised by the valid predictions of every shard and divided by the shard's
+    /// [`AuxShards::weight`], and CPC|A draws its negatives from every shard's rows. The
+    /// shards call their exchange in the same order (one call for the negatives when a CPC|A
+    /// head exists, one for the normalisers).
+    pub fn aux_losses_sharded(
+        &self,
+        out: &EvalOutput,
+        actions: &Tensor,
+        masks: &Tensor,
+        targets: &AuxTargets,
+        rng: &mut ChaCha8Rng,
+        shards: Option<&dyn AuxShards>,
+    ) -> Result<Vec<(AuxTask, Tensor, f64)>> {
         let cfg = self.config();
         let (t_len, n, b, hs) = out.beliefs.dims4()?;
         let tn = t_len * n;
@@ -443,6 +571,12 @@ impl Policy {
             visual: out.visual.reshape((tn, cfg.visual_features))?,
         };
         let p = &cfg.aux_params;
+        let cpca = self.aux.iter().any(|h| matches!(h.head, Head::Cpca(_)));
+        let pool = match shards {
+            Some(x) if cpca => Some(negative_pool(&seg.visual, x)?),
+            _ => None,
+        };
+        let negatives = pool.as_ref().unwrap_or(&seg.visual);
         let mut losses = Vec::with_capacity(self.aux.len());
         for (bi, head) in self.aux.iter().enumerate() {
             debug_assert!(bi < b);
@@ -453,7 +587,12 @@ impl Policy {
             };
             let coef = task_coef(head.task, p);
             let Some(starts) = Starts::sample(masks, k, offset, p.subsample, rng)? else {
-                let zero = (out.beliefs.sum_all()? * 0.0)?;
+                let zero = Masked {
+                    sum: (out.beliefs.sum_all()? * 0.0)?,
+                    denom: 0.0,
+                    factor: 1.0,
+                    zero: true,
+                };
                 losses.push((head.task, zero, coef));
                 continue;
             };
@@ -464,11 +603,20 @@ impl Policy {
                     let target = regression_target(head.task, targets, &seg, p)?;
                     r.loss(&seg, &starts, h0, &target, offset)?
                 }
-                Head::Cpca(c) => c.loss(&seg, &starts, h0, rng)?,
+                Head::Cpca(c) => c.loss(&seg, negatives, &starts, h0, rng)?,
                 Head::Gid(g) => g.loss(&seg, &starts, h0, p.gid_hidden)?,
             };
-            losses.push((head.task, loss.reshape(())?, coef));
+            losses.push((head.task, loss, coef));
         }
-        Ok(losses)
+        let local: Vec<f64> = losses.iter().map(|(_, m, _)| m.denom).collect();
+        let (denoms, scale) = match shards {
+            None => (local, 1.0),
+            Some(x) => (global_denominators(&local, x, dev)?, 1.0 / x.weight()),
+        };
+        losses
+            .into_iter()
+            .zip(denoms)
+            .map(|((task, m, coef), d)| Ok((task, m.finish(d, scale)?.reshape(())?, coef)))
+            .collect()
     }
 }

@@ -30,7 +30,7 @@ mod net;
 #[cfg(test)]
 pub(crate) mod testutil;
 
-pub use aux::{AuxTargets, future_validity};
+pub use aux::{AuxShards, AuxTargets, future_validity};
 pub use config::{
     ACTION_DIM, AuxParams, AuxTask, Backbone, ConvImpl, GOAL_DIM, GoalEncoding, PolicyConfig,
     StdParam,
@@ -55,6 +55,9 @@ pub enum PolicyError {
     },
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
+    /// The exchange between data-parallel shards failed ([`AuxShards`]).
+    #[error("data-parallel shards: {0}")]
+    Shards(String),
 }
 
 /// Result of this crate.

@@ -63,6 +63,10 @@ pub enum PpoError {
         #[source]
         source: Box<candle_core::Error>,
     },
+    /// A data-parallel shard ended its pass before an exchange the others waited in
+    /// ([`crate::ShardLink::all_gather`]); its own error, if any, is the one reported.
+    #[error("data-parallel shard {shard} ended its pass before the shards' exchange")]
+    ShardStopped { shard: usize },
     /// The distributed communicator failed.
     #[error("communicator: {0}")]
     Comm(String),

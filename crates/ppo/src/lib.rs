@@ -39,5 +39,6 @@ pub use error::{PpoError, Result};
 pub use mpi_comm::MpiCommunicator;
 pub use storage::{BufferSpec, MiniBatch, RolloutStorage, Step, StorageSpec, discounted_returns};
 pub use update::{
-    ActorCritic, Evaluated, Objective, UpdateStats, normalized_advantages, ppo_update, update_with,
+    ActorCritic, Evaluated, Objective, ShardLink, UpdateStats, normalized_advantages, ppo_update,
+    update_with,
 };

@@ -42,10 +42,18 @@ pub trait ActorCritic: Sync {
     /// [`ActorCritic::evaluate`] for one shard of a data-parallel minibatch, with any
     /// randomness (dropout, subsampling) drawn from `rng` (seeded from
     /// [`ActorCritic::shard_seeds`]) instead of the model's own generator, so that shards run
-    /// at once and the update stays deterministic. The default ignores `rng` and calls
-    /// `evaluate` (a model without randomness).
-    fn evaluate_shard(&self, batch: &MiniBatch, rng: &mut ChaCha8Rng) -> Result<Evaluated> {
-        let _ = rng;
+    /// at once and the update stays deterministic. `link` exchanges detached tensors with the
+    /// minibatch's other shards, for terms that span the whole minibatch (a normaliser,
+    /// negatives drawn from every shard's rows); the update multiplies the returned losses by
+    /// [`ShardLink::weight`]. The default ignores `rng` and `link` and calls `evaluate` (a
+    /// model without randomness whose losses are means over samples).
+    fn evaluate_shard(
+        &self,
+        batch: &MiniBatch,
+        rng: &mut ChaCha8Rng,
+        link: &ShardLink<'_>,
+    ) -> Result<Evaluated> {
+        let _ = (rng, link);
         self.evaluate(batch)
     }
 
@@ -253,18 +261,21 @@ impl<M: ActorCritic + ?Sized, C: Communicator> Update<'_, M, C> {
             .collect();
         let pools = shard_pools(shards)?;
         let ctx = self.pass_context(device);
+        let gather = Gather::new(shards);
         let outs: Vec<Result<Pass>> = std::thread::scope(|s| {
             let jobs: Vec<_> = parts
                 .iter()
                 .zip(&seeds)
                 .zip(&weights)
                 .zip(&pools)
-                .map(|(((mb, &seed), &w), pool)| {
-                    let ctx = &ctx;
+                .enumerate()
+                .map(|(i, (((mb, &seed), &w), pool))| {
+                    let (ctx, gather) = (&ctx, &gather);
                     s.spawn(move || {
+                        let _leave = LeaveOnDrop { gather, index: i };
                         pool.install(|| {
                             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-                            ctx.pass(mb, w, Some(&mut rng))
+                            ctx.pass(mb, w, Some((&mut rng, &gather.link(i, w))))
                         })
                     })
                 })
@@ -273,6 +284,16 @@ impl<M: ActorCritic + ?Sized, C: Communicator> Update<'_, M, C> {
                 .map(|j| j.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
                 .collect()
         });
+        // the error of the shard that stopped first: the others' may only say that it did
+        if let Some(first) = gather.first_to_leave()
+            && let Some(Err(_)) = outs.get(first)
+        {
+            return Err(outs
+                .into_iter()
+                .nth(first)
+                .and_then(Result::err)
+                .unwrap_or(Error::ShardStopped { shard: first }));
+        }
         let mut acc: Option<Pass> = None;
         for (out, &w) in outs.into_iter().zip(&weights) {
             let p = out?;
@@ -322,11 +343,17 @@ struct PassContext<'a, M: ?Sized> {
 impl<M: ActorCritic + ?Sized> PassContext<'_, M> {
     /// The model's outputs, the loss, its statistics (checked for NaN/inf) and, when every
     /// term is finite, the gradients of `weight ×` the loss. `rng`: a shard's generator
-    /// ([`ActorCritic::evaluate_shard`]); `None` evaluates with the model's own.
-    fn pass(&self, mb: &MiniBatch, weight: f64, rng: Option<&mut ChaCha8Rng>) -> Result<Pass> {
+    /// ([`ActorCritic::evaluate_shard`]) and its link to the other shards; `None` evaluates
+    /// with the model's own.
+    fn pass(
+        &self,
+        mb: &MiniBatch,
+        weight: f64,
+        shard: Option<(&mut ChaCha8Rng, &ShardLink<'_>)>,
+    ) -> Result<Pass> {
         let cfg = self.cfg;
-        let eval = match rng {
-            Some(r) => self.model.evaluate_shard(mb, r)?,
+        let eval = match shard {
+            Some((r, link)) => self.model.evaluate_shard(mb, r, link)?,
             None => self.model.evaluate(mb)?,
         };
         let s = Samples::new(&eval, mb)?;
@@ -670,8 +697,11 @@ fn model_scalar(t: &Option<Tensor>, what: &str) -> Result<Option<Tensor>> {
 }
 
 mod clip;
+mod shards;
 
 use clip::{device_step, gradients, host_step};
+pub use shards::ShardLink;
+use shards::{Gather, LeaveOnDrop};
 
 #[cfg(test)]
 mod tests;

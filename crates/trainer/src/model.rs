@@ -5,8 +5,8 @@ use std::sync::{Mutex, MutexGuard, PoisonError};
 
 use candle_core::{Tensor, Var};
 use candle_nn::VarMap;
-use policy::{AuxTargets, Policy, PolicyInput};
-use ppo::{ActorCritic, Evaluated, MiniBatch};
+use policy::{AuxShards, AuxTargets, Policy, PolicyInput};
+use ppo::{ActorCritic, Evaluated, MiniBatch, ShardLink};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use runtime::{AuxField, ObsField};
@@ -98,13 +98,20 @@ impl PolicyAdapter {
 
 impl ActorCritic for PolicyAdapter {
     fn evaluate(&self, batch: &MiniBatch) -> ppo::Result<Evaluated> {
-        self.evaluate_with(batch, &mut self.rng())
+        self.evaluate_with(batch, &mut self.rng(), None)
     }
 
     /// A data-parallel shard: the same pass, its dropout / subsample / negatives drawn from
-    /// the shard's own generator (the adapter's, checkpointed, is left alone).
-    fn evaluate_shard(&self, batch: &MiniBatch, rng: &mut ChaCha8Rng) -> ppo::Result<Evaluated> {
-        self.evaluate_with(batch, rng)
+    /// the shard's own generator (the adapter's, checkpointed, is left alone), its auxiliary
+    /// losses normalised over the whole minibatch and CPC|A's negatives drawn from every
+    /// shard's rows ([`Policy::aux_losses_sharded`]).
+    fn evaluate_shard(
+        &self,
+        batch: &MiniBatch,
+        rng: &mut ChaCha8Rng,
+        link: &ShardLink<'_>,
+    ) -> ppo::Result<Evaluated> {
+        self.evaluate_with(batch, rng, Some(&Shards(link)))
     }
 
     fn shard_seeds(&self, n: usize) -> Vec<u64> {
@@ -119,8 +126,13 @@ impl ActorCritic for PolicyAdapter {
 
 impl PolicyAdapter {
     /// [`ActorCritic::evaluate`] with the randomness drawn from `rng` (dropout first, then the
-    /// auxiliary losses' subsample and negatives).
-    fn evaluate_with(&self, batch: &MiniBatch, rng: &mut ChaCha8Rng) -> ppo::Result<Evaluated> {
+    /// auxiliary losses' subsample and negatives); `shards`: a data-parallel shard's exchange.
+    fn evaluate_with(
+        &self,
+        batch: &MiniBatch,
+        rng: &mut ChaCha8Rng,
+        shards: Option<&dyn AuxShards>,
+    ) -> ppo::Result<Evaluated> {
         let t = batch.num_steps;
         let get = |name: &str| {
             batch
@@ -151,7 +163,7 @@ impl PolicyAdapter {
             };
             let losses = self
                 .policy
-                .aux_losses(&out, &batch.actions, &batch.masks, &targets, rng)
+                .aux_losses_sharded(&out, &batch.actions, &batch.masks, &targets, rng, shards)
                 .map_err(ppo::PpoError::model)?;
             let mut total: Option<Tensor> = None;
             let mut terms = Vec::with_capacity(losses.len());
@@ -184,5 +196,24 @@ impl PolicyAdapter {
             aux_terms,
             imitation_loss,
         })
+    }
+}
+
+/// `ppo`'s shard link as the policy's auxiliary losses see it.
+struct Shards<'a, 'b>(&'a ShardLink<'b>);
+
+impl AuxShards for Shards<'_, '_> {
+    fn index(&self) -> usize {
+        self.0.index()
+    }
+
+    fn weight(&self) -> f64 {
+        self.0.weight()
+    }
+
+    fn all_gather(&self, tensors: Vec<Tensor>) -> policy::Result<Vec<Vec<Tensor>>> {
+        self.0
+            .all_gather(tensors)
+            .map_err(|e| policy::PolicyError::Shards(e.to_string()))
     }
 }

@@ -309,3 +309,220 @@ fn the_regressor_loss_pairs_predictions_with_the_targets_offset_steps_ahead() ->
     }
     Ok(())
 }
+
+/// A two-thread stand-in for `ppo`'s shard exchange: a barrier around a shared slot per shard.
+struct TestShards<'a> {
+    index: usize,
+    weight: f64,
+    slots: &'a std::sync::Mutex<Vec<Vec<Tensor>>>,
+    barrier: &'a std::sync::Barrier,
+    calls: std::cell::Cell<usize>,
+    /// Rows of the first tensor of every shard at the first exchange.
+    first_rows: std::cell::Cell<usize>,
+}
+
+impl policy::AuxShards for TestShards<'_> {
+    fn index(&self) -> usize {
+        self.index
+    }
+    fn weight(&self) -> f64 {
+        self.weight
+    }
+    fn all_gather(&self, tensors: Vec<Tensor>) -> policy::Result<Vec<Vec<Tensor>>> {
+        self.calls.set(self.calls.get() + 1);
+        self.slots.lock().unwrap()[self.index] = tensors;
+        self.barrier.wait();
+        let out = self.slots.lock().unwrap().clone();
+        self.barrier.wait();
+        if self.calls.get() == 1 {
+            let rows = out
+                .iter()
+                .filter_map(|p| p.first())
+                .map(|t| t.dim(0).unwrap());
+            self.first_rows.set(rows.sum());
+        }
+        Ok(out)
+    }
+}
+
+/// `data`'s environments `lo..hi` (every tensor narrowed on its environment dimension).
+fn envs(data: &Synthetic, lo: usize, hi: usize) -> Synthetic {
+    let cut = |t: &Tensor| t.narrow(1, lo, hi - lo).unwrap();
+    Synthetic {
+        obs: PolicyInput {
+            rgb: data.obs.rgb.as_ref().map(cut),
+            depth: data.obs.depth.as_ref().map(cut),
+            goal: cut(&data.obs.goal),
+            prev_action: cut(&data.obs.prev_action),
+            masks: cut(&data.obs.masks),
+        },
+        actions: cut(&data.actions),
+        targets: AuxTargets {
+            risk: data.targets.risk.as_ref().map(cut),
+            compass: data.targets.compass.as_ref().map(cut),
+        },
+    }
+}
+
+/// What one shard of [`sharded`] computed.
+struct ShardOut {
+    /// `weight ×` each task's loss.
+    losses: Vec<f32>,
+    grads: Vec<Tensor>,
+    exchanges: usize,
+    first_rows: usize,
+}
+
+/// Each shard's per-task losses (`weight ×` its loss) and its gradients of
+/// `Σ_task coef · weight · loss`, the shards run at once over environments `[0, 2)` and
+/// `[2, 4)` of `data`, plus the number of exchanges each made and the rows its first one
+/// gathered.
+fn sharded(p: &policy::Policy, vm: &candle_nn::VarMap, data: &Synthetic) -> Vec<ShardOut> {
+    let slots = std::sync::Mutex::new(vec![Vec::new(); 2]);
+    let barrier = std::sync::Barrier::new(2);
+    let vars = vm.all_vars();
+    std::thread::scope(|s| {
+        let jobs: Vec<_> = [(0, 2), (2, 4)]
+            .into_iter()
+            .enumerate()
+            .map(|(i, (lo, hi))| {
+                let (slots, barrier, vars) = (&slots, &barrier, &vars);
+                s.spawn(move || {
+                    let part = envs(data, lo, hi);
+                    let x = TestShards {
+                        index: i,
+                        weight: 0.5,
+                        slots,
+                        barrier,
+                        calls: std::cell::Cell::new(0),
+                        first_rows: std::cell::Cell::new(0),
+                    };
+                    let h0 = p.initial_hidden(hi - lo).unwrap();
+                    let ev = p.evaluate_actions(&part.obs, &h0, &part.actions).unwrap();
+                    let mut rng = ChaCha8Rng::seed_from_u64(5 + i as u64);
+                    let losses = p
+                        .aux_losses_sharded(
+                            &ev,
+                            &part.actions,
+                            &part.obs.masks,
+                            &part.targets,
+                            &mut rng,
+                            Some(&x),
+                        )
+                        .unwrap();
+                    let mut total = Tensor::zeros((), DType::F32, &Device::Cpu).unwrap();
+                    let mut values = Vec::new();
+                    for (_, l, coef) in &losses {
+                        let wl = l.affine(0.5, 0.0).unwrap();
+                        values.push(wl.to_scalar::<f32>().unwrap());
+                        total = (total + wl.affine(*coef, 0.0).unwrap()).unwrap();
+                    }
+                    let grads = total.backward().unwrap();
+                    let g = vars
+                        .iter()
+                        .map(|v| match grads.get(v.as_tensor()) {
+                            Some(g) => g.clone(),
+                            None => v.as_tensor().zeros_like().unwrap(),
+                        })
+                        .collect();
+                    ShardOut {
+                        losses: values,
+                        grads: g,
+                        exchanges: x.calls.get(),
+                        first_rows: x.first_rows.get(),
+                    }
+                })
+            })
+            .collect();
+        jobs.into_iter().map(|j| j.join().unwrap()).collect()
+    })
+}
+
+fn rel(a: f32, b: f32) -> f32 {
+    (a - b).abs() / a.abs().max(b.abs()).max(1e-6)
+}
+
+/// Data-parallel shards normalise each loss over the whole minibatch: with every start used
+/// (`subsample` 1) the shards' weighted losses add up to the minibatch's, and so do their
+/// gradients (no CPC|A head, so no gradient crosses shards). Normalised per shard instead,
+/// the Risk loss would weight shard 1's valid predictions (fewer: environment 2 starts an
+/// episode mid-segment) above shard 0's.
+#[test]
+fn sharded_aux_losses_add_up_to_the_whole_minibatch() -> TestResult {
+    let mut cfg = tiny("proximity_aux");
+    cfg.rgb = false;
+    cfg.aux = vec![AuxTask::Risk, AuxTask::Compass, AuxTask::Gid4];
+    cfg.aux_params.subsample = 1.0;
+    let (vm, p) = build(&cfg);
+    let mut data = synthetic(&cfg, 8, 4, 21);
+    // environment 2 starts a new episode at t = 3: its shard has fewer valid predictions
+    let mut m = vec![1f32; 8 * 4];
+    m[3 * 4 + 2] = 0.0;
+    data.obs.masks = Tensor::from_vec(m, (8, 4, 1), &Device::Cpu)?;
+    let h0 = p.initial_hidden(4)?;
+    let ev = p.evaluate_actions(&data.obs, &h0, &data.actions)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let whole = p.aux_losses(&ev, &data.actions, &data.obs.masks, &data.targets, &mut rng)?;
+    let mut total = Tensor::zeros((), DType::F32, &Device::Cpu)?;
+    for (_, l, coef) in &whole {
+        total = (total + l.affine(*coef, 0.0)?)?;
+    }
+    let grads = total.backward()?;
+    let shards = sharded(&p, &vm, &data);
+    for (h, (task, l, _)) in whole.iter().enumerate() {
+        let want = l.to_scalar::<f32>()?;
+        let got: f32 = shards.iter().map(|s| s.losses[h]).sum();
+        assert!(rel(want, got) < 1e-5, "{task:?}: shards {got} vs {want}");
+    }
+    for (i, v) in vm.all_vars().iter().enumerate() {
+        let want = match grads.get(v.as_tensor()) {
+            Some(g) => g.flatten_all()?.to_vec1::<f32>()?,
+            None => continue,
+        };
+        let got = (&shards[0].grads[i] + &shards[1].grads[i])?
+            .flatten_all()?
+            .to_vec1::<f32>()?;
+        let scale = want.iter().fold(0f32, |a, x| a.max(x.abs())).max(1e-6);
+        let worst = want
+            .iter()
+            .zip(&got)
+            .fold(0f32, |a, (x, y)| a.max((x - y).abs() / scale));
+        assert!(
+            worst < 1e-4,
+            "gradient {i} differs by {worst} (of its largest)"
+        );
+    }
+    // one exchange (the normalisers) per shard: no CPC|A head, so no negatives exchanged
+    assert!(shards.iter().all(|s| s.exchanges == 1));
+    Ok(())
+}
+
+/// CPC|A's negatives come from every shard's rows: each shard's first exchange gathers the
+/// visual embeddings of all 8 × 4 steps (then the normalisers). With every frame the same
+/// image a negative's embedding is the positive's wherever it is drawn, so the loss does not
+/// depend on the draw and the shards' weighted losses add up to the whole minibatch's.
+#[test]
+fn sharded_cpca_draws_from_every_shard_and_adds_up() -> TestResult {
+    let mut cfg = tiny("proximity_aux");
+    cfg.rgb = false;
+    cfg.aux = vec![AuxTask::CpcA4, AuxTask::Risk];
+    cfg.aux_params.subsample = 1.0;
+    let (vm, p) = build(&cfg);
+    let mut data = synthetic(&cfg, 8, 4, 22);
+    let (h, w) = cfg.image_size;
+    data.obs.depth = Some(Tensor::full(0.5f32, (8, 4, 1, h, w), &Device::Cpu)?);
+    let h0 = p.initial_hidden(4)?;
+    let ev = p.evaluate_actions(&data.obs, &h0, &data.actions)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let whole = p.aux_losses(&ev, &data.actions, &data.obs.masks, &data.targets, &mut rng)?;
+    let shards = sharded(&p, &vm, &data);
+    for (h, (task, l, _)) in whole.iter().enumerate() {
+        let want = l.to_scalar::<f32>()?;
+        let got: f32 = shards.iter().map(|s| s.losses[h]).sum();
+        assert!(rel(want, got) < 1e-5, "{task:?}: shards {got} vs {want}");
+    }
+    for s in &shards {
+        assert_eq!((s.exchanges, s.first_rows), (2, 8 * 4));
+    }
+    Ok(())
+}
