@@ -1,4 +1,4 @@
-//! The run presets: `quickstart` (2 CPU cores), `cpu` (the quickstart trained longer), `paper`
+//! The run presets: `quickstart` (2 CPU cores), `cpu` (the quickstart trained 5x longer), `paper`
 //! and `reference` (the published settings), each a [`TrainConfig`] for a named model.
 
 use std::path::PathBuf;
@@ -8,7 +8,10 @@ use ppo::PpoConfig;
 use task::TaskConfig;
 use task::sensor::CameraConfig;
 
-use super::{DatasetSource, ImitationConfig, PeopleMode, Preset, TrainConfig, TrainEvalConfig};
+use super::{
+    CurriculumStage, DatasetSource, ImitationConfig, PeopleMode, Preset, TrainConfig,
+    TrainEvalConfig,
+};
 use crate::{Result, RuntimeError};
 
 /// The preset configuration of `model`.
@@ -47,28 +50,28 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
             }
         }
         Preset::Cpu => {
-            // the quickstart's network trained longer, on the named model's own input (RGB-D
-            // for proximity_aux, depth alone for baseline: the quickstart's depth-only choice is
-            // not the cpu preset's); its 8 m curriculum and 200-step training timeout kept
-            // (docs/LEARNING.md: without the curriculum 80 k steps learn nothing); Table 1
-            // scores its checkpoints under the paper's rules (`evaluator --task-preset paper`,
-            // 500 steps) whatever it trained with
+            // the quickstart (depth alone, the oracle warm-up, the risk cost, the 200-step
+            // training timeout) trained 5x longer, its 8 m curriculum opened to every distance
+            // at 500 k steps: 50.7 / … % test success over 3 seeds against the oracle's 49.3
+            // (docs/LEARNING.md §13); Table 1 scores its checkpoints under the paper's rules
+            // (`evaluator --task-preset paper`, 500 steps) whatever it trained with
             let q = preset_config(Preset::Quickstart, model)?;
             TrainConfig {
                 preset,
-                policy: PolicyConfig {
-                    rgb: named.rgb,
-                    ..q.policy.clone()
-                },
-                total_steps: 500_000,
-                checkpoint_interval: 50,
+                total_steps: 1_500_000,
+                checkpoint_interval: 150,
                 eval: TrainEvalConfig {
                     at_start: false,
                     ..q.eval.clone()
                 },
-                // the quickstart's imitation warm-up is measured at 300 k steps on depth only
-                // (docs/LEARNING.md §12), not at this preset's scale: pure RL as in session 11
-                imitation: ImitationConfig::default(),
+                dataset: DatasetSource {
+                    max_geodesic_m: 0.0,
+                    curriculum: vec![CurriculumStage {
+                        until_steps: 500_000,
+                        max_geodesic_m: 8.0,
+                    }],
+                    ..q.dataset.clone()
+                },
                 ..q
             }
         }

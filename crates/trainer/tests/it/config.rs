@@ -29,8 +29,7 @@ fn default_is_the_quickstart_and_round_trips_through_toml() {
         (cfg.num_envs, cfg.policy.image_size, cfg.camera.width),
         (8, (64, 64), 64)
     );
-    // depth alone, 300 k steps (issue 24: what fits 10 minutes on 2 cores and learns most);
-    // the cpu preset keeps the RGB-D network
+    // depth alone, 300 k steps (issue 24: what fits 10 minutes on 2 cores and learns most)
     assert!(!cfg.policy.rgb && cfg.policy.depth && cfg.policy.aux.len() == 5);
     assert_eq!(cfg.total_steps, 300_000);
     // the CPU presets price the Risk target (docs/LEARNING.md §11); the published ones do not
@@ -39,14 +38,31 @@ fn default_is_the_quickstart_and_round_trips_through_toml() {
         let published = runtime::preset_config(p, "proximity_aux").unwrap();
         assert_eq!(published.task.reward.risk_penalty, 0.0, "{p:?}");
     }
+    // the cpu preset is the quickstart trained 5x longer, its 8 m curriculum opened to every
+    // distance at 500 k steps (docs/LEARNING.md §13), on depth alone for every model
     let cpu = runtime::preset_config(Preset::Cpu, "proximity_aux").unwrap();
-    assert!(cpu.policy.rgb && cpu.policy.depth && cpu.total_steps == 500_000);
-    assert_eq!(cpu.task.reward.risk_penalty, 0.1);
-    // ... on each model's own input: Table 1's baseline row is depth alone at every scale
+    assert!(!cpu.policy.rgb && cpu.policy.depth && cpu.total_steps == 1_500_000);
+    assert_eq!(cpu.policy, cfg.policy);
+    assert_eq!(
+        (cpu.task.reward.risk_penalty, cpu.task.max_steps),
+        (0.1, 200)
+    );
+    assert_eq!(cpu.imitation, cfg.imitation);
+    assert_eq!(
+        (
+            cpu.dataset.max_geodesic_m,
+            cpu.dataset.curriculum.as_slice()
+        ),
+        (
+            0.0,
+            &[runtime::CurriculumStage {
+                until_steps: 500_000,
+                max_geodesic_m: 8.0
+            }][..]
+        )
+    );
     let cpu = runtime::preset_config(Preset::Cpu, "baseline").unwrap();
     assert!(!cpu.policy.rgb && cpu.policy.depth && cpu.policy.aux.is_empty());
-    let cpu = runtime::preset_config(Preset::Cpu, "baseline_rgb").unwrap();
-    assert!(cpu.policy.rgb && cpu.policy.depth);
     let back: TrainConfig = toml::from_str(&cfg.to_toml().unwrap()).unwrap();
     assert_eq!(back, cfg);
     // a resolved config.toml given back as --config resolves to itself

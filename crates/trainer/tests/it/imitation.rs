@@ -109,12 +109,14 @@ fn an_unknown_teacher_or_a_negative_weight_is_a_config_error_naming_the_key() {
     c.imitation.coef = -1.0;
     let e = c.validate().unwrap_err().to_string();
     assert!(e.contains("imitation.coef"), "{e}");
-    // the quickstart warm-starts from the oracle (docs/LEARNING.md §12); the others train by
-    // RL alone (paper and reference as published)
-    let q = preset_config(Preset::Quickstart, "proximity_aux").unwrap();
-    assert_eq!(q.imitation, ImitationConfig::warm_start());
-    assert!(q.imitation.enabled() && q.imitation.teacher == "oracle");
-    for p in [Preset::Cpu, Preset::Paper, Preset::Reference] {
+    // the CPU presets warm-start from the oracle (docs/LEARNING.md §12, §13); the published
+    // ones train by RL alone
+    for p in [Preset::Quickstart, Preset::Cpu] {
+        let q = preset_config(p, "proximity_aux").unwrap();
+        assert_eq!(q.imitation, ImitationConfig::warm_start(), "{p:?}");
+        assert!(q.imitation.enabled() && q.imitation.teacher == "oracle");
+    }
+    for p in [Preset::Paper, Preset::Reference] {
         assert!(
             !preset_config(p, "proximity_aux")
                 .unwrap()
