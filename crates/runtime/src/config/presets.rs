@@ -52,7 +52,7 @@ pub fn preset_config(preset: Preset, model: &str) -> Result<TrainConfig> {
         Preset::Cpu => {
             // the quickstart (depth alone, the oracle warm-up, the risk cost, the 200-step
             // training timeout) trained 5x longer, its 8 m curriculum opened to every distance
-            // at 500 k steps: 50.7 / … % test success over 3 seeds against the oracle's 49.3
+            // at 500 k steps: 47.9 ± 5.1 % test success over 3 seeds against the oracle's 49.3
             // (docs/LEARNING.md §13); Table 1 scores its checkpoints under the paper's rules
             // (`evaluator --task-preset paper`, 500 steps) whatever it trained with
             let q = preset_config(Preset::Quickstart, model)?;
