@@ -184,25 +184,23 @@ fn masked_sum(err: &Tensor, mask: &[f32], k: usize, m: usize) -> candle_core::Re
         sum: err.broadcast_mul(&mask)?.sum_all()?,
         denom: f64::from(count) * d as f64,
         factor: 1.0,
-        zero: false,
     })
 }
 
 /// One head's loss before its normaliser: `factor · sum / max(denom, 1)`, the masked mean
-/// over the valid predictions once `denom` is the whole minibatch's.
+/// over the valid predictions once `denom` is the whole minibatch's. `denom` 0 (this
+/// segment's own) means no valid start: `sum` is the zero loss as it is.
 struct Masked {
     sum: Tensor,
     denom: f64,
     factor: f64,
-    /// No valid start: `sum` is the (zero) loss as it is.
-    zero: bool,
 }
 
 impl Masked {
     /// The loss with normaliser `denom` (this segment's own, or the minibatch's over all
     /// shards), times `scale` (1, or `1 / weight` for a shard whose loss the update weights).
     fn finish(self, denom: f64, scale: f64) -> candle_core::Result<Tensor> {
-        if self.zero {
+        if self.denom == 0.0 {
             return Ok(self.sum);
         }
         let mean = (self.sum / denom.max(1.0))?;
@@ -591,7 +589,6 @@ impl Policy {
                     sum: (out.beliefs.sum_all()? * 0.0)?,
                     denom: 0.0,
                     factor: 1.0,
-                    zero: true,
                 };
                 losses.push((head.task, zero, coef));
                 continue;

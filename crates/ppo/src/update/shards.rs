@@ -3,7 +3,7 @@
 //! normalisers, negatives drawn from every shard's rows) while each shard differentiates only
 //! its own part.
 
-use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
+use std::sync::{Condvar, Mutex, MutexGuard, PoisonError};
 
 use candle_core::Tensor;
 
@@ -61,7 +61,7 @@ struct GatherState {
     /// Completed rounds.
     generation: u64,
     /// The last completed round's tensors.
-    out: Arc<Vec<Vec<Tensor>>>,
+    out: Vec<Vec<Tensor>>,
     /// The first shard that ended its pass, if any.
     left: Option<usize>,
 }
@@ -113,11 +113,11 @@ impl Gather {
                 .iter_mut()
                 .map(|slot| slot.take().unwrap_or_default())
                 .collect();
-            s.out = Arc::new(out);
+            s.out = out;
             s.arrived = 0;
             s.generation += 1;
             self.ready.notify_all();
-            return Ok(s.out.as_ref().clone());
+            return Ok(s.out.clone());
         }
         let round = s.generation;
         while s.generation == round && s.left.is_none() {
@@ -125,7 +125,7 @@ impl Gather {
         }
         match (s.generation == round, s.left) {
             (true, Some(left)) => Err(stopped(left)),
-            _ => Ok(s.out.as_ref().clone()),
+            _ => Ok(s.out.clone()),
         }
     }
 
